@@ -1,0 +1,110 @@
+#!/usr/bin/env bash
+# `make setup`: create the virtual environment, install pinned dependencies, repair the ROS wheels'
+# cmake files and build the colcon workspace. Idempotent: every step is skipped when its inputs are
+# unchanged (and says so), so a second run finishes in seconds.
+#
+# Two modes:
+#   wheels  (default here): ROS 2 Jazzy comes from PyPI wheels for CPython 3.11; the venv is the ROS prefix.
+#   system  (robot PC): a ROS 2 Jazzy install in /opt/ros/jazzy (or already sourced) is used as it is,
+#           no ROS wheels are installed; the venv only adds the pure-Python test/bag dependencies.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${WMM_VENV:-$ROOT/.venv}"
+WS="$ROOT/ros2_ws"
+say() { printf 'setup: %s\n' "$*"; }
+die() { printf 'setup: ERROR: %s\n' "$*" >&2; exit 1; }
+
+if [ "${ROS_DISTRO:-}" = "jazzy" ] || [ -f /opt/ros/jazzy/setup.bash ]; then MODE=system; else MODE=wheels; fi
+if [ -n "${WMM_FORCE_WHEELS:-}" ]; then MODE=wheels; fi
+
+# --- prerequisites, each with one clear sentence --------------------------------------------------
+command -v cmake >/dev/null 2>&1 || die "cmake is missing: install it (e.g. 'apt-get install cmake') and run 'make setup' again."
+if ! command -v c++ >/dev/null 2>&1 && ! command -v g++ >/dev/null 2>&1; then
+  die "a C/C++ compiler is missing (wmm_msgs generates C code): install one (e.g. 'apt-get install g++') and run 'make setup' again."
+fi
+if [ "$MODE" = system ]; then
+  if [ -z "${ROS_DISTRO:-}" ]; then
+    set +u; source /opt/ros/jazzy/setup.bash; set -u
+  fi
+  PY="${WMM_PYTHON:-$(command -v python3)}"
+  "$PY" -c 'import sys; assert sys.version_info[:2] >= (3, 10)' 2>/dev/null \
+    || die "$PY is not Python 3.10 or newer: install the python3 that ROS 2 Jazzy uses."
+else
+  PY="${WMM_PYTHON:-$(command -v python3.11 || true)}"
+  [ -n "$PY" ] || die "CPython 3.11 is required (the ROS 2 Jazzy wheels are built for cp311): install python3.11, or install ROS 2 Jazzy in /opt/ros/jazzy."
+  "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null \
+    || die "$PY is not CPython 3.11 (the ROS 2 Jazzy wheels are built for cp311): install python3.11 or set WMM_PYTHON to one."
+  "$PY" -c 'import venv, ensurepip' 2>/dev/null || die "$PY lacks the venv/ensurepip modules: install python3.11-venv."
+fi
+say "mode: $MODE, python: $PY"
+mkdir -p "$WS"
+exec 9>"$WS/.setup.lock"
+flock 9
+
+# --- virtual environment and pinned packages ------------------------------------------------------
+if [ ! -x "$VENV/bin/python" ]; then
+  say "creating virtual environment $VENV"
+  if [ "$MODE" = system ]; then "$PY" -m venv --system-site-packages "$VENV"; else "$PY" -m venv "$VENV"; fi
+fi
+REQS=("$ROOT/requirements/python.txt")
+[ "$MODE" = wheels ] && REQS+=("$ROOT/requirements/ros-wheels.txt")
+REQ_HASH="$MODE $(cat "${REQS[@]}" | sha256sum | cut -d' ' -f1)"
+if [ "$(cat "$VENV/.wmm-requirements" 2>/dev/null)" = "$REQ_HASH" ]; then
+  say "skip: pinned packages already installed"
+else
+  say "installing pinned packages (${REQS[*]##*/})"
+  args=(); for r in "${REQS[@]}"; do args+=(-r "$r"); done
+  "$VENV/bin/python" -m pip install --disable-pip-version-check -q "${args[@]}" \
+    || die "pip could not install the pinned packages listed above; see pip's message."
+  echo "$REQ_HASH" > "$VENV/.wmm-requirements"
+fi
+
+# --- repair the wheels' cmake files (they point at the wheel builder's /opt/python/cp311-cp311) ------
+if [ "$MODE" = wheels ]; then
+  PYINC="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+  NPINC="$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
+  mapfile -t broken < <(grep -rl '/opt/python/cp311-cp311' "$VENV/share" --include='*.cmake' 2>/dev/null || true)
+  if [ "${#broken[@]}" -eq 0 ]; then
+    say "skip: wheel cmake files already point at this venv"
+  else
+    say "repairing ${#broken[@]} wheel cmake files -> $PYINC, $NPINC"
+    sed -i "s#/opt/python/cp311-cp311/include/python3.11#$PYINC#g; s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$NPINC#g" "${broken[@]}"
+    ! grep -rqs '/opt/python/cp311-cp311' "${broken[@]}" || die "wheel cmake repair left paths to /opt/python/cp311-cp311 (unexpected wheel layout)."
+  fi
+  export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+  export CMAKE_PREFIX_PATH="$VENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
+fi
+export PATH="$VENV/bin:$PATH"
+
+# --- colcon build, only of the packages whose sources changed ------------------------------------
+# The workspace is built with --symlink-install, so edits to Python sources are live without a build.
+# A package is rebuilt when a build input changes: its build files, its interface definitions, or the
+# set of file names (new modules, config or launch files must be linked into install/).
+pkg_hash() {
+  (cd "$ROOT" && {
+    find -L "$1" -type f ! -path '*/__pycache__/*' ! -name '*.pyc' ! -path '*/test/*' | sort
+    find -L "$1" -maxdepth 1 -type f \( -name package.xml -o -name setup.py -o -name setup.cfg -o -name CMakeLists.txt \) -print0 | sort -z | xargs -0 cat
+    [ -d "$1/msg" ] && cat "$1"/msg/* || true
+  } | sha256sum | cut -d' ' -f1)
+}
+STAMPS="$WS/install/.wmm-stamps"
+changed=()
+for p in wmm_msgs wmm_control wmm_drivers wmm_sim; do
+  h="$MODE $(pkg_hash "$p")"
+  if [ "$(cat "$STAMPS/$p" 2>/dev/null)" != "$h" ] || [ ! -d "$WS/install/$p" ]; then changed+=("$p"); fi
+done
+if [ "${#changed[@]}" -eq 0 ]; then
+  say "skip: workspace up to date (no package changed)"
+else
+  say "colcon build: ${changed[*]}"
+  sel=(--packages-select "${changed[@]}")
+  [[ " ${changed[*]} " == *" wmm_msgs "* ]] && sel=()   # interfaces changed: rebuild everything
+  (cd "$WS" && colcon build --symlink-install "${sel[@]}" --event-handlers console_cohesion- summary+ \
+      --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF) \
+    || die "colcon build failed (log above, full logs in ros2_ws/log/latest)."
+  mkdir -p "$STAMPS"
+  for p in wmm_msgs wmm_control wmm_drivers wmm_sim; do echo "$MODE $(pkg_hash "$p")" > "$STAMPS/$p"; done
+fi
+echo "$MODE" > "$VENV/.wmm-mode"
+say "ready: 'source scripts/env.sh' gives a shell with the workspace"

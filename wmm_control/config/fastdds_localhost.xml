@@ -1,0 +1,41 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  Fast DDS profile that keeps every DDS byte on this machine: shared memory between processes, and
+  UDPv4 bound to 127.0.0.1 only (no builtin transports, so no other interface is ever used).
+  Used by tests, the simulation and CI together with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a
+  per-run ROS_DOMAIN_ID (scripts/env.sh, wmm_control.testing). On the robot PC: see README "Networking".
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>wmm_shm</transport_id>
+      <type>SHM</type>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>wmm_udp_loopback</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList>
+        <address>127.0.0.1</address>
+      </interfaceWhiteList>
+    </transport_descriptor>
+  </transport_descriptors>
+
+  <participant profile_name="wmm_localhost_participant" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>wmm_shm</transport_id>
+        <transport_id>wmm_udp_loopback</transport_id>
+      </userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <initialPeersList>
+          <locator>
+            <udpv4>
+              <address>127.0.0.1</address>
+            </udpv4>
+          </locator>
+        </initialPeersList>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>

@@ -1,0 +1,71 @@
+"""Keep DDS traffic on this machine and give every run its own ROS_DOMAIN_ID.
+
+A domain id is claimed by holding an exclusive ``flock`` on ``$TMPDIR/wmm-ros-domains/<id>.lock`` for
+the life of the process, so parallel test runs, ``make sim`` runs and CI on one machine never share
+a domain. ROS-free: call :func:`apply_local_dds_env` before ``rclpy.init()`` and before spawning nodes.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+import tempfile
+from pathlib import Path
+from typing import Dict, Optional
+
+# Domain ids 1..100 keep Fast DDS's default port mapping valid for many participants per domain.
+DOMAIN_MIN, DOMAIN_MAX = 1, 100
+_held = []  # open lock files; closing them (process exit) releases the domain
+
+
+def profile_path() -> Path:
+    """The Fast DDS profile that binds to 127.0.0.1 and shared memory only."""
+    here = Path(__file__).resolve()
+    for base in (here.parents[2] / 'config', here.parents[1] / 'config'):
+        candidate = base / 'fastdds_localhost.xml'
+        if candidate.is_file():
+            return candidate
+    from ament_index_python.packages import get_package_share_directory  # installed, non-symlink
+    return Path(get_package_share_directory('wmm_control')) / 'config' / 'fastdds_localhost.xml'
+
+
+def claim_domain_id(lock_dir: Optional[Path] = None) -> int:
+    """Claim a free domain id for this process (held until exit) and return it."""
+    lock_dir = Path(lock_dir or Path(tempfile.gettempdir()) / 'wmm-ros-domains')
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    ids = list(range(DOMAIN_MIN, DOMAIN_MAX + 1))
+    random.shuffle(ids)
+    for domain in ids:
+        f = open(lock_dir / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        f.write(f'{os.getpid()}\n')
+        f.flush()
+        _held.append(f)
+        return domain
+    raise RuntimeError(f'no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}: every lock in {lock_dir} is held')
+
+
+def local_dds_env(domain_id: int) -> Dict[str, str]:
+    """Environment variables that confine DDS to this machine on ``domain_id``."""
+    profile = str(profile_path())
+    return {
+        'ROS_DOMAIN_ID': str(domain_id),
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp',
+        'FASTRTPS_DEFAULT_PROFILES_FILE': profile,
+        'FASTDDS_DEFAULT_PROFILES_FILE': profile,
+        'RCUTILS_COLORIZED_OUTPUT': '0',
+        'PYTHONUNBUFFERED': '1',
+    }
+
+
+def apply_local_dds_env(domain_id: Optional[int] = None) -> int:
+    """Claim a domain (unless given) and export the local-only DDS settings into ``os.environ``."""
+    if domain_id is None:
+        domain_id = claim_domain_id()
+    os.environ.update(local_dds_env(domain_id))
+    return domain_id

@@ -1,0 +1,135 @@
+"""The WMM topic contract: the one place where every topic name, type, publisher and rate is written.
+
+Nodes, the simulation, the drivers, the recorder, the launch files, the tests and the README's topic
+table all read this module (ROS-free: types are strings like ``wmm_msgs/msg/TrackingError``; use
+:func:`message_class` to import one). Paper Fig. 8 maps onto it as::
+
+    touch sensor --E_T--> manipulator controller --Theta'--> arm
+         |                    ^        |
+         |          v_P, w_P  |        | Theta' (feedback, Fig. 8)
+         v                    |        v
+    joint sensors --Theta--> platform controller --tau--> wheels
+    wheel encoders ---------------^
+"""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Tuple
+
+# --- names (use these constants, never string literals, in code) ---------------------------------
+TOUCH_SENSOR_RAW = '/wmm/touch_sensor/raw'
+TRACKING_ERROR = '/wmm/tracking_error'
+JOINT_STATES = '/wmm/joint_states'
+WHEEL_ENCODERS = '/wmm/wheel_encoders'
+ODOM = '/wmm/odom'
+ARM_JOINT_VELOCITY_CMD = '/wmm/arm/joint_velocity_cmd'
+BASE_WHEEL_TORQUE_CMD = '/wmm/base/wheel_torque_cmd'
+PLATFORM_MOTION = '/wmm/platform/motion'
+PLATFORM_ERROR = '/wmm/platform_error'
+ESTOP = '/wmm/estop'
+DIAGNOSTICS = '/diagnostics'
+CLOCK = '/clock'
+SIM_GROUND_TRUTH = '/wmm/sim/ground_truth'
+SIM_TRUE_TRACKING_ERROR = '/wmm/sim/tracking_error'
+SIM_MARKERS = '/wmm/sim/markers'
+
+# services
+ESTOP_RESET = '/wmm/estop_reset'
+
+# node names (the executables are named the same)
+MANIPULATOR_CONTROLLER = 'manipulator_controller'
+PLATFORM_CONTROLLER = 'platform_controller'
+SIM = 'wmm_sim'
+TOUCH_SENSOR_DRIVER = 'touch_sensor_driver'
+JOINT_SENSOR_DRIVER = 'joint_sensor_driver'
+BASE_DRIVER = 'base_driver'
+ARM_DRIVER = 'arm_driver'
+RECORDER = 'wmm_recorder'
+
+# joint names in sensor_msgs/JointState, in this order (th1, th2, th3)
+JOINT_NAMES = ('joint_1', 'joint_2', 'joint_3')
+
+# frames
+WORLD_FRAME = 'world'
+PLATFORM_FRAME = 'base_link'
+TORCH_FRAME = 'torch'
+
+# QoS depth for every data topic: reliable, keep-last, volatile (what ros2 bag records as 'offered').
+QOS_DEPTH = 10
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One row of the topic contract (and of the README's topic table)."""
+
+    name: str
+    type: str
+    publisher: str
+    subscribers: Tuple[str, ...]
+    rate: str
+    units: str
+    description: str
+    sim_only: bool = False
+
+
+_SENSOR_PUB = 'touch_sensor_driver (robot) / wmm_sim (sim)'
+TOPICS: Tuple[Topic, ...] = (
+    Topic(TOUCH_SENSOR_RAW, 'wmm_msgs/msg/TouchSensorRaw', _SENSOR_PUB, (RECORDER,),
+          'sensor rate (sim: control rate)', 'ADC counts; rad, m',
+          'Potentiometer readings of the touch sensor (Fig. 6/7) and their calibrated values'),
+    Topic(TRACKING_ERROR, 'wmm_msgs/msg/TrackingError', _SENSOR_PUB,
+          (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER), 'sensor rate (sim: control rate)', 'm, m, rad',
+          'E_T = [e1, e2, e3] from the potentiometers by Eq. 48'),
+    Topic(JOINT_STATES, 'sensor_msgs/msg/JointState', 'joint_sensor_driver (robot) / wmm_sim (sim)',
+          (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER), 'sensor rate (sim: control rate)', 'rad, rad/s',
+          'Arm joint angles th1..th3 (cumulative, Eq. 16) and estimated rates'),
+    Topic(WHEEL_ENCODERS, 'wmm_msgs/msg/WheelEncoders', 'base_driver (robot) / wmm_sim (sim)',
+          (PLATFORM_CONTROLLER,), 'sensor rate (sim: control rate)', 'counts, rad/s',
+          'Accumulated wheel encoder counts and wheel speeds w_rw, w_lw'),
+    Topic(ODOM, 'nav_msgs/msg/Odometry', 'base_driver (robot) / wmm_sim (sim)', (PLATFORM_CONTROLLER,),
+          'sensor rate (sim: control rate)', 'm, rad, m/s, rad/s',
+          'Platform pose (X_P, Y_P, Phi_P) and twist (v_P, w_P) integrated from the encoders (Eq. 2-7)'),
+    Topic(ARM_JOINT_VELOCITY_CMD, 'wmm_msgs/msg/JointVelocityCommand', MANIPULATOR_CONTROLLER,
+          ('arm_driver (robot) / wmm_sim (sim)', PLATFORM_CONTROLLER), 'control rate', 'rad/s',
+          'u_mp = Theta\' (Eq. 26); also the joint-rate feedback into the platform controller (Fig. 8)'),
+    Topic(BASE_WHEEL_TORQUE_CMD, 'wmm_msgs/msg/WheelTorqueCommand', PLATFORM_CONTROLLER,
+          ('base_driver (robot) / wmm_sim (sim)',), 'control rate', 'N m',
+          'Wheel torques tau = [tau_rw, tau_lw] (Eq. 13 with the sliding-mode u_mb of Eq. 39/46)'),
+    Topic(PLATFORM_MOTION, 'geometry_msgs/msg/TwistStamped', PLATFORM_CONTROLLER, (MANIPULATOR_CONTROLLER,),
+          'control rate', 'm/s, rad/s',
+          'Platform motion estimate v_P (linear.x), w_P (angular.z): feedback into the manipulator controller'),
+    Topic(PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError', PLATFORM_CONTROLLER, (RECORDER,), 'control rate',
+          'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
+    Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
+          'on event', '-', 'true latches zero commands until the service ' + ESTOP_RESET + ' is called'),
+    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', (RECORDER,), '1 Hz and on change',
+          '-', 'OK/WARN/ERROR per node with the reason'),
+    Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every physics step',
+          's', 'Simulation time (lockstep: advances only after the controllers answered)', sim_only=True),
+    Topic(SIM_GROUND_TRUTH, 'nav_msgs/msg/Odometry', SIM, (RECORDER,), 'control rate', 'm, rad',
+          'True platform pose and twist (simulation only; controllers never read it)', sim_only=True),
+    Topic(SIM_TRUE_TRACKING_ERROR, 'wmm_msgs/msg/TrackingError', SIM, (RECORDER,), 'control rate',
+          'm, m, rad', 'True E_T from the poses by Eq. 18 (simulation only)', sim_only=True),
+    Topic(SIM_MARKERS, 'visualization_msgs/msg/MarkerArray', SIM, (RECORDER,), '2 Hz', 'm',
+          'Seam, reference point R, platform and torch markers for RViz', sim_only=True),
+)
+
+TOPIC_BY_NAME = {t.name: t for t in TOPICS}
+
+
+def message_class(type_name: str):
+    """Import the message class for ``pkg/msg/Name`` (needs the ROS message packages)."""
+    pkg, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+def topic_table_markdown() -> str:
+    """The README's topic table, generated from :data:`TOPICS` (a test keeps the README in sync)."""
+    rows = ['| topic | type | publisher | subscribers | rate | units | what |',
+            '|---|---|---|---|---|---|---|']
+    for t in TOPICS:
+        subs = ', '.join(t.subscribers)
+        rows.append(f'| `{t.name}` | `{t.type}` | {t.publisher} | {subs} | {t.rate} | {t.units} | '
+                    f'{t.description} |')
+    return '\n'.join(rows)

@@ -1,0 +1,34 @@
+"""ament_python package wmm_drivers; executables go to lib/wmm_drivers (setup.cfg) so 'ros2 run wmm_drivers <exe>' works."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'wmm_drivers'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/doc', glob('doc/*.md')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='WMM developers',
+    maintainer_email='dev@wmm-robotics.example.com',
+    description=open('package.xml').read().split('<description>')[1].split('</description>')[0],
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'touch_sensor_driver = wmm_drivers.nodes.touch_sensor_driver:main',
+            'joint_sensor_driver = wmm_drivers.nodes.joint_sensor_driver:main',
+            'base_driver = wmm_drivers.nodes.base_driver:main',
+            'arm_driver = wmm_drivers.nodes.arm_driver:main',
+        ],
+    },
+)

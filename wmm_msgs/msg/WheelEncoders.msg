@@ -1,0 +1,10 @@
+# Wheel encoder readings of the two driving wheels (paper Sec. 1: rotation encoders).
+std_msgs/Header header
+
+uint32 sequence           # board sample counter (wraps)
+int64 right_ticks         # accumulated encoder count of the right wheel (forward positive)
+int64 left_ticks          # accumulated encoder count of the left wheel (forward positive)
+uint32 ticks_per_rev      # encoder counts per wheel revolution
+
+float64 right_speed       # [rad/s] omega_rw, estimated from the counts
+float64 left_speed        # [rad/s] omega_lw, estimated from the counts

@@ -1,0 +1,1 @@
+"""WMM simulation: ROS-free plant, seams and sensors; rclpy glue under nodes/."""
