@@ -4,4 +4,4 @@ set -eo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 source scripts/env.sh
-exec "$ROOT/scripts/localnet.sh" python -m pytest -p no:cacheprovider wmm_control/test wmm_drivers/test wmm_sim/test wmm_msgs/test "$@"
+exec "$ROOT/scripts/localnet.sh" python -m pytest -p no:cacheprovider wmm_control/test wmm_drivers/test wmm_sim/test wmm_msgs/test tests "$@"

@@ -62,16 +62,7 @@ fi
 
 # --- repair the wheels' cmake files (they point at the wheel builder's /opt/python/cp311-cp311) ------
 if [ "$MODE" = wheels ]; then
-  PYINC="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
-  NPINC="$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
-  mapfile -t broken < <(grep -rl '/opt/python/cp311-cp311' "$VENV/share" --include='*.cmake' 2>/dev/null || true)
-  if [ "${#broken[@]}" -eq 0 ]; then
-    say "skip: wheel cmake files already point at this venv"
-  else
-    say "repairing ${#broken[@]} wheel cmake files -> $PYINC, $NPINC"
-    sed -i "s#/opt/python/cp311-cp311/include/python3.11#$PYINC#g; s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$NPINC#g" "${broken[@]}"
-    ! grep -rqs '/opt/python/cp311-cp311' "${broken[@]}" || die "wheel cmake repair left paths to /opt/python/cp311-cp311 (unexpected wheel layout)."
-  fi
+  bash "$ROOT/scripts/repair_wheel_cmake.sh" "$VENV" || die "could not repair the wheel cmake files (see above)."
   export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
   export CMAKE_PREFIX_PATH="$VENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 fi
