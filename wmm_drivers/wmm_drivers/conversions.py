@@ -1,0 +1,402 @@
+"""Raw board values -> calibrated SI quantities (ROS-free). Shared by the drivers and the simulation.
+
+The simulation (``wmm_sim.sensors``, ``wmm_sim.closed_loop``, the sim node) and the board emulators use
+the *same* functions, so the sim publishes exactly what the drivers would publish from the same counts.
+
+Touch sensor (paper Fig. 6/7, Eq. 48; geometry in doc/ARCHITECTURE.md):
+    angle_rotary_1 = angle(O1E, O1O3)       rotary pot at O1
+    d_e                                      linear pot (roller slider along the torch lateral axis)
+    angle_rotary_2                           rotary pot of the spring-loaded roller arm (contact check)
+    e3 = angle_rotary_1 - pi/2,  e1 = -r_r sin e3,  e2 = d_e + r_r cos e3          (Eq. 48)
+Each pot is linear: value = offset + gain * count. A count at an ADC rail (0 or adc_max: open or
+shorted wiper) or a value outside its calibrated range gives ``in_range = False`` with a reason, and
+:func:`tracking_error_from_reading` then returns zeros, to be published with ``valid = False`` so the
+controllers never chase a reading taken without contact.
+
+Wheel encoders (Eq. 2-7): accumulated ticks -> wheel angles -> wheel speeds (w_rw, w_lw) and the
+unicycle odometry through ``wmm_control.kinematics.body_velocity``.
+
+Joint angle sensors: absolute encoder counts -> th1..th3 (relative joint angles) and rates estimated
+by a least-squares slope over a short window (robust to quantisation).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Deque, NamedTuple, Optional, Sequence, Tuple
+
+HALF_PI = 0.5 * math.pi
+
+
+# ------------------------------------------------------------------------------------------------
+# Touch sensor
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TouchSensorCalibration:
+    """Calibration of the touch-sensor board's three potentiometers (value = offset + gain * count).
+
+    Defaults: 12-bit ADC; rotary pot 1 spans pi/2 +- 60 deg (valid +- 50 deg); the linear pot spans
+    d_e in [-r_r - 25 mm, -r_r + 25 mm] (at zero error d_e = -r_r, Eq. 48 with e2 = e3 = 0); the
+    roller arm pot spans +- 30 deg and the roller is in contact while it is within +- 20 deg (beyond,
+    the arm sits at its spring end stop: no wall). ``roller_radius`` r_r is calibrated (ERRATA: Table 2
+    gives r_r = -e1 / sin e3 = 15.45 mm).
+    """
+
+    adc_max: int = 4095
+    rotary_1_offset: float = HALF_PI - math.radians(60.0)        # [rad] at count 0
+    rotary_1_gain: float = math.radians(120.0) / 4095            # [rad/count]
+    rotary_2_offset: float = -math.radians(30.0)                 # [rad]
+    rotary_2_gain: float = math.radians(60.0) / 4095             # [rad/count]
+    linear_offset: float = -0.01545 - 0.025                      # [m] d_e at count 0
+    linear_gain: float = 0.050 / 4095                            # [m/count]
+    roller_radius: float = 0.01545                               # [m] r_r of Eq. 48
+    rotary_1_range: Tuple[float, float] = (HALF_PI - math.radians(50.0), HALF_PI + math.radians(50.0))
+    linear_range: Tuple[float, float] = (-0.01545 - 0.023, -0.01545 + 0.023)
+    contact_range: Tuple[float, float] = (-math.radians(20.0), math.radians(20.0))  # rotary pot 2 [rad]
+
+    def __post_init__(self):
+        validate_touch_calibration(self)
+
+
+def validate_touch_calibration(cal: TouchSensorCalibration) -> None:
+    """Raise ``ValueError`` naming the first bad field (finite, positive gains/radius, ordered ranges)."""
+    if not isinstance(cal.adc_max, int) or not 1 <= cal.adc_max <= 65535:
+        raise ValueError(f'adc_max must be an integer in 1..65535, got {cal.adc_max!r}')
+    for name in ('rotary_1_offset', 'rotary_1_gain', 'rotary_2_offset', 'rotary_2_gain',
+                 'linear_offset', 'linear_gain', 'roller_radius'):
+        v = getattr(cal, name)
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f'{name} must be a finite number, got {v!r}')
+    for name in ('rotary_1_gain', 'rotary_2_gain', 'linear_gain', 'roller_radius'):
+        if getattr(cal, name) == 0.0 or (name == 'roller_radius' and cal.roller_radius <= 0.0):
+            raise ValueError(f'{name} must be non-zero (roller_radius > 0), got {getattr(cal, name)!r}')
+    for name in ('rotary_1_range', 'linear_range', 'contact_range'):
+        lo, hi = getattr(cal, name)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f'{name} must be (low, high) with low < high, got {(lo, hi)!r}')
+
+
+class TouchReading(NamedTuple):
+    """Calibrated touch-sensor sample; ``in_range`` False -> ``reason`` says why (never chase it)."""
+
+    angle_rotary_1: float    # [rad] angle(O1E, O1O3)
+    angle_rotary_2: float    # [rad] roller arm deflection
+    displacement: float      # [m]   d_e
+    in_range: bool
+    reason: str              # '' when in range
+
+
+def _pot_value(count, offset: float, gain: float, adc_max: int, label: str):
+    """(value, problem) of one pot count; the problem is '' for a usable count."""
+    if isinstance(count, bool) or not isinstance(count, (int, float)) or not math.isfinite(count):
+        return float('nan'), f'{label} count {count!r} is not a number'
+    if count < 0 or count > adc_max:
+        return float('nan'), f'{label} count {count} outside 0..{adc_max}'
+    value = offset + gain * float(count)
+    if count == 0 or count == adc_max:
+        return value, f'{label} at ADC rail ({int(count)}): open or shorted wiper'
+    return value, ''
+
+
+def touch_sensor_from_adc(adc_rot1, adc_rot2, adc_lin, cal: TouchSensorCalibration) -> TouchReading:
+    """Three ADC counts -> :class:`TouchReading` (angles, d_e, in_range, reason). Never raises."""
+    a1, p1 = _pot_value(adc_rot1, cal.rotary_1_offset, cal.rotary_1_gain, cal.adc_max, 'rotary pot 1')
+    a2, p2 = _pot_value(adc_rot2, cal.rotary_2_offset, cal.rotary_2_gain, cal.adc_max, 'rotary pot 2')
+    d, p3 = _pot_value(adc_lin, cal.linear_offset, cal.linear_gain, cal.adc_max, 'linear pot')
+    problems = [p for p in (p1, p2, p3) if p]
+    if not p1 and not cal.rotary_1_range[0] <= a1 <= cal.rotary_1_range[1]:
+        problems.append(f'rotary pot 1 angle {math.degrees(a1):.1f} deg outside calibrated range')
+    if not p3 and not cal.linear_range[0] <= d <= cal.linear_range[1]:
+        problems.append(f'linear pot d_e {d * 1e3:.2f} mm outside calibrated range')
+    if not p2 and not cal.contact_range[0] <= a2 <= cal.contact_range[1]:
+        problems.append(f'roller arm at {math.degrees(a2):.1f} deg: no contact with the seam wall')
+    return TouchReading(a1, a2, d, not problems, '; '.join(problems))
+
+
+def _eq48(angle_rotary_1: float, displacement: float, roller_radius: float) -> Tuple[float, float, float]:
+    """Eq. 48 through wmm_control.errors (one implementation of the maths in the project)."""
+    from wmm_control.errors import tracking_error_from_sensor
+    out = tracking_error_from_sensor(angle_rotary_1, displacement, roller_radius)
+    if hasattr(out, 'e1'):
+        return float(out.e1), float(out.e2), float(out.e3)
+    e1, e2, e3 = out
+    return float(e1), float(e2), float(e3)
+
+
+def tracking_error_from_reading(reading: TouchReading, cal: TouchSensorCalibration) -> Tuple[float, float, float]:
+    """E_T = (e1, e2, e3) [m, m, rad] by Eq. 48; zeros for an out-of-range reading.
+
+    Publish the result with ``valid = reading.in_range``: an invalid reading gives (0, 0, 0) so that
+    nothing downstream can act on a value measured without contact.
+    """
+    if not reading.in_range:
+        return 0.0, 0.0, 0.0
+    return _eq48(reading.angle_rotary_1, reading.displacement, cal.roller_radius)
+
+
+def adc_from_touch(angle1: float, angle2: float, displacement: float,
+                   cal: TouchSensorCalibration) -> Tuple[int, int, int]:
+    """Inverse of :func:`touch_sensor_from_adc`: (rotary 1, rotary 2, linear) counts, rounded to the
+    nearest count and clipped to 0..adc_max (a rail count then reads as out of range). NaN -> rail 0."""
+    def count(value: float, offset: float, gain: float) -> int:
+        if not math.isfinite(value):
+            return 0
+        c = round((value - offset) / gain)
+        return int(min(max(c, 0), cal.adc_max))
+    return (count(angle1, cal.rotary_1_offset, cal.rotary_1_gain),
+            count(angle2, cal.rotary_2_offset, cal.rotary_2_gain),
+            count(displacement, cal.linear_offset, cal.linear_gain))
+
+
+def touch_from_tracking_error(e3: float, e2: float, roller_radius: float) -> Tuple[float, float]:
+    """(angle_rotary_1, d_e) of a sensor in contact with tracking error (e2, e3): inverse of Eq. 48
+    (e1 = -r_r sin e3 is then implied by the geometry)."""
+    return e3 + HALF_PI, e2 - roller_radius * math.cos(e3)
+
+
+# ------------------------------------------------------------------------------------------------
+# Counter / clock unwrapping (board counters are fixed-width and wrap)
+# ------------------------------------------------------------------------------------------------
+class Unwrapper:
+    """Turns a wrapping ``bits``-wide counter (signed or unsigned) into an unbounded integer."""
+
+    def __init__(self, bits: int = 32):
+        self.modulus = 1 << bits
+        self._last_raw: Optional[int] = None
+        self.value = 0
+
+    def reset(self) -> None:
+        self._last_raw = None
+        self.value = 0
+
+    def update(self, raw: int) -> int:
+        raw = int(raw) % self.modulus
+        if self._last_raw is None:
+            half = self.modulus // 2
+            self.value = raw - self.modulus if raw >= half else raw  # first sample read as signed
+        else:
+            delta = (raw - self._last_raw) % self.modulus
+            if delta >= self.modulus // 2:
+                delta -= self.modulus
+            self.value += delta
+        self._last_raw = raw
+        return self.value
+
+
+# ------------------------------------------------------------------------------------------------
+# Wheel encoders and odometry (Eq. 2-7)
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EncoderCalibration:
+    """Wheel encoders and the wheel geometry the odometry needs (Table 1: r = 0.025 m, b = 0.105 m).
+
+    ``right_sign``/``left_sign`` = +1 or -1 make forward wheel rotation count positive.
+    ``speed_window_s``: wheel speeds are tick differences over this window (quantisation: at 7.5 mm/s
+    a 25 mm wheel turns 0.3 rad/s, ~200 ticks/s with 4096 ticks/rev, so 1-2 ticks per 10 ms sample).
+    """
+
+    ticks_per_rev: int = 4096
+    wheel_radius: float = 0.025      # r [m]
+    half_track: float = 0.105        # b [m]
+    right_sign: int = 1
+    left_sign: int = 1
+    speed_window_s: float = 0.05
+
+    def __post_init__(self):
+        if not isinstance(self.ticks_per_rev, int) or self.ticks_per_rev <= 0:
+            raise ValueError(f'ticks_per_rev must be a positive integer, got {self.ticks_per_rev!r}')
+        for name in ('wheel_radius', 'half_track', 'speed_window_s'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be a positive finite number, got {v!r}')
+        if self.right_sign not in (1, -1) or self.left_sign not in (1, -1):
+            raise ValueError('right_sign and left_sign must be +1 or -1')
+
+    @property
+    def rad_per_tick(self) -> float:
+        return 2.0 * math.pi / self.ticks_per_rev
+
+
+def ticks_to_angle(ticks: int, cal: EncoderCalibration) -> float:
+    """Accumulated ticks -> wheel angle [rad]."""
+    return ticks * cal.rad_per_tick
+
+
+def angle_to_ticks(angle: float, cal: EncoderCalibration) -> int:
+    """Wheel angle [rad] -> accumulated ticks (floor: an encoder counts whole edges)."""
+    return int(math.floor(angle / cal.rad_per_tick))
+
+
+def _body_velocity(w_rw: float, w_lw: float, cal: EncoderCalibration) -> Tuple[float, float]:
+    """(v, w) from wheel speeds by Eq. 7 inverted, via wmm_control.kinematics.body_velocity."""
+    from wmm_control.kinematics import body_velocity
+    v, w = body_velocity(w_rw, w_lw, cal.wheel_radius, cal.half_track)
+    return float(v), float(w)
+
+
+class Pose2D(NamedTuple):
+    x: float      # X_P [m]
+    y: float      # Y_P [m]
+    phi: float    # Phi_P [rad] (unwrapped)
+
+
+class Twist2D(NamedTuple):
+    v: float      # v_P [m/s]
+    w: float      # w_P [rad/s]
+    right_speed: float   # omega_rw [rad/s]
+    left_speed: float    # omega_lw [rad/s]
+
+
+class OdometryIntegrator:
+    """Platform pose from accumulated wheel ticks (Eq. 2-7).
+
+    Per sample the wheel angle increments (d phi_r, d phi_l) map through Eq. 7 inverted to the
+    arc length ds and heading change dPhi (``body_velocity`` is linear, so it maps increments too);
+    the pose advances along the arc with the midpoint heading (exact for constant curvature).
+    Speeds: tick differences over ``cal.speed_window_s``.
+    """
+
+    def __init__(self, cal: EncoderCalibration, pose: Pose2D = Pose2D(0.0, 0.0, 0.0)):
+        self.cal = cal
+        self.pose = pose
+        self._last: Optional[Tuple[int, int, float]] = None
+        self._history: Deque[Tuple[float, int, int]] = deque()
+        self.twist = Twist2D(0.0, 0.0, 0.0, 0.0)
+
+    def reset(self, pose: Pose2D = Pose2D(0.0, 0.0, 0.0)) -> None:
+        self.pose = pose
+        self._last = None
+        self._history.clear()
+        self.twist = Twist2D(0.0, 0.0, 0.0, 0.0)
+
+    def update(self, right_ticks: int, left_ticks: int, t: float) -> Tuple[Pose2D, Twist2D]:
+        """Feed one sample (accumulated, forward-positive ticks; time t [s], increasing)."""
+        cal = self.cal
+        if self._last is not None and t <= self._last[2]:
+            return self.pose, self.twist  # duplicate or out-of-order sample: ignore
+        if self._last is not None:
+            dphi_r = (right_ticks - self._last[0]) * cal.rad_per_tick
+            dphi_l = (left_ticks - self._last[1]) * cal.rad_per_tick
+            ds, dth = _body_velocity(dphi_r, dphi_l, cal)
+            x, y, phi = self.pose
+            mid = phi + 0.5 * dth
+            self.pose = Pose2D(x + ds * math.cos(mid), y + ds * math.sin(mid), phi + dth)
+        self._last = (right_ticks, left_ticks, t)
+        self._history.append((t, right_ticks, left_ticks))
+        while len(self._history) > 2 and t - self._history[1][0] >= cal.speed_window_s:
+            self._history.popleft()
+        t0, r0, l0 = self._history[0]
+        if t > t0:
+            wr = (right_ticks - r0) * cal.rad_per_tick / (t - t0)
+            wl = (left_ticks - l0) * cal.rad_per_tick / (t - t0)
+            v, w = _body_velocity(wr, wl, cal)
+            self.twist = Twist2D(v, w, wr, wl)
+        return self.pose, self.twist
+
+
+# ------------------------------------------------------------------------------------------------
+# Joint angle sensors
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class JointSensorCalibration:
+    """Absolute joint encoders of th1..th3: angle_i = offset_i + gain_i * count_i (relative joint angles).
+
+    Defaults: 14-bit absolute encoders (counts 0..16383 per revolution) centred on 0 rad, and joint
+    limits wide enough for the good posture (pi/4, pi/2, -pi/4) and its neighbourhood.
+    """
+
+    counts_max: int = 16383
+    offset: Tuple[float, float, float] = (-math.pi, -math.pi, -math.pi)
+    gain: Tuple[float, float, float] = (2 * math.pi / 16384,) * 3
+    angle_min: Tuple[float, float, float] = (-math.pi / 2, 0.05, -math.pi + 0.05)
+    angle_max: Tuple[float, float, float] = (math.pi, math.pi - 0.05, math.pi / 2)
+    rate_window_s: float = 0.05
+
+    def __post_init__(self):
+        if not isinstance(self.counts_max, int) or not 1 <= self.counts_max <= 0xFFFFFFFF:
+            raise ValueError(f'counts_max must be a positive integer, got {self.counts_max!r}')
+        for name in ('offset', 'gain', 'angle_min', 'angle_max'):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
+                raise ValueError(f'{name} must be 3 finite numbers, got {v!r}')
+        if any(g == 0 for g in self.gain):
+            raise ValueError(f'gain must be non-zero, got {self.gain!r}')
+        if any(lo >= hi for lo, hi in zip(self.angle_min, self.angle_max)):
+            raise ValueError('angle_min must be below angle_max for every joint')
+        if not (math.isfinite(self.rate_window_s) and self.rate_window_s > 0):
+            raise ValueError(f'rate_window_s must be positive, got {self.rate_window_s!r}')
+
+
+class JointReading(NamedTuple):
+    angles: Tuple[float, float, float]    # [rad] th1, th2, th3
+    in_range: bool
+    reason: str
+
+
+def joint_angles_from_counts(counts: Sequence[int], cal: JointSensorCalibration) -> JointReading:
+    """Encoder counts -> th1..th3 with a range check (never raises)."""
+    angles, problems = [], []
+    for i, c in enumerate(counts):
+        if isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) \
+                or not 0 <= c <= cal.counts_max:
+            angles.append(float('nan'))
+            problems.append(f'joint_{i + 1} count {c!r} outside 0..{cal.counts_max}')
+            continue
+        a = cal.offset[i] + cal.gain[i] * float(c)
+        angles.append(a)
+        if not cal.angle_min[i] <= a <= cal.angle_max[i]:
+            problems.append(f'joint_{i + 1} angle {math.degrees(a):.1f} deg outside its limits')
+    if len(angles) != 3:
+        return JointReading((float('nan'),) * 3, False, f'expected 3 joint counts, got {len(angles)}')
+    return JointReading(tuple(angles), not problems, '; '.join(problems))
+
+
+def counts_from_joint_angles(angles: Sequence[float], cal: JointSensorCalibration) -> Tuple[int, int, int]:
+    """Inverse of :func:`joint_angles_from_counts` (nearest count, clipped)."""
+    out = []
+    for i, a in enumerate(angles):
+        c = round((a - cal.offset[i]) / cal.gain[i]) if math.isfinite(a) else 0
+        out.append(int(min(max(c, 0), cal.counts_max)))
+    return tuple(out)
+
+
+class JointRateEstimator:
+    """th' by a least-squares slope over the samples of the last ``window_s`` seconds.
+
+    A plain two-point difference of quantised angles jumps by one count per sample; the slope over
+    a window averages the quantisation down and lags by ~window/2 only.
+    """
+
+    def __init__(self, window_s: float = 0.05, n_joints: int = 3):
+        if not (math.isfinite(window_s) and window_s > 0):
+            raise ValueError(f'window_s must be positive, got {window_s!r}')
+        self.window_s = window_s
+        self.n = n_joints
+        self._samples: Deque[Tuple[float, Tuple[float, ...]]] = deque()
+
+    def reset(self) -> None:
+        self._samples.clear()
+
+    def update(self, angles: Sequence[float], t: float) -> Tuple[float, ...]:
+        """Add a sample at time t [s]; returns the rates [rad/s] (zeros until two samples)."""
+        if self._samples and t <= self._samples[-1][0]:
+            return self.rates()
+        self._samples.append((t, tuple(float(a) for a in angles)))
+        while len(self._samples) > 2 and t - self._samples[0][0] > self.window_s:
+            self._samples.popleft()
+        return self.rates()
+
+    def rates(self) -> Tuple[float, ...]:
+        n = len(self._samples)
+        if n < 2:
+            return (0.0,) * self.n
+        tm = sum(s[0] for s in self._samples) / n
+        stt = sum((s[0] - tm) ** 2 for s in self._samples)
+        if stt <= 0.0:
+            return (0.0,) * self.n
+        out = []
+        for j in range(self.n):
+            am = sum(s[1][j] for s in self._samples) / n
+            out.append(sum((s[0] - tm) * (s[1][j] - am) for s in self._samples) / stt)
+        return tuple(out)
