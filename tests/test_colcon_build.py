@@ -1,0 +1,44 @@
+"""A clean, plain `colcon build` of ros2_ws (what a robot PC runs: no --symlink-install) works."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ('wmm_msgs', 'wmm_control', 'wmm_drivers', 'wmm_sim')
+
+pytestmark = pytest.mark.slow
+
+
+def test_clean_plain_colcon_build(tmp_path):
+    colcon = shutil.which('colcon')
+    if colcon is None:
+        pytest.skip('colcon not on PATH')
+    cmd = [colcon, '--log-base', str(tmp_path / 'log'), 'build', '--base-paths', str(ROOT / 'ros2_ws' / 'src'),
+           '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install'),
+           '--event-handlers', 'console_cohesion-', 'summary+', '--cmake-args',
+           f'-DPython3_EXECUTABLE={sys.executable}', '-DBUILD_TESTING=OFF']
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    install = tmp_path / 'install'
+    for pkg in PACKAGES:
+        assert (install / pkg / 'share' / pkg / 'package.xml').is_file(), pkg
+    # every console script declared in setup.py is installed where `ros2 run` looks for it
+    for pkg in PACKAGES[1:]:
+        setup_text = (ROOT / pkg / 'setup.py').read_text()
+        exes = [line.split('=')[0].strip().strip("'\"") for line in setup_text.splitlines()
+                if ' = ' in line and ':main' in line]
+        assert exes, pkg
+        for exe in exes:
+            assert (install / pkg / 'lib' / pkg / exe).is_file(), f'{pkg}/{exe} not installed'
+    # the generated message package imports from the plain install
+    site = next((install / 'wmm_msgs' / 'lib').glob('python3*/site-packages'))
+    env = dict(os.environ, PYTHONPATH=f'{site}{os.pathsep}{os.environ.get("PYTHONPATH", "")}',
+               LD_LIBRARY_PATH=f'{install / "wmm_msgs" / "lib"}{os.pathsep}{os.environ.get("LD_LIBRARY_PATH", "")}')
+    code = ('import wmm_msgs.msg as m, sys; '
+            'assert m.__file__.startswith(sys.argv[1]), m.__file__; print(m.TrackingError().valid)')
+    r = subprocess.run([sys.executable, '-c', code, str(site)], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == 'False', r.stderr
