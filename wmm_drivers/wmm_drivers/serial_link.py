@@ -1,0 +1,222 @@
+"""A board link over pyserial: open + hello handshake, a reader thread, reconnect with backoff (ROS-free).
+
+The driver nodes own one :class:`BoardLink` each. ``connect()`` (lifecycle configure) opens the port
+and checks the board answers a :class:`~wmm_drivers.protocol.HelloRequest` with the expected board
+kind; any failure raises :class:`LinkError` whose message is ONE sentence for the operator.
+``start()`` (activate) runs a reader thread that decodes frames and hands each message to
+``on_message``; when the port vanishes (USB unplugged, EIO) it calls ``on_lost(reason)``, then
+reopens the same path with exponential backoff, redoes the handshake, re-enables streaming and calls
+``on_reconnect(hello)`` -- the node never restarts.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable, Optional
+
+from wmm_drivers import protocol as P
+
+
+class LinkError(Exception):
+    """A link failure, worded as one sentence for the operator."""
+
+
+def _open_serial(port: str, baud: int, timeout: float):
+    import serial
+    try:
+        return serial.Serial(port=port, baudrate=baud, timeout=timeout, write_timeout=timeout,
+                             exclusive=True)
+    except serial.SerialException as exc:
+        import os
+        if getattr(exc, 'errno', None):
+            reason = os.strerror(exc.errno).lower()
+        elif 'lock' in str(exc):
+            reason = 'it is in use by another process'
+        else:
+            reason = str(exc).rstrip('.')
+        raise LinkError(f'cannot open serial port {port} at {baud} baud: {reason}.') from None
+    except (OSError, ValueError) as exc:
+        raise LinkError(f'cannot open serial port {port} at {baud} baud: {exc}.') from None
+
+
+class BoardLink:
+    """One serial port talking to one board interface (see protocol.BoardKind)."""
+
+    def __init__(self, port: str, baud: int, board: P.BoardKind, *, hello_timeout: float = 1.0,
+                 read_timeout: float = 0.02, backoff_min: float = 0.2, backoff_max: float = 2.0,
+                 on_message: Optional[Callable[[P.Message], None]] = None,
+                 on_lost: Optional[Callable[[str], None]] = None,
+                 on_reconnect: Optional[Callable[[P.Hello], None]] = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.port, self.baud, self.board = port, int(baud), P.BoardKind(board)
+        self.hello_timeout, self.read_timeout = hello_timeout, read_timeout
+        self.backoff_min, self.backoff_max = backoff_min, backoff_max
+        self.on_message = on_message or (lambda m: None)
+        self.on_lost = on_lost or (lambda r: None)
+        self.on_reconnect = on_reconnect or (lambda h: None)
+        self.clock = clock
+        self.decoder = P.FrameDecoder()
+        self.hello: Optional[P.Hello] = None
+        self.reconnects = 0
+        self.lost_reason = ''              # '' while connected
+        self.streaming = False
+        self._ser = None
+        self._lock = threading.Lock()      # serialises writes and port replacement
+        self._thread: Optional[threading.Thread] = None
+        self._stop = threading.Event()
+
+    # -- connection --------------------------------------------------------------------------
+    @property
+    def connected(self) -> bool:
+        return self._ser is not None and not self.lost_reason
+
+    def connect(self) -> P.Hello:
+        """Open the port and do the hello handshake; raises :class:`LinkError` (one sentence)."""
+        ser = _open_serial(self.port, self.baud, self.read_timeout)
+        try:
+            hello = self._handshake(ser)
+        except LinkError:
+            ser.close()
+            raise
+        with self._lock:
+            self._ser = ser
+        self.hello = hello
+        self.lost_reason = ''
+        return hello
+
+    def _handshake(self, ser) -> P.Hello:
+        want = P.BOARD_NAMES[self.board]
+        try:
+            ser.reset_input_buffer()
+            decoder = P.FrameDecoder()
+            deadline = self.clock() + self.hello_timeout
+            next_ask = 0.0
+            while self.clock() < deadline:
+                if self.clock() >= next_ask:
+                    # a leading delimiter flushes any half frame the board may hold
+                    ser.write(b'\x00' + P.encode(P.HelloRequest()))
+                    next_ask = self.clock() + 0.2
+                for msg in decoder.feed(ser.read(256)):
+                    if isinstance(msg, P.Hello):
+                        if msg.board != self.board:
+                            got = P.BOARD_NAMES.get(msg.board, f'unknown board id {msg.board}')
+                            raise LinkError(f'serial port {self.port} is the {got}, not the {want}: '
+                                            f'check the port parameter.')
+                        if msg.protocol_version != P.PROTOCOL_VERSION:
+                            raise LinkError(f'the {want} on {self.port} speaks protocol version '
+                                            f'{msg.protocol_version}, this driver needs '
+                                            f'{P.PROTOCOL_VERSION}: update its firmware.')
+                        return msg
+        except LinkError:
+            raise
+        except Exception as exc:  # serial.SerialException, OSError, termios errors
+            raise LinkError(f'serial port {self.port} failed during the handshake: {exc}.') from None
+        garbled = ' (only garbled bytes came back: check the baud rate)' if decoder.bytes_in else ''
+        raise LinkError(f'no {want} answered on {self.port} at {self.baud} baud within '
+                        f'{self.hello_timeout:.1f} s{garbled}: wrong port, wrong baud rate or board '
+                        f'not powered.')
+
+    def close(self) -> None:
+        self.stop()
+        with self._lock:
+            ser, self._ser = self._ser, None
+        if ser is not None:
+            try:
+                ser.close()
+            except Exception:
+                pass
+
+    # -- io ----------------------------------------------------------------------------------
+    def send(self, message: P.Message) -> bool:
+        """Write one frame; False (never raises) when the port is down -- the reader reconnects."""
+        data = P.encode(message)
+        with self._lock:
+            ser = self._ser
+            if ser is None or self.lost_reason:
+                return False
+            try:
+                ser.write(data)
+                return True
+            except Exception as exc:
+                self._mark_lost(f'write failed: {exc}')
+                return False
+
+    def set_streaming(self, enable: bool) -> bool:
+        self.streaming = enable
+        return self.send(P.StreamControl(1 if enable else 0))
+
+    def _mark_lost(self, reason: str) -> None:
+        if not self.lost_reason:
+            self.lost_reason = reason or 'port lost'
+
+    # -- reader thread -----------------------------------------------------------------------
+    def start(self) -> None:
+        if self._thread is not None and self._thread.is_alive():
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f'link-{self.port}', daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=2.0)
+        self._thread = None
+
+    def _run(self) -> None:
+        backoff = self.backoff_min
+        reported = False
+        while not self._stop.is_set():
+            ser = self._ser
+            if ser is not None and not self.lost_reason:
+                try:
+                    data = ser.read(max(1, ser.in_waiting))
+                except Exception as exc:  # vanished port: SerialException / OSError(EIO)
+                    self._mark_lost(f'read failed: {exc}')
+                    continue
+                if data:
+                    for msg in self.decoder.feed(data):
+                        try:
+                            self.on_message(msg)
+                        except Exception:  # a callback bug must not kill the link
+                            pass
+                continue
+            if not reported:
+                reported = True
+                with self._lock:
+                    old, self._ser = self._ser, None
+                if old is not None:
+                    try:
+                        old.close()
+                    except Exception:
+                        pass
+                self.on_lost(self.lost_reason or 'port closed')
+                backoff = self.backoff_min
+            if self._stop.wait(backoff):
+                return
+            backoff = min(backoff * 2.0, self.backoff_max)
+            ser = None
+            try:
+                ser = _open_serial(self.port, self.baud, self.read_timeout)
+                hello = self._handshake(ser)
+            except LinkError:
+                if ser is not None:
+                    try:
+                        ser.close()
+                    except Exception:
+                        pass
+                continue
+            self.decoder.reset()
+            with self._lock:
+                self._ser = ser
+                self.lost_reason = ''
+            self.hello = hello
+            self.reconnects += 1
+            reported = False
+            if self.streaming:
+                self.send(P.StreamControl(1))
+            try:
+                self.on_reconnect(hello)
+            except Exception:
+                pass
