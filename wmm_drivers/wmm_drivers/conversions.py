@@ -151,8 +151,10 @@ def adc_from_touch(angle1: float, angle2: float, displacement: float,
 
 def touch_from_tracking_error(e3: float, e2: float, roller_radius: float) -> Tuple[float, float]:
     """(angle_rotary_1, d_e) of a sensor in contact with tracking error (e2, e3): inverse of Eq. 48
-    (e1 = -r_r sin e3 is then implied by the geometry)."""
-    return e3 + HALF_PI, e2 - roller_radius * math.cos(e3)
+    (e1 = -r_r sin e3 is then implied by the geometry), via wmm_control.errors."""
+    from wmm_control.errors import sensor_from_tracking_error
+    a1, d = sensor_from_tracking_error(e2, e3, roller_radius)
+    return float(a1), float(d)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -231,8 +233,15 @@ def angle_to_ticks(angle: float, cal: EncoderCalibration) -> int:
 def _body_velocity(w_rw: float, w_lw: float, cal: EncoderCalibration) -> Tuple[float, float]:
     """(v, w) from wheel speeds by Eq. 7 inverted, via wmm_control.kinematics.body_velocity."""
     from wmm_control.kinematics import body_velocity
-    v, w = body_velocity(w_rw, w_lw, cal.wheel_radius, cal.half_track)
+    v, w = body_velocity(w_rw, w_lw, _WheelGeometry(cal.wheel_radius, cal.half_track))
     return float(v), float(w)
+
+
+class _WheelGeometry(NamedTuple):
+    """The two fields of wmm_control.params.Geometry that Eq. 7 needs (r, b)."""
+
+    r: float
+    b: float
 
 
 class Pose2D(NamedTuple):

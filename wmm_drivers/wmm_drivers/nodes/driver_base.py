@@ -1,0 +1,343 @@
+"""Shared glue of the four lifecycle board drivers: parameters, link lifecycle, diagnostics, main().
+
+configure: validate parameters, open the port, hello handshake (fails with ONE sentence);
+activate: enable the sample stream; deactivate: zero the motors, stop the stream; cleanup: close.
+A vanished port is handled by :class:`~wmm_drivers.serial_link.BoardLink` (ERROR diagnostic, motors
+zero, reconnect with backoff); a stalled stream gives a 'stale' ERROR diagnostic. ``autostart``
+configures + activates at start (tests, sim); with it a failed configure is retried every
+``reconnect_backoff_max_s`` so the start order of boards and drivers does not matter.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Dict, List, Optional, Tuple
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.lifecycle import Node as LifecycleNode
+from rclpy.lifecycle import State, TransitionCallbackReturn
+
+from wmm_control import topics
+from wmm_drivers import protocol as P
+from wmm_drivers.serial_link import BoardLink, LinkError
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+_LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+
+
+class BoardDriver(LifecycleNode):
+    """Base of the drivers; subclasses set BOARD and implement the hooks at the bottom."""
+
+    BOARD: P.BoardKind = P.BoardKind.TOUCH
+    DEFAULT_PORT = '/dev/ttyACM0'
+    NODE_NAME = 'board_driver'
+
+    def __init__(self, node_name: Optional[str] = None, **kwargs):
+        super().__init__(node_name or self.NODE_NAME, **kwargs)
+        self._declare('port', self.DEFAULT_PORT, 'serial device of the ' + P.BOARD_NAMES[self.BOARD])
+        self._declare('baud', 115200, 'serial baud rate (must match the board firmware)', (1200, 4000000))
+        self._declare('hello_timeout_s', 1.0, 'time the board has to answer the hello at configure [s]',
+                      (0.05, 10.0))
+        self._declare('stale_timeout_s', 0.1, 'no sample for this long -> stale ERROR diagnostic [s]',
+                      (0.005, 10.0))
+        self._declare('reconnect_backoff_min_s', 0.2, 'first retry delay after the port vanished [s]',
+                      (0.01, 10.0))
+        self._declare('reconnect_backoff_max_s', 2.0, 'largest retry delay (exponential backoff) [s]',
+                      (0.05, 60.0))
+        self._declare('diagnostics_period_s', 1.0, 'period of the /diagnostics report [s]', (0.05, 10.0))
+        self._declare('autostart', False, 'configure and activate at start (no lifecycle manager)')
+        self.declare_driver_parameters()
+
+        self.link: Optional[BoardLink] = None
+        self.active = False
+        self.configure_error = ''
+        self._stat_lock = threading.Lock()
+        self._last_sample_wall: Optional[float] = None
+        self._samples_since_report = 0
+        self._report_wall = time.monotonic()
+        self._sample_rate = 0.0
+        self._last_seq: Optional[int] = None
+        self.sequence_gaps = 0
+        self.board_errors: Dict[str, int] = {}
+        self._last_level: Optional[int] = None
+        self._lost_total = 0
+        self._logged_configure_error = ''
+
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
+        self.create_interfaces()
+        self._diag_timer = self.create_timer(self.get_parameter('diagnostics_period_s').value,
+                                             self.publish_diagnostics)
+        self._autostart_timer = None
+        if self.get_parameter('autostart').value:
+            self._autostart_timer = self.create_timer(0.01, self._autostart)
+
+    # -- parameters ------------------------------------------------------------------------------
+    def _declare(self, name, default, description, rng: Optional[Tuple[float, float]] = None):
+        desc = ParameterDescriptor(name=name, description=description)
+        if isinstance(default, bool):
+            desc.type = ParameterType.PARAMETER_BOOL
+        elif isinstance(default, int):
+            desc.type = ParameterType.PARAMETER_INTEGER
+            if rng:
+                desc.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
+        elif isinstance(default, float):
+            desc.type = ParameterType.PARAMETER_DOUBLE
+            if rng:
+                desc.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
+                                                                to_value=float(rng[1]), step=0.0)]
+        elif isinstance(default, str):
+            desc.type = ParameterType.PARAMETER_STRING
+        elif isinstance(default, (list, tuple)):
+            desc.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+            default = [float(x) for x in default]
+        return self.declare_parameter(name, default, desc)
+
+    def p(self, name):
+        return self.get_parameter(name).value
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def _autostart(self):
+        from lifecycle_msgs.msg import State as S
+        state = self._state_machine.current_state[0]
+        if state == S.PRIMARY_STATE_UNCONFIGURED:
+            self.trigger_configure()
+            state = self._state_machine.current_state[0]
+        if state == S.PRIMARY_STATE_INACTIVE:
+            self.trigger_activate()
+            state = self._state_machine.current_state[0]
+        if state == S.PRIMARY_STATE_ACTIVE:
+            self._autostart_timer.cancel()
+        else:
+            # retry later (a board may come up after its driver)
+            self._autostart_timer.timer_period_ns = int(self.p('reconnect_backoff_max_s') * 1e9)
+
+    def _fail_configure(self, sentence: str) -> TransitionCallbackReturn:
+        self.configure_error = sentence
+        if sentence != self._logged_configure_error:
+            self.get_logger().error(f'configure failed: {sentence}')
+            self._logged_configure_error = sentence
+        self.publish_diagnostics()
+        return TransitionCallbackReturn.FAILURE
+
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        try:
+            if self.p('reconnect_backoff_min_s') > self.p('reconnect_backoff_max_s'):
+                raise ValueError('reconnect_backoff_min_s must not exceed reconnect_backoff_max_s')
+            self.configure_driver()
+        except ValueError as exc:
+            return self._fail_configure(f'invalid parameters: {exc}.')
+        link = BoardLink(self.p('port'), self.p('baud'), self.BOARD,
+                         hello_timeout=self.p('hello_timeout_s'),
+                         backoff_min=self.p('reconnect_backoff_min_s'),
+                         backoff_max=self.p('reconnect_backoff_max_s'),
+                         on_message=self._on_message, on_lost=self._on_lost, on_reconnect=self._on_reconnect)
+        try:
+            hello = link.connect()
+        except LinkError as exc:
+            return self._fail_configure(str(exc))
+        self.link = link
+        self.configure_error = ''
+        self._logged_configure_error = ''
+        self.get_logger().info(
+            f'{P.BOARD_NAMES[self.BOARD]} on {link.port}: firmware {hello.fw_major}.{hello.fw_minor}.'
+            f'{hello.fw_patch}, serial {hello.serial_number}, {hello.sample_rate_hz} Hz'
+            + (f', watchdog {hello.watchdog_ms} ms' if hello.watchdog_ms else ''))
+        self.publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        self.reset_stream_state()
+        self._last_seq = None
+        self._last_sample_wall = time.monotonic()   # the stale clock starts now
+        self.active = True
+        self.link.start()
+        self.link.set_streaming(True)
+        self.publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        self.active = False
+        if self.link is not None:
+            self.send_zero()
+            self.link.set_streaming(False)
+            self.link.stop()
+        self.publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        self._close()
+        self.publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: State) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _close(self):
+        self.active = False
+        if self.link is not None:
+            self.send_zero()
+            self.link.close()
+            self.link = None
+
+    # -- link callbacks (reader thread) -------------------------------------------------------
+    def _on_message(self, msg: P.Message) -> None:
+        if isinstance(msg, P.ErrorReport):
+            name = P.ErrorCode(msg.code).name if msg.code in P.ErrorCode._value2member_map_ else str(msg.code)
+            self.board_errors[name] = self.board_errors.get(name, 0) + 1
+            return
+        if not isinstance(msg, P.SAMPLE_TYPE[self.BOARD]) or not self.active:
+            return
+        seq = msg.sequence
+        if self._last_seq is not None and seq != (self._last_seq + 1) & 0xFFFFFFFF:
+            self.sequence_gaps += 1
+        self._last_seq = seq
+        with self._stat_lock:
+            self._last_sample_wall = time.monotonic()
+            self._samples_since_report += 1
+        self.handle_sample(msg)
+
+    def _on_lost(self, reason: str) -> None:
+        self._lost_total += 1
+        motors = 'motors zero, ' if self.BOARD in P.COMMAND_TYPE else ''
+        self.get_logger().error(f'{P.BOARD_NAMES[self.BOARD]} on {self.p("port")} lost ({reason}); '
+                                f'{motors}reconnecting')
+        self.on_link_lost()
+        self.publish_diagnostics()
+
+    def _on_reconnect(self, hello: P.Hello) -> None:
+        self.get_logger().info(f'{P.BOARD_NAMES[self.BOARD]} on {self.p("port")} reconnected')
+        self._last_seq = None
+        self.reset_stream_state()
+        self.send_zero()      # the board restarts with zero outputs; make it explicit
+        self.publish_diagnostics()
+
+    # -- diagnostics -----------------------------------------------------------------------------
+    def stamp(self):
+        return self.get_clock().now().to_msg()
+
+    def _state_label(self) -> str:
+        return self._state_machine.current_state[1]
+
+    def status(self) -> Tuple[int, str]:
+        """(level, message) of the node now."""
+        if self.configure_error:
+            return ERROR, self.configure_error
+        if self.link is None:
+            return WARN, 'unconfigured: port closed'
+        if not self.active:
+            return OK, f'inactive: {P.BOARD_NAMES[self.BOARD]} connected, not streaming'
+        if self.link.lost_reason or not self.link.connected:
+            motors = 'motors commanded to zero, ' if self.BOARD in P.COMMAND_TYPE else ''
+            return ERROR, (f'port {self.link.port} lost ({self.link.lost_reason or "closed"}): {motors}'
+                           f'reconnecting with backoff')
+        age = self.sample_age()
+        if age is not None and age > self.p('stale_timeout_s'):
+            return ERROR, f'stale: no sample from the {P.BOARD_NAMES[self.BOARD]} for {age:.2f} s'
+        return self.driver_status()
+
+    def sample_age(self) -> Optional[float]:
+        with self._stat_lock:
+            return None if self._last_sample_wall is None else time.monotonic() - self._last_sample_wall
+
+    def publish_diagnostics(self) -> None:
+        try:
+            self._publish_diagnostics()
+        except Exception as exc:  # context shut down during exit
+            if rclpy.ok():
+                self.get_logger().warn(f'diagnostics failed: {exc}')
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        with self._stat_lock:
+            dt = now - self._report_wall
+            if dt >= 0.2:
+                self._sample_rate = self._samples_since_report / dt
+                self._samples_since_report = 0
+                self._report_wall = now
+        level, message = self.status()
+        link = self.link
+        age = self.sample_age()
+        values: List[Tuple[str, str]] = [
+            ('state', self._state_label()), ('port', str(self.p('port'))), ('baud', str(self.p('baud'))),
+            ('sample_rate_hz', f'{self._sample_rate:.1f}'),
+            ('last_sample_age_s', 'n/a' if age is None else f'{age:.3f}'),
+            ('sequence_gaps', str(self.sequence_gaps)),
+            ('reconnects', str(link.reconnects if link else 0)),
+            ('port_lost', str(self._lost_total)),
+        ]
+        if link is not None:
+            d = link.decoder
+            values += [('frames_ok', str(d.frames_ok)), ('frames_rejected', str(d.rejected_total))]
+            values += [(f'rejected_{r}', str(d.rejected.get(r, 0))) for r in P.REJECT_REASONS]
+            if link.hello:
+                h = link.hello
+                values.append(('firmware', f'{h.fw_major}.{h.fw_minor}.{h.fw_patch}'))
+        values += [(f'board_error_{k}', str(v)) for k, v in sorted(self.board_errors.items())]
+        values += self.driver_values()
+        st = DiagnosticStatus(level=level, name=f'{self.get_name()}: {P.BOARD_NAMES[self.BOARD]}',
+                              message=message, hardware_id=str(self.p('port')),
+                              values=[KeyValue(key=k, value=v) for k, v in values])
+        arr = DiagnosticArray()
+        arr.header.stamp = self.stamp()
+        arr.status = [st]
+        self.diag_pub.publish(arr)
+        if level != self._last_level and self._last_level is not None:
+            if level == ERROR:
+                self.get_logger().error(f'ERROR: {message}')
+            else:
+                self.get_logger().info(f'{_LEVEL_NAMES[level]}: {message}')
+        self._last_level = level
+
+    # -- hooks for subclasses ------------------------------------------------------------------------
+    def declare_driver_parameters(self) -> None:
+        pass
+
+    def create_interfaces(self) -> None:
+        pass
+
+    def configure_driver(self) -> None:
+        """Read + validate the driver's parameters (raise ValueError with a reason)."""
+
+    def reset_stream_state(self) -> None:
+        """Forget per-stream state (estimators, unwrappers) after (re)connect."""
+
+    def handle_sample(self, msg: P.Message) -> None:
+        raise NotImplementedError
+
+    def send_zero(self) -> None:
+        """Command zero to the motors (no-op on sensor-only boards)."""
+
+    def on_link_lost(self) -> None:
+        pass
+
+    def driver_status(self) -> Tuple[int, str]:
+        return OK, 'streaming'
+
+    def driver_values(self) -> List[Tuple[str, str]]:
+        return []
+
+
+def run(node_cls, args=None) -> None:
+    """main() of every driver: spin until SIGINT, then zero the motors and close the port."""
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=args)
+    node = node_cls()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        try:
+            node._close()
+        except Exception:
+            pass
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
