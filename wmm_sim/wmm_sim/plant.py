@@ -162,6 +162,8 @@ class Plant:
         # exact first-order servo over one step: decay e^(-h/T), position integral T (1 - e^(-h/T))
         self._lag_decay = math.exp(-self.dt / config.servo_time_constant)
         self._lag_int = config.servo_time_constant * (1.0 - self._lag_decay)
+        self._no_f = config.disturbance.kind == 'none'
+        self._jmin, self._jmax = tuple(config.joint_min), tuple(config.joint_max)
         self._compile_model()
         self._k = 0                     # physics step counter: t = t0 + k dt (no drift)
         st = state or PlantState()
@@ -259,45 +261,70 @@ class Plant:
 
     def _rk4(self, tau, cmd):
         """One physics step: RK4 for the platform (X, Y, Phi, eta, wheel angles); the arm servos are
-        decoupled linear ODEs with constant input over the step and are integrated exactly."""
+        decoupled linear ODEs with constant input over the step and are integrated exactly.
+
+        The four RK4 stages of :meth:`_platform_rates` are written out inline: this loop runs at
+        >= 1 kHz and function calls dominate its cost in CPython (a test keeps both forms equal)."""
         h = self.dt
         t = self.t
         y = self._y
         X, Y, Phi, wr, wl = y[0], y[1], y[2], y[3], y[4]
-        f0, fm, f1 = self._f(t), self._f(t + 0.5 * h), self._f(t + h)
-        k1 = self._platform_rates(Phi, wr, wl, tau, f0)
+        a, c, idet, q1, b, hr, ir = self._a, self._c, 1.0 / self._det, self._q1, self._b, 0.5 * self._r, 1.0 / self._r
+        t0, t1 = tau
+        if self._no_f:
+            fr0 = fl0 = frm = flm = fr1 = fl1 = 0.0
+        else:
+            (fv0, fw0), (fvm, fwm), (fv1, fw1) = self._f(t), self._f(t + 0.5 * h), self._f(t + h)
+            fr0, fl0 = (fv0 + b * fw0) * ir, (fv0 - b * fw0) * ir
+            frm, flm = (fvm + b * fwm) * ir, (fvm - b * fwm) * ir
+            fr1, fl1 = (fv1 + b * fw1) * ir, (fv1 - b * fw1) * ir
         hh = 0.5 * h
-        wr2, wl2 = wr + hh * k1[3], wl + hh * k1[4]
-        k2 = self._platform_rates(Phi + hh * k1[2], wr2, wl2, tau, fm)
-        wr3, wl3 = wr + hh * k2[3], wl + hh * k2[4]
-        k3 = self._platform_rates(Phi + hh * k2[2], wr3, wl3, tau, fm)
-        wr4, wl4 = wr + h * k3[3], wl + h * k3[4]
-        k4 = self._platform_rates(Phi + h * k3[2], wr4, wl4, tau, f1)
+        # stage 1
+        v1 = hr * (wr + wl); w1 = hr * (wr - wl) / b; q = q1 * w1
+        r0 = t0 - q * wl; r1 = t1 + q * wr
+        ar1 = (a * r0 - c * r1) * idet - fr0; al1 = (a * r1 - c * r0) * idet - fl0
+        # stage 2
+        P2 = Phi + hh * w1; wr2 = wr + hh * ar1; wl2 = wl + hh * al1
+        v2 = hr * (wr2 + wl2); w2 = hr * (wr2 - wl2) / b; q = q1 * w2
+        r0 = t0 - q * wl2; r1 = t1 + q * wr2
+        ar2 = (a * r0 - c * r1) * idet - frm; al2 = (a * r1 - c * r0) * idet - flm
+        # stage 3
+        P3 = Phi + hh * w2; wr3 = wr + hh * ar2; wl3 = wl + hh * al2
+        v3 = hr * (wr3 + wl3); w3 = hr * (wr3 - wl3) / b; q = q1 * w3
+        r0 = t0 - q * wl3; r1 = t1 + q * wr3
+        ar3 = (a * r0 - c * r1) * idet - frm; al3 = (a * r1 - c * r0) * idet - flm
+        # stage 4
+        P4 = Phi + h * w3; wr4 = wr + h * ar3; wl4 = wl + h * al3
+        v4 = hr * (wr4 + wl4); w4 = hr * (wr4 - wl4) / b; q = q1 * w4
+        r0 = t0 - q * wl4; r1 = t1 + q * wr4
+        ar4 = (a * r0 - c * r1) * idet - fr1; al4 = (a * r1 - c * r0) * idet - fl1
         h6 = h / 6.0
-        yn = list(y)
-        for i in range(5):
-            yn[i] = y[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        # wheel angles: integral of the wheel speeds (same RK4 stages)
-        yn[5] = y[5] + h6 * (wr + 2.0 * wr2 + 2.0 * wr3 + wr4)
-        yn[6] = y[6] + h6 * (wl + 2.0 * wl2 + 2.0 * wl3 + wl4)
-        cfg = self.config
-        for i in range(3):
+        cos, sin = math.cos, math.sin
+        yn = [X + h6 * (v1 * cos(Phi) + 2.0 * v2 * cos(P2) + 2.0 * v3 * cos(P3) + v4 * cos(P4)),
+              Y + h6 * (v1 * sin(Phi) + 2.0 * v2 * sin(P2) + 2.0 * v3 * sin(P3) + v4 * sin(P4)),
+              Phi + h6 * (w1 + 2.0 * w2 + 2.0 * w3 + w4),
+              wr + h6 * (ar1 + 2.0 * ar2 + 2.0 * ar3 + ar4),
+              wl + h6 * (al1 + 2.0 * al2 + 2.0 * al3 + al4),
+              # wheel angles: integral of the wheel speeds (same RK4 stages)
+              y[5] + h6 * (wr + 2.0 * wr2 + 2.0 * wr3 + wr4),
+              y[6] + h6 * (wl + 2.0 * wl2 + 2.0 * wl3 + wl4),
+              0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        lo_, hi_ = self._jmin, self._jmax
+        lag = self._lag
+        for i in (0, 1, 2):
             th, u = y[7 + i], cmd[i]
-            lo, hi = cfg.joint_min[i], cfg.joint_max[i]
-            if self._lag:
-                rate = y[10 + i]
-                if (th <= lo and u < 0.0) or (th >= hi and u > 0.0):
-                    u = 0.0                      # the servo cannot drive into the stop
-                dr = rate - u
+            lo, hi = lo_[i], hi_[i]
+            if (th <= lo and u < 0.0) or (th >= hi and u > 0.0):
+                u = 0.0                          # the servo cannot drive into the stop
+            if lag:
+                dr = y[10 + i] - u
                 th_n = th + u * h + dr * self._lag_int
                 rate_n = u + dr * self._lag_decay
             else:
-                if (th <= lo and u < 0.0) or (th >= hi and u > 0.0):
-                    u = 0.0
                 th_n = th + u * h
                 rate_n = u
             if th_n < lo or th_n > hi:           # hit a hard stop during the step
-                th_n = min(max(th_n, lo), hi)
+                th_n = lo if th_n < lo else hi
                 rate_n = 0.0
             yn[7 + i] = th_n
             yn[10 + i] = rate_n

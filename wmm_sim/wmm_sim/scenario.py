@@ -137,9 +137,10 @@ def initial_state(sc: Scenario, seam: Optional[Seam] = None) -> PlantState:
     XE = XR - (c * e1 - s * e2)
     YE = YR - (s * e1 + c * e2)
     PhiP = PhiE                       # good posture: th1 + th2 + th3 - pi/2 = 0
-    D = g.D
-    XP = XE + math.sin(PhiP) * D      # E = P + Rot(PhiP) (0, D)
-    YP = YE - math.cos(PhiP) * D
+    xM, D = getattr(g, 'x_M', 0.0), g.D   # good-posture torch tip (x_M, D) in the platform frame
+    c, s = math.cos(PhiP), math.sin(PhiP)
+    XP = XE - (c * xM - s * D)             # E = P + Rot(PhiP) (x_M, D)
+    YP = YE - (s * xM + c * D)
     return PlantState(t=0.0, X=XP, Y=YP, Phi=PhiP, theta=GOOD_POSTURE, theta_dot=(0.0, 0.0, 0.0))
 
 

@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import random
 from collections import deque
 from dataclasses import dataclass
 from typing import Deque, NamedTuple, Optional, Tuple
 
-import numpy as np
 
 from wmm_control.errors import tracking_error, tracking_error_from_sensor, wrap_angle
 from wmm_drivers import conversions as conv
@@ -207,12 +207,14 @@ class SensorSuite:
         self.enc_cal = enc_cal or conv.EncoderCalibration()
         self.config = config
         self.geometry = geometry or TouchSensorGeometry.from_calibration(touch_cal)
-        self._rng = np.random.default_rng(config.seed)
+        self._rng = random.Random(config.seed)     # plain floats: numpy per sample costs more
+        self.estimate_joint_rates = True           # the closed loop does not read them
         self._rates = conv.JointRateEstimator(self.joint_cal.rate_window_s)
         self._queue: Deque[SensorFrame] = deque()
         self._s = None
         self._d = None
         self._ideal = config.mode == 'ideal'
+        self.last_contact: Optional[Contact] = None
 
     def reset_guess(self) -> None:
         self._s = self._d = None
@@ -239,8 +241,8 @@ class SensorSuite:
             if n > 0:
                 # noise in value units: one count of each pot times a Gaussian in counts
                 gains = (cal.rotary_1_gain, cal.rotary_2_gain, cal.linear_gain)
-                noise = self._rng.normal(0.0, n, 3)
-                vals = [v + k * gain for v, k, gain in zip(vals, noise, gains)]
+                gauss = self._rng.gauss
+                vals = [v + gauss(0.0, n) * gain for v, gain in zip(vals, gains)]
             adc = conv.adc_from_touch(vals[0], vals[1], vals[2], cal)
             reading = conv.touch_sensor_from_adc(*adc, cal)
         e = conv.tracking_error_from_reading(reading, cal) if reading.in_range else (0.0, 0.0, 0.0)
@@ -254,7 +256,10 @@ class SensorSuite:
             return JointSample(counts, tuple(float(a) for a in theta), tuple(float(v) for v in theta_dot),
                                r.in_range, r.reason)
         r = conv.joint_angles_from_counts(counts, cal)
-        rates = self._rates.update(r.angles, t) if r.in_range else (0.0, 0.0, 0.0)
+        if self.estimate_joint_rates and r.in_range:
+            rates = self._rates.update(r.angles, t)
+        else:
+            rates = (0.0, 0.0, 0.0)
         return JointSample(counts, r.angles, tuple(rates), r.in_range, r.reason)
 
     def encoders(self, wheel_angles) -> EncoderSample:
@@ -270,6 +275,7 @@ class SensorSuite:
         """Sample every sensor at time t; in 'delayed' mode return the frame sampled delay_s ago
         (the oldest available until the line has filled)."""
         touch, contact = self.touch(torch_pose)
+        self.last_contact = contact     # the truth at t (the frame may be an older one when delayed)
         frame = SensorFrame(t, touch, self.joints(theta, theta_dot, t), self.encoders(wheel_angles),
                             contact)
         if self.config.mode != 'delayed' or self.config.delay_s == 0.0:

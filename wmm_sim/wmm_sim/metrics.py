@@ -1,0 +1,154 @@
+"""Metrics of a simulation run (metrics.json) and the paper-claim / production-target table.
+
+``compute_metrics(series, scenario)`` returns exactly these keys (None where undefined, e.g. the
+post-convergence figures of a run that never converged):
+
+- converge_time_s: first time T after which |e1| <= 0.5 mm, |e2| <= 0.5 mm and |e3| <= 1 deg hold at
+  every sample to the end (true E_T w.r.t. the seam, and the roller in contact); None if never;
+- ee_speed_mm_s {mean, p5, p95}: torch speed along the seam v_E averaged over consecutive 0.2 s
+  windows after T; statistics over the window means;
+- e1_rms_mm, e2_rms_mm, e3_rms_deg: RMS of the true E_T after T;
+- e4_final_mm, e5_final_mm, e6_final_deg: E_mb at the last sample (signed);
+- posture_error_max_deg: max over the run and the joints of |th_i - good posture_i|;
+- min_abs_sin_theta2: min |sin th2| over the run (singularity margin, det J = L1 L2 sin th2);
+- max_wheel_torque_nm: max |tau| commanded; sim_time_s; profile; scenario (its fields); control_rate_hz.
+The caller adds wall_time_s / real_time_factor.
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, List, Mapping, Optional
+
+import numpy as np
+
+from wmm_control.params import GOOD_POSTURE
+
+CONVERGED_E12_M = 0.5e-3
+CONVERGED_E3_RAD = math.radians(1.0)
+SPEED_WINDOW_S = 0.2
+
+METRIC_KEYS = ('converge_time_s', 'ee_speed_mm_s', 'e1_rms_mm', 'e2_rms_mm', 'e3_rms_deg',
+               'e4_final_mm', 'e5_final_mm', 'e6_final_deg', 'posture_error_max_deg',
+               'min_abs_sin_theta2', 'max_wheel_torque_nm', 'sim_time_s', 'profile', 'scenario',
+               'control_rate_hz')
+
+
+def _f(x) -> float:
+    return float(x)
+
+
+def convergence_index(series: Mapping[str, np.ndarray]) -> Optional[int]:
+    """Index of the first sample from which the E_T tolerances hold to the end; None if never."""
+    e1 = np.asarray(series['e1_true'])
+    e2 = np.asarray(series['e2_true'])
+    e3 = np.asarray(series['e3_true'])
+    ok = (np.abs(e1) <= CONVERGED_E12_M) & (np.abs(e2) <= CONVERGED_E12_M) & (np.abs(e3) <= CONVERGED_E3_RAD)
+    if 'in_contact' in series:
+        ok &= np.asarray(series['in_contact'], bool)
+    ok &= np.isfinite(e1) & np.isfinite(e2) & np.isfinite(e3)
+    if len(ok) == 0 or not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    return 0 if len(bad) == 0 else int(bad[-1]) + 1
+
+
+def window_means(t: np.ndarray, x: np.ndarray, window_s: float = SPEED_WINDOW_S) -> np.ndarray:
+    """Means of x over consecutive, non-overlapping windows of ``window_s`` starting at t[0]
+    (an incomplete last window is dropped)."""
+    if len(t) < 2:
+        return np.array([])
+    dt = float(np.median(np.diff(t)))
+    n = int(round(window_s / dt)) if dt > 0 else 0
+    if n < 1 or len(x) < n:
+        return np.array([])
+    m = len(x) // n
+    return np.asarray(x[:m * n], float).reshape(m, n).mean(axis=1)
+
+
+def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, object]:
+    """The metrics of one run (see the module docstring); ``scenario`` is a :class:`Scenario`."""
+    t = np.asarray(series['t'], float)
+    if len(t) == 0:
+        raise ValueError('empty series')
+    k = convergence_index(series)
+    out: Dict[str, object] = {key: None for key in METRIC_KEYS}
+    out['ee_speed_mm_s'] = {'mean': None, 'p5': None, 'p95': None}
+    if k is not None:
+        out['converge_time_s'] = _f(t[k] - t[0])
+        w = window_means(t[k:], np.asarray(series['v_E'], float)[k:]) * 1e3
+        if len(w):
+            out['ee_speed_mm_s'] = {'mean': _f(np.mean(w)), 'p5': _f(np.percentile(w, 5)),
+                                    'p95': _f(np.percentile(w, 95))}
+        for key, name, scale in (('e1_rms_mm', 'e1_true', 1e3), ('e2_rms_mm', 'e2_true', 1e3),
+                                 ('e3_rms_deg', 'e3_true', 180.0 / math.pi)):
+            x = np.asarray(series[name], float)[k:]
+            out[key] = _f(np.sqrt(np.mean(x * x)) * scale)
+    out['e4_final_mm'] = _f(series['e4'][-1] * 1e3)
+    out['e5_final_mm'] = _f(series['e5'][-1] * 1e3)
+    out['e6_final_deg'] = _f(math.degrees(series['e6'][-1]))
+    th = np.stack([np.asarray(series[f'th{i}'], float) for i in (1, 2, 3)])
+    good = np.asarray(GOOD_POSTURE, float)[:, None]
+    out['posture_error_max_deg'] = _f(np.degrees(np.max(np.abs(th - good))))
+    out['min_abs_sin_theta2'] = _f(np.min(np.abs(np.sin(th[1]))))
+    tau = np.concatenate([np.abs(np.asarray(series['tau_rw'], float)),
+                          np.abs(np.asarray(series['tau_lw'], float))])
+    out['max_wheel_torque_nm'] = _f(np.max(tau))
+    out['sim_time_s'] = _f(t[-1] - t[0])
+    out['profile'] = scenario.profile
+    out['scenario'] = scenario.to_dict()
+    out['control_rate_hz'] = _f(scenario.control_rate_hz)
+    return out
+
+
+def _fmt(x, unit='', digits=2) -> str:
+    return 'n/a' if x is None else f'{x:.{digits}f}{unit}'
+
+
+def paper_claims(metrics: Mapping[str, object]) -> List[Dict[str, object]]:
+    """Rows {claim, kind ('paper'|'production'), paper, measured, pass} comparing a run with the
+    paper's claims (Sec. 5.2) and the production targets. A missing figure fails its row."""
+    ct = metrics.get('converge_time_s')
+    sp = metrics.get('ee_speed_mm_s') or {}
+    p5, p95, mean = sp.get('p5'), sp.get('p95'), sp.get('mean')
+    e4, e5, e6 = metrics.get('e4_final_mm'), metrics.get('e5_final_mm'), metrics.get('e6_final_deg')
+    post = metrics.get('posture_error_max_deg')
+    speed_txt = 'n/a' if p5 is None else f'mean {mean:.2f}, p5..p95 {p5:.2f}..{p95:.2f} mm/s'
+    e_mb_txt = f'e4 {_fmt(e4, " mm")}, e5 {_fmt(e5, " mm")}, e6 {_fmt(e6, " deg")}'
+
+    def within(x, lo, hi):
+        return x is not None and lo <= x <= hi
+
+    rows = [
+        dict(claim='E_T converges (|e1|,|e2| <= 0.5 mm, |e3| <= 1 deg) in about 3 s', kind='paper',
+             paper='~3 s (Fig. 11)', measured=_fmt(ct, ' s'), passed=ct is not None and ct <= 4.0),
+        dict(claim='torch speed along the seam 7.5 +- 1 mm/s', kind='paper', paper='7.5 +- 1 mm/s (Fig. 16)',
+             measured=speed_txt, passed=within(p5, 6.5, 8.5) and within(p95, 6.5, 8.5)),
+        dict(claim='E_mb = [e4, e5, e6] converges', kind='paper', paper='-> 0 (Fig. 12, 18)',
+             measured=e_mb_txt,
+             passed=(e4 is not None and abs(e4) <= 1.0 and e5 is not None and abs(e5) <= 1.0
+                     and e6 is not None and abs(e6) <= 1.0)),
+        dict(claim='arm stays near the good posture (pi/4, pi/2, -pi/4)', kind='paper',
+             paper='kept (Fig. 13)', measured=_fmt(post, ' deg max'), passed=post is not None and post <= 15.0),
+        dict(claim='converged within 3 s', kind='production', paper='<= 3 s', measured=_fmt(ct, ' s'),
+             passed=ct is not None and ct <= 3.0),
+        dict(claim='torch speed p5..p95 within 7.5 +- 0.5 mm/s', kind='production', paper='7.0..8.0 mm/s',
+             measured=speed_txt, passed=within(p5, 7.0, 8.0) and within(p95, 7.0, 8.0)),
+        dict(claim='|e5| < 0.5 mm at the end', kind='production', paper='< 0.5 mm',
+             measured=_fmt(e5, ' mm'), passed=e5 is not None and abs(e5) < 0.5),
+        dict(claim='no joint more than 10 deg from the good posture', kind='production', paper='<= 10 deg',
+             measured=_fmt(post, ' deg max'), passed=post is not None and post <= 10.0),
+    ]
+    for r in rows:
+        r['pass'] = bool(r.pop('passed'))
+    return rows
+
+
+def claims_table(rows: List[Mapping[str, object]]) -> str:
+    """Plain-text table of :func:`paper_claims` rows (for the CLI)."""
+    head = ('claim', 'kind', 'target', 'measured', 'result')
+    body = [(str(r['claim']), str(r['kind']), str(r['paper']), str(r['measured']),
+             'PASS' if r['pass'] else 'FAIL') for r in rows]
+    widths = [max(len(x[i]) for x in [head] + body) for i in range(5)]
+    line = '  '.join('{:<%d}' % w for w in widths)
+    return '\n'.join([line.format(*head), line.format(*('-' * w for w in widths))]
+                     + [line.format(*b) for b in body])
