@@ -214,6 +214,8 @@ class BoardDriver(LifecycleNode):
     def _on_reconnect(self, hello: P.Hello) -> None:
         self.get_logger().info(f'{P.BOARD_NAMES[self.BOARD]} on {self.p("port")} reconnected')
         self._last_seq = None
+        with self._stat_lock:
+            self._last_sample_wall = time.monotonic()   # the stale clock restarts with the stream
         self.reset_stream_state()
         self.send_zero()      # the board restarts with zero outputs; make it explicit
         self.publish_diagnostics()
