@@ -1,0 +1,127 @@
+"""Synthetic WMM graph for the bag tests: a publisher process and message factories.
+
+``python bag_synth.py publish --count N [--late-topic]`` publishes N messages on each of the synthetic
+topics (header stamps t_k = k * 10 ms, sim time on /clock), after every topic has a matched subscriber,
+then prints ``published <topic> <n>`` per topic and keeps running until SIGINT. With ``--late-topic``
+a further topic appears only after the first batch (late discovery).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+
+from wmm_control import topics as T
+
+
+def use_installed_wmm_sim() -> None:
+    """pytest's importlib mode registers the source folder ``wmm_sim/`` as a namespace package named
+    ``wmm_sim`` (parent of ``wmm_sim.test``); swap in the real, installed package."""
+    mod = sys.modules.get('wmm_sim')
+    if mod is not None and getattr(mod, '__file__', None) is None:
+        del sys.modules['wmm_sim']
+    importlib.import_module('wmm_sim')
+
+
+use_installed_wmm_sim()
+
+STEP_NS = 10_000_000
+# topic -> type of the synthetic graph (a mix of wmm_msgs and standard types, plus /clock)
+SYNTH = {
+    T.TRACKING_ERROR: 'wmm_msgs/msg/TrackingError',
+    T.JOINT_STATES: 'sensor_msgs/msg/JointState',
+    T.WHEEL_ENCODERS: 'wmm_msgs/msg/WheelEncoders',
+    T.ARM_JOINT_VELOCITY_CMD: 'wmm_msgs/msg/JointVelocityCommand',
+    T.BASE_WHEEL_TORQUE_CMD: 'wmm_msgs/msg/WheelTorqueCommand',
+    T.CLOCK: 'rosgraph_msgs/msg/Clock',
+}
+LATE = (T.PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError')
+
+
+def make_message(topic: str, k: int):
+    """The k-th synthetic message of ``topic``: stamp t_k and fields that encode k (checkable)."""
+    from builtin_interfaces.msg import Time
+    type_name = SYNTH.get(topic) or LATE[1]
+    msg = T.message_class(type_name)()
+    ns = (k + 1) * STEP_NS
+    stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    if type_name == 'rosgraph_msgs/msg/Clock':
+        msg.clock = stamp
+        return msg
+    msg.header.stamp = stamp
+    if type_name == 'wmm_msgs/msg/TrackingError':
+        msg.e1, msg.e2, msg.e3, msg.valid = 1e-3 * k, -2e-3 * k, 1e-4 * k, True
+    elif type_name == 'sensor_msgs/msg/JointState':
+        msg.name = list(T.JOINT_NAMES)
+        msg.position = [0.1 * k, 0.2, 0.3]
+        msg.velocity = [0.0, 0.0, float(k)]
+    elif type_name == 'wmm_msgs/msg/WheelEncoders':
+        msg.sequence, msg.right_ticks, msg.left_ticks, msg.ticks_per_rev = k, 3 * k, -k, 4096
+    elif type_name == 'wmm_msgs/msg/JointVelocityCommand':
+        msg.velocity = [float(k), 0.5, -0.5]
+    elif type_name == 'wmm_msgs/msg/WheelTorqueCommand':
+        msg.right_torque, msg.left_torque = 0.01 * k, -0.01 * k
+    elif type_name == 'wmm_msgs/msg/PlatformError':
+        msg.e4, msg.s1 = 1e-3 * k, float(k)
+    return msg
+
+
+def index_of(topic: str, msg) -> int:
+    """Inverse of :func:`make_message`: k from the stamp."""
+    stamp = msg.clock if topic == T.CLOCK else msg.header.stamp
+    return (stamp.sec * 1_000_000_000 + stamp.nanosec) // STEP_NS - 1
+
+
+def _publish(args) -> int:
+    import rclpy
+    from rclpy.qos import QoSProfile
+    rclpy.init()
+    node = rclpy.create_node('wmm_bag_synth')
+    qos = QoSProfile(depth=T.QOS_DEPTH)
+    chosen = {t: ty for t, ty in SYNTH.items() if not args.topics or t in args.topics}
+    pubs = {t: node.create_publisher(T.message_class(ty), t, qos) for t, ty in chosen.items()}
+
+    def wait_matched(ps):
+        end = time.monotonic() + 30
+        while any(p.get_subscription_count() < args.subscribers for p in ps) and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.02)
+
+    def batch(ps, n):
+        period = 1.0 / args.rate if args.rate > 0 else 0.0
+        t0 = time.monotonic()
+        for k in range(n):
+            for topic, pub in ps.items():
+                pub.publish(make_message(topic, k))
+            if period:
+                delay = t0 + (k + 1) * period - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+        for topic in ps:
+            print(f'published {topic} {n}', flush=True)
+
+    wait_matched(pubs.values())
+    batch(pubs, args.count)
+    if args.late_topic:
+        late = {LATE[0]: node.create_publisher(T.message_class(LATE[1]), LATE[0], qos)}
+        wait_matched(late.values())
+        batch(late, args.count)
+    print('synth done', flush=True)
+    try:
+        while rclpy.ok():
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, Exception):
+        pass
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    ap = argparse.ArgumentParser()
+    ap.add_argument('mode', choices=['publish'])
+    ap.add_argument('--count', type=int, default=50)
+    ap.add_argument('--rate', type=float, default=200.0, help='batches per second (0: as fast as possible)')
+    ap.add_argument('--subscribers', type=int, default=1, help='matched subscriptions to wait for per topic')
+    ap.add_argument('--late-topic', action='store_true')
+    ap.add_argument('--topics', nargs='*', default=None, help='publish only these of the synthetic topics')
+    sys.exit(_publish(ap.parse_args()))

@@ -1,0 +1,246 @@
+"""Recorder node: writes graph topics into a rosbag2 MCAP bag directory, as ``ros2 bag record -s mcap``.
+
+Generic serialized subscriptions (``raw=True``: the CDR bytes go to the bag untouched), one per topic,
+created when the topic's first publisher is discovered (the graph is polled, so topics that appear
+later are recorded too). The subscription QoS follows the publishers' offers (reliable if all offer
+reliable, transient-local if all do), with a deep keep-last queue so bursts are not dropped. The
+offered profiles and the type hash go into the bag as rosbag2 writes them.
+
+The bag is flushed (chunk closed, ``metadata.yaml`` rewritten) every ``flush_period_s``: killed with
+SIGKILL, the bag stays readable up to the last flush. Messages received per topic are logged, published
+on ``/diagnostics`` and printed at exit.
+
+Run: ``ros2 run wmm_sim recorder --ros-args -p output:=bags/run1`` (``-p topics:=[...]`` to choose).
+In-process: ``Recorder(output='bags/run1')`` is an ordinary rclpy Node.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from wmm_control import topics as T
+from wmm_sim.bag import BagWriter, DefinitionError, qos_profile_dict
+from wmm_sim.bag.definitions import full_message_definition, type_hash
+
+DEFAULT_TOPICS = tuple(dict.fromkeys([t.name for t in T.TOPICS if t.name.startswith('/wmm/')]
+                                     + [T.DIAGNOSTICS, T.CLOCK]))
+
+
+def default_bag_name(now: Optional[datetime] = None) -> str:
+    """``rosbag2_YYYY_MM_DD-HH_MM_SS`` as ``ros2 bag record`` names a bag directory."""
+    return (now or datetime.now()).strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
+
+
+def parse_custom_data(items: Sequence[str]) -> Dict[str, str]:
+    """``['key=value', ...]`` -> dict; raises ValueError naming a malformed item."""
+    out = {}
+    for item in items:
+        if not item:
+            continue
+        key, sep, value = item.partition('=')
+        if not sep or not key.strip():
+            raise ValueError(f'custom_data item {item!r} is not key=value')
+        out[key.strip()] = value
+    return out
+
+
+def subscription_qos(offered: List[Dict[str, object]], depth: int) -> QoSProfile:
+    """rosbag2's ``adapt_request_to_offers``: reliable/transient-local only if every publisher offers it."""
+    reliable = bool(offered) and all(p.get('reliability') == 'reliable' for p in offered)
+    latched = bool(offered) and all(p.get('durability') == 'transient_local' for p in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+class Recorder(Node):
+    """Record topics into a rosbag2 MCAP bag. Arguments override the ROS parameters of the same name."""
+
+    def __init__(self, output: Optional[str] = None, topics: Optional[Sequence[str]] = None,
+                 custom_data: Optional[Dict[str, str]] = None, node_name: str = T.RECORDER, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._declare()
+        if output is not None:
+            self.set_parameters([rclpy.parameter.Parameter('output', value=str(output))])
+        if topics is not None:
+            self.set_parameters([rclpy.parameter.Parameter('topics', value=list(topics))])
+        p = lambda name: self.get_parameter(name).value  # noqa: E731
+        self.wanted: List[str] = list(dict.fromkeys(p('topics')))
+        extra = parse_custom_data(p('custom_data'))
+        extra.update(custom_data or {})
+        out = p('output') or default_bag_name()
+        self.bag_path = Path(out)
+        self.writer = BagWriter(self.bag_path, chunk_size=p('chunk_size'), custom_data=extra)
+        self._depth = int(p('queue_depth'))
+        self._use_receive_stamp = not p('use_sim_time')
+        self._subs = {}
+        self._received: Dict[str, int] = {}
+        self._problems: Dict[str, str] = {}
+        self._lock = threading.Lock()
+        self._started = time.monotonic()
+        from diagnostic_msgs.msg import DiagnosticArray
+        self._diag_pub = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_DEPTH)
+        self.create_timer(p('discovery_period_s'), self._discover)
+        self.create_timer(p('flush_period_s'), self._flush)
+        self.create_timer(p('report_period_s'), self._report)
+        self.add_on_set_parameters_callback(self._refuse_changes)
+        self.get_logger().info(f'recording {len(self.wanted)} topic(s) into {self.bag_path}')
+        self._discover()
+
+    # -- parameters ------------------------------------------------------------------------------
+    def _declare(self) -> None:
+        def d(name, default, description, ptype, lo=None, hi=None, step=0):
+            desc = ParameterDescriptor(name=name, type=ptype, description=description)
+            if ptype == ParameterType.PARAMETER_DOUBLE:
+                desc.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+            elif ptype == ParameterType.PARAMETER_INTEGER and lo is not None:
+                desc.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=step)]
+            self.declare_parameter(name, default, desc)
+        S, SA = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_STRING_ARRAY
+        D, I = ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER  # noqa: E741
+        d('output', '', 'bag directory to create (must not exist); empty: rosbag2_<date-time> here', S)
+        d('topics', list(DEFAULT_TOPICS), 'topics to record (recorded when their first publisher appears)', SA)
+        d('custom_data', [''], 'key=value pairs stored in metadata.yaml custom_data', SA)
+        d('discovery_period_s', 0.25, 'graph polling period for new publishers [s]', D, 0.01, 10.0)
+        d('flush_period_s', 1.0, 'period of chunk flush + metadata.yaml rewrite (crash safety) [s]', D, 0.05, 60.0)
+        d('report_period_s', 1.0, 'period of the /diagnostics report [s]', D, 0.1, 60.0)
+        d('chunk_size', 786432, 'MCAP chunk size [bytes]', I, 1024, 64 * 1024 * 1024)
+        d('queue_depth', 1000, 'subscription keep-last depth (no drops while the recorder catches up)', I, 1, 100000)
+
+    def _refuse_changes(self, params) -> SetParametersResult:
+        if getattr(self, 'writer', None) is not None:
+            return SetParametersResult(successful=False, reason='recorder parameters are fixed once recording')
+        return SetParametersResult(successful=True)
+
+    # -- discovery -------------------------------------------------------------------------------
+    def _discover(self) -> None:
+        for topic in self.wanted:
+            if topic in self._subs or topic in self._problems:
+                continue
+            try:
+                infos = self.get_publishers_info_by_topic(topic)
+            except Exception as exc:  # noqa: BLE001 - graph query failing is not fatal
+                self.get_logger().warn(f'graph query for {topic} failed: {exc}')
+                continue
+            infos = [i for i in infos if i.node_name != self.get_name() or topic != T.DIAGNOSTICS] or infos
+            if not infos:
+                continue
+            self._start_topic(topic, infos)
+
+    def _start_topic(self, topic: str, infos) -> None:
+        types = sorted({i.topic_type for i in infos})
+        type_name = types[0]
+        if len(types) > 1:
+            self.get_logger().warn(f'{topic} is published with several types {types}; recording {type_name}')
+        try:
+            msg_cls = T.message_class(type_name)
+            definition = full_message_definition(type_name)
+        except (ImportError, AttributeError, ValueError, DefinitionError) as exc:
+            self._problems[topic] = f'type {type_name} is not installed here ({exc})'
+            self.get_logger().error(f'cannot record {topic}: {self._problems[topic]}')
+            return
+        offered = [qos_profile_dict(i.qos_profile) for i in infos if i.topic_type == type_name]
+        hashes = [str(i.topic_type_hash) for i in infos if i.topic_type == type_name]
+        digest = next((h for h in hashes if h.startswith('RIHS01_')), None)
+        try:
+            digest = digest or type_hash(type_name)
+        except DefinitionError:
+            digest = ''
+        self.writer.add_topic(topic, type_name, offered, type_description_hash=digest, definition=definition)
+        self._received[topic] = 0
+
+        def on_message(data, info, topic=topic):
+            if self._use_receive_stamp and info and info.get('received_timestamp'):
+                t = int(info['received_timestamp'])
+            else:
+                t = self.get_clock().now().nanoseconds
+            src = info.get('source_timestamp') if info else None
+            self.writer.write(topic, t, data, publish_time_ns=int(src) if src else t)
+            self._received[topic] += 1
+
+        self._subs[topic] = self.create_subscription(msg_cls, topic, on_message,
+                                                     subscription_qos(offered, self._depth), raw=True)
+        self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    # -- housekeeping ----------------------------------------------------------------------------
+    def _flush(self) -> None:
+        self.writer.flush()
+
+    def counts(self) -> Dict[str, int]:
+        """Messages received so far per recorded topic (topics without a publisher yet: absent)."""
+        return dict(self._received)
+
+    def _report(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        total = sum(self._received.values())
+        waiting = [t for t in self.wanted if t not in self._subs and t not in self._problems]
+        level = DiagnosticStatus.WARN if self._problems else DiagnosticStatus.OK
+        message = f'recording {len(self._subs)} topic(s), {total} message(s) into {self.bag_path}'
+        if self._problems:
+            message += '; not recordable: ' + ', '.join(sorted(self._problems))
+        st = DiagnosticStatus(level=level, name=self.get_name(), message=message, hardware_id='wmm')
+        st.values = ([KeyValue(key=t, value=str(n)) for t, n in sorted(self._received.items())]
+                     + [KeyValue(key=t, value='no publisher yet') for t in waiting]
+                     + [KeyValue(key=t, value=why) for t, why in sorted(self._problems.items())])
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+
+    def report_text(self) -> str:
+        lines = [f'{self.bag_path}: {sum(self._received.values())} message(s) received']
+        lines += [f'  {t}: {n}' for t, n in sorted(self._received.items())]
+        lines += [f'  {t}: no publisher seen' for t in self.wanted if t not in self._subs and t not in self._problems]
+        lines += [f'  {t}: NOT RECORDED, {why}' for t, why in sorted(self._problems.items())]
+        return '\n'.join(lines)
+
+    def close(self) -> None:
+        """Stop recording: destroy subscriptions, write the MCAP summary and the final metadata.yaml."""
+        for sub in list(self._subs.values()):
+            try:
+                self.destroy_subscription(sub)
+            except Exception:  # noqa: BLE001 - context may already be shut down
+                pass
+        self.writer.close()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    from rclpy.executors import ExternalShutdownException
+    argv = list(sys.argv if argv is None else argv)
+    rclpy.init(args=argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
+    node = None
+    code = 0
+    try:
+        node = Recorder()
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: BLE001 - one clear line, not a traceback
+        print(f'recorder: error: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.close()
+            print(node.report_text(), flush=True)
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001
+                pass
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
