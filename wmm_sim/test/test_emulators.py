@@ -1,0 +1,246 @@
+"""Board emulators (ROS-free): protocol on a pty, streaming, firmware watchdog, faults, vanish, baud."""
+import importlib
+import math
+import os
+import sys
+import time
+
+import pytest
+
+# pytest's importlib mode registers the source folder wmm_sim/ as a namespace package: use the real one
+_mod = sys.modules.get('wmm_sim')
+if _mod is not None and getattr(_mod, '__file__', None) is None:
+    del sys.modules['wmm_sim']
+importlib.import_module('wmm_sim')
+
+from wmm_control.testing.graph import wait_until  # noqa: E402
+from wmm_drivers import conversions as C  # noqa: E402
+from wmm_drivers import protocol as P  # noqa: E402
+from wmm_drivers.serial_link import BoardLink, LinkError  # noqa: E402
+from wmm_sim import emulators as E  # noqa: E402
+
+
+class Host:
+    """A link plus everything it received."""
+
+    def __init__(self, path, board, baud=115200):
+        self.got = []
+        self.lost = []
+        self.link = BoardLink(path, baud, board, hello_timeout=1.0, backoff_min=0.05, backoff_max=0.2,
+                              on_message=self.got.append, on_lost=self.lost.append)
+
+    def of(self, cls):
+        return [m for m in self.got if isinstance(m, cls)]
+
+    def wait(self, pred, what, timeout=10.0):
+        wait_until(pred, timeout, None, what)
+
+
+@pytest.fixture
+def hosts():
+    made = []
+
+    def make(*a, **kw):
+        h = Host(*a, **kw)
+        made.append(h)
+        return h
+    yield make
+    for h in made:
+        h.link.close()
+
+
+@pytest.fixture
+def arm(tmp_path):
+    emu = E.ArmBoardEmulator(str(tmp_path / 'j'), str(tmp_path / 'm'), watchdog_s=0.15).start()
+    yield emu
+    emu.stop()
+
+
+def test_hello_on_every_interface_and_stream_only_when_enabled(tmp_path, hosts, arm):
+    base = E.BaseBoardEmulator(str(tmp_path / 'b'), serial_number=42).start()
+    touch = E.TouchBoardEmulator(str(tmp_path / 't')).start()
+    try:
+        for path, kind, wd in ((tmp_path / 'j', P.BoardKind.ARM_JOINTS, 0), (tmp_path / 'm', P.BoardKind.ARM_MOTORS, 150),
+                               (tmp_path / 'b', P.BoardKind.BASE, 200), (tmp_path / 't', P.BoardKind.TOUCH, 0)):
+            h = hosts(str(path), kind)
+            hello = h.link.connect()
+            assert hello.board == kind and hello.protocol_version == P.PROTOCOL_VERSION
+            assert hello.watchdog_ms == wd
+            h.link.start()
+            sample = P.SAMPLE_TYPE[kind]
+            h.link.send(P.Heartbeat(0, 0))
+            time.sleep(0.1)       # silence is the expectation here: nothing to wait for
+            assert not h.of(sample)
+            h.link.set_streaming(True)
+            h.wait(lambda: len(h.of(sample)) >= 3, f'{kind.name} samples')
+            seqs = [m.sequence for m in h.of(sample)]
+            assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        assert base.serial_number == 42
+    finally:
+        base.stop()
+        touch.stop()
+
+
+def test_sensor_state_is_what_the_board_sends(tmp_path, hosts, arm):
+    touch = E.TouchBoardEmulator(str(tmp_path / 't')).start()
+    base = E.BaseBoardEmulator(str(tmp_path / 'b')).start()
+    try:
+        ht, hj, hb = hosts(str(tmp_path / 't'), P.BoardKind.TOUCH), hosts(str(tmp_path / 'j'), P.BoardKind.ARM_JOINTS), \
+            hosts(str(tmp_path / 'b'), P.BoardKind.BASE)
+        touch.set_sensor_state(adc=(100, 2000, 3000))
+        arm.set_sensor_state((0.5, 1.0, -0.5))
+        base.set_sensor_state(right_angle=2 * math.pi * 10, left_angle=-0.5)
+        for h in (ht, hj, hb):
+            h.link.connect()
+            h.link.start()
+            h.link.set_streaming(True)
+        ht.wait(lambda: ht.of(P.TouchSample), 'touch')
+        hj.wait(lambda: hj.of(P.JointSample), 'joints')
+        hb.wait(lambda: hb.of(P.BaseSample), 'base')
+        s = ht.of(P.TouchSample)[-1]
+        assert (s.adc_rotary_1, s.adc_rotary_2, s.adc_linear, s.adc_max) == (100, 2000, 3000, 4095)
+        r = C.joint_angles_from_counts(hj.of(P.JointSample)[-1].counts, arm.cal)
+        assert r.angles == pytest.approx((0.5, 1.0, -0.5), abs=arm.cal.gain[0])
+        b = hb.of(P.BaseSample)[-1]
+        assert (b.right_ticks, b.left_ticks) == (40960, C.angle_to_ticks(-0.5, base.cal))
+    finally:
+        touch.stop()
+        base.stop()
+
+
+def test_encoder_counter_wraps_like_an_i32(tmp_path, hosts):
+    base = E.BaseBoardEmulator(str(tmp_path / 'b')).start()
+    try:
+        cal = base.cal
+        base.set_sensor_state(right_angle=(2 ** 31 + 5) * cal.rad_per_tick, left_angle=0.0)
+        h = hosts(str(tmp_path / 'b'), P.BoardKind.BASE)
+        h.link.connect()
+        h.link.start()
+        h.link.set_streaming(True)
+        h.wait(lambda: h.of(P.BaseSample), 'base')
+        assert h.of(P.BaseSample)[-1].right_ticks == -2 ** 31 + 5
+    finally:
+        base.stop()
+
+
+def test_motor_watchdog_zeroes_outputs(hosts, arm, tmp_path):
+    h = hosts(str(tmp_path / 'm'), P.BoardKind.ARM_MOTORS)
+    h.link.connect()
+    h.link.start()
+    h.link.set_streaming(True)
+    assert arm.watchdog_tripped and arm.last_command() == (0.0, 0.0, 0.0)   # zero until commanded
+    h.link.send(P.JointVelocityCmd(1, (0.25, -0.5, 0.125)))
+    wait_until(lambda: arm.last_command() == (0.25, -0.5, 0.125), 5, None, 'command applied')
+    h.wait(lambda: any(m.applied == (0.25, -0.5, 0.125) for m in h.of(P.ArmMotorStatus)), 'status')
+    # no further command: the board zeroes its outputs by itself and says so
+    wait_until(lambda: arm.last_command() == (0.0, 0.0, 0.0), 5, None, 'watchdog zero')
+    assert arm.watchdog_trips == 1
+    h.wait(lambda: any(m.code == P.ErrorCode.WATCHDOG for m in h.of(P.ErrorReport)), 'watchdog report')
+    h.wait(lambda: h.of(P.ArmMotorStatus)[-1].flags & P.FLAG_WATCHDOG, 'watchdog flag')
+    assert h.of(P.ArmMotorStatus)[-1].applied == (0.0, 0.0, 0.0)
+
+
+def test_board_rejects_bad_frames_and_unsupported_commands(hosts, tmp_path):
+    touch = E.TouchBoardEmulator(str(tmp_path / 't')).start()
+    try:
+        h = hosts(str(tmp_path / 't'), P.BoardKind.TOUCH)
+        h.link.connect()
+        h.link.start()
+        h.link.send(P.WheelTorqueCmd(1, 1.0, 1.0))          # the touch board has no motors
+        h.wait(lambda: any(m.code == P.ErrorCode.UNSUPPORTED for m in h.of(P.ErrorReport)), 'unsupported')
+        h.link._ser.write(b'\x05\x01\x02\x03\x04\x00')     # a frame with a wrong CRC
+        h.wait(lambda: any(m.code == P.ErrorCode.BAD_FRAME for m in h.of(P.ErrorReport)), 'bad frame')
+        assert touch.rejected().get('crc') == 1
+    finally:
+        touch.stop()
+
+
+def test_nan_command_is_rejected_and_does_not_feed_the_watchdog(hosts, arm, tmp_path):
+    import struct
+    h = hosts(str(tmp_path / 'm'), P.BoardKind.ARM_MOTORS)
+    h.link.connect()
+    h.link.start()
+    body = bytes([P.JointVelocityCmd.TYPE]) + struct.pack('<Ifff', 1, float('nan'), 0.0, 0.0)
+    h.link._ser.write(P.cobs_encode(body + struct.pack('<H', P.crc16(body))) + b'\x00')
+    wait_until(lambda: arm.rejected().get('non_finite') == 1, 5, None, 'NaN rejected')
+    assert arm.commands_received == 0 and arm.last_command() == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize('fault', ['bad_crc', 'truncated', 'garbage'])
+def test_wire_faults_reach_the_host_decoder_and_stream_recovers(hosts, tmp_path, fault):
+    touch = E.TouchBoardEmulator(str(tmp_path / 't'), seed=1).start()
+    try:
+        h = hosts(str(tmp_path / 't'), P.BoardKind.TOUCH)
+        h.link.connect()
+        h.link.start()
+        h.link.set_streaming(True)
+        h.wait(lambda: len(h.of(P.TouchSample)) >= 2, 'samples')
+        touch.inject(fault, count=4)
+        h.wait(lambda: h.link.decoder.rejected_total >= (1 if fault == 'garbage' else 4), f'{fault} counted')
+        if fault == 'bad_crc':
+            assert h.link.decoder.rejected['crc'] == 4
+        n = len(h.of(P.TouchSample))
+        h.wait(lambda: len(h.of(P.TouchSample)) >= n + 5, 'samples after the fault')
+        assert all(m.adc_max == 4095 for m in h.of(P.TouchSample))
+    finally:
+        touch.stop()
+
+
+def test_stall_pauses_the_stream(hosts, tmp_path):
+    touch = E.TouchBoardEmulator(str(tmp_path / 't')).start()
+    try:
+        h = hosts(str(tmp_path / 't'), P.BoardKind.TOUCH)
+        h.link.connect()
+        h.link.start()
+        h.link.set_streaming(True)
+        h.wait(lambda: len(h.of(P.TouchSample)) >= 2, 'samples')
+        touch.inject('stall', duration=0.5)
+        n = len(h.of(P.TouchSample))
+        h.wait(lambda: len(h.of(P.TouchSample)) > n + 3, 'samples after the stall')
+        seqs = [m.sequence for m in h.of(P.TouchSample)]
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))   # a stall loses no sequence number
+    finally:
+        touch.stop()
+
+
+def test_vanish_closes_the_port_and_it_comes_back(hosts, tmp_path):
+    path = str(tmp_path / 'b')
+    base = E.BaseBoardEmulator(path).start()
+    try:
+        h = hosts(path, P.BoardKind.BASE)
+        h.link.connect()
+        h.link.start()
+        h.link.set_streaming(True)
+        h.link.send(P.WheelTorqueCmd(1, 0.5, 0.5))
+        wait_until(lambda: base.last_command() == (0.5, 0.5), 5, None, 'applied')
+        base.inject('vanish', duration=0.8)
+        assert not os.path.exists(path) and base.last_command() == (0.0, 0.0)
+        h.wait(lambda: h.lost, 'host saw the loss')
+        wait_until(lambda: os.path.exists(path), 5, None, 'port back')
+        h.wait(lambda: h.link.reconnects == 1 and h.link.connected, 'host reconnected')
+        n = len(h.of(P.BaseSample))
+        h.wait(lambda: len(h.of(P.BaseSample)) > n + 3, 'stream re-enabled after reconnect')
+        assert base.last_command() == (0.0, 0.0)   # nothing commanded since the power cycle
+    finally:
+        base.stop()
+
+
+def test_wrong_baud_gives_garbled_bytes_and_one_clear_sentence(tmp_path):
+    touch = E.TouchBoardEmulator(str(tmp_path / 't')).start()
+    try:
+        # the 1 Hz heartbeat comes back garbled within the timeout
+        link = BoardLink(str(tmp_path / 't'), 9600, P.BoardKind.TOUCH, hello_timeout=1.5)
+        with pytest.raises(LinkError) as exc:
+            link.connect()
+        msg = str(exc.value)
+        assert msg.count('. ') == 0 and msg.endswith('.')
+        assert 'check the baud rate' in msg and '9600' in msg
+    finally:
+        touch.stop()
+
+
+def test_fault_names_are_checked():
+    with E.TouchBoardEmulator(None) as touch:
+        assert touch.path.startswith('/dev/pts/')
+        with pytest.raises(ValueError, match='unknown fault'):
+            touch.inject('meteor')
