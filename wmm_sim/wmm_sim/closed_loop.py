@@ -59,6 +59,20 @@ def build_sensors(sc: Scenario) -> SensorSuite:
                        enc, SensorConfig(mode=sc.sensors, seed=sc.seed))
 
 
+def make_estimator(prof) -> PlatformMotionEstimator:
+    """The platform controller's encoder estimator, configured from the profile as the node does
+    (``from_profile`` when wmm_control offers it; otherwise the profile's estimation fields)."""
+    factory = getattr(PlatformMotionEstimator, 'from_profile', None)
+    if factory is not None:
+        return factory(prof)
+    est = prof.estimation
+    kwargs = {'window_s': est.window_s}
+    if hasattr(est, 'bandwidth'):
+        kwargs['bandwidth'] = est.bandwidth
+        kwargs['inertia'] = prof.inertia
+    return PlatformMotionEstimator(prof.geometry, **kwargs)
+
+
 class ClosedLoop:
     """One scenario's closed loop; :meth:`step` advances one control period, :meth:`run` to the end."""
 
@@ -72,7 +86,8 @@ class ClosedLoop:
         self.sensors.estimate_joint_rates = False   # the controllers use theta'_cmd, not the estimate
         self.manipulator = ManipulatorController(prof)
         self.platform = PlatformController(prof)
-        self.estimator = PlatformMotionEstimator(prof.geometry, window_s=prof.estimation.window_s)
+        self.estimator = make_estimator(prof)
+        self._estimator_takes_torque = hasattr(self.estimator, 'set_torque')
         self.period = 1.0 / sc.control_rate_hz
         self.n_steps = int(round(sc.duration_s * sc.control_rate_hz))
         self.k = 0
@@ -117,6 +132,8 @@ class ClosedLoop:
             self._fault('platform controller: ' + (frame.touch.reading.reason or js.reason))
         tau = (pc.tau_rw, pc.tau_lw) if pc is not None else (0.0, 0.0)
         safe |= pc is None
+        if self._estimator_takes_torque:
+            self.estimator.set_torque(*tau)      # the torques held until the next sample
 
         # --- manipulator controller (platform feedback from t_{k-1}) ---
         mc = None
@@ -197,4 +214,4 @@ def run_with_metrics(scenario: Scenario):
     return series, m
 
 
-__all__ = ['ClosedLoop', 'run', 'run_with_metrics', 'build_plant', 'build_sensors']
+__all__ = ['ClosedLoop', 'run', 'run_with_metrics', 'build_plant', 'build_sensors', 'make_estimator']

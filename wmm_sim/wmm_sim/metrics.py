@@ -8,7 +8,7 @@ post-convergence figures of a run that never converged):
 - ee_speed_mm_s {mean, p5, p95}: torch speed along the seam v_E averaged over consecutive 0.2 s
   windows after T; statistics over the window means;
 - e1_rms_mm, e2_rms_mm, e3_rms_deg: RMS of the true E_T after T;
-- e4_final_mm, e5_final_mm, e6_final_deg: E_mb at the last sample (signed);
+- e4_final_mm, e5_final_mm, e6_final_deg: E_mb at the last sample (signed, from the true joint angles);
 - posture_error_max_deg: max over the run and the joints of |th_i - good posture_i|;
 - min_abs_sin_theta2: min |sin th2| over the run (singularity margin, det J = L1 L2 sin th2);
 - max_wheel_torque_nm: max |tau| commanded; sim_time_s; profile; scenario (its fields); control_rate_hz.
@@ -21,6 +21,7 @@ from typing import Dict, List, Mapping, Optional
 
 import numpy as np
 
+from wmm_control.errors import platform_error
 from wmm_control.params import GOOD_POSTURE
 
 CONVERGED_E12_M = 0.5e-3
@@ -83,10 +84,12 @@ def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, obj
                                  ('e3_rms_deg', 'e3_true', 180.0 / math.pi)):
             x = np.asarray(series[name], float)[k:]
             out[key] = _f(np.sqrt(np.mean(x * x)) * scale)
-    out['e4_final_mm'] = _f(series['e4'][-1] * 1e3)
-    out['e5_final_mm'] = _f(series['e5'][-1] * 1e3)
-    out['e6_final_deg'] = _f(math.degrees(series['e6'][-1]))
     th = np.stack([np.asarray(series[f'th{i}'], float) for i in (1, 2, 3)])
+    # final E_mb from the TRUE joint angles (the series' e4..e6 are what the controller measured)
+    e4, e5, e6 = platform_error(tuple(float(v) for v in th[:, -1]), scenario.control_profile.geometry)
+    out['e4_final_mm'] = _f(e4 * 1e3)
+    out['e5_final_mm'] = _f(e5 * 1e3)
+    out['e6_final_deg'] = _f(math.degrees(e6))
     good = np.asarray(GOOD_POSTURE, float)[:, None]
     out['posture_error_max_deg'] = _f(np.degrees(np.max(np.abs(th - good))))
     out['min_abs_sin_theta2'] = _f(np.min(np.abs(np.sin(th[1]))))

@@ -56,6 +56,9 @@ class Scenario:
     disturbance_amplitude: Tuple[float, float] = DEFAULT_DISTURBANCE_AMPLITUDE
 
     def __post_init__(self):
+        amp = self.disturbance_amplitude
+        if isinstance(amp, (list, tuple)):     # JSON/CLI give lists: keep the dataclass hashable
+            object.__setattr__(self, 'disturbance_amplitude', tuple(amp))
         validate_scenario(self)
 
     @property

@@ -78,7 +78,7 @@ class Seam:
     # --- construction ---------------------------------------------------------------------------
     @classmethod
     def from_curvature(cls, name: str, kappa: Callable[[float], float], length: float,
-                       h: float = 0.005, substeps: int = 8, s_start: float = 0.0,
+                       h: float = 0.002, substeps: int = 4, s_start: float = 0.0,
                        description: str = '') -> 'Seam':
         """Integrate theta' = kappa(s), x' = cos theta, y' = sin theta (RK4, h/substeps) from the origin."""
         if not (math.isfinite(length) and length > 2 * h):
@@ -110,7 +110,7 @@ class Seam:
 
     @classmethod
     def from_parametric(cls, name: str, p: Callable, dp: Callable, ddp: Callable, u0: float, u1: float,
-                        h: float = 0.005, n_fine: int = 40000, s_start: float = 0.0,
+                        h: float = 0.002, n_fine: int = 40000, s_start: float = 0.0,
                         description: str = '') -> 'Seam':
         """Reparameterise a regular curve p(u) (numpy-vectorised p, p', p'' -> (x, y) arrays) by arc
         length, translated/rotated so that it starts at the origin heading +X."""
@@ -158,12 +158,12 @@ class Seam:
             raise ValueError(f'arc length must be finite, got {s!r}')
         u = (s - self._s0) / self._h
         last = self._n - 1
-        if u < 0.0 or u > last:
+        if u < -1e-9 or u > last + 1e-9:     # (the tolerance keeps s = 0 and s = L on the table)
             i = 0 if u < 0.0 else last
             ds = s - (self._s0 + i * self._h)
             th = self._th[i]
             return SeamPoint(self._x[i] + ds * math.cos(th), self._y[i] + ds * math.sin(th), th, 0.0)
-        i = int(u)
+        i = int(u) if u > 0.0 else 0
         if i >= last:
             i = last - 1
         t = u - i
@@ -265,7 +265,7 @@ def _smoothstep(z: float) -> float:
 
 # --- the seam library ---------------------------------------------------------------------------
 def straight_arc_1m(straight: float = 0.2, radius: float = 1.0, arc_angle: float = math.pi / 2,
-                    ramp: float = 0.05) -> Seam:
+                    ramp: float = 0.1) -> Seam:
     """Straight run, then a left arc of radius 1 m; the curvature ramps in smoothly over ``ramp``."""
     k_arc = 1.0 / radius
     length = straight + ramp + radius * arc_angle

@@ -128,6 +128,9 @@ def touch_contact(seam, torch_pose, roller_radius: float, geometry: TouchSensorG
             break
     ct, st = math.cos(pt.theta), math.sin(pt.theta)
     resid = math.hypot(XE + d * ny_x - (pt.x + r * st), YE + d * ny_y - (pt.y - r * ct))
+    if resid >= 1e-9 and s_guess is not None:
+        # a warm start too far off (a jump of the pose): solve again from the global projection
+        return touch_contact(seam, torch_pose, roller_radius, geo, None, None, tol, max_iter)
     ref = (pt.x, pt.y, pt.theta)
     e1, e2, e3 = tracking_error(ref, (XE, YE, PhiE))
     a1 = HALF_PI + e3

@@ -1,0 +1,133 @@
+"""Metrics on synthetic series with known answers, and the paper-claim rows."""
+import importlib
+import math
+import sys
+
+if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:   # see test_seams.py
+    sys.modules.pop('wmm_sim', None)
+    importlib.import_module('wmm_sim')
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from wmm_control.params import GOOD_POSTURE  # noqa: E402
+from wmm_sim.metrics import METRIC_KEYS, claims_table, compute_metrics, paper_claims, window_means  # noqa: E402
+from wmm_sim.scenario import Scenario  # noqa: E402
+from wmm_sim.series import BOOL_SIGNALS, SIGNALS, validate_series  # noqa: E402
+
+RATE = 100.0
+SC = Scenario(duration_s=10.0, control_rate_hz=RATE)
+
+
+def synthetic(n=1001):
+    t = np.arange(n) / RATE
+    s = {k: (np.zeros(n, bool) if k in BOOL_SIGNALS else np.zeros(n)) for k in SIGNALS}
+    s['t'] = t
+    s['in_contact'][:] = True
+    # E_T: large until 2.5 s, then small; a single excursion of e2 at 4.0 s -> converged from 4.01 s
+    s['e1_true'][:] = np.where(t < 2.5, 0.004, 0.0003)
+    s['e2_true'][:] = np.where(t < 2.5, 0.006, -0.0004)
+    s['e3_true'][:] = np.where(t < 2.5, -0.26, math.radians(0.5))
+    s['e2_true'][400] = 0.0006
+    # torch speed: window means 7.3, 7.4, 7.5, 7.6, 7.7 mm/s repeating (from the convergence time on)
+    k0 = 401
+    for i in range((n - k0) // 20):
+        s['v_E'][k0 + 20 * i:k0 + 20 * (i + 1)] = (7.3 + 0.1 * (i % 5)) * 1e-3
+    s['v_E'][:k0] = 0.02                    # ignored: before convergence
+    for j in range(3):
+        s[f'th{j + 1}'][:] = GOOD_POSTURE[j]
+    s['th1'][100] = GOOD_POSTURE[0] + math.radians(5.0)
+    s['th2'][200] = GOOD_POSTURE[1] - 0.3      # |sin th2| = cos 0.3
+    s['th3'][-1] = GOOD_POSTURE[2] + math.radians(0.2)
+    s['tau_rw'][50] = -0.7
+    s['tau_lw'][60] = 0.4
+    return s
+
+
+def test_known_answers():
+    s = synthetic()
+    assert validate_series(s) == 1001
+    m = compute_metrics(s, SC)
+    assert set(m) == set(METRIC_KEYS)
+    assert m['converge_time_s'] == pytest.approx(4.01)
+    w = [7.3, 7.4, 7.5, 7.6, 7.7] * 6        # (1001 - 401) // 20 = 30 windows
+    assert m['ee_speed_mm_s']['mean'] == pytest.approx(7.5)
+    assert m['ee_speed_mm_s']['p5'] == pytest.approx(np.percentile(w, 5))
+    assert m['ee_speed_mm_s']['p95'] == pytest.approx(np.percentile(w, 95))
+    assert m['ee_speed_mm_s']['p5'] == pytest.approx(7.3) and m['ee_speed_mm_s']['p95'] == pytest.approx(7.7)
+    assert m['e1_rms_mm'] == pytest.approx(0.3)
+    assert m['e2_rms_mm'] == pytest.approx(0.4)
+    assert m['e3_rms_deg'] == pytest.approx(0.5)
+    # final E_mb from the true joint angles: only th3 is off by 0.2 deg -> e6 = 0.2 deg, and the tip
+    # moves on a circle of radius L3 about the wrist (th1 + th2 + th3 = pi/2 + 0.2 deg)
+    L3 = SC.control_profile.geometry.L3
+    d = math.radians(0.2)
+    assert m['e6_final_deg'] == pytest.approx(0.2)
+    assert m['e4_final_mm'] == pytest.approx(L3 * (math.cos(math.pi / 2 + d)) * 1e3)
+    assert m['e5_final_mm'] == pytest.approx(L3 * (math.sin(math.pi / 2 + d) - 1.0) * 1e3)
+    assert m['posture_error_max_deg'] == pytest.approx(math.degrees(0.3))
+    assert m['min_abs_sin_theta2'] == pytest.approx(math.cos(0.3))
+    assert m['max_wheel_torque_nm'] == pytest.approx(0.7)
+    assert m['sim_time_s'] == pytest.approx(10.0)
+    assert m['profile'] == 'production' and m['control_rate_hz'] == 100.0
+    assert m['scenario']['seam'] == SC.seam
+
+
+def test_never_converged_and_lost_contact():
+    s = synthetic()
+    s['e3_true'][-1] = math.radians(2.0)      # violated at the very end
+    m = compute_metrics(s, SC)
+    assert m['converge_time_s'] is None
+    assert m['ee_speed_mm_s'] == {'mean': None, 'p5': None, 'p95': None}
+    assert m['e1_rms_mm'] is None
+    s = synthetic()
+    s['in_contact'][700] = False              # no contact counts as not converged
+    assert compute_metrics(s, SC)['converge_time_s'] == pytest.approx(7.01)
+    s = synthetic()
+    s['e1_true'][:] = 0.0
+    s['e2_true'][:] = 0.0
+    s['e3_true'][:] = 0.0
+    assert compute_metrics(s, SC)['converge_time_s'] == 0.0
+
+
+def test_window_means_drop_the_incomplete_window():
+    t = np.arange(50) / 100.0
+    x = np.arange(50, dtype=float)
+    np.testing.assert_allclose(window_means(t, x), [9.5, 29.5])
+    assert len(window_means(t[:5], x[:5])) == 0
+
+
+def test_paper_claims_rows():
+    m = compute_metrics(synthetic(), SC)
+    rows = paper_claims(m)
+    assert {r['kind'] for r in rows} == {'paper', 'production'}
+    by = {r['claim']: r for r in rows}
+    assert not by['converged within 3 s']['pass']                 # 4.01 s
+    assert by['E_T converges (|e1|,|e2| <= 0.5 mm, |e3| <= 1 deg) in about 3 s']['pass'] is False
+    assert by['torch speed along the seam 7.5 +- 1 mm/s']['pass']
+    assert by['torch speed p5..p95 within 7.5 +- 0.5 mm/s']['pass']
+    assert by['|e5| < 0.5 mm at the end']['pass']
+    assert not by['no joint more than 10 deg from the good posture']['pass']   # 17.2 deg
+    m2 = dict(m, converge_time_s=2.9)
+    assert all(r['pass'] for r in paper_claims(m2) if 'converge' in r['claim'])
+    m3 = dict(m, ee_speed_mm_s={'mean': 7.5, 'p5': 6.8, 'p95': 8.2})
+    by3 = {r['claim']: r['pass'] for r in paper_claims(m3)}
+    assert by3['torch speed along the seam 7.5 +- 1 mm/s'] and not by3['torch speed p5..p95 within 7.5 +- 0.5 mm/s']
+    # a run without figures fails its rows instead of crashing
+    empty = {k: None for k in METRIC_KEYS}
+    assert not any(r['pass'] for r in paper_claims(empty))
+    text = claims_table(rows)
+    assert 'PASS' in text and 'FAIL' in text and len(text.splitlines()) == len(rows) + 2
+
+
+def test_bad_series_is_refused():
+    s = synthetic()
+    del s['v_E']
+    with pytest.raises(ValueError, match='v_E'):
+        validate_series(s)
+    s = synthetic()
+    s['e1'] = s['e1'][:-1]
+    with pytest.raises(ValueError, match='e1'):
+        validate_series(s)
+    with pytest.raises(ValueError, match='empty'):
+        compute_metrics({k: np.array([]) for k in SIGNALS}, SC)
