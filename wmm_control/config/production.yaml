@@ -18,9 +18,9 @@
       I_w: 8.0e-05   # [kg m^2]
       I_m: 4.0e-05   # [kg m^2]
     manipulator:
-      k1: 1.5   # [1/s]
-      k2: 1.5   # [1/s]
-      k3: 1.5   # [1/s]
+      k1: 2.0   # [1/s]
+      k2: 2.0   # [1/s]
+      k3: 2.0   # [1/s]
       w_R_tau: 0.5   # [s]
       w_R_feedforward: 0.0   # [rad/s]
     platform:
@@ -41,4 +41,5 @@
       dls_damping: 0.02   # [m]
       max_seam_rate: 0.1   # [rad/s]
     estimation:
+      bandwidth: 10.0   # [rad/s]
       window_s: 0.2   # [s]

@@ -129,8 +129,10 @@ class Limits:
 class Estimation:
     """Platform motion (v_P, w_P) from the wheel encoders (estimation.py)."""
 
-    window_s: float = _f(0.2, 'encoder differencing window (error <= 1 tick / window)', 's',
-                         1e-3, 5.0)
+    bandwidth: float = _f(4.0, 'pole of the model-based encoder observer (all three at -bandwidth); '
+                          '0 = plain differencing over window_s', 'rad/s', 0.0, 100.0)
+    window_s: float = _f(0.2, 'encoder differencing window when bandwidth = 0 '
+                         '(error <= 1 count / window)', 's', 1e-3, 5.0)
 
 
 _GROUPS = ('geometry', 'inertia', 'manipulator', 'platform', 'limits', 'estimation')
@@ -172,12 +174,12 @@ PAPER = ControlProfile(name='paper')
 # 'production': tuned for 50 Hz..1 kHz control with encoder quantisation (doc/derivation.md, "Profiles").
 PRODUCTION = ControlProfile(
     name='production',
-    manipulator=ManipulatorGains(k1=1.5, k2=1.5, k3=1.5, w_R_tau=0.5),
+    manipulator=ManipulatorGains(k1=2.0, k2=2.0, k3=2.0, w_R_tau=0.5),
     platform=PlatformGains(k4=1.0, k5=40.0, k6=2.0, epsilon=3.0 * DEG,
                            delta1=2.0 * MM, delta2=2.0 * DEG,
                            Q1=5.0 * MM, Q2=8.0 * DEG, gamma1=15.0 * MM, gamma2=20.0 * DEG),
     limits=Limits(),
-    estimation=Estimation(window_s=0.2),
+    estimation=Estimation(bandwidth=10.0, window_s=0.2),
 )
 
 PROFILES: Dict[str, ControlProfile] = {'paper': PAPER, 'production': PRODUCTION}

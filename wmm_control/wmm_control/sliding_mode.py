@@ -1,0 +1,153 @@
+"""Sliding-mode controller of the platform (paper Eq. 34-47 with the ERRATA) + computed torque (Eq. 13).
+
+Platform-frame torch position p = (e4 + x_M, e5 + D), torch velocity in platform axes
+(v_Ex, v_Ey) (the world velocity of E resolved in the platform frame), platform (v, w):
+
+    e4' = w (e5 + D) + v_Ex - v,    e5' = -w (e4 + x_M) + v_Ey,    e6' = w_E - w   (= J theta')
+
+(Eq. 33 corrected; e6' = w_R - e3' - w). Differentiating, with the torch velocity turning with the
+torch (d/dt V_E = w_E x V_E, i.e. constant torch speed; the rest is the bounded disturbance):
+
+    e4'' = (e5 + D) w' - v' + w e5' - e6' v_Ey,      e6'' = alpha_E - w'
+
+(Eq. 40's row 1, with v_Ey = v_E sin e6). So the surfaces of Eq. 34 obey s' = G + B_s (v', w') with
+
+    G  = [w e5' - e6' v_Ey + k4 e4',  alpha_E + k6 e6' + k5 psi e5'],   B_s = [[-1, D + e5], [0, -1]].
+
+The corrected Eq. 39 inverts B_s (ERRATA): acc = B_s^-1 (-G - (Q + gamma) sat(s / delta)), with the
+boundary layer of Eq. 46-47, and Eq. 13 turns acc into wheel torques through the wheel-space model.
+The plant then gives s' = -(Q + gamma) sat(s/delta) - B_s f: robust to disturbances f (in (v', w'))
+with |(B_s f)_i| <= gamma_i, i.e. |f_w| <= gamma2 and |f_v - (D + e5) f_w| <= gamma1.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import isfinite
+
+from .errors import platform_error
+from .kinematics import arm_jacobian
+from .params import ControlProfile, validate_profile
+from .platform_model import computed_torque
+
+
+class Psi:
+    """Eq. 35 bounding function with hysteresis: 0 -> 1 when |e6| <= eps, 1 -> 0 when |e6| >= 2 eps,
+    unchanged for eps < |e6| < 2 eps. Starts at 0 (the paper: inactive until |e6| <= eps)."""
+
+    __slots__ = ('epsilon', 'value', '_initial')
+
+    def __init__(self, epsilon: float, initial: float = 0.0):
+        if not (epsilon > 0.0 and isfinite(epsilon)):
+            raise ValueError(f'epsilon must be > 0, got {epsilon!r}')
+        if initial not in (0.0, 1.0):
+            raise ValueError(f'psi initial value must be 0 or 1, got {initial!r}')
+        self.epsilon = float(epsilon)
+        self._initial = float(initial)
+        self.value = float(initial)
+
+    def update(self, e6: float) -> float:
+        a = abs(e6)
+        if a <= self.epsilon:
+            self.value = 1.0
+        elif a >= 2.0 * self.epsilon:
+            self.value = 0.0
+        return self.value
+
+    __call__ = update
+
+    def reset(self) -> None:
+        self.value = self._initial
+
+
+def sat(x: float, delta: float) -> float:
+    """Eq. 47 corrected: sat(x / delta) = x / delta if |x| <= delta, else sgn(x)."""
+    if x > delta:
+        return 1.0
+    if x < -delta:
+        return -1.0
+    return x / delta
+
+
+def surfaces(e4, e5, e6, e4_dot, e6_dot, psi, k4, k5, k6):
+    """Eq. 34: s1 = e4' + k4 e4, s2 = e6' + k6 e6 + k5 psi(e6) e5."""
+    return (e4_dot + k4 * e4, e6_dot + k6 * e6 + k5 * psi * e5)
+
+
+@dataclass(slots=True)
+class PlatformCommand:
+    """Output of one platform-controller step."""
+
+    tau_rw: float
+    tau_lw: float
+    e4: float
+    e5: float
+    e6: float
+    e4_dot: float
+    e5_dot: float
+    e6_dot: float
+    s1: float
+    s2: float
+    psi: float
+    saturated: bool           # a wheel torque exceeded max_wheel_torque: both scaled by `scale`
+    acc_cmd: tuple            # (v', w') commanded before the torque limit [m/s^2, rad/s^2]
+    scale: float
+
+
+class PlatformController:
+    """Sliding-mode platform controller (Eq. 34, 39 corrected, 46) with computed torque (Eq. 13)."""
+
+    def __init__(self, profile: ControlProfile):
+        validate_profile(profile)
+        self.profile = profile
+        p = profile.platform
+        self._g = profile.geometry
+        self._inertia = profile.inertia
+        self._D = self._g.D
+        self._xM = self._g.x_M
+        self._k = (p.k4, p.k5, p.k6)
+        self._K = (p.Q1 + p.gamma1, p.Q2 + p.gamma2)
+        self._delta = (p.delta1, p.delta2)
+        self._tau_max = profile.limits.max_wheel_torque
+        self.psi = Psi(p.epsilon)
+
+    def reset(self) -> None:
+        self.psi.reset()
+
+    def step(self, theta, theta_dot, v_P: float, w_P: float, dt: float, alpha_E: float = 0.0
+             ) -> PlatformCommand:
+        """theta: joint angles; theta_dot: the arm's commanded joint rates (Fig. 8 feedback);
+        (v_P, w_P): platform motion estimate; alpha_E: torch angular acceleration feed-forward."""
+        t1, t2, t3 = theta
+        d1, d2, d3 = theta_dot
+        if not isfinite(t1 + t2 + t3 + d1 + d2 + d3 + v_P + w_P + dt + alpha_E) or dt <= 0.0:
+            raise ValueError(f'non-finite or invalid input: theta={tuple(theta)}, '
+                             f'theta_dot={tuple(theta_dot)}, v_P={v_P}, w_P={w_P}, dt={dt}')
+        g = self._g
+        e4, e5, e6 = platform_error(theta, g)
+        J = arm_jacobian(theta, g)
+        e4d = J[0][0] * d1 + J[0][1] * d2 + J[0][2] * d3
+        e5d = J[1][0] * d1 + J[1][1] * d2 + J[1][2] * d3
+        e6d = d1 + d2 + d3
+        k4, k5, k6 = self._k
+        psi = self.psi.update(e6)
+        s1 = e4d + k4 * e4
+        s2 = e6d + k6 * e6 + k5 * psi * e5
+        py = e5 + self._D
+        v_Ey = e5d + w_P * (e4 + self._xM)
+        G1 = w_P * e5d - e6d * v_Ey + k4 * e4d
+        G2 = alpha_E + k6 * e6d + k5 * psi * e5d
+        r1 = -G1 - self._K[0] * sat(s1, self._delta[0])
+        r2 = -G2 - self._K[1] * sat(s2, self._delta[1])
+        # acc = B_s^-1 r, B_s = [[-1, D + e5], [0, -1]]
+        dw = -r2
+        dv = py * dw - r1
+        eta = ((v_P + g.b * w_P) / g.r, (v_P - g.b * w_P) / g.r)
+        tr, tl = computed_torque((dv, dw), eta, g, self._inertia)
+        m = max(abs(tr), abs(tl))
+        sat_flag = m > self._tau_max
+        scale = 1.0
+        if sat_flag:
+            scale = self._tau_max / m
+            tr *= scale
+            tl *= scale
+        return PlatformCommand(tr, tl, e4, e5, e6, e4d, e5d, e6d, s1, s2, psi, sat_flag, (dv, dw), scale)
