@@ -125,3 +125,21 @@ if __name__ == '__main__':
     ap.add_argument('--late-topic', action='store_true')
     ap.add_argument('--topics', nargs='*', default=None, help='publish only these of the synthetic topics')
     sys.exit(_publish(ap.parse_args()))
+
+
+def write_synthetic_bag(path, n: int = 50, topics=None, base_ns: int = 1_700_000_000_000_000_000,
+                        with_clock: bool = True, custom_data=None, chunk_size: int = 4096):
+    """A bag as the recorder would write it from the synthetic graph: message k of every topic has
+    stamp t_k and log time base + t_k (+ a per-topic microsecond so the order is defined)."""
+    from rclpy.serialization import serialize_message
+    from wmm_sim.bag import BagWriter, default_qos_dict
+    chosen = [t for t in (topics or SYNTH) if t != T.CLOCK]
+    if with_clock:
+        chosen = [T.CLOCK] + chosen
+    with BagWriter(path, custom_data=custom_data, chunk_size=chunk_size) as w:  # many chunks
+        for t in chosen:
+            w.add_topic(t, SYNTH.get(t) or LATE[1], [default_qos_dict()])
+        for k in range(n):
+            for j, t in enumerate(chosen):
+                w.write(t, base_ns + (k + 1) * STEP_NS + j * 1000, serialize_message(make_message(t, k)))
+    return path

@@ -1,0 +1,151 @@
+"""Player: selection/timing plan on a synthetic bag, playback into the graph, bad input."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from wmm_control import topics as T
+from wmm_control.testing.graph import executable_path, wait_until
+
+sys.path.insert(0, str(Path(__file__).parent))
+import bag_synth  # noqa: E402
+
+from wmm_sim.bag import BagError, BagReader, BagWriter, default_qos_dict  # noqa: E402
+from wmm_sim.nodes.player import parse_remaps, plan  # noqa: E402
+
+N = 40
+SENSORS = [T.TRACKING_ERROR, T.JOINT_STATES, T.WHEEL_ENCODERS]
+
+
+@pytest.fixture
+def synth_bag(tmp_path):
+    return bag_synth.write_synthetic_bag(tmp_path / 'synth', N, SENSORS)
+
+
+def run_player(*args, timeout=60):
+    exe = str(executable_path('wmm_sim', 'player'))
+    return subprocess.run([exe, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+# ---------------------------------------------------------------- plan (ROS-free)
+def test_plan_all_topics_in_time_order(synth_bag):
+    p = plan(BagReader(synth_bag))
+    assert p.clock_from_bag and p.counts == {t: N for t in SENSORS + [T.CLOCK]}
+    times = [t for t, _, _ in p.items]
+    assert times == sorted(times) and p.damage is None
+    # /clock of step k precedes the sensors of step k (recorded order)
+    assert [topic for _, topic, _ in p.items[:4]] == [T.CLOCK] + SENSORS
+
+
+def test_plan_start_duration_topics_remap(synth_bag):
+    reader = BagReader(synth_bag)
+    p = plan(reader, [T.TRACKING_ERROR], start_s=0.1, duration_s=0.095, remaps=parse_remaps(['/wmm/tracking_error:=/x']))
+    # bag starts at step 0 (t=10 ms); 0.1 s in = step 10; 95 ms = steps 10..19 -> 10 messages each
+    assert p.counts == {'/x': 10, T.CLOCK: 10}
+    dec = reader.decoder(T.TRACKING_ERROR)
+    ks = [bag_synth.index_of(T.TRACKING_ERROR, dec(d)) for _, t, d in p.items if t == '/x']
+    assert ks == list(range(10, 20))
+    assert plan(reader, [T.TRACKING_ERROR], clock='off').counts == {T.TRACKING_ERROR: N}
+
+
+def test_plan_rejects_missing_topic_and_bad_arguments(synth_bag):
+    reader = BagReader(synth_bag)
+    with pytest.raises(BagError, match='/wmm/odom'):
+        plan(reader, [T.ODOM])
+    with pytest.raises(BagError):
+        plan(reader, start_s=-1)
+    with pytest.raises(BagError, match='from:=/to'):
+        parse_remaps(['/a=/b'])
+
+
+# ---------------------------------------------------------------- into the graph
+@pytest.mark.graph
+def test_player_publishes_selection_with_clock(ros_graph, ros_node, synth_bag):
+    from rosgraph_msgs.msg import Clock
+    from wmm_msgs.msg import TrackingError
+    got = ros_node.collect('/replayed', TrackingError, qos=1000)
+    clocks = ros_node.collect(T.CLOCK, Clock, qos=1000)
+    proc = ros_graph.start_command(
+        [str(executable_path('wmm_sim', 'player')), str(synth_bag), '--rate', '5', '--start', '0.1',
+         '--duration', '0.195', '--topics', T.TRACKING_ERROR, '--remap', f'{T.TRACKING_ERROR}:=/replayed',
+         '--wait-subscribers', '1'], 'player')
+    ros_node.wait_for_messages('/replayed', 20, graph=ros_graph)
+    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    ros_node.spin_for(0.2)
+    assert proc.popen.returncode == 0, proc.log()
+    ks = [bag_synth.index_of(T.TRACKING_ERROR, m) for m in got]
+    assert ks == list(range(10, 30))  # steps 10..29, in order, none lost
+    ck = [bag_synth.index_of(T.CLOCK, c) for c in clocks]
+    assert ck == list(range(10, 30))  # the bag's own /clock, same steps
+    assert 'published 40 message(s)' in proc.log()
+
+
+@pytest.mark.graph
+def test_player_generates_clock_for_bag_without_one(ros_graph, ros_node, tmp_path):
+    from rosgraph_msgs.msg import Clock
+    from wmm_msgs.msg import TrackingError
+    bag = bag_synth.write_synthetic_bag(tmp_path / 'noclock', 20, [T.TRACKING_ERROR], with_clock=False)
+    got = ros_node.collect(T.TRACKING_ERROR, TrackingError, qos=1000)
+    clocks = ros_node.collect(T.CLOCK, Clock, qos=1000)
+    proc = ros_graph.start_command([str(executable_path('wmm_sim', 'player')), str(bag), '--rate', '2',
+                                    '--wait-subscribers', '1'], 'player')
+    ros_node.wait_for_messages(T.TRACKING_ERROR, 20, graph=ros_graph)
+    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    ros_node.spin_for(0.2)
+    assert proc.popen.returncode == 0, proc.log()
+    ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
+    assert ns == sorted(ns) and len(ns) >= 20
+    reader = BagReader(bag)
+    assert ns[-1] == reader.end_ns and ns[0] >= reader.start_ns  # bag (log) time, never ahead
+
+
+# ---------------------------------------------------------------- bad input
+def _one_error_line(res, *words):
+    assert res.returncode != 0
+    assert 'Traceback' not in res.stderr + res.stdout
+    errors = [ln for ln in res.stderr.splitlines() if 'error' in ln]
+    assert len(errors) == 1, res.stderr
+    for w in words:
+        assert w in errors[0], errors[0]
+
+
+def test_player_missing_bag(tmp_path):
+    _one_error_line(run_player(tmp_path / 'nope'), 'does not exist')
+
+
+def test_player_corrupt_bag(tmp_path):
+    d = tmp_path / 'garbage'
+    d.mkdir()
+    (d / 'garbage_0.mcap').write_bytes(b'not an mcap file at all' * 20)
+    _one_error_line(run_player(d), 'not a readable MCAP')
+
+
+def test_player_missing_topic(synth_bag):
+    _one_error_line(run_player(synth_bag, '--topics', T.ODOM), T.ODOM)
+
+
+def test_player_unknown_type(tmp_path):
+    bag = tmp_path / 'unknown'
+    with BagWriter(bag) as w:
+        w.add_topic('/mystery', 'nopkg_msgs/msg/Mystery', [default_qos_dict()],
+                    type_description_hash='RIHS01_' + '0' * 64, definition='int32 x\n')
+        w.write('/mystery', 1, b'\x00\x01\x00\x00\x05\x00\x00\x00')
+    _one_error_line(run_player(bag), 'nopkg_msgs/msg/Mystery', '--topics')
+
+
+def test_player_truncated_bag_plays_healthy_part(tmp_path, synth_bag):
+    bag = tmp_path / 'cut'
+    shutil.copytree(synth_bag, bag)
+    mcap = next(bag.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) * 2 // 3])
+    healthy = BagReader(bag)
+    assert healthy.damage and 0 < healthy.message_count < N * 4
+    res = run_player(bag, '--rate', '20')
+    assert res.returncode == 3
+    _one_error_line(res, 'damaged')
+    assert f'published {healthy.message_count} message(s)' in res.stdout

@@ -1,0 +1,242 @@
+"""Player: publishes a rosbag2 MCAP bag into a live graph (``ros2 bag play`` for this stack).
+
+Plays bags of :mod:`wmm_sim.nodes.recorder` and of ``ros2 bag record -s mcap`` (Jazzy). The CDR bytes
+are published as they are (raw publishers), with the bag's timing scaled by ``--rate``, from
+``--start`` seconds into the bag for ``--duration`` seconds, for the ``--topics`` chosen, renamed by
+``--remap a:=b``, ``--loop``-ed. ``/clock`` (so ``use_sim_time`` nodes follow): replayed from the bag
+when it recorded ``/clock``, else generated from the bag time (``--clock auto``, the default).
+
+Bad input (no such bag, corrupt, unknown message type, missing topic) -> one line
+``player: error: ...`` on stderr and exit 2. A damaged bag (truncated / no summary) plays its healthy
+part, then reports the damage in one line and exits 3.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Sequence, Tuple
+
+from wmm_control import topics as T
+from wmm_sim.bag import BagError, BagReader
+
+EXIT_BAD_INPUT = 2
+EXIT_DAMAGED = 3
+
+
+@dataclass
+class PlayPlan:
+    """What to publish: (bag time ns, output topic, cdr bytes), sorted by bag time."""
+
+    items: List[Tuple[int, str, bytes]]
+    types: Dict[str, str]                       # output topic -> type
+    qos: Dict[str, List[Dict[str, object]]]     # output topic -> offered profiles in the bag
+    start_ns: int                               # bag time that maps to playback start
+    end_ns: int
+    clock_from_bag: bool
+    damage: Optional[str] = None
+    counts: Dict[str, int] = field(default_factory=dict)
+
+
+def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
+    out = {}
+    for item in items:
+        src, sep, dst = item.partition(':=')
+        if not sep or not src or not dst:
+            raise BagError(f'--remap {item!r} is not of the form /from:=/to')
+        out[src] = dst
+    return out
+
+
+def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: float = 0.0,
+         duration_s: Optional[float] = None, remaps: Optional[Dict[str, str]] = None,
+         clock: str = 'auto') -> PlayPlan:
+    """Select and order the messages to play (ROS-free, so it is unit-testable)."""
+    if start_s < 0 or (duration_s is not None and duration_s <= 0):
+        raise BagError('--start must be >= 0 and --duration > 0')
+    if topics:
+        reader.require_topics(topics)
+        chosen = list(dict.fromkeys(topics))
+    else:
+        chosen = sorted(reader.topics)
+    if reader.start_ns is None:
+        raise BagError(f'bag {reader.path} has no messages' + (f' ({reader.damage})' if reader.damage else ''))
+    clock_from_bag = clock in ('auto', 'bag') and T.CLOCK in reader.topics
+    if clock == 'bag' and not clock_from_bag:
+        raise BagError(f'--clock bag: bag {reader.path} has no {T.CLOCK} topic')
+    if clock_from_bag and T.CLOCK not in chosen:
+        chosen.append(T.CLOCK)
+    if clock in ('generate', 'off') and T.CLOCK in chosen and not topics:
+        chosen.remove(T.CLOCK)  # replaced by generated clock (or none)
+    remaps = remaps or {}
+    t0 = reader.start_ns + int(round(start_s * 1e9))
+    t1 = None if duration_s is None else t0 + int(round(duration_s * 1e9))
+    items = [(m.log_time_ns, remaps.get(m.topic, m.topic), m.data)
+             for m in reader.messages(chosen, start_ns=t0, end_ns=t1)]
+    items.sort(key=lambda x: x[0])  # stable: equal times keep file (= receive) order
+    types = {remaps.get(t, t): reader.topics[t].type for t in chosen}
+    qos = {remaps.get(t, t): reader.topics[t].offered_qos_profiles for t in chosen}
+    counts: Dict[str, int] = {}
+    for _, topic, _ in items:
+        counts[topic] = counts.get(topic, 0) + 1
+    return PlayPlan(items, types, qos, t0, items[-1][0] if items else t0, clock_from_bag,
+                    reader.damage, counts)
+
+
+def publisher_qos(offered: List[Dict[str, object]], depth: int = 100):
+    """Offer what the original publishers offered (rosbag2 ``adapt_offer_to_recorded_offers``)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    reliable = not offered or all(p.get('reliability') != 'best_effort' for p in offered)
+    latched = bool(offered) and all(p.get('durability') == 'transient_local' for p in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def split_ros_args(argv: Sequence[str]) -> Tuple[List[str], List[str]]:
+    """(player arguments, ``--ros-args ...`` part); ``a:=b`` before --ros-args stays ours (--remap)."""
+    args = list(argv[1:])
+    if '--ros-args' in args:
+        i = args.index('--ros-args')
+        return args[:i], args[i:]
+    return args, []
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='player', description='Publish a rosbag2 MCAP bag into the graph.')
+    ap.add_argument('bag', help='bag directory (metadata.yaml + .mcap) or .mcap file')
+    ap.add_argument('--rate', type=float, default=1.0, help='playback speed factor (>0, default 1)')
+    ap.add_argument('--start', type=float, default=0.0, help='start this many seconds into the bag')
+    ap.add_argument('--duration', type=float, default=None, help='play this many seconds of the bag')
+    ap.add_argument('--topics', nargs='+', default=None, help='topics to play (default: all)')
+    ap.add_argument('--remap', action='append', default=[], metavar='FROM:=TO', help='rename a topic')
+    ap.add_argument('--loop', action='store_true', help='start again at the end (until Ctrl-C)')
+    ap.add_argument('--loops', type=int, default=None, help='with --loop: stop after this many passes')
+    ap.add_argument('--clock', choices=['auto', 'bag', 'generate', 'off'], default='auto',
+                    help='/clock: auto = the bag\'s /clock if recorded, else generated from bag time')
+    ap.add_argument('--clock-hz', type=float, default=100.0, help='rate of the generated /clock')
+    ap.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
+                    help='before playing, wait until every played topic has N matched subscriptions')
+    ap.add_argument('--wait-timeout', type=float, default=30.0, help='limit of --wait-subscribers [s]')
+    ap.add_argument('--delay', type=float, default=0.0, help='sleep before playing [s]')
+    return ap
+
+
+def _validate(opts) -> None:
+    if not opts.rate > 0:
+        raise BagError('--rate must be > 0')
+    if not opts.clock_hz > 0:
+        raise BagError('--clock-hz must be > 0')
+
+
+class Player:
+    """Publishes a :class:`PlayPlan` from an rclpy node (created here)."""
+
+    def __init__(self, node, the_plan: PlayPlan, clock_mode: str, clock_hz: float):
+        from rosgraph_msgs.msg import Clock
+        self.node = node
+        self.plan = the_plan
+        self._clock_msg = Clock
+        self.pubs = {}
+        for topic, type_name in the_plan.types.items():
+            try:
+                cls = T.message_class(type_name)
+            except (ImportError, AttributeError, ValueError) as exc:
+                raise BagError(f'topic {topic} has type {type_name}, which is not installed here '
+                               f'(leave it out with --topics)') from exc
+            self.pubs[topic] = node.create_publisher(cls, topic, publisher_qos(the_plan.qos.get(topic, [])))
+        self.generate_clock = clock_mode in ('auto', 'generate') and not the_plan.clock_from_bag
+        self._clock_pub = (node.create_publisher(Clock, T.CLOCK, publisher_qos([]))
+                           if self.generate_clock and T.CLOCK not in self.pubs else None)
+        self._clock_period_ns = int(1e9 / clock_hz)
+        self.published: Dict[str, int] = {}
+
+    def wait_for_subscribers(self, n: int, timeout: float) -> None:
+        import rclpy
+        pubs = list(self.pubs.items()) + ([(T.CLOCK, self._clock_pub)] if self._clock_pub else [])
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if all(p.get_subscription_count() >= n for _, p in pubs):
+                return
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        short = [t for t, p in pubs if p.get_subscription_count() < n]
+        raise BagError(f'no {n} subscriber(s) on {", ".join(short)} after {timeout:.0f} s')
+
+    def _publish_clock(self, t_ns: int) -> None:
+        msg = self._clock_msg()
+        msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self._clock_pub.publish(msg)
+
+    def play_once(self, rate: float) -> None:
+        wall0 = time.monotonic()
+        last_clock = None
+        for t_ns, topic, data in self.plan.items:
+            due = wall0 + (t_ns - self.plan.start_ns) / 1e9 / rate
+            while True:
+                now = time.monotonic()
+                if self._clock_pub is not None:
+                    bag_now = self.plan.start_ns + int((now - wall0) * rate * 1e9)
+                    bag_now = min(bag_now, t_ns)
+                    if last_clock is None or bag_now - last_clock >= self._clock_period_ns:
+                        self._publish_clock(bag_now)
+                        last_clock = bag_now
+                if now >= due:
+                    break
+                time.sleep(min(due - now, self._clock_period_ns / 1e9 / rate))
+            if self._clock_pub is not None and (last_clock is None or last_clock < t_ns):
+                self._publish_clock(t_ns)  # /clock never lags the message being published
+                last_clock = t_ns
+            self.pubs[topic].publish(data)
+            self.published[topic] = self.published.get(topic, 0) + 1
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    argv = list(sys.argv if argv is None else argv)
+    own, ros = split_ros_args(argv)
+    opts = build_parser().parse_args(own)
+    node = None
+    player = None
+    try:
+        _validate(opts)
+        reader = BagReader(opts.bag)
+        the_plan = plan(reader, opts.topics, opts.start, opts.duration, parse_remaps(opts.remap), opts.clock)
+        rclpy.init(args=[argv[0]] + ros)  # our a:=b remaps are ours, not rcl's
+        node = rclpy.create_node('wmm_player')
+        player = Player(node, the_plan, opts.clock, opts.clock_hz)
+        if opts.wait_subscribers > 0:
+            player.wait_for_subscribers(opts.wait_subscribers, opts.wait_timeout)
+        if opts.delay > 0:
+            time.sleep(opts.delay)
+        passes = 0
+        while True:
+            player.play_once(opts.rate)
+            passes += 1
+            if not opts.loop or (opts.loops is not None and passes >= opts.loops):
+                break
+        summary = ', '.join(f'{t}: {n}' for t, n in sorted(player.published.items()))
+        print(f'player: published {sum(player.published.values())} message(s) ({summary})', flush=True)
+        if the_plan.damage:
+            print(f'player: error: damaged bag, played its healthy part: {the_plan.damage}',
+                  file=sys.stderr, flush=True)
+            return EXIT_DAMAGED
+        return 0
+    except BagError as exc:
+        print(f'player: error: {exc}', file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            # let reliable late messages drain to their readers before the publishers disappear
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end and rclpy.ok():
+                rclpy.spin_once(node, timeout_sec=0.05)
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
