@@ -129,6 +129,16 @@ def test_physics_is_independent_of_the_control_rate():
         np.testing.assert_allclose(f, finals[0], rtol=0, atol=1e-12)
 
 
+def test_any_control_period_advances_without_drift():
+    ref = Plant(PlantConfig(), moving_state())
+    ref.step_for(1.0, (0.2, 0.1), (0.01, 0.0, 0.0))
+    p = Plant(PlantConfig(), moving_state())
+    for _ in range(300):                          # 300 Hz: 3.33 physics steps per period
+        p.step_for(1.0 / 300.0, (0.2, 0.1), (0.01, 0.0, 0.0))
+    assert p.t == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(p.state.as_list(), ref.state.as_list(), rtol=0, atol=1e-13)
+
+
 def test_torque_limit_and_joint_stops_and_rate_limit():
     cfg = PlantConfig(max_wheel_torque=0.5, max_joint_rate=1.0)
     p = Plant(cfg, PlantState())
@@ -207,4 +217,10 @@ def test_ground_truth_accessors_are_consistent():
     fd = (np.array(p.torch_pose()) - pose0) / 0.001
     np.testing.assert_allclose(fd, vel, atol=2e-5)
     assert p.torch_pose() == pytest.approx(kinematics.torch_world_pose(p.platform_pose, p.theta, G))
+    # speed along a straight seam through the torch, heading along +X: the X component
+    from wmm_sim.seams import Seam
+    s = np.linspace(0.0, 2.0, 101)
+    line = Seam('line', s - 1.0 + p.torch_pose()[0], s - 1.0 + p.torch_pose()[0], np.full(101, p.torch_pose()[1]),
+                np.zeros(101), np.zeros(101))
+    assert p.torch_speed_along_seam(line) == pytest.approx(p.torch_velocity()[0], abs=1e-12)
     assert Plant(PlantConfig()).platform_error() == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)

@@ -168,6 +168,7 @@ class Plant:
         self._k = 0                     # physics step counter: t = t0 + k dt (no drift)
         st = state or PlantState()
         self._t0 = st.t
+        self._goal = st.t               # accumulated target time of step_for
         self._y = st.as_list()
         self._check_finite(self._y, 'initial state')
         self.tau_applied = (0.0, 0.0)
@@ -189,7 +190,7 @@ class Plant:
         y = state.as_list()
         self._check_finite(y, 'state')
         self._y = y
-        self._t0, self._k = state.t, 0
+        self._t0, self._k, self._goal = state.t, 0, state.t
 
     @staticmethod
     def _check_finite(y, what):
@@ -198,33 +199,36 @@ class Plant:
 
     # --- integration -----------------------------------------------------------------------------
     def _inputs(self, tau, theta_dot_cmd):
-        """Clip/validate the commands; a non-finite command becomes the safe zero command."""
+        """Clip/validate the commands; a non-finite or malformed command becomes the safe zero."""
         cfg = self.config
-        fault = []
+        fault = ''
+        isf = math.isfinite
         try:
             tr, tl = float(tau[0]), float(tau[1])
         except (TypeError, ValueError, IndexError):
             tr = tl = float('nan')
-        if not (math.isfinite(tr) and math.isfinite(tl)):
-            fault.append(f'wheel torque command {tau!r} not finite: applying zero torque')
+        if not (isf(tr) and isf(tl)):
+            fault = f'wheel torque command {tau!r} not finite: applying zero torque'
             tr = tl = 0.0
         try:
-            rates = [float(v) for v in theta_dot_cmd]
-            if len(rates) != 3:
-                raise ValueError
+            r0, r1, r2 = theta_dot_cmd
+            r0, r1, r2 = float(r0), float(r1), float(r2)
         except (TypeError, ValueError):
-            rates = [float('nan')] * 3
-        if not all(math.isfinite(v) for v in rates):
-            fault.append(f'joint rate command {theta_dot_cmd!r} not finite/3-vector: holding the arm')
-            rates = [0.0, 0.0, 0.0]
+            r0 = r1 = r2 = float('nan')
+        if not (isf(r0) and isf(r1) and isf(r2)):
+            msg = f'joint rate command {theta_dot_cmd!r} not a finite 3-vector: holding the arm'
+            fault = f'{fault}; {msg}' if fault else msg
+            r0 = r1 = r2 = 0.0
         m = cfg.max_wheel_torque
         self.torque_saturated = abs(tr) > m or abs(tl) > m
-        tr, tl = max(-m, min(m, tr)), max(-m, min(m, tl))
+        if self.torque_saturated:
+            tr, tl = max(-m, min(m, tr)), max(-m, min(m, tl))
         mr = cfg.max_joint_rate
-        self.rate_saturated = any(abs(v) > mr for v in rates)
-        rates = tuple(max(-mr, min(mr, v)) for v in rates)
-        self.input_fault = '; '.join(fault)
-        return (tr, tl), rates
+        self.rate_saturated = abs(r0) > mr or abs(r1) > mr or abs(r2) > mr
+        if self.rate_saturated:
+            r0, r1, r2 = (max(-mr, min(mr, v)) for v in (r0, r1, r2))
+        self.input_fault = fault
+        return (tr, tl), (r0, r1, r2)
 
     def _compile_model(self) -> None:
         """Constants of ``platform_model`` for the inner loop: M-bar (constant), the V-bar slope
@@ -332,17 +336,22 @@ class Plant:
         self._k += 1
 
     def step_for(self, duration: float, tau, theta_dot_cmd) -> PlantState:
-        """Hold (tau_rw, tau_lw) [N m] and (th1', th2', th3') [rad/s] for ``duration`` [s] (rounded to
-        whole physics steps, at least one) and integrate. Returns the new state."""
-        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        """Hold (tau_rw, tau_lw) [N m] and (th1', th2', th3') [rad/s] for ``duration`` [s] and
+        integrate. The target times accumulate and the plant advances by whole physics steps to the
+        grid point nearest the target, so any control period works without drift (a period that is
+        a multiple of dt gives exactly period/dt steps). Returns the new state."""
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)) \
+                or not math.isfinite(duration) or duration <= 0:
             raise ValueError(f'duration must be a positive finite number of seconds, got {duration!r}')
         tau_c, cmd = self._inputs(tau, theta_dot_cmd)
         self.tau_applied, self.rate_cmd_applied = tau_c, cmd
-        n = max(1, int(round(duration / self.dt)))
+        self._goal += duration
+        n = int(round((self._goal - self._t0) / self.dt)) - self._k
         for _ in range(n):
             self._rk4(tau_c, cmd)
-        if not all(math.isfinite(v) for v in self._y):
-            raise FloatingPointError(f'plant state diverged at t = {self.t:.4f} s: {self._y!r}')
+        y = self._y
+        if not math.isfinite(sum(y)):
+            raise FloatingPointError(f'plant state diverged at t = {self.t:.4f} s: {y!r}')
         return self.state
 
     # --- ground truth ----------------------------------------------------------------------------
@@ -395,9 +404,13 @@ class Plant:
         from .sensors import touch_contact
         return touch_contact(seam, self.torch_pose(), roller_radius, s_guess=s_guess)
 
-    def torch_speed_along_seam(self, seam, s: float) -> float:
-        """v_E: torch velocity projected on the seam tangent at arc length s [m/s]."""
+    def torch_speed_along_seam(self, seam, s: Optional[float] = None) -> float:
+        """v_E: torch velocity projected on the seam tangent at arc length s [m/s] (default: at the
+        foot of the perpendicular from the torch tip)."""
         vx, vy, _ = self.torch_velocity()
+        if s is None:
+            x, y, _ = self.torch_pose()
+            s = seam.project(x, y).s
         th = seam.tangent_angle(s)
         return vx * math.cos(th) + vy * math.sin(th)
 

@@ -79,24 +79,28 @@ def unit(name: str) -> str:
 
 
 class SeriesRecorder:
-    """Collects one row per control step into Python lists, then hands out numpy arrays."""
+    """Collects one row (a dict with every signal) per control step, then hands out numpy arrays."""
 
     def __init__(self):
-        self._cols: Dict[str, list] = {k: [] for k in SIGNALS}
+        self._rows: list = []
+        self._checked = False
 
     def append(self, row: Mapping[str, float]) -> None:
-        missing = self._cols.keys() - row.keys()
-        if missing:
-            raise KeyError(f'series row misses {sorted(missing)}')
-        for k, col in self._cols.items():
-            col.append(row[k])
+        if not self._checked:                  # the first row fixes the layout: check it once
+            missing = SIGNALS.keys() - row.keys()
+            if missing:
+                raise KeyError(f'series row misses {sorted(missing)}')
+            self._checked = True
+        self._rows.append(row)
 
     def __len__(self) -> int:
-        return len(self._cols['t'])
+        return len(self._rows)
 
     def arrays(self) -> Dict[str, np.ndarray]:
-        return {k: np.asarray(v, dtype=bool if k in BOOL_SIGNALS else float)
-                for k, v in self._cols.items()}
+        rows = self._rows
+        return {k: np.fromiter((r[k] for r in rows), dtype=bool if k in BOOL_SIGNALS else float,
+                               count=len(rows))
+                for k in SIGNALS}
 
 
 def validate_series(series: Mapping[str, np.ndarray]) -> int:
