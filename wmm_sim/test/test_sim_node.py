@@ -1,0 +1,156 @@
+"""The sim node's lockstep protocol, against a fake controller in the test process.
+
+The fake plays both controllers: it holds the sensor sets the sim publishes and answers (or does not
+answer) with commands stamped as it chooses. The sim must publish t_{k+1} only after BOTH commands
+stamped t_k arrived, ignore commands with any other stamp, and finish the weld with exit code 0 and
+a complete series.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+
+# pytest's importlib mode registers the source dir wmm_sim/ as a namespace package: use the real one
+if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:
+    sys.modules.pop('wmm_sim', None)
+    importlib.import_module('wmm_sim')
+
+import numpy as np
+import pytest
+
+from wmm_control import topics
+from wmm_sim.sim_core import load_series  # noqa: E402
+
+pytestmark = pytest.mark.graph
+
+RATE = 50.0
+DURATION = 0.2                   # 10 control periods -> rows t_0 .. t_10
+N_STEPS = int(round(DURATION * RATE))
+NS = 1_000_000_000
+
+
+def _t(k: int) -> int:
+    return int(round(k * NS / RATE))
+
+
+@pytest.fixture
+def fake(ros_node):
+    from sensor_msgs.msg import JointState
+    from wmm_msgs.msg import JointVelocityCommand, TrackingError, WheelEncoders, WheelTorqueCommand
+    node = ros_node.node
+    f = type('Fake', (), {})()
+    f.probe = ros_node
+    f.errors = ros_node.collect(topics.TRACKING_ERROR, TrackingError)
+    f.joints = ros_node.collect(topics.JOINT_STATES, JointState)
+    f.encoders = ros_node.collect(topics.WHEEL_ENCODERS, WheelEncoders)
+    f.arm = node.create_publisher(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, topics.QOS_DEPTH)
+    f.base = node.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, topics.QOS_DEPTH)
+
+    def stamp_of(m):
+        return m.header.stamp.sec * NS + m.header.stamp.nanosec
+
+    def send_arm(t_ns, rates=(0.0, 0.0, 0.0)):
+        m = JointVelocityCommand()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, NS)
+        m.velocity = list(rates)
+        f.arm.publish(m)
+
+    def send_base(t_ns, tau=(0.0, 0.0)):
+        m = WheelTorqueCommand()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, NS)
+        m.right_torque, m.left_torque = tau
+        f.base.publish(m)
+
+    def stamps():
+        return [stamp_of(m) for m in f.errors]
+
+    f.stamp_of, f.send_arm, f.send_base, f.stamps = stamp_of, send_arm, send_base, stamps
+    return f
+
+
+def _start_sim(ros_graph, tmp_path, **extra):
+    params = dict(duration_s=DURATION, control_rate_hz=RATE, sensors='ideal',
+                  expect_subscribers=[f'{topics.TRACKING_ERROR}=1', f'{topics.JOINT_STATES}=1',
+                                      f'{topics.WHEEL_ENCODERS}=1'],
+                  expect_publishers=[f'{topics.ARM_JOINT_VELOCITY_CMD}=1', f'{topics.BASE_WHEEL_TORQUE_CMD}=1'],
+                  startup_settle_s=0.2, series_path=str(tmp_path / 'series.npz'),
+                  stats_path=str(tmp_path / 'stats.json'))
+    params.update(extra)
+    return ros_graph.start('wmm_sim', 'sim', name=topics.SIM, params=params)
+
+
+def _wait_stamp(fake, t_ns, graph, timeout=30.0):
+    from wmm_control.testing.graph import wait_until
+    wait_until(lambda: t_ns in fake.stamps(), timeout, fake.probe.spin, f'sensor set stamped {t_ns / NS:.3f} s',
+               on_timeout=graph.report)
+
+
+def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_node, fake, tmp_path):
+    proc = _start_sim(ros_graph, tmp_path)
+    _wait_stamp(fake, _t(0), ros_graph)
+    # every sensor of t_0 is there, stamped exactly t_0
+    ros_node.wait_for_messages(topics.JOINT_STATES, 1, graph=ros_graph)
+    ros_node.wait_for_messages(topics.WHEEL_ENCODERS, 1, graph=ros_graph)
+    assert fake.stamp_of(fake.joints[0]) == _t(0) and fake.stamp_of(fake.encoders[0]) == _t(0)
+
+    # only the arm command: the sim must not advance
+    fake.send_arm(_t(0))
+    ros_node.spin_for(1.0)
+    assert fake.stamps() == [_t(0)], 'advanced without the wheel-torque command'
+    # a torque command with a wrong stamp (the future step, and an old one) does not count
+    fake.send_base(_t(1))
+    fake.send_base(_t(0) + 1)
+    ros_node.spin_for(1.0)
+    assert fake.stamps() == [_t(0)], 'advanced on a command stamped for another step'
+    # the right stamp completes the set: exactly one new step
+    fake.send_base(_t(0))
+    _wait_stamp(fake, _t(1), ros_graph)
+    ros_node.spin_for(0.5)
+    assert fake.stamps() == [_t(0), _t(1)]
+
+    # answer the rest of the weld in order: one step per complete answer, never skipping
+    for k in range(1, N_STEPS + 1):
+        _wait_stamp(fake, _t(k), ros_graph)
+        fake.send_base(_t(k), (0.01, 0.01))
+        fake.send_arm(_t(k))
+    proc.popen.wait(timeout=30)
+    assert proc.popen.returncode == 0, ros_graph.report()
+    assert fake.stamps() == [_t(k) for k in range(N_STEPS + 1)]
+
+    series = load_series(tmp_path / 'series.npz')
+    assert len(series['t']) == N_STEPS + 1
+    np.testing.assert_allclose(series['t'], np.arange(N_STEPS + 1) / RATE)
+    assert series['tau_rw'][0] == 0.0 and np.all(series['tau_rw'][1:] == 0.01)
+    # the torque moved the platform forward (the commands were applied, zero-order hold)
+    assert series['v_P'][-1] > 0.0
+    stats = json.loads((tmp_path / 'stats.json').read_text())
+    assert stats['completed'] and stats['steps'] == N_STEPS + 1
+    assert stats['ignored_commands'] >= 2
+
+
+def test_bad_parameter_exits_2_with_the_valid_values(ros_graph, tmp_path):
+    proc = _start_sim(ros_graph, tmp_path, seam='no_such_seam')
+    proc.popen.wait(timeout=30)
+    assert proc.popen.returncode == 2
+    log = proc.log()
+    assert 'no_such_seam' in log and 'straight_arc_1m' in log
+
+
+def test_nan_command_is_applied_as_zero_and_reported(ros_graph, ros_node, fake, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
+    proc = _start_sim(ros_graph, tmp_path)
+    for k in range(N_STEPS + 1):
+        _wait_stamp(fake, _t(k), ros_graph)
+        fake.send_arm(_t(k), (float('nan'), 0.0, 0.0))
+        fake.send_base(_t(k), (float('nan'), 0.0))
+    proc.popen.wait(timeout=30)
+    assert proc.popen.returncode == 0, ros_graph.report()
+    ros_node.spin_for(0.2)
+    messages = [s.message for d in diags for s in d.status if s.name == topics.SIM]
+    assert any('not finite' in m for m in messages), messages
+    stats = json.loads((tmp_path / 'stats.json').read_text())
+    assert stats['command_faults'] == N_STEPS
+    series = load_series(tmp_path / 'series.npz')
+    assert np.all(np.isfinite(series['X_P'])) and series['v_P'][-1] == 0.0

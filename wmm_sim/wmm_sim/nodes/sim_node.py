@@ -1,0 +1,635 @@
+"""sim node (executable ``sim``, node name ``wmm_sim``): the robot's hardware, simulated, on the topic contract.
+
+Thin ROS glue over :class:`wmm_sim.sim_core.SimCore` (plant, sensors, the drivers' conversions). It
+publishes only what the hardware would produce (``TOUCH_SENSOR_RAW``, ``TRACKING_ERROR``,
+``JOINT_STATES``, ``WHEEL_ENCODERS``, ``ODOM``: the same values the drivers publish from the same board
+readings), plus simulation-only ground truth (``SIM_GROUND_TRUTH``, ``SIM_TRUE_TRACKING_ERROR``,
+``SIM_MARKERS`` at 2 Hz sim time), ``CLOCK`` and ``DIAGNOSTICS``; it subscribes to the two commands
+``ARM_JOINT_VELOCITY_CMD`` and ``BASE_WHEEL_TORQUE_CMD``.
+
+Modes (parameter ``mode``):
+- ``lockstep`` (default; doc/ARCHITECTURE.md "Lockstep protocol"): publish /clock = t_k and the sensor
+  set stamped t_k, wait for BOTH commands stamped t_k, integrate one control period, repeat. Event
+  driven (the next step is published from the callback of the command that completes the set), so it
+  runs as fast as the graph answers; it never skips a step (a wall-clock stall is reported on
+  /diagnostics). Before t_0 it waits until the expected subscribers/publishers are matched
+  (``expect_subscribers``/``expect_publishers``, 'topic=count'), so no message of the run is lost.
+- ``realtime``: a steady-clock timer at the control rate; each tick integrates with the latest
+  commands (zero-order hold; zero before the first) and publishes the next step; late ticks are
+  caught up and counted as missed periods. Controllers run with ``trigger: timer``.
+
+At the end of the weld (t_N = duration) it publishes a final diagnostic, writes the series
+(``series_path``, .npz with the ``wmm_sim.series`` signals) and the run statistics (``stats_path``,
+JSON: steps, wall time, real-time factor, stalls, command latencies) and exits with code 0
+(``exit_on_done: false`` keeps it up, idle). Exit code 2: a bad parameter; 1: the plant failed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker, MarkerArray
+from wmm_msgs.msg import (JointVelocityCommand, PlatformError, TouchSensorRaw, TrackingError, WheelEncoders,
+                          WheelTorqueCommand)
+from geometry_msgs.msg import TwistStamped
+
+from wmm_control import topics
+from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_series
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+MODES = ('lockstep', 'realtime')
+EXECUTORS = ('events', 'single')
+DEFAULT_EXECUTOR = 'single'
+
+# what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
+DEFAULT_EXPECT_SUBSCRIBERS = (f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2',
+                              f'{topics.WHEEL_ENCODERS}=1')
+DEFAULT_EXPECT_PUBLISHERS = (f'{topics.ARM_JOINT_VELOCITY_CMD}=1', f'{topics.BASE_WHEEL_TORQUE_CMD}=1')
+
+
+class ConfigError(Exception):
+    """A parameter given at start is unusable (main prints it as one sentence, exit code 2)."""
+
+
+def parse_expectations(items: Sequence[str], what: str) -> Dict[str, int]:
+    """['/wmm/tracking_error=2', ...] -> {topic: count}; ConfigError naming a malformed item."""
+    out: Dict[str, int] = {}
+    for item in items:
+        item = item.strip()
+        if not item:
+            continue
+        topic, sep, count = item.rpartition('=')
+        try:
+            n = int(count)
+        except ValueError:
+            n = -1
+        if not sep or not topic.startswith('/') or n < 0:
+            raise ConfigError(f"{what} item {item!r} must be '/topic=count' (count >= 0)")
+        out[topic] = n
+    return out
+
+
+def to_time(t_ns: int) -> Time:
+    return Time(sec=t_ns // NS, nanosec=t_ns % NS)
+
+
+def _percentiles(xs: List[float]) -> Dict[str, Optional[float]]:
+    if not xs:
+        return {'n': 0, 'p50_ms': None, 'p99_ms': None, 'max_ms': None}
+    s = sorted(xs)
+    pick = lambda q: s[min(len(s) - 1, int(round(q * (len(s) - 1))))] * 1e3  # noqa: E731
+    return {'n': len(s), 'p50_ms': pick(0.5), 'p99_ms': pick(0.99), 'max_ms': s[-1] * 1e3}
+
+
+class SimNode(Node):
+    """The simulated WMM hardware (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(topics.SIM, **kwargs)
+        self._declare()
+        p = lambda name: self.get_parameter(name).value  # noqa: E731
+        from wmm_sim.scenario import Scenario
+        try:
+            self.scenario = Scenario(seam=p('seam'), duration_s=float(p('duration_s')), profile=p('profile'),
+                                     ic=p('ic'), control_rate_hz=float(p('control_rate_hz')),
+                                     sensors=p('sensors'), disturbance=p('disturbance'), seed=int(p('seed')),
+                                     physics_rate_hz=float(p('physics_rate_hz')))
+        except ValueError as exc:
+            raise ConfigError(f'bad scenario parameter: {exc}') from None
+        self.mode = p('mode')
+        if self.mode not in MODES:
+            raise ConfigError(f'mode = {self.mode!r} is not valid; valid values: {", ".join(MODES)}')
+        self.expect_subs = parse_expectations(p('expect_subscribers'), 'expect_subscribers')
+        self.expect_pubs = parse_expectations(p('expect_publishers'), 'expect_publishers')
+        self.series_path = p('series_path')
+        self.stats_path = p('stats_path')
+        self.exit_on_done = bool(p('exit_on_done'))
+        self.stall_warn_s = float(p('stall_warn_s'))
+        self.startup_settle_s = float(p('startup_settle_s'))
+        self.core = SimCore(self.scenario, record=bool(self.series_path))
+        rate = self.scenario.control_rate_hz
+        self.marker_every = max(1, int(round(rate / float(p('marker_rate_hz')))))
+        self.done_future = Future()
+        self.exit_code = 0
+
+        q = topics.QOS_DEPTH
+        pub = self.create_publisher
+        self._clock_pub = pub(ClockMsg, topics.CLOCK, q)
+        self._raw_pub = pub(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, q)
+        self._err_pub = pub(TrackingError, topics.TRACKING_ERROR, q)
+        self._js_pub = pub(JointState, topics.JOINT_STATES, q)
+        self._enc_pub = pub(WheelEncoders, topics.WHEEL_ENCODERS, q)
+        self._odom_pub = pub(Odometry, topics.ODOM, q)
+        self._truth_pub = pub(Odometry, topics.SIM_GROUND_TRUTH, q)
+        self._true_err_pub = pub(TrackingError, topics.SIM_TRUE_TRACKING_ERROR, q)
+        self._marker_pub = pub(MarkerArray, topics.SIM_MARKERS, q)
+        self._diag_pub = pub(DiagnosticArray, topics.DIAGNOSTICS, q)
+        self._publishers_all = [self._clock_pub, self._raw_pub, self._err_pub, self._js_pub, self._enc_pub,
+                                self._odom_pub, self._truth_pub, self._true_err_pub, self._marker_pub,
+                                self._diag_pub]
+        self.create_subscription(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, self._on_arm, q)
+        self.create_subscription(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, self._on_base, q)
+        # controller internals for the series only (never gate the lockstep)
+        if self.series_path:
+            self.create_subscription(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100)
+            self.create_subscription(TwistStamped, topics.PLATFORM_MOTION, self._on_platform_motion, 100)
+        self._init_messages()
+
+        # run state
+        self.started = False
+        self.finished = False
+        self._arm: Optional[JointVelocityCommand] = None
+        self._base: Optional[WheelTorqueCommand] = None
+        self._wait_t: Optional[int] = None
+        self._published_wall = 0.0
+        self._wait_since = time.monotonic()
+        self._stalled = False
+        self.stalls = 0
+        self.ignored_commands = 0
+        self.missed_periods = 0
+        self._round_trips: List[float] = []     # lockstep: sensor set published -> both commands in
+        self._latencies: List[float] = []       # every command: last sensor publication -> arrival
+        self._t_start_wall: Optional[float] = None
+        self._t_end_wall: Optional[float] = None
+        self._level, self._message = WARN, 'waiting for the graph'
+        self._fatal = ''
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = steady
+        self._settle_since: Optional[float] = None
+        self._start_timer = self.create_timer(0.02, self._try_start, clock=steady)
+        self.create_timer(0.2, self._supervise, clock=steady)
+        self._diag_ticks = 0
+        self._rt_timer = None
+        self.get_logger().info(f'{self.mode} simulation of {self.scenario.name}, {self.core.n_steps} steps; '
+                               f'waiting for subscribers {self.expect_subs} and publishers {self.expect_pubs}')
+
+    # ------------------------------------------------------------------ parameters
+    def _declare(self) -> None:
+        from wmm_control.params import PROFILES
+        from wmm_sim.plant import DISTURBANCE_KINDS
+        from wmm_sim.scenario import CONTROL_RATE_RANGE, DURATION_RANGE, INITIAL_CONDITIONS
+        from wmm_sim.seams import SEAMS
+        from wmm_sim.sensors import SENSOR_MODES
+
+        def d(name, default, text, rng=None, read_only=True):
+            desc = ParameterDescriptor(description=text, read_only=read_only)
+            if rng is not None and isinstance(default, float):
+                desc.floating_point_range = [FloatingPointRange(from_value=rng[0], to_value=rng[1])]
+            elif rng is not None and isinstance(default, int) and not isinstance(default, bool):
+                desc.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
+            self.declare_parameter(name, default, desc)
+
+        choices = lambda xs: ' | '.join(sorted(xs))  # noqa: E731
+        d('seam', 'straight_arc_1m', 'seam (path library wmm_sim.seams): ' + choices(SEAMS))
+        d('duration_s', 60.0, 'weld duration [s]', DURATION_RANGE)
+        d('profile', 'production', 'robot/controller profile: ' + choices(PROFILES))
+        d('ic', 'table2', 'initial condition: ' + choices(INITIAL_CONDITIONS))
+        d('control_rate_hz', 100.0, 'control period = 1 / rate; sensors are published at this rate [Hz]',
+          CONTROL_RATE_RANGE)
+        d('physics_rate_hz', 1000.0, 'RK4 physics rate (a multiple of control_rate_hz) [Hz]', (1000.0, 20000.0))
+        d('sensors', 'quantised', 'sensor model: ' + choices(SENSOR_MODES))
+        d('disturbance', 'none', 'platform disturbance: ' + choices(DISTURBANCE_KINDS))
+        d('seed', 0, 'seed of sensor noise and random disturbances', (0, 2 ** 31 - 1))
+        d('mode', 'lockstep', 'lockstep (wait for both commands each step) | realtime (wall-clock pacing)')
+        d('expect_subscribers', list(DEFAULT_EXPECT_SUBSCRIBERS),
+          "lockstep: wait before t_0 until each 'topic=count' has that many subscribers")
+        d('expect_publishers', list(DEFAULT_EXPECT_PUBLISHERS),
+          "lockstep: wait before t_0 until each 'topic=count' has that many publishers")
+        d('startup_settle_s', 0.3, 'wall time to wait after the graph matched, before t_0 [s]', (0.0, 10.0))
+        d('stall_warn_s', 2.0, 'lockstep: waiting this long for a command is reported as a stall [s]',
+          (0.05, 600.0))
+        d('marker_rate_hz', 2.0, 'rate of /wmm/sim/markers in sim time [Hz]', (0.1, 50.0))
+        d('series_path', '', "write the run's series (.npz) here at the end ('' = do not record)")
+        d('stats_path', '', "write the run statistics (JSON) here at the end ('' = none)")
+        d('exit_on_done', True, 'exit (code 0) when the weld duration is reached; false: stay up idle')
+
+    # ------------------------------------------------------------------ messages (allocated once)
+    def _init_messages(self) -> None:
+        self._m_clock = ClockMsg()
+        self._m_raw = TouchSensorRaw()
+        self._m_raw.header.frame_id = topics.TORCH_FRAME
+        self._m_raw.adc_max = int(self.core.touch_cal.adc_max)
+        self._m_err = TrackingError()
+        self._m_err.header.frame_id = topics.TORCH_FRAME
+        self._m_js = JointState()
+        self._m_js.header.frame_id = topics.PLATFORM_FRAME
+        self._m_js.name = list(topics.JOINT_NAMES)
+        self._m_enc = WheelEncoders()
+        self._m_enc.header.frame_id = topics.PLATFORM_FRAME
+        self._m_enc.ticks_per_rev = int(self.core.enc_cal.ticks_per_rev)
+        self._m_odom = Odometry()
+        self._m_odom.header.frame_id = topics.WORLD_FRAME
+        self._m_odom.child_frame_id = topics.PLATFORM_FRAME
+        self._m_truth = Odometry()
+        self._m_truth.header.frame_id = topics.WORLD_FRAME
+        self._m_truth.child_frame_id = topics.PLATFORM_FRAME
+        self._m_true_err = TrackingError()
+        self._m_true_err.header.frame_id = topics.TORCH_FRAME
+        self._m_markers = self._make_markers()
+
+    def _make_markers(self) -> MarkerArray:
+        pts = self.core.seam.sample(n=400)
+        seam = Marker(ns='seam', id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+        seam.points = [Point(x=float(r[0]), y=float(r[1]), z=0.0) for r in pts]
+        seam.scale.x = 0.003
+        seam.color.r, seam.color.g, seam.color.b, seam.color.a = 0.9, 0.9, 0.9, 1.0
+        ref = Marker(ns='reference', id=1, type=Marker.SPHERE, action=Marker.ADD)
+        ref.scale.x = ref.scale.y = ref.scale.z = 0.01
+        ref.color.r, ref.color.a = 1.0, 1.0
+        robot = Marker(ns='platform', id=2, type=Marker.CUBE, action=Marker.ADD)
+        g = self.core.geometry
+        robot.scale.x, robot.scale.y, robot.scale.z = 0.3, 2.0 * g.b, 0.1
+        robot.color.b, robot.color.a = 1.0, 0.6
+        torch = Marker(ns='torch', id=3, type=Marker.ARROW, action=Marker.ADD)
+        torch.scale.x, torch.scale.y, torch.scale.z = 0.05, 0.006, 0.006
+        torch.color.g, torch.color.a = 1.0, 1.0
+        arr = MarkerArray(markers=[seam, ref, robot, torch])
+        for m in arr.markers:
+            m.header.frame_id = topics.WORLD_FRAME
+            m.pose.orientation.w = 1.0
+        return arr
+
+    # ------------------------------------------------------------------ start-up
+    def _missing(self) -> List[str]:
+        out = []
+        for topic, n in self.expect_subs.items():
+            have = self.count_subscribers(topic)
+            if have < n:
+                out.append(f'{topic}: {have}/{n} subscribers')
+        for topic, n in self.expect_pubs.items():
+            have = self.count_publishers(topic)
+            if have < n:
+                out.append(f'{topic}: {have}/{n} publishers')
+        return out
+
+    def _try_start(self) -> None:
+        if self.started:
+            return
+        missing = self._missing() if self.mode == 'lockstep' else []
+        now = time.monotonic()
+        if missing:
+            self._settle_since = None
+            msg = 'waiting for the graph: ' + ', '.join(missing)
+            if msg != self._message:
+                self._set_status(WARN, msg)
+            return
+        if self._settle_since is None:
+            self._settle_since = now     # discovery is seen here first; give the peers' side a moment
+        if now - self._settle_since < self.startup_settle_s:
+            return
+        self.started = True
+        self._start_timer.cancel()
+        self._t_start_wall = now
+        self._set_status(OK, f'{self.mode}: running')
+        if self.mode == 'lockstep':
+            self._publish_step()
+        else:
+            self._publish_step()
+            self._rt_timer = self.create_timer(self.core.period, self._on_rt_tick, clock=self._steady)
+
+    # ------------------------------------------------------------------ one step
+    def _publish_step(self) -> None:
+        """Sample t_k and publish /clock + the sensor set + ground truth stamped t_k."""
+        s = self.core.sample()
+        stamp = to_time(s.t_ns)
+        fr = s.frame
+        m = self._m_clock
+        m.clock = stamp
+        self._clock_pub.publish(m)
+        # touch sensor: raw board counts + their calibrated values, and E_T by Eq. 48
+        touch = fr.touch
+        rd = touch.reading
+        raw = self._m_raw
+        raw.header.stamp = stamp
+        raw.sequence = s.k & 0xFFFFFFFF
+        raw.device_time_us = (s.t_ns // 1000) & 0xFFFFFFFF
+        raw.adc_rotary_1, raw.adc_rotary_2, raw.adc_linear = (int(c) for c in touch.adc)
+        fin = lambda x: x if math.isfinite(x) else 0.0  # noqa: E731
+        raw.angle_rotary_1 = fin(rd.angle_rotary_1)
+        raw.angle_rotary_2 = fin(rd.angle_rotary_2)
+        raw.displacement_linear = fin(rd.displacement)
+        raw.in_range = bool(rd.in_range)
+        err = self._m_err
+        err.header.stamp = stamp
+        err.e1, err.e2, err.e3 = s.touch_e
+        err.valid = bool(s.touch_valid)
+        # joints (angles from the encoder counts, rates by the joint driver's estimator)
+        js = self._m_js
+        js.header.stamp = stamp
+        js.position = [float(a) for a in fr.joints.angles]
+        js.velocity = [float(r) for r in fr.joints.rates]
+        # wheel encoders + encoder odometry (the base driver's integrator)
+        enc = self._m_enc
+        enc.header.stamp = stamp
+        enc.sequence = s.k & 0xFFFFFFFF
+        enc.right_ticks, enc.left_ticks = s.ticks
+        tw = s.odom_twist
+        enc.right_speed, enc.left_speed = float(tw.right_speed), float(tw.left_speed)
+        od = self._m_odom
+        od.header.stamp = stamp
+        pose = s.odom_pose
+        od.pose.pose.position.x, od.pose.pose.position.y = float(pose.x), float(pose.y)
+        od.pose.pose.orientation.z = math.sin(pose.phi / 2)
+        od.pose.pose.orientation.w = math.cos(pose.phi / 2)
+        od.twist.twist.linear.x, od.twist.twist.angular.z = float(tw.v), float(tw.w)
+        # ground truth
+        gt = self._m_truth
+        gt.header.stamp = stamp
+        X, Y, Phi = s.true_pose
+        gt.pose.pose.position.x, gt.pose.pose.position.y = float(X), float(Y)
+        gt.pose.pose.orientation.z = math.sin(Phi / 2)
+        gt.pose.pose.orientation.w = math.cos(Phi / 2)
+        gt.twist.twist.linear.x, gt.twist.twist.angular.z = float(s.true_twist[0]), float(s.true_twist[1])
+        te = self._m_true_err
+        te.header.stamp = stamp
+        te.e1, te.e2, te.e3 = (float(x) for x in s.true_e)
+        te.valid = bool(s.in_contact)
+
+        self._arm = self._base = None
+        self._wait_t = s.t_ns
+        self._wait_since = self._published_wall = time.monotonic()
+        # the controllers' inputs last, so the truth is on the wire before any command comes back
+        self._truth_pub.publish(gt)
+        self._true_err_pub.publish(te)
+        self._raw_pub.publish(raw)
+        self._odom_pub.publish(od)
+        if s.k % self.marker_every == 0:
+            self._publish_markers(s, stamp)
+        self._err_pub.publish(err)
+        self._js_pub.publish(js)
+        self._enc_pub.publish(enc)
+
+    def _publish_markers(self, s, stamp) -> None:
+        seam, ref, robot, torch = self._m_markers.markers
+        for mk in self._m_markers.markers:
+            mk.header.stamp = stamp
+        ref.pose.position.x, ref.pose.position.y = float(s.ref_pose[0]), float(s.ref_pose[1])
+        X, Y, Phi = s.true_pose
+        robot.pose.position.x, robot.pose.position.y = float(X), float(Y)
+        robot.pose.orientation.z, robot.pose.orientation.w = math.sin(Phi / 2), math.cos(Phi / 2)
+        XE, YE, PhiE = s.torch_pose
+        torch.pose.position.x, torch.pose.position.y = float(XE), float(YE)
+        torch.pose.orientation.z, torch.pose.orientation.w = math.sin(PhiE / 2), math.cos(PhiE / 2)
+        self._marker_pub.publish(self._m_markers)
+
+    def _advance(self, cmd: Command) -> None:
+        """Apply ``cmd`` over one period; publish the next step or finish."""
+        try:
+            self.core.apply(cmd)
+        except (ValueError, FloatingPointError, RuntimeError) as exc:
+            self._fail(f'plant failed at t = {self.core.k * self.core.period:.3f} s: {exc}')
+            return
+        if self.core.input_faults and self._level != ERROR and self.core.last_input_fault:
+            self._set_status(WARN, f'command fault (zero applied): {self.core.last_input_fault}')
+        if self.core.done:
+            self._finish()
+        else:
+            self._publish_step()
+
+    # ------------------------------------------------------------------ commands
+    def _on_arm(self, msg: JointVelocityCommand) -> None:
+        now = time.monotonic()
+        self._latencies.append(now - self._published_wall)
+        if self.mode != 'lockstep':
+            self._arm = msg
+            return
+        if self._wait_t is None or self.finished:
+            return
+        st = msg.header.stamp
+        if st.sec * NS + st.nanosec != self._wait_t:
+            self.ignored_commands += 1
+            return
+        self._arm = msg
+        if self._base is not None:
+            self._lockstep_complete(now)
+
+    def _on_base(self, msg: WheelTorqueCommand) -> None:
+        now = time.monotonic()
+        self._latencies.append(now - self._published_wall)
+        if self.mode != 'lockstep':
+            self._base = msg
+            return
+        if self._wait_t is None or self.finished:
+            return
+        st = msg.header.stamp
+        if st.sec * NS + st.nanosec != self._wait_t:
+            self.ignored_commands += 1
+            return
+        self._base = msg
+        if self._arm is not None:
+            self._lockstep_complete(now)
+
+    def _lockstep_complete(self, now: float) -> None:
+        self._round_trips.append(now - self._published_wall)
+        if self._stalled:
+            self._stalled = False
+            self._set_status(OK, 'lockstep: running (stall over)')
+        self._advance(command_from_messages(self._arm, self._base))
+
+    def _on_platform_error(self, m: PlatformError) -> None:
+        st = m.header.stamp
+        self.core.add_platform_error(st.sec * NS + st.nanosec, m.e4_dot, m.e5_dot, m.e6_dot, m.s1, m.s2, m.psi)
+
+    def _on_platform_motion(self, m: TwistStamped) -> None:
+        st = m.header.stamp
+        self.core.add_platform_motion(st.sec * NS + st.nanosec, m.twist.linear.x, m.twist.angular.z)
+
+    # ------------------------------------------------------------------ real time
+    def _on_rt_tick(self) -> None:
+        if self.finished:
+            return
+        # sim time follows the wall clock: t_k is due at start + k T; a late tick catches up
+        due = int((time.monotonic() - self._t_start_wall) / self.core.period)
+        todo = max(1, due - self.core.k)
+        if todo > 1:
+            self.missed_periods += todo - 1
+        for _ in range(min(todo, 50)):
+            arm, base = self._arm, self._base
+            cmd = command_from_messages(arm, base) if arm is not None and base is not None else Command()
+            try:
+                self.core.apply(cmd)
+            except (ValueError, FloatingPointError, RuntimeError) as exc:
+                self._fail(f'plant failed at t = {self.core.k * self.core.period:.3f} s: {exc}')
+                return
+            if self.core.done:
+                self._finish()
+                return
+            if _ < min(todo, 50) - 1:
+                self.core.sample()         # a caught-up step: sampled (series), not published
+        self._publish_step_keep_cmds()
+
+    def _publish_step_keep_cmds(self) -> None:
+        arm, base = self._arm, self._base
+        self._publish_step()
+        self._arm, self._base = arm, base   # zero-order hold of the latest commands
+
+    # ------------------------------------------------------------------ supervision / end
+    def _supervise(self) -> None:
+        if self.started and not self.finished and self.mode == 'lockstep':
+            waited = time.monotonic() - self._wait_since
+            if waited > self.stall_warn_s:
+                missing = [t for t, m in ((topics.ARM_JOINT_VELOCITY_CMD, self._arm),
+                                          (topics.BASE_WHEEL_TORQUE_CMD, self._base)) if m is None]
+                if not self._stalled:
+                    self._stalled = True
+                    self.stalls += 1
+                self._set_status(WARN, f'lockstep stalled {waited:.1f} s (wall) waiting for '
+                                 f'{", ".join(missing)} stamped {self._wait_t / NS:.3f} s')
+        self._diag_ticks += 1
+        if self._diag_ticks % 5 == 0:
+            self._publish_status()
+
+    def stats(self) -> dict:
+        end = self._t_end_wall or time.monotonic()
+        wall = (end - self._t_start_wall) if self._t_start_wall is not None else 0.0
+        steps = self.core.k
+        sim_t = max(0, min(steps, self.core.n_steps)) * self.core.period
+        return {
+            'mode': self.mode, 'scenario': self.scenario.to_dict(), 'steps': steps,
+            'n_steps': self.core.n_steps, 'completed': self.core.done, 'sim_time_s': sim_t,
+            'wall_time_s': wall, 'real_time_factor': (sim_t / wall) if wall > 0 else None,
+            'stalls': self.stalls, 'missed_periods': self.missed_periods,
+            'ignored_commands': self.ignored_commands, 'command_faults': self.core.input_faults,
+            'lockstep_round_trip': _percentiles(self._round_trips),
+            'command_latency': _percentiles(self._latencies), 'fatal': self._fatal,
+        }
+
+    def _write_outputs(self) -> None:
+        try:
+            if self.series_path:
+                Path(self.series_path).parent.mkdir(parents=True, exist_ok=True)
+                save_series(self.series_path, self.core.series())
+            if self.stats_path:
+                Path(self.stats_path).parent.mkdir(parents=True, exist_ok=True)
+                Path(self.stats_path).write_text(json.dumps(self.stats(), indent=2))
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f'could not write the run outputs: {exc}')
+            self.exit_code = self.exit_code or 1
+
+    def _finish(self) -> None:
+        self.finished = True
+        self._t_end_wall = time.monotonic()
+        if self._rt_timer is not None:
+            self._rt_timer.cancel()
+        st = self.stats()
+        rtf = st['real_time_factor']
+        self._set_status(OK, f'weld complete: {self.core.n_steps} steps, t = {st["sim_time_s"]:.3f} s, '
+                         f'real-time factor {rtf:.2f}' if rtf else 'weld complete')
+        self.get_logger().info(self._message)
+        self._write_outputs()
+        if self.exit_on_done and not self.done_future.done():
+            self.done_future.set_result(self.exit_code)
+
+    def _fail(self, reason: str) -> None:
+        self.finished = True
+        self._fatal = reason
+        self._t_end_wall = time.monotonic()
+        self.exit_code = 1
+        if self._rt_timer is not None:
+            self._rt_timer.cancel()
+        self._set_status(ERROR, reason)
+        self.get_logger().error(reason)
+        self._write_outputs()
+        if not self.done_future.done():
+            self.done_future.set_result(1)
+
+    def _set_status(self, level, message: str) -> None:
+        if (level, message) == (self._level, self._message):
+            return                       # unchanged: the 1 Hz report repeats it
+        self._level, self._message = level, message
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        core = self.core
+        vals = [('mode', self.mode), ('step', str(core.k)), ('n_steps', str(core.n_steps)),
+                ('sim_time_s', f'{min(core.k, core.n_steps) * core.period:.3f}'),
+                ('stalls', str(self.stalls)), ('missed_periods', str(self.missed_periods)),
+                ('command_faults', str(core.input_faults)), ('scenario', self.scenario.name)]
+        if self._t_start_wall is not None:
+            wall = (self._t_end_wall or time.monotonic()) - self._t_start_wall
+            if wall > 0:
+                vals.append(('real_time_factor', f'{min(core.k, core.n_steps) * core.period / wall:.3f}'))
+        st = DiagnosticStatus(level=self._level, name=self.get_name(), message=self._message, hardware_id='wmm_sim',
+                              values=[KeyValue(key=k, value=v) for k, v in vals])
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = to_time(core.t_ns if not core.done else
+                                   int(round(core.n_steps * NS / self.scenario.control_rate_hz)))
+        self._diag_pub.publish(arr)
+
+    def flush(self, timeout_s: float = 2.0) -> None:
+        """Wait (bounded) until every subscriber acknowledged what was published (final diagnostic, bag)."""
+        from rclpy.duration import Duration
+        end = time.monotonic() + timeout_s
+        for pub in self._publishers_all:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            try:
+                pub.wait_for_all_acked(Duration(seconds=left))
+            except Exception:  # not supported by the RMW: nothing more to do
+                break
+
+
+def _make_executor(name: str):
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.utilities import remove_ros_args
+    argv = list(sys.argv if argv is None else argv)
+    parser = argparse.ArgumentParser(prog='sim', description='WMM simulation node (lockstep or real time)')
+    parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
+                        help=f'rclpy executor (default {DEFAULT_EXECUTOR})')
+    opts = parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        executor = _make_executor(opts.executor)
+        executor.add_node(node)
+        executor.spin_until_future_complete(node.done_future)
+        code = node.exit_code
+        node.flush()
+    except ConfigError as exc:
+        print(f'sim: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None and node.started and not node.finished:
+            node.get_logger().info(f'interrupted at step {node.core.k}/{node.core.n_steps}')
+            node._t_end_wall = time.monotonic()
+            node._write_outputs()
+        code = 0 if node is None or node.finished else 130
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:  # already torn down by the shutdown
+                pass
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

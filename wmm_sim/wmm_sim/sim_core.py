@@ -1,0 +1,241 @@
+"""The simulation node's ROS-free core: one scenario's plant + sensors, stepped by external commands.
+
+The sim node (``wmm_sim.nodes.sim_node``) is thin glue over :class:`SimCore`: per control step k
+(t_k = k T, T = 1 / control_rate_hz) it
+
+1. :meth:`SimCore.sample` -> :class:`Sample`: every sensor at t_k exactly as the boards produce it
+   (touch-sensor ADC counts, joint encoder counts, accumulated wheel ticks; ``wmm_sim.sensors``),
+   turned into the published values by the drivers' own conversions (``wmm_drivers.conversions``:
+   Eq. 48 for E_T, the joint-rate estimator, the encoder odometry of Eq. 2-7), plus the ground truth;
+2. (the controllers answer with theta'_k, tau_k over ROS);
+3. :meth:`SimCore.apply` records the row of t_k (``wmm_sim.series`` names, the same row as
+   ``wmm_sim.closed_loop`` records) and integrates [t_k, t_k+1) with the commands held.
+
+The row's controller-internal signals (s1, s2, psi, e4'..e6', v_P_est, w_P_est) are not on the
+commands: the node passes them in later with :meth:`SimCore.add_platform_error` /
+:meth:`SimCore.add_platform_motion` (keyed by stamp); :meth:`SimCore.series` merges them (NaN where
+a message never arrived, zeros for a safe-stop step, as the in-process loop records).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Dict, List, NamedTuple, Optional, Tuple
+
+import numpy as np
+
+from wmm_control import kinematics
+from wmm_control.errors import platform_error
+from wmm_drivers import conversions as conv
+
+from .closed_loop import build_plant, build_sensors
+from .scenario import Scenario
+from .seams import make_seam
+from .sensors import SensorFrame
+from .series import SIGNALS, SeriesRecorder
+
+NS = 1_000_000_000
+ZERO3 = (0.0, 0.0, 0.0)
+
+
+def stamp_ns(k: int, rate_hz: float) -> int:
+    """t_k in integer nanoseconds (no float drift over a long weld: k / rate, rounded once)."""
+    return int(round(k * NS / rate_hz))
+
+
+class Sample(NamedTuple):
+    """Everything published at t_k (values already through the drivers' conversions)."""
+
+    k: int
+    t_ns: int
+    frame: SensorFrame                       # the boards' readings (touch, joints, encoders)
+    touch_e: Tuple[float, float, float]      # E_T by Eq. 48 (zeros when not valid)
+    touch_valid: bool
+    odom_pose: conv.Pose2D                   # encoder odometry (base driver's integrator)
+    odom_twist: conv.Twist2D
+    ticks: Tuple[int, int]                   # accumulated wheel ticks as the base board sends them
+    true_pose: Tuple[float, float, float]    # (X_P, Y_P, Phi_P)
+    true_twist: Tuple[float, float]          # (v_P, w_P)
+    torch_pose: Tuple[float, float, float]   # (X_E, Y_E, Phi_E)
+    ref_pose: Tuple[float, float, float]     # reference point R (X_R, Y_R, Phi_R)
+    true_e: Tuple[float, float, float]       # true E_T (Eq. 18 w.r.t. R)
+    in_contact: bool
+
+
+@dataclass
+class Command:
+    """The controllers' answer for one stamp (from the two command messages)."""
+
+    theta_dot: Tuple[float, float, float] = ZERO3
+    tau: Tuple[float, float] = (0.0, 0.0)
+    arm_saturated: bool = False
+    near_singular: bool = False
+    arm_safe_stop: bool = False
+    wheel_saturated: bool = False
+    base_safe_stop: bool = False
+
+
+_LATE_FIELDS = ('e4_dot', 'e5_dot', 'e6_dot', 's1', 's2', 'psi', 'v_P_est', 'w_P_est')
+
+
+class SimCore:
+    """Plant + sensors of one :class:`~wmm_sim.scenario.Scenario`, advanced one control period per
+    :meth:`apply`. ``n_steps`` = duration x rate; rows t_0 .. t_N (the last one is recorded by
+    :meth:`finish` without integrating), as ``closed_loop.run`` does."""
+
+    def __init__(self, scenario: Scenario, record: bool = True):
+        self.scenario = sc = scenario
+        self.profile = sc.control_profile
+        self.geometry = self.profile.geometry
+        self.seam = make_seam(sc.seam)
+        self.plant = build_plant(sc)
+        self.sensors = build_sensors(sc)          # joint rates estimated as the joint driver does
+        self.touch_cal = self.sensors.touch_cal
+        self.enc_cal = self.sensors.enc_cal
+        self.odometry = conv.OdometryIntegrator(self.enc_cal)   # the base driver's, from pose 0
+        self.period = 1.0 / sc.control_rate_hz
+        self.n_steps = int(round(sc.duration_s * sc.control_rate_hz))
+        self.k = 0
+        self.record = record
+        self.recorder = SeriesRecorder()
+        self._late: Dict[int, Dict[str, float]] = {}
+        self._row_stamps: List[int] = []
+        self._safe_rows: List[bool] = []
+        self.current: Optional[Sample] = None
+        self.input_faults = 0
+        self.last_input_fault = ''
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def done(self) -> bool:
+        """True once the row of t_N has been recorded."""
+        return self.k > self.n_steps
+
+    @property
+    def t_ns(self) -> int:
+        return stamp_ns(self.k, self.scenario.control_rate_hz)
+
+    def sample(self) -> Sample:
+        """Sample every sensor at t_k (call once per k, before :meth:`apply`)."""
+        p = self.plant
+        t_ns = self.t_ns
+        t = t_ns / NS
+        torch = p.torch_pose()
+        frame = self.sensors.sample(t, torch, p.theta, p.theta_dot, p.wheel_angles)
+        truth = self.sensors.last_contact
+        enc = frame.encoders
+        # the base board sends whole ticks (ideal mode's fractional ticks are floored as a board would)
+        ticks = (int(math.floor(enc.right_ticks)), int(math.floor(enc.left_ticks)))
+        pose, twist = self.odometry.update(ticks[0], ticks[1], frame.t)
+        s = Sample(self.k, t_ns, frame, frame.touch.e, frame.touch.valid, pose, twist, ticks,
+                   p.platform_pose, tuple(p.platform_velocity()), torch, truth.ref_pose,
+                   (truth.e1, truth.e2, truth.e3), truth.in_contact)
+        self.current = s
+        return s
+
+    def apply(self, cmd: Command) -> None:
+        """Record the row of t_k with ``cmd`` and integrate one control period (k -> k+1)."""
+        s = self.current
+        if s is None or s.k != self.k:
+            raise RuntimeError(f'apply() for step {self.k} without sample()')
+        if self.record:
+            self._record(s, cmd)
+        if self.k < self.n_steps:
+            self.plant.step_for(self.period, cmd.tau, cmd.theta_dot)
+            if self.plant.input_fault:
+                self.input_faults += 1
+                self.last_input_fault = self.plant.input_fault
+        self.k += 1
+        self.current = None
+
+    # ------------------------------------------------------------------ series
+    def add_platform_error(self, t_ns: int, e4_dot: float, e5_dot: float, e6_dot: float,
+                           s1: float, s2: float, psi: float) -> None:
+        d = self._late.setdefault(t_ns, {})
+        d.update(e4_dot=e4_dot, e5_dot=e5_dot, e6_dot=e6_dot, s1=s1, s2=s2, psi=psi)
+
+    def add_platform_motion(self, t_ns: int, v: float, w: float) -> None:
+        self._late.setdefault(t_ns, {}).update(v_P_est=v, w_P_est=w)
+
+    def _record(self, s: Sample, cmd: Command) -> None:
+        p, g = self.plant, self.geometry
+        fr = s.frame
+        js = fr.joints
+        th = p.theta
+        # record what the plant applies: a non-finite command is applied as zero (Plant._inputs)
+        rates = cmd.theta_dot if all(map(math.isfinite, cmd.theta_dot)) else ZERO3
+        tau = cmd.tau if all(map(math.isfinite, cmd.tau)) else (0.0, 0.0)
+        held = rates if p.config.servo == 'ideal' else p.theta_dot
+        mr = p.config.max_joint_rate
+        held = tuple(max(-mr, min(mr, x)) for x in held)
+        v, w = s.true_twist
+        vx, vy, w_E = kinematics.torch_world_velocity(s.true_pose, v, w, th, held, g)
+        th_R = s.ref_pose[2]
+        e_mb = platform_error(js.angles, g)
+        m_lim = p.config.max_wheel_torque
+        safe = cmd.arm_safe_stop or cmd.base_safe_stop
+        nan = float('nan')
+        row = {
+            't': s.t_ns / NS, 'e1': s.touch_e[0], 'e2': s.touch_e[1], 'e3': s.touch_e[2],
+            'e_valid': s.touch_valid,
+            'e1_true': s.true_e[0], 'e2_true': s.true_e[1], 'e3_true': s.true_e[2],
+            'in_contact': s.in_contact,
+            'e4': e_mb[0], 'e5': e_mb[1], 'e6': e_mb[2],
+            'e4_dot': nan, 'e5_dot': nan, 'e6_dot': nan, 's1': nan, 's2': nan, 'psi': nan,
+            'th1': th[0], 'th2': th[1], 'th3': th[2],
+            'th1_dot': rates[0], 'th2_dot': rates[1], 'th3_dot': rates[2],
+            'v_P': v, 'w_P': w, 'v_P_est': nan, 'w_P_est': nan,
+            'X_P': s.true_pose[0], 'Y_P': s.true_pose[1], 'Phi_P': s.true_pose[2],
+            'w_rw': p.wheel_speeds[0], 'w_lw': p.wheel_speeds[1],
+            'tau_rw': tau[0], 'tau_lw': tau[1],
+            'v_E': vx * math.cos(th_R) + vy * math.sin(th_R), 'w_E': w_E,
+            'X_E': s.torch_pose[0], 'Y_E': s.torch_pose[1], 'Phi_E': s.torch_pose[2],
+            'X_R': s.ref_pose[0], 'Y_R': s.ref_pose[1], 's_R': self.sensors.last_contact.s,   # the truth of t_k (a delayed frame is older)
+            'arm_saturated': cmd.arm_saturated, 'near_singular': cmd.near_singular,
+            'wheel_saturated': cmd.wheel_saturated or abs(tau[0]) > m_lim or abs(tau[1]) > m_lim,
+            'safe_stop': safe,
+        }
+        self.recorder.append(row)
+        self._row_stamps.append(s.t_ns)
+        self._safe_rows.append(cmd.base_safe_stop)
+
+    def series(self) -> Dict[str, np.ndarray]:
+        """The recorded rows as ``wmm_sim.series`` arrays, with the late controller signals merged."""
+        out = self.recorder.arrays()
+        for i, t_ns in enumerate(self._row_stamps):
+            late = self._late.get(t_ns)
+            if late is None and self._safe_rows[i]:
+                late = dict.fromkeys(('e4_dot', 'e5_dot', 'e6_dot', 's1', 's2', 'psi'), 0.0)
+            for k, v in (late or {}).items():
+                out[k][i] = v
+        return out
+
+
+def command_from_messages(arm, base) -> Command:
+    """:class:`Command` from a ``JointVelocityCommand`` and a ``WheelTorqueCommand`` (duck-typed:
+    ROS-free tests pass simple objects)."""
+    v = arm.velocity
+    return Command(theta_dot=(float(v[0]), float(v[1]), float(v[2])),
+                   tau=(float(base.right_torque), float(base.left_torque)),
+                   arm_saturated=bool(arm.saturated), near_singular=bool(arm.near_singular),
+                   arm_safe_stop=bool(arm.safe_stop), wheel_saturated=bool(base.saturated),
+                   base_safe_stop=bool(base.safe_stop))
+
+
+def save_series(path, series: Dict[str, np.ndarray]) -> None:
+    """Write a series as ``.npz`` (one array per signal)."""
+    np.savez(path, **series)
+
+
+def load_series(path) -> Dict[str, np.ndarray]:
+    """Read a series written by :func:`save_series`; ValueError naming missing signals."""
+    with np.load(path) as z:
+        out = {k: z[k] for k in z.files}
+    missing = [k for k in SIGNALS if k not in out]
+    if missing:
+        raise ValueError(f'{path}: series lacks signals {missing}')
+    return out
+
+
+__all__ = ['SimCore', 'Sample', 'Command', 'command_from_messages', 'stamp_ns', 'save_series', 'load_series',
+           'NS']
