@@ -11,7 +11,7 @@ import pytest  # noqa: E402
 
 from wmm_control.params import GOOD_POSTURE  # noqa: E402
 from wmm_sim.plant import Plant, PlantConfig  # noqa: E402
-from wmm_sim.scenario import INITIAL_CONDITIONS, Scenario, initial_state  # noqa: E402
+from wmm_sim.scenario import INITIAL_CONDITIONS, Scenario, initial_state, scenario_from_dict  # noqa: E402
 from wmm_sim.seams import SEAMS, make_seam  # noqa: E402
 from wmm_sim.sensors import touch_contact  # noqa: E402
 
@@ -21,6 +21,11 @@ def test_defaults():
     assert (sc.seam, sc.duration_s, sc.profile, sc.ic, sc.control_rate_hz, sc.sensors, sc.disturbance) == \
         ('straight_arc_1m', 60.0, 'production', 'table2', 100.0, 'quantised', 'none')
     assert Scenario(**sc.to_dict()) == sc
+    assert scenario_from_dict(sc.to_dict()) == sc
+    with pytest.raises(ValueError, match='valid fields: seam, duration_s'):
+        scenario_from_dict({'seam': 'arc_0p5m', 'speed': 3})
+    with pytest.raises(ValueError, match='mapping'):
+        scenario_from_dict(['seam'])
     assert 'straight_arc_1m' in sc.name and 'table2' in sc.name
 
 

@@ -129,6 +129,18 @@ def validate_scenario(sc: Scenario) -> None:
                          f'(f_v [m/s^2], f_w [rad/s^2])')
 
 
+def scenario_from_dict(d) -> Scenario:
+    """A :class:`Scenario` from a mapping (JSON, CLI); unknown keys are refused listing the fields."""
+    import dataclasses
+    if not hasattr(d, 'keys'):
+        raise ValueError(f'a scenario must be a mapping of fields, got {type(d).__name__}')
+    names = [f.name for f in dataclasses.fields(Scenario)]
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        raise ValueError(f'unknown scenario field(s) {unknown}; valid fields: {", ".join(names)}')
+    return Scenario(**dict(d))
+
+
 def initial_state(sc: Scenario, seam: Optional[Seam] = None) -> PlantState:
     """Plant state at t = 0 that realises the scenario's E_T (e4 = e5 = e6 = 0, at rest)."""
     seam = seam or make_seam(sc.seam)
@@ -147,5 +159,5 @@ def initial_state(sc: Scenario, seam: Optional[Seam] = None) -> PlantState:
     return PlantState(t=0.0, X=XP, Y=YP, Phi=PhiP, theta=GOOD_POSTURE, theta_dot=(0.0, 0.0, 0.0))
 
 
-__all__ = ['Scenario', 'INITIAL_CONDITIONS', 'validate_scenario', 'initial_state',
+__all__ = ['Scenario', 'INITIAL_CONDITIONS', 'validate_scenario', 'initial_state', 'scenario_from_dict',
            'CONTROL_RATE_RANGE', 'DURATION_RANGE']
