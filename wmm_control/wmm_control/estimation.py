@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections import deque
 from math import isfinite, pi
 
-from .params import Geometry, Inertia
+from .params import ControlProfile, Geometry, Inertia
 from .platform_model import wheel_accelerations
 
 TWO_PI = 2.0 * pi
@@ -48,6 +48,14 @@ class PlatformMotionEstimator:
         self.window_s = float(window_s)
         self.bandwidth = float(bandwidth)
         self.reset()
+
+    @classmethod
+    def from_profile(cls, profile: ControlProfile) -> 'PlatformMotionEstimator':
+        """As the platform controller uses it: profile.estimation's bandwidth/window, with the model
+        (feed it the commanded torques with ``set_torque`` after every control step)."""
+        est = profile.estimation
+        return cls(profile.geometry, window_s=est.window_s, bandwidth=est.bandwidth,
+                   inertia=profile.inertia)
 
     def reset(self) -> None:
         self._buf = deque()                 # window mode: (t, right_rad, left_rad)
