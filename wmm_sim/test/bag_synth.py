@@ -143,3 +143,55 @@ def write_synthetic_bag(path, n: int = 50, topics=None, base_ns: int = 1_700_000
             for j, t in enumerate(chosen):
                 w.write(t, base_ns + (k + 1) * STEP_NS + j * 1000, serialize_message(make_message(t, k)))
     return path
+
+
+def bag_from_series(series, path, t0_ns: int = 0, profile: str = 'production'):
+    """A bag as the lockstep sim graph records it, from a closed-loop series: per step k every topic
+    stamped t_k (sensors, commands, platform error, ground truth), log time = stamp."""
+    import math
+    from rclpy.serialization import serialize_message
+    from wmm_sim.bag import BagWriter, default_qos_dict
+    types = {T.CLOCK: 'rosgraph_msgs/msg/Clock', T.TRACKING_ERROR: 'wmm_msgs/msg/TrackingError',
+             T.SIM_TRUE_TRACKING_ERROR: 'wmm_msgs/msg/TrackingError', T.JOINT_STATES: 'sensor_msgs/msg/JointState',
+             T.WHEEL_ENCODERS: 'wmm_msgs/msg/WheelEncoders', T.SIM_GROUND_TRUTH: 'nav_msgs/msg/Odometry',
+             T.ARM_JOINT_VELOCITY_CMD: 'wmm_msgs/msg/JointVelocityCommand',
+             T.BASE_WHEEL_TORQUE_CMD: 'wmm_msgs/msg/WheelTorqueCommand',
+             T.PLATFORM_MOTION: 'geometry_msgs/msg/TwistStamped', T.PLATFORM_ERROR: 'wmm_msgs/msg/PlatformError'}
+    s = series
+    with BagWriter(path, custom_data={'wmm.profile': profile}) as w:
+        for topic, ty in types.items():
+            w.add_topic(topic, ty, [default_qos_dict()])
+        for k in range(len(s['t'])):
+            ns = t0_ns + int(round(s['t'][k] * 1e9))
+            msgs = {}
+            for topic, ty in types.items():
+                msg = T.message_class(ty)()
+                stamp = msg.clock if topic == T.CLOCK else msg.header.stamp
+                stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+                msgs[topic] = msg
+            for topic, suffix in ((T.TRACKING_ERROR, ''), (T.SIM_TRUE_TRACKING_ERROR, '_true')):
+                m = msgs[topic]
+                m.e1, m.e2, m.e3 = (float(s[f'e{i}{suffix}'][k]) for i in (1, 2, 3))
+                m.valid = bool(s['e_valid'][k]) if not suffix else True
+            js = msgs[T.JOINT_STATES]
+            js.name = list(T.JOINT_NAMES)
+            js.position = [float(s[f'th{i}'][k]) for i in (1, 2, 3)]
+            we = msgs[T.WHEEL_ENCODERS]
+            we.right_speed, we.left_speed = float(s['w_rw'][k]), float(s['w_lw'][k])
+            gt = msgs[T.SIM_GROUND_TRUTH]
+            gt.pose.pose.position.x, gt.pose.pose.position.y = float(s['X_P'][k]), float(s['Y_P'][k])
+            gt.pose.pose.orientation.z = math.sin(s['Phi_P'][k] / 2)
+            gt.pose.pose.orientation.w = math.cos(s['Phi_P'][k] / 2)
+            gt.twist.twist.linear.x, gt.twist.twist.angular.z = float(s['v_P'][k]), float(s['w_P'][k])
+            jv = msgs[T.ARM_JOINT_VELOCITY_CMD]
+            jv.velocity = [float(s[f'th{i}_dot'][k]) for i in (1, 2, 3)]
+            tq = msgs[T.BASE_WHEEL_TORQUE_CMD]
+            tq.right_torque, tq.left_torque = float(s['tau_rw'][k]), float(s['tau_lw'][k])
+            pm = msgs[T.PLATFORM_MOTION]
+            pm.twist.linear.x, pm.twist.angular.z = float(s['v_P_est'][k]), float(s['w_P_est'][k])
+            pe = msgs[T.PLATFORM_ERROR]
+            for key in ('e4', 'e5', 'e6', 'e4_dot', 'e5_dot', 'e6_dot', 's1', 's2', 'psi'):
+                setattr(pe, key, float(s[key][k]))
+            for topic, msg in msgs.items():
+                w.write(topic, ns, serialize_message(msg))
+    return path
