@@ -224,3 +224,9 @@ def test_ground_truth_accessors_are_consistent():
                 np.zeros(101), np.zeros(101))
     assert p.torch_speed_along_seam(line) == pytest.approx(p.torch_velocity()[0], abs=1e-12)
     assert Plant(PlantConfig()).platform_error() == pytest.approx((0.0, 0.0, 0.0), abs=1e-12)
+    # true E_T through the touch-sensor geometry: the IC of a scenario
+    from wmm_sim.scenario import Scenario, initial_state
+    from wmm_sim.seams import make_seam
+    sc = Scenario(ic='text', seam='s_curve')
+    c = Plant(PlantConfig(), initial_state(sc)).true_tracking_error(make_seam('s_curve'), sc.roller_radius)
+    assert c.in_contact and (c.e1, c.e2, c.e3) == pytest.approx(sc.initial_error, abs=1e-10)

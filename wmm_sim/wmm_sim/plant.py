@@ -399,10 +399,13 @@ class Plant:
     def platform_error_rates(self) -> Tuple[float, float, float]:
         return platform_error_rates(self.theta, self.theta_dot, self._g)
 
-    def true_tracking_error(self, seam, roller_radius: float, s_guess: Optional[float] = None):
-        """True E_T w.r.t. the seam by the touch-sensor geometry (:func:`wmm_sim.sensors.touch_contact`)."""
+    def true_tracking_error(self, seam, roller_radius: float, s_guess: Optional[float] = None,
+                            geometry=None):
+        """True E_T w.r.t. the seam by the touch-sensor geometry: a :class:`wmm_sim.sensors.Contact`
+        (e1, e2, e3, the contact point R, in_contact); ``geometry`` = the sensor's travel
+        (``TouchSensorGeometry``, default: the drivers' default calibration)."""
         from .sensors import touch_contact
-        return touch_contact(seam, self.torch_pose(), roller_radius, s_guess=s_guess)
+        return touch_contact(seam, self.torch_pose(), roller_radius, geometry, s_guess=s_guess)
 
     def torch_speed_along_seam(self, seam, s: Optional[float] = None) -> float:
         """v_E: torch velocity projected on the seam tangent at arc length s [m/s] (default: at the

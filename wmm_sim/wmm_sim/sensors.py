@@ -105,11 +105,16 @@ def touch_contact(seam, torch_pose, roller_radius: float, geometry: TouchSensorG
     # Newton on F(s, d) = E + d y_E - (c(s) - r_r n(s)) = 0 (O3 on the seam normal at R, r_r off
     # the wall); dF/ds = -(1 + r_r kappa) t, dF/dd = y_E, det = -(1 + r_r kappa) cos(theta - Phi_E)
     pt = seam.point(s)
-    fx = fy = float('inf')
-    for _ in range(max_iter):
-        ct, st = math.cos(pt.theta), math.sin(pt.theta)
+    cos, sin = math.cos, math.sin
+    tol2 = tol * tol
+    resid2 = float('inf')
+    for it in range(max_iter + 1):
+        ct, st = cos(pt.theta), sin(pt.theta)
         fx = XE + d * ny_x - (pt.x + r * st)      # n = (-st, ct): c - r n = (x + r st, y - r ct)
         fy = YE + d * ny_y - (pt.y - r * ct)
+        resid2 = fx * fx + fy * fy
+        if resid2 < tol2 or it == max_iter:
+            break
         a = 1.0 + r * pt.kappa
         jsx, jsy = -a * ct, -a * st
         det = jsx * ny_y - jsy * ny_x
@@ -124,10 +129,7 @@ def touch_contact(seam, torch_pose, roller_radius: float, geometry: TouchSensorG
         s += ds
         d += dd
         pt = seam.point(s)
-        if abs(ds) < tol and abs(dd) < tol:
-            break
-    ct, st = math.cos(pt.theta), math.sin(pt.theta)
-    resid = math.hypot(XE + d * ny_x - (pt.x + r * st), YE + d * ny_y - (pt.y - r * ct))
+    resid = math.sqrt(resid2)
     if resid >= 1e-9 and s_guess is not None:
         # a warm start too far off (a jump of the pose): solve again from the global projection
         return touch_contact(seam, torch_pose, roller_radius, geo, None, None, tol, max_iter)
