@@ -1,0 +1,550 @@
+"""Glue shared by the two controller nodes: parameters, lockstep/timer triggering, safety, diagnostics.
+
+No control maths lives here (that is ``wmm_control.manipulator_controller``, ``sliding_mode``,
+``estimation``). :class:`ControllerNode` owns
+
+- the parameters: ``profile`` (read-only, selects the defaults), every flat profile parameter of
+  ``params.profile_to_parameters`` declared from ``params.PARAMETER_SPECS`` (typed, ranged, described),
+  ``control_rate_hz``, ``trigger``, ``input_timeout_s``, ``executor``; run-time changes are validated
+  through ``params.profile_from_parameters`` and either refused with a reason or rebuild the maths;
+- triggering: ``synced`` (lockstep, doc/ARCHITECTURE.md: compute once per sensor stamp t_k when every
+  sensor is stamped t_k and the other controller's feedback is stamped t_{k-1}) or ``timer``;
+- safety: stale/missing inputs, e-stop latch + reset service; the subclass validates message contents
+  and publishes zero commands with ``safe_stop`` on any fault;
+- ``/diagnostics`` at 1 Hz (steady clock, so a stalled sim clock still reports) and on state change.
+
+Subclasses set ``SENSORS`` / ``FEEDBACK`` and implement :meth:`build`, :meth:`control_step`,
+:meth:`reset_maths`, :meth:`status_values`.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, \
+    SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, \
+    ParameterException
+from rclpy.node import Node
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from wmm_control import params as wparams
+from wmm_control import topics
+from wmm_control.nodes.specs import EXECUTORS, TRIGGERS
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+_LEVEL_NAME = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+NS = 1_000_000_000
+JOINT_LIST = list(topics.JOINT_NAMES)
+ESTOP_FAULT = f'e-stop latched (call {topics.ESTOP_RESET})'
+
+# Node-level parameters: name -> (default, description, (min, max) or choices)
+RATE_RANGE = (50.0, 1000.0)
+TIMEOUT_RANGE = (0.001, 60.0)
+DEFAULT_RATE_HZ = 100.0
+DEFAULT_TIMEOUT_S = 0.1
+DEFAULT_EXECUTOR = 'events'
+
+
+class ConfigError(Exception):
+    """A parameter given at start is unusable; main() prints it as one line and exits non-zero."""
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+def finite(*values: float) -> bool:
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def joint_positions(msg, index_cache: dict) -> Tuple[Optional[Tuple[float, float, float]], Optional[str]]:
+    """(th1, th2, th3) from a sensor_msgs/JointState by name (fast path: names in contract order)."""
+    names = msg.name
+    pos = msg.position
+    if names == JOINT_LIST:
+        if len(pos) < 3:
+            return None, f'{topics.JOINT_STATES}: {len(pos)} positions for 3 joints'
+        return (pos[0], pos[1], pos[2]), None
+    key = tuple(names)
+    idx = index_cache.get(key)
+    if idx is None:
+        missing = [n for n in JOINT_LIST if n not in names]
+        if missing:
+            return None, f'{topics.JOINT_STATES}: no joint(s) {", ".join(missing)} (names {list(names)})'
+        idx = index_cache[key] = tuple(names.index(n) for n in JOINT_LIST)
+    if len(pos) != len(names):
+        return None, f'{topics.JOINT_STATES}: {len(pos)} positions for {len(names)} names'
+    return (pos[idx[0]], pos[idx[1]], pos[idx[2]]), None
+
+
+def _spec_field(spec, field: str, default=None):
+    if isinstance(spec, dict):
+        return spec.get(field, default)
+    return getattr(spec, field, default)
+
+
+def descriptor_for(name: str, value, spec=None, read_only: bool = False) -> ParameterDescriptor:
+    """ParameterDescriptor with type from ``value``, description/unit/range from a PARAMETER_SPECS entry."""
+    d = ParameterDescriptor(name=name, read_only=read_only)
+    desc = _spec_field(spec, 'description', '') if spec is not None else ''
+    unit = _spec_field(spec, 'unit', '') if spec is not None else ''
+    d.description = f'{desc} [{unit}]' if unit else (desc or name)
+    lo = _spec_field(spec, 'min') if spec is not None else None
+    hi = _spec_field(spec, 'max') if spec is not None else None
+    if isinstance(value, bool):
+        d.type = ParameterType.PARAMETER_BOOL
+    elif isinstance(value, int):
+        d.type = ParameterType.PARAMETER_INTEGER
+        if lo is not None and hi is not None and math.isfinite(lo) and math.isfinite(hi):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+    elif isinstance(value, float):
+        d.type = ParameterType.PARAMETER_DOUBLE
+        if lo is not None and hi is not None and math.isfinite(lo) and math.isfinite(hi):
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        if lo is not None or hi is not None:
+            d.additional_constraints = f'range [{lo}, {hi}]'
+    elif isinstance(value, str):
+        d.type = ParameterType.PARAMETER_STRING
+    elif isinstance(value, (list, tuple)) and all(isinstance(v, float) for v in value):
+        d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+    return d
+
+
+class _Pending:
+    """Sensor messages collected for one stamp t_k (synced mode)."""
+
+    __slots__ = ('msgs', 'count', 'since')
+
+    def __init__(self, n: int):
+        self.msgs: List[object] = [None] * n
+        self.count = 0
+        self.since = time.monotonic()
+
+
+class ControllerNode(Node):
+    """Base of both controller nodes (see module docstring)."""
+
+    #: (topic, message class) of each required sensor input, in the order control_step receives them
+    SENSORS: Sequence[Tuple[str, type]] = ()
+    #: (topic, message class) of the other controller's output fed back into this one (Fig. 8)
+    FEEDBACK: Tuple[str, type] = ('', object)
+
+    def __init__(self, node_name: str, executor_default: str = DEFAULT_EXECUTOR, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._declare_all(executor_default)
+        self._n = len(self.SENSORS)
+        self._estop = False
+        self._level: Optional[bytes] = None
+        self._message = ''
+        self._faulted = True          # so the first good step counts as a recovery (resets nothing)
+        self.steps = 0
+        self.safe_steps = 0
+        self.last_stamp_ns: Optional[int] = None
+        # synced bookkeeping
+        self._pending: Dict[int, _Pending] = {}
+        self._fb: Dict[int, object] = {}
+        self._prev: Optional[int] = None        # last computed stamp t_{k-1}
+        self._epoch: Optional[int] = None       # first stamp after (re)start: 'never received' ages from it
+        self._last_sensor: List[Optional[int]] = [None] * self._n
+        self._last_fb: Optional[int] = None
+        # timer bookkeeping
+        self._latest: List[object] = [None] * self._n
+        self._latest_fb = None
+        self._last_tick_ns: Optional[int] = None
+        self._control_timer = None
+
+        self.build(self.profile)
+        qos = topics.QOS_DEPTH
+        for i, (topic, cls) in enumerate(self.SENSORS):
+            self.create_subscription(cls, topic, self._sensor_callback(i), qos)
+        fb_topic, fb_cls = self.FEEDBACK
+        self.create_subscription(fb_cls, fb_topic, self._on_feedback, qos)
+        self.create_subscription(Bool, topics.ESTOP, self._on_estop, qos)
+        self.create_service(Trigger, topics.ESTOP_RESET, self._on_estop_reset)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._supervisor_ticks = 0
+        self.create_timer(0.2, self._supervise, clock=steady)
+        self._apply_trigger()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._set_status(WARN, 'waiting for inputs')
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_all(self, executor_default: str) -> None:
+        try:
+            name = self.declare_parameter(
+                'profile', 'production', descriptor_for('profile', 'production', {
+                    'description': 'control profile whose values are the defaults: ' + ', '.join(
+                        sorted(wparams.PROFILES))}, read_only=True)).value
+            try:
+                base = wparams.load_profile(name)
+            except (KeyError, ValueError) as exc:
+                raise ConfigError(f'parameter profile = {name!r}: unknown profile, choose one of '
+                                  f'{sorted(wparams.PROFILES)} ({exc})') from None
+            self.profile_name = name
+            self._base = base
+            flat = wparams.profile_to_parameters(base)
+            specs = getattr(wparams, 'PARAMETER_SPECS', {})
+            values = {}
+            for key, default in flat.items():
+                values[key] = self.declare_parameter(
+                    key, default, descriptor_for(key, default, specs.get(key))).value
+            try:
+                self.profile = wparams.profile_from_parameters(values, base)
+            except (ValueError, TypeError) as exc:
+                raise ConfigError(f'bad parameter: {exc}') from None
+            self._flat = values
+            self.control_rate_hz = self._declare_node_param(
+                'control_rate_hz', DEFAULT_RATE_HZ, 'control rate in timer mode; first-step dt in synced mode',
+                'Hz', RATE_RANGE)
+            self.trigger = self._declare_node_param(
+                'trigger', 'timer', "'timer': compute at control_rate_hz from the latest inputs; 'synced': "
+                'lockstep, once per sensor stamp (doc/ARCHITECTURE.md)', '', None)
+            if self.trigger not in TRIGGERS:
+                raise ConfigError(f'parameter trigger = {self.trigger!r}: must be one of {list(TRIGGERS)}')
+            self.input_timeout_s = self._declare_node_param(
+                'input_timeout_s', DEFAULT_TIMEOUT_S, 'an input older than this is stale -> safe stop',
+                's', TIMEOUT_RANGE)
+            self.executor_name = self._declare_node_param(
+                'executor', executor_default, 'rclpy executor: ' + ' | '.join(EXECUTORS) + ' (read at start)',
+                '', None, read_only=True)
+            if self.executor_name not in EXECUTORS:
+                raise ConfigError(f'parameter executor = {self.executor_name!r}: must be one of {list(EXECUTORS)}')
+        except InvalidParameterTypeException as exc:
+            raise ConfigError(f'bad parameter type: {exc} (write floats with a decimal point, e.g. 2.0)') from None
+        except InvalidParameterValueException as exc:
+            raise ConfigError(f'bad parameter value: {exc}') from None
+        except ParameterException as exc:
+            raise ConfigError(f'bad parameter: {exc}') from None
+
+    def _declare_node_param(self, name, default, description, unit, rng, read_only=False):
+        spec = {'description': description, 'unit': unit,
+                'min': rng[0] if rng else None, 'max': rng[1] if rng else None}
+        return self.declare_parameter(name, default, descriptor_for(name, default, spec, read_only)).value
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Validate a run-time change as a whole; refuse with a reason or apply (rebuilding the maths)."""
+        flat = dict(self._flat)
+        node_changes = {}
+        for p in parameters:
+            if p.name in flat:
+                flat[p.name] = p.value
+            elif p.name in ('control_rate_hz', 'trigger', 'input_timeout_s'):
+                node_changes[p.name] = p.value
+        if 'trigger' in node_changes and node_changes['trigger'] not in TRIGGERS:
+            return SetParametersResult(successful=False,
+                                       reason=f'trigger must be one of {list(TRIGGERS)}, got {node_changes["trigger"]!r}')
+        for key, rng in (('control_rate_hz', RATE_RANGE), ('input_timeout_s', TIMEOUT_RANGE)):
+            v = node_changes.get(key)
+            if v is not None and not (isinstance(v, float) and rng[0] <= v <= rng[1]):
+                return SetParametersResult(successful=False, reason=f'{key} must be in [{rng[0]}, {rng[1]}], got {v!r}')
+        profile = None
+        if flat != self._flat:
+            try:
+                profile = wparams.profile_from_parameters(flat, self._base)
+            except (ValueError, TypeError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if profile is not None:
+            self._flat = flat
+            self.profile = profile
+            self.build(profile)
+            self.get_logger().info('parameters changed: controller rebuilt')
+        if node_changes:
+            self.input_timeout_s = node_changes.get('input_timeout_s', self.input_timeout_s)
+            old = (self.trigger, self.control_rate_hz)
+            self.control_rate_hz = node_changes.get('control_rate_hz', self.control_rate_hz)
+            self.trigger = node_changes.get('trigger', self.trigger)
+            if (self.trigger, self.control_rate_hz) != old:
+                self._apply_trigger()
+        return SetParametersResult(successful=True)
+
+    def _apply_trigger(self) -> None:
+        if self._control_timer is not None:
+            self.destroy_timer(self._control_timer)
+            self._control_timer = None
+        self._restart()
+        if self.trigger == 'timer':
+            self._control_timer = self.create_timer(1.0 / self.control_rate_hz, self._on_tick)
+
+    # ------------------------------------------------------------------ subclass interface
+    def build(self, profile) -> None:
+        """(Re)create the maths objects from ``profile``."""
+        raise NotImplementedError
+
+    def reset_maths(self) -> None:
+        """Reset the maths' internal state (after a fault or a restart of the stamps)."""
+        raise NotImplementedError
+
+    def control_step(self, stamp, msgs: List[object], fb, dt: float, fault: Optional[str]) -> Tuple[bytes, str]:
+        """Validate, compute and publish one step (zero commands with safe_stop if ``fault`` or bad input).
+
+        Returns the diagnostic (level, message) of this step.
+        """
+        raise NotImplementedError
+
+    def status_values(self) -> List[Tuple[str, str]]:
+        return []
+
+    # ------------------------------------------------------------------ inputs
+    def _sensor_callback(self, i: int) -> Callable:
+        def callback(msg):
+            if self._control_timer is not None:
+                self._latest[i] = msg
+                return
+            st = msg.header.stamp
+            self._on_sensor(i, st.sec * NS + st.nanosec, msg)
+        return callback
+
+    def _on_sensor(self, i: int, t: int, msg) -> None:
+        prev = self._prev
+        if prev is not None and t <= prev:
+            if t == prev:
+                return                     # a repeat of a computed stamp: computed exactly once
+            self.get_logger().info(f'sensor stamps went back ({t / NS:.6f} s < {prev / NS:.6f} s): restart')
+            self._restart(t)
+        if self._epoch is None:
+            self._epoch = t
+        last = self._last_sensor[i]
+        if last is None or t > last:
+            self._last_sensor[i] = t
+        p = self._pending.get(t)
+        if p is None:
+            p = self._pending[t] = _Pending(self._n)
+            if len(self._pending) > 64:    # an input that never completes a set: bound the memory
+                del self._pending[min(self._pending)]
+        if p.msgs[i] is None:
+            p.count += 1
+        p.msgs[i] = msg
+        self._try(t, p)
+
+    def _on_feedback(self, msg) -> None:
+        if self._control_timer is not None:
+            self._latest_fb = msg
+            return
+        st = msg.header.stamp
+        s = st.sec * NS + st.nanosec
+        self._fb[s] = msg
+        if self._last_fb is None or s > self._last_fb:
+            self._last_fb = s
+        if len(self._fb) > 64:
+            del self._fb[min(self._fb)]
+        if s == self._prev and self._pending:
+            later = [k for k in self._pending if k > s]
+            if later:
+                t = min(later)
+                self._try(t, self._pending[t])
+
+    def _try(self, t: int, p: _Pending, force_fault: Optional[str] = None) -> None:
+        """Step t if its sensor set and the feedback stamped t_{k-1} are there (or stale / forced)."""
+        prev = self._prev
+        fb = None if prev is None else self._fb.get(prev)
+        if p.count == self._n and (prev is None or fb is not None) and force_fault is None:
+            self._synced_step(t, p, fb, None)
+            return
+        # Not complete: an input whose newest stamp is older than t - timeout will not come: step now
+        # with a fault instead of waiting (deterministic: depends only on stamps).
+        timeout = int(self.input_timeout_s * NS)
+        faults = []
+        for j in range(self._n):
+            if p.msgs[j] is None:
+                last = self._last_sensor[j]
+                age = t - (last if last is not None else self._epoch)
+                if age <= timeout:
+                    return                 # still expected
+                faults.append(f'stale {self.SENSORS[j][0]} (' + (
+                    'no message' if last is None else f'newest {last / NS:.3f} s') + f' at t = {t / NS:.3f} s)')
+        if prev is not None and fb is None:
+            last = self._last_fb
+            age = t - (last if last is not None else self._epoch)
+            if age <= timeout and force_fault is None:
+                return
+            faults.append(f'stale feedback {self.FEEDBACK[0]} (none stamped {prev / NS:.3f} s)')
+        if force_fault:
+            faults.append(force_fault)
+        self._synced_step(t, p, fb, '; '.join(faults) if faults else None)
+
+    def _synced_step(self, t: int, p: _Pending, fb, fault: Optional[str]) -> None:
+        prev = self._prev
+        dt = (t - prev) / NS if prev is not None else 1.0 / self.control_rate_hz
+        stamp = next(m for m in p.msgs if m is not None).header.stamp
+        self._step(t, stamp, p.msgs, fb, dt, fault)
+        self._prev = t
+        for k in [k for k in self._pending if k <= t]:
+            del self._pending[k]
+        for k in [k for k in self._fb if k < t]:
+            del self._fb[k]
+
+    def _on_tick(self) -> None:
+        """Timer mode: one step from the latest inputs, each checked against input_timeout_s."""
+        now_t = self.get_clock().now()
+        now = now_t.nanoseconds
+        timeout = int(self.input_timeout_s * NS)
+        faults = []
+        for j in range(self._n):
+            m = self._latest[j]
+            if m is None:
+                faults.append(f'no message on {self.SENSORS[j][0]}')
+            elif now - stamp_ns(m.header.stamp) > timeout:
+                faults.append(f'stale {self.SENSORS[j][0]} (age {(now - stamp_ns(m.header.stamp)) / NS:.3f} s)')
+        fb = self._latest_fb
+        if fb is None:
+            faults.append(f'no feedback on {self.FEEDBACK[0]}')
+        elif now - stamp_ns(fb.header.stamp) > timeout:
+            faults.append(f'stale feedback {self.FEEDBACK[0]} (age {(now - stamp_ns(fb.header.stamp)) / NS:.3f} s)')
+        last = self._last_tick_ns
+        period = 1.0 / self.control_rate_hz
+        dt = period if last is None else min(max((now - last) / NS, 1e-6), 5.0 * period)
+        self._last_tick_ns = now
+        self._step(now, now_t.to_msg(), self._latest, fb, dt, '; '.join(faults) if faults else None)
+
+    def _step(self, t: int, stamp, msgs, fb, dt: float, fault: Optional[str]) -> None:
+        if self._estop:
+            fault = ESTOP_FAULT if fault is None else f'{ESTOP_FAULT}; {fault}'
+        level, message = self.control_step(stamp, msgs, fb, dt, fault)
+        self.steps += 1
+        self.last_stamp_ns = t
+        if level == ERROR:
+            self.safe_steps += 1
+            if not self._faulted:
+                self._faulted = True
+                self.reset_maths()         # resume from a fresh controller state, not a stale one
+        else:
+            self._faulted = False
+        if level != self._level or message != self._message:
+            self._set_status(level, message)
+
+    def _restart(self, t: Optional[int] = None) -> None:
+        """Forget every stamp (new run from stamp ``t``, or a mode change) and reset the maths."""
+        self._pending.clear()
+        self._prev = None
+        self._epoch = None
+        self._last_sensor = [None] * self._n
+        # feedback stamped >= t may already be the other node's answer in the new run; later ones are
+        # the old run's and would be mistaken for answers once the new run reaches their stamps
+        if t is None:
+            self._fb.clear()
+        else:
+            for k in [k for k in self._fb if k > t]:
+                del self._fb[k]
+        self._last_fb = max(self._fb) if self._fb else None
+        self._latest = [None] * self._n
+        self._latest_fb = None
+        self._last_tick_ns = None
+        self.reset_maths()
+
+    # ------------------------------------------------------------------ e-stop
+    def _on_estop(self, msg: Bool) -> None:
+        if msg.data and not self._estop:
+            self._estop = True
+            self.get_logger().error('e-stop: zero commands until ' + topics.ESTOP_RESET)
+            self._set_status(ERROR, ESTOP_FAULT)
+
+    def _on_estop_reset(self, request, response):
+        response.success = True
+        response.message = 'e-stop cleared' if self._estop else 'e-stop was not latched'
+        if self._estop:
+            self._estop = False
+            self.get_logger().info('e-stop reset')
+            self._set_status(WARN, 'e-stop reset, waiting for the next step')
+        return response
+
+    # ------------------------------------------------------------------ diagnostics
+    def _supervise(self) -> None:
+        """Steady-clock supervisor: 1 Hz diagnostics; synced mode: break a wait for lost feedback."""
+        self._supervisor_ticks += 1
+        if self._control_timer is None and self._pending:
+            t = min(self._pending)
+            p = self._pending[t]
+            waited = time.monotonic() - p.since
+            if waited > max(self.input_timeout_s, 1.0):
+                if p.count == self._n:
+                    # every sensor of t_k is here but the other controller never answered t_{k-1}
+                    # (it started late or died): answer t_k safely so the lockstep loop goes on.
+                    self._try(t, p, force_fault=f'no feedback on {self.FEEDBACK[0]} after {waited:.1f} s (wall)')
+                else:
+                    missing = [self.SENSORS[j][0] for j in range(self._n) if p.msgs[j] is None]
+                    msg = f'waiting for {", ".join(missing)} stamped {t / NS:.3f} s'
+                    if self._message != msg:
+                        self._set_status(WARN, msg)
+        if self._supervisor_ticks % 5 == 0:
+            self._publish_status()
+
+    def _set_status(self, level: bytes, message: str) -> None:
+        changed = level != self._level
+        self._level, self._message = level, message
+        if changed and level == ERROR:
+            self.get_logger().error(message)
+        elif changed and self._faulted is False and level == OK:
+            self.get_logger().info('running: ' + message)
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        st = DiagnosticStatus(level=self._level if self._level is not None else WARN, name=self.get_name(),
+                              message=self._message, hardware_id='wmm')
+        values = [('level', _LEVEL_NAME.get(st.level, '?')), ('profile', self.profile_name),
+                  ('trigger', self.trigger), ('estop_latched', str(self._estop)),
+                  ('steps', str(self.steps)), ('safe_stop_steps', str(self.safe_steps)),
+                  ('last_stamp_s', 'none' if self.last_stamp_ns is None else f'{self.last_stamp_ns / NS:.6f}')]
+        values += self.status_values()
+        st.values = [KeyValue(key=k, value=v) for k, v in values]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+
+
+# ---------------------------------------------------------------------- main
+def _make_executor(name: str):
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def run(node_cls, argv: Optional[Sequence[str]] = None) -> int:
+    """main() of a controller node: parse ``--executor``, init, spin, shut down cleanly; exit code."""
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.utilities import remove_ros_args
+    argv = list(sys.argv if argv is None else argv)
+    parser = argparse.ArgumentParser(prog=node_cls.NODE_NAME, description=(node_cls.__doc__ or '').split('\n')[0])
+    parser.add_argument('--executor', choices=EXECUTORS, default=None,
+                        help=f'rclpy executor (default: parameter executor, else {DEFAULT_EXECUTOR})')
+    opts = parser.parse_args(remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = node_cls(executor_default=opts.executor or DEFAULT_EXECUTOR)
+        name = opts.executor or node.executor_name
+        executor = _make_executor(name)
+        executor.add_node(node)
+        if name == 'events':
+            # EventsExecutor.spin() of rclpy 7.1.6 stalls here (busy, callbacks starved); spin_once works
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.5)
+        else:
+            executor.spin()
+    except ConfigError as exc:
+        print(f'{node_cls.NODE_NAME}: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:  # already torn down by the shutdown
+                pass
+        rclpy.try_shutdown()
+    return code
