@@ -88,6 +88,7 @@ class Recorder(Node):
         self._problems: Dict[str, str] = {}
         self._lock = threading.Lock()
         self._started = time.monotonic()
+        self._capture = {n.lstrip('/'): None for n in p('capture_parameters_of') if n}
         from diagnostic_msgs.msg import DiagnosticArray
         self._diag_pub = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_DEPTH)
         self.create_timer(p('discovery_period_s'), self._discover)
@@ -116,6 +117,9 @@ class Recorder(Node):
         d('report_period_s', 1.0, 'period of the /diagnostics report [s]', D, 0.1, 60.0)
         d('chunk_size', 786432, 'MCAP chunk size [bytes]', I, 1024, 64 * 1024 * 1024)
         d('queue_depth', 1000, 'subscription keep-last depth (no drops while the recorder catches up)', I, 1, 100000)
+        d('capture_parameters_of', [T.MANIPULATOR_CONTROLLER, T.PLATFORM_CONTROLLER],
+          'nodes whose parameters are stored in custom_data (wmm.parameters.<node>, YAML) once they appear',
+          SA)
 
     def _refuse_changes(self, params) -> SetParametersResult:
         if getattr(self, 'writer', None) is not None:
@@ -124,6 +128,7 @@ class Recorder(Node):
 
     # -- discovery -------------------------------------------------------------------------------
     def _discover(self) -> None:
+        self._capture_parameters()
         for topic in self.wanted:
             if topic in self._subs or topic in self._problems:
                 continue
@@ -171,6 +176,53 @@ class Recorder(Node):
         self._subs[topic] = self.create_subscription(msg_cls, topic, on_message,
                                                      subscription_qos(offered, self._depth), raw=True)
         self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    # -- parameters of other nodes (replay_check restarts the controllers with them) ------------
+    def _capture_parameters(self) -> None:
+        pending = [n for n, state in self._capture.items() if state is None]
+        if not pending:
+            return
+        present = set(self.get_node_names())
+        for name in pending:
+            if name not in present:
+                continue
+            from rclpy.parameter_client import AsyncParameterClient
+            client = AsyncParameterClient(self, name)
+            if not client.services_are_ready():
+                continue
+            self._capture[name] = 'listing'
+            client.list_parameters(callback=lambda fut, n=name, c=client: self._on_list(n, c, fut))
+
+    def _on_list(self, name, client, fut) -> None:
+        try:
+            names = sorted(fut.result().result.names)
+        except Exception as exc:  # noqa: BLE001 - retry on the next discovery tick
+            self.get_logger().warn(f'listing the parameters of {name} failed: {exc}')
+            self._capture[name] = None
+            return
+        client.get_parameters(names, callback=lambda f: self._on_values(name, names, f))
+
+    def _on_values(self, name, names, fut) -> None:
+        import yaml
+        from rclpy.parameter import parameter_value_to_python
+        try:
+            values = fut.result().values
+        except Exception as exc:  # noqa: BLE001
+            self.get_logger().warn(f'reading the parameters of {name} failed: {exc}')
+            self._capture[name] = None
+            return
+        params = {}
+        for n, v in zip(names, values):
+            value = parameter_value_to_python(v)
+            if value is not None:  # array parameters come as array.array / tuples: plain lists for YAML
+                params[n] = value.tolist() if hasattr(value, 'tolist') else (
+                    list(value) if isinstance(value, tuple) else value)
+        self.writer.set_custom_data(f'wmm.parameters.{name}', yaml.safe_dump(params, sort_keys=True))
+        self._capture[name] = 'done'
+        self.get_logger().info(f'stored the {len(params)} parameters of {name} in the bag')
+
+    def captured_parameters(self) -> Dict[str, str]:
+        return {n: s for n, s in self._capture.items()}
 
     # -- housekeeping ----------------------------------------------------------------------------
     def _flush(self) -> None:
