@@ -13,7 +13,7 @@ arm at the good posture (torch at (0, D) in the platform frame, Phi_E = Phi_P).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Dict, Optional, Tuple
 
 from wmm_control.params import GOOD_POSTURE, PROFILES, ControlProfile, load_profile

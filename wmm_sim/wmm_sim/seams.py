@@ -19,9 +19,7 @@ Registry: ``SEAMS[name]() -> Seam`` and :func:`make_seam` with a clear error lis
 """
 from __future__ import annotations
 
-import bisect
 import math
-from dataclasses import dataclass
 from typing import Callable, Dict, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Deque, NamedTuple, Optional, Tuple
 
 
-from wmm_control.errors import tracking_error, tracking_error_from_sensor, wrap_angle
+from wmm_control.errors import tracking_error, tracking_error_from_sensor
 from wmm_drivers import conversions as conv
 
 SENSOR_MODES = ('ideal', 'quantised', 'delayed')
@@ -299,4 +299,4 @@ def eq48_round_trip(e2: float, e3: float, roller_radius: float) -> Tuple[float, 
 
 __all__ = ['SENSOR_MODES', 'Contact', 'TouchSensorGeometry', 'touch_calibration', 'touch_contact',
            'TouchSample', 'JointSample', 'EncoderSample', 'SensorFrame', 'SensorConfig', 'SensorSuite',
-           'eq48_round_trip', 'wrap_angle']
+           'eq48_round_trip']
