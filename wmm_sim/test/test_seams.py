@@ -1,18 +1,10 @@
 """Seam library: arc-length parameterisation, tangent/curvature consistency, projection."""
-import importlib
 import math
-import sys
 
-# pytest's importlib mode registers the source folder wmm_sim/ as a namespace package (parent of
-# wmm_sim.test): swap in the real package (the colcon workspace) before importing from it.
-if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:
-    sys.modules.pop('wmm_sim', None)
-    importlib.import_module('wmm_sim')
+import numpy as np
+import pytest
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from wmm_sim.seams import SEAMS, Seam, make_seam  # noqa: E402
+from wmm_sim.seams import SEAMS, Seam, make_seam
 
 NAMES = sorted(SEAMS)
 
