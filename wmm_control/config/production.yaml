@@ -41,5 +41,5 @@
       dls_damping: 0.02   # [m]
       max_seam_rate: 0.1   # [rad/s]
     estimation:
-      bandwidth: 10.0   # [rad/s]
+      bandwidth: 30.0   # [rad/s]
       window_s: 0.2   # [s]

@@ -20,7 +20,7 @@ it). Two remedies, both rate independent:
 from __future__ import annotations
 
 from collections import deque
-from math import isfinite, pi
+from math import exp, isfinite, pi
 
 from .params import ControlProfile, Geometry, Inertia
 from .platform_model import wheel_accelerations
@@ -117,27 +117,30 @@ class PlatformMotionEstimator:
         span = t - t0
         return ((ar - r0) / span, (al - l0) / span)
 
-    def _observe(self, ar, al, t):
+    def _observe(self, right, left, t):
         x = self._x
         if x is None or t - self._t > self.MAX_GAP_S:
             # (re)start: at rest is the only safe guess of the speed
-            self._x = [[ar, 0.0, 0.0], [al, 0.0, 0.0]]
+            self._x = [[right, 0.0, 0.0], [left, 0.0, 0.0]]
             return (0.0, 0.0)
         h = t - self._t
-        wn = self.bandwidth
-        if wn * h > 0.3:                    # keep the explicit update well inside its stability region
-            wn = 0.3 / h
-        l1, l2, l3 = 3.0 * wn, 3.0 * wn * wn, wn * wn * wn
+        # discrete pole placement (alpha-beta-gamma form): all three poles of the error dynamics at
+        # z = exp(-bandwidth h), stable for any sample period (1 kHz .. 50 Hz and jitter)
+        z = exp(-self.bandwidth * h)
+        ga = 0.5 * (1.0 - z) ** 3
+        al = 1.0 - z * z * z
+        be = 2.0 - 3.0 * z + z * z * z - ga
+        g1, g2, g3 = al, be / h, 2.0 * ga / (h * h)
         if self.inertia is not None:
             a = wheel_accelerations(self._tau, (x[0][1], x[1][1]), self.g, self.inertia)
         else:
             a = (0.0, 0.0)
-        for i, meas in ((0, ar), (1, al)):
+        for i, meas in ((0, right), (1, left)):
             phi, om, bias = x[i]
             acc = a[i] + bias
             # predict over h with the held acceleration, then correct with the count innovation
             phi += h * om + 0.5 * h * h * acc
             om += h * acc
             eps = meas - phi
-            x[i] = [phi + h * l1 * eps, om + h * l2 * eps, bias + h * l3 * eps]
+            x[i] = [phi + g1 * eps, om + g2 * eps, bias + g3 * eps]
         return (x[0][1], x[1][1])

@@ -179,7 +179,7 @@ PRODUCTION = ControlProfile(
                            delta1=2.0 * MM, delta2=2.0 * DEG,
                            Q1=5.0 * MM, Q2=8.0 * DEG, gamma1=15.0 * MM, gamma2=20.0 * DEG),
     limits=Limits(),
-    estimation=Estimation(bandwidth=10.0, window_s=0.2),
+    estimation=Estimation(bandwidth=30.0, window_s=0.2),
 )
 
 PROFILES: Dict[str, ControlProfile] = {'paper': PAPER, 'production': PRODUCTION}
