@@ -267,6 +267,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'replay_check: warning: {inp.damage}; replaying the healthy part', file=sys.stderr)
         print(f'replay_check: {len(inp.steps)} steps of {reader.path}; controllers with {inp.parameter_source}',
               flush=True)
+        # a private domain: replayed sensor data must never reach a live graph (robot or other runs)
+        from wmm_control.testing.isolation import apply_local_dds_env
+        domain = apply_local_dds_env()
+        print(f'replay_check: private ROS_DOMAIN_ID {domain}', flush=True)
         t_start = time.monotonic()
         replayed = run_replay(inp, step_timeout=opts.step_timeout,
                               log_dir=Path(opts.logs) if opts.logs else None,
