@@ -156,6 +156,7 @@ class ControllerNode(Node):
         self._fb: Dict[int, object] = {}
         self._prev: Optional[int] = None        # last computed stamp t_{k-1}
         self._epoch: Optional[int] = None       # first stamp after (re)start: 'never received' ages from it
+        self._newest: Optional[int] = None      # newest sensor stamp seen
         self._last_sensor: List[Optional[int]] = [None] * self._n
         self._last_fb: Optional[int] = None
         # timer bookkeeping
@@ -309,12 +310,14 @@ class ControllerNode(Node):
     def _on_sensor(self, i: int, t: int, msg) -> None:
         prev = self._prev
         if prev is not None and t <= prev:
-            if t == prev:
-                return                     # a repeat of a computed stamp: computed exactly once
+            if t == prev or (t > self._epoch and prev - t <= self.input_timeout_s * NS):
+                return                     # a repeat of a computed stamp / a late message: once only
             self.get_logger().info(f'sensor stamps went back ({t / NS:.6f} s < {prev / NS:.6f} s): restart')
             self._restart(t)
         if self._epoch is None:
             self._epoch = t
+        if self._newest is None or t > self._newest:
+            self._newest = t
         last = self._last_sensor[i]
         if last is None or t > last:
             self._last_sensor[i] = t
@@ -326,7 +329,7 @@ class ControllerNode(Node):
         if p.msgs[i] is None:
             p.count += 1
         p.msgs[i] = msg
-        self._try(t, p)
+        self._drain()
 
     def _on_feedback(self, msg) -> None:
         if self._control_timer is not None:
@@ -339,40 +342,58 @@ class ControllerNode(Node):
             self._last_fb = s
         if len(self._fb) > 64:
             del self._fb[min(self._fb)]
-        if s == self._prev and self._pending:
-            later = [k for k in self._pending if k > s]
-            if later:
-                t = min(later)
-                self._try(t, self._pending[t])
+        if self._pending:
+            self._drain()
 
-    def _try(self, t: int, p: _Pending, force_fault: Optional[str] = None) -> None:
-        """Step t if its sensor set and the feedback stamped t_{k-1} are there (or stale / forced)."""
+    def _drain(self, force_fault: Optional[str] = None) -> None:
+        """Step the pending stamps in order while they are ready: every stamp gets exactly one answer
+        (a node that skipped stamps would leave the other waiting for feedback that never comes)."""
+        pending = self._pending
+        while pending:
+            t = min(pending) if len(pending) > 1 else next(iter(pending))
+            if not self._try(t, pending[t], force_fault):
+                return
+            force_fault = None
+
+    def _try(self, t: int, p: _Pending, force_fault: Optional[str] = None) -> bool:
+        """Step t if its sensor set and the feedback stamped t_{k-1} are there, or will never be.
+
+        An input is given up on (-> safe stop for t) when its newest message is older than the newest
+        sensor stamp minus input_timeout_s (it went silent), or when it already sent a later stamp (the
+        one for t was lost). In lockstep the newest stamp is t itself, so this depends on stamps only.
+        """
         prev = self._prev
         fb = None if prev is None else self._fb.get(prev)
         if p.count == self._n and (prev is None or fb is not None) and force_fault is None:
             self._synced_step(t, p, fb, None)
-            return
-        # Not complete: an input whose newest stamp is older than t - timeout will not come: step now
-        # with a fault instead of waiting (deterministic: depends only on stamps).
+            return True
         timeout = int(self.input_timeout_s * NS)
+        newest = self._newest
         faults = []
         for j in range(self._n):
             if p.msgs[j] is None:
                 last = self._last_sensor[j]
-                age = t - (last if last is not None else self._epoch)
-                if age <= timeout:
-                    return                 # still expected
+                if last is not None and last > t:
+                    faults.append(f'lost {self.SENSORS[j][0]} stamped {t / NS:.3f} s')
+                    continue
+                age = newest - (last if last is not None else self._epoch)
+                if age <= timeout and force_fault is None:
+                    return False           # still expected
                 faults.append(f'stale {self.SENSORS[j][0]} (' + (
                     'no message' if last is None else f'newest {last / NS:.3f} s') + f' at t = {t / NS:.3f} s)')
         if prev is not None and fb is None:
             last = self._last_fb
-            age = t - (last if last is not None else self._epoch)
-            if age <= timeout and force_fault is None:
-                return
-            faults.append(f'stale feedback {self.FEEDBACK[0]} (none stamped {prev / NS:.3f} s)')
+            if last is not None and last > prev:
+                faults.append(f'feedback {self.FEEDBACK[0]} stamped {prev / NS:.3f} s lost')
+            else:
+                age = newest - (last if last is not None else self._epoch)
+                if age <= timeout and force_fault is None:
+                    return False
+                faults.append(f'stale feedback {self.FEEDBACK[0]} (none stamped {prev / NS:.3f} s)')
         if force_fault:
             faults.append(force_fault)
         self._synced_step(t, p, fb, '; '.join(faults) if faults else None)
+        return True
 
     def _synced_step(self, t: int, p: _Pending, fb, fault: Optional[str]) -> None:
         prev = self._prev
@@ -380,10 +401,10 @@ class ControllerNode(Node):
         stamp = next(m for m in p.msgs if m is not None).header.stamp
         self._step(t, stamp, p.msgs, fb, dt, fault)
         self._prev = t
-        for k in [k for k in self._pending if k <= t]:
-            del self._pending[k]
-        for k in [k for k in self._fb if k < t]:
-            del self._fb[k]
+        del self._pending[t]
+        if len(self._fb) > 1:
+            for k in [k for k in self._fb if k < t]:
+                del self._fb[k]
 
     def _on_tick(self) -> None:
         """Timer mode: one step from the latest inputs, each checked against input_timeout_s."""
@@ -429,6 +450,7 @@ class ControllerNode(Node):
         self._pending.clear()
         self._prev = None
         self._epoch = None
+        self._newest = None
         self._last_sensor = [None] * self._n
         # feedback stamped >= t may already be the other node's answer in the new run; later ones are
         # the old run's and would be mistaken for answers once the new run reaches their stamps
@@ -471,7 +493,7 @@ class ControllerNode(Node):
                 if p.count == self._n:
                     # every sensor of t_k is here but the other controller never answered t_{k-1}
                     # (it started late or died): answer t_k safely so the lockstep loop goes on.
-                    self._try(t, p, force_fault=f'no feedback on {self.FEEDBACK[0]} after {waited:.1f} s (wall)')
+                    self._drain(force_fault=f'no feedback on {self.FEEDBACK[0]} after {waited:.1f} s (wall)')
                 else:
                     missing = [self.SENSORS[j][0] for j in range(self._n) if p.msgs[j] is None]
                     msg = f'waiting for {", ".join(missing)} stamped {t / NS:.3f} s'
