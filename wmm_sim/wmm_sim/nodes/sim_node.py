@@ -169,6 +169,7 @@ class SimNode(Node):
         self._t_end_wall: Optional[float] = None
         self._level, self._message = WARN, 'waiting for the graph'
         self._fatal = ''
+        self._last_sample = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self._settle_since: Optional[float] = None
@@ -307,6 +308,7 @@ class SimNode(Node):
     def _publish_step(self) -> None:
         """Sample t_k and publish /clock + the sensor set + ground truth stamped t_k."""
         s = self.core.sample()
+        self._last_sample = s
         stamp = to_time(s.t_ns)
         fr = s.frame
         m = self._m_clock
@@ -559,12 +561,17 @@ class SimNode(Node):
         core = self.core
         vals = [('mode', self.mode), ('step', str(core.k)), ('n_steps', str(core.n_steps)),
                 ('sim_time_s', f'{min(core.k, core.n_steps) * core.period:.3f}'),
+                ('duration_s', f'{self.scenario.duration_s:g}'),
                 ('stalls', str(self.stalls)), ('missed_periods', str(self.missed_periods)),
                 ('command_faults', str(core.input_faults)), ('scenario', self.scenario.name)]
         if self._t_start_wall is not None:
             wall = (self._t_end_wall or time.monotonic()) - self._t_start_wall
             if wall > 0:
                 vals.append(('real_time_factor', f'{min(core.k, core.n_steps) * core.period / wall:.3f}'))
+        last = self._last_sample
+        if last is not None:       # the true E_T (the progress line of make sim)
+            vals += [('e1_mm', f'{last.true_e[0] * 1e3:.4f}'), ('e2_mm', f'{last.true_e[1] * 1e3:.4f}'),
+                     ('e3_deg', f'{math.degrees(last.true_e[2]):.4f}'), ('in_contact', str(last.in_contact))]
         st = DiagnosticStatus(level=self._level, name=self.get_name(), message=self._message, hardware_id='wmm_sim',
                               values=[KeyValue(key=k, value=v) for k, v in vals])
         arr = DiagnosticArray(status=[st])

@@ -1,0 +1,225 @@
+"""The simulation graph as :class:`~wmm_control.graph_spec.NodeSpec` s (ROS-free).
+
+``run_sim`` (``make sim``) starts :func:`sim_graph` as processes; ``launch/sim.launch.py`` turns the
+same list into launch_ros actions. Nodes:
+
+- ``sim`` (wmm_sim, node ``wmm_sim``): plant + sensors, lockstep or real time;
+- ``manipulator_controller`` / ``platform_controller`` (wmm_control, the profile's params file,
+  ``use_sim_time``, ``trigger: synced`` in lockstep, ``timer`` in real time);
+- ``recorder`` (wmm_sim, node ``wmm_recorder``) when a bag directory is given;
+- ``--hil``: the sim drives the board emulators on pseudo-terminals (``wmm_sim.emulators``, embedded:
+  they need the plant's state every period) and the four drivers of ``wmm_drivers`` talk to them and
+  publish the sensor topics instead of the sim; always real time.
+
+The publish/subscribe tables below (:data:`PUBLISHES`, :func:`subscriptions`) are what the sim waits
+for before t_0 (so no message of the run is lost to discovery) and what the graph tests check against
+the topic contract (:func:`check_graph`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Dict, List, Optional, Sequence, Tuple
+
+from wmm_control import topics as T
+from wmm_control.graph_spec import NodeSpec
+
+PACKAGE = 'wmm_sim'
+SIM_SENSOR_TOPICS = (T.TOUCH_SENSOR_RAW, T.TRACKING_ERROR, T.JOINT_STATES, T.WHEEL_ENCODERS, T.ODOM)
+SIM_ONLY_TOPICS = (T.CLOCK, T.SIM_GROUND_TRUTH, T.SIM_TRUE_TRACKING_ERROR, T.SIM_MARKERS)
+
+# executable -> topics it publishes (every node also publishes /diagnostics)
+PUBLISHES: Dict[str, Tuple[str, ...]] = {
+    'sim': SIM_SENSOR_TOPICS + SIM_ONLY_TOPICS + (T.DIAGNOSTICS,),
+    'sim_hil': SIM_ONLY_TOPICS + (T.DIAGNOSTICS,),
+    T.MANIPULATOR_CONTROLLER: (T.ARM_JOINT_VELOCITY_CMD, T.DIAGNOSTICS),
+    T.PLATFORM_CONTROLLER: (T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION, T.PLATFORM_ERROR, T.DIAGNOSTICS),
+    'recorder': (T.DIAGNOSTICS,),
+    T.TOUCH_SENSOR_DRIVER: (T.TOUCH_SENSOR_RAW, T.TRACKING_ERROR, T.DIAGNOSTICS),
+    T.JOINT_SENSOR_DRIVER: (T.JOINT_STATES, T.DIAGNOSTICS),
+    T.BASE_DRIVER: (T.WHEEL_ENCODERS, T.ODOM, T.DIAGNOSTICS),
+    T.ARM_DRIVER: (T.DIAGNOSTICS,),
+}
+# executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
+SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
+    T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP),
+    T.PLATFORM_CONTROLLER: (T.JOINT_STATES, T.WHEEL_ENCODERS, T.TRACKING_ERROR, T.ARM_JOINT_VELOCITY_CMD,
+                            T.ESTOP),
+    'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),
+    'sim_hil': (),
+    T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
+    T.ARM_DRIVER: (T.ARM_JOINT_VELOCITY_CMD,),
+}
+SERIES_SUBSCRIPTIONS = (T.PLATFORM_ERROR, T.PLATFORM_MOTION)   # the sim's, when it records the series
+# the recorder's default topic list (wmm_sim.nodes.recorder.DEFAULT_TOPICS; a test keeps them equal)
+RECORDED_TOPICS = tuple(dict.fromkeys([t.name for t in T.TOPICS if t.name.startswith('/wmm/')]
+                                      + [T.DIAGNOSTICS, T.CLOCK]))
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """What ``make sim`` / ``sim.launch.py`` let the user choose (the scenario fields + how to run)."""
+
+    seam: str = 'straight_arc_1m'
+    duration_s: float = 60.0
+    profile: str = 'production'
+    ic: str = 'table2'
+    control_rate_hz: float = 100.0
+    sensors: str = 'quantised'
+    disturbance: str = 'none'
+    seed: int = 0
+    realtime: bool = False
+    hil: bool = False
+    bag_dir: Optional[str] = None        # record a bag here (None: no recorder)
+    series_path: str = ''                # the sim writes the series (.npz) here at the end
+    stats_path: str = ''                 # ... and its run statistics (JSON)
+    hil_dir: str = '/tmp/wmm-hil'        # pty symlinks of the emulated boards (--hil)
+    executor: str = 'single'             # rclpy executor of the sim node
+    controller_executor: Optional[str] = None   # of the controllers (None: their default)
+    exit_on_done: bool = True
+
+    @property
+    def mode(self) -> str:
+        return 'realtime' if (self.realtime or self.hil) else 'lockstep'
+
+    def scenario_parameters(self) -> Dict[str, object]:
+        return {'seam': self.seam, 'duration_s': float(self.duration_s), 'profile': self.profile,
+                'ic': self.ic, 'control_rate_hz': float(self.control_rate_hz), 'sensors': self.sensors,
+                'disturbance': self.disturbance, 'seed': int(self.seed)}
+
+
+def hil_paths(hil_dir: str) -> Dict[str, str]:
+    """Pty symlink of each emulated board interface (the drivers' ``port`` parameters)."""
+    return {'touch': f'{hil_dir}/touch', 'arm_joints': f'{hil_dir}/arm_joints',
+            'arm_motors': f'{hil_dir}/arm_motors', 'base': f'{hil_dir}/base'}
+
+
+def _role(spec: NodeSpec) -> str:
+    if spec.package == PACKAGE and spec.executable == 'sim':
+        return 'sim_hil' if spec.parameters.get('hil') else 'sim'
+    return spec.executable
+
+
+def publications(spec: NodeSpec) -> Tuple[str, ...]:
+    return PUBLISHES.get(_role(spec), (T.DIAGNOSTICS,))
+
+
+def subscriptions(spec: NodeSpec, graph: Sequence[NodeSpec] = ()) -> Tuple[str, ...]:
+    """Topics ``spec`` subscribes to; the recorder takes every recorded topic that has a publisher in
+    ``graph``; nodes with use_sim_time also subscribe to /clock."""
+    role = _role(spec)
+    if role == 'recorder':
+        published = {t for s in graph for t in publications(s)}
+        subs = tuple(t for t in RECORDED_TOPICS if t in published)
+    else:
+        subs = SUBSCRIBES.get(role, ())
+        if role in ('sim', 'sim_hil') and spec.parameters.get('series_path'):
+            subs = subs + SERIES_SUBSCRIPTIONS
+    if spec.parameters.get('use_sim_time') and T.CLOCK not in subs:
+        subs = subs + (T.CLOCK,)
+    return subs
+
+
+def _counts(graph: Sequence[NodeSpec], exclude: NodeSpec) -> Tuple[Dict[str, int], Dict[str, int]]:
+    """(subscribers, publishers) per topic of every node in ``graph`` except ``exclude``."""
+    subs: Dict[str, int] = {}
+    pubs: Dict[str, int] = {}
+    for s in graph:
+        if s is exclude:
+            continue
+        for t in subscriptions(s, graph):
+            subs[t] = subs.get(t, 0) + 1
+        for t in publications(s):
+            pubs[t] = pubs.get(t, 0) + 1
+    return subs, pubs
+
+
+def _controller_specs(o: SimOptions) -> List[NodeSpec]:
+    from wmm_control.nodes.specs import controller_specs
+    extra = {'executor': o.controller_executor} if o.controller_executor else None
+    return controller_specs(profile=o.profile, trigger='timer' if o.mode == 'realtime' else 'synced',
+                            use_sim_time=True, control_rate_hz=float(o.control_rate_hz), extra_parameters=extra)
+
+
+def _driver_specs(o: SimOptions) -> List[NodeSpec]:
+    from wmm_drivers.robot_graph import driver_specs
+    ports = hil_paths(o.hil_dir)
+    port_of = {T.TOUCH_SENSOR_DRIVER: ports['touch'], T.JOINT_SENSOR_DRIVER: ports['arm_joints'],
+               T.BASE_DRIVER: ports['base'], T.ARM_DRIVER: ports['arm_motors']}
+    out = []
+    for s in driver_specs(profile=o.profile, autostart=True):
+        params = dict(s.parameters, port=port_of[s.name], use_sim_time=True)
+        out.append(replace(s, parameters=params))
+    return out
+
+
+def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
+    """The node list of one simulation run (sim first; see the module docstring)."""
+    o = options
+    sim_params: Dict[str, object] = dict(o.scenario_parameters(), mode=o.mode, hil=bool(o.hil),
+                                         hil_dir=o.hil_dir, series_path=o.series_path, stats_path=o.stats_path,
+                                         exit_on_done=bool(o.exit_on_done))
+    sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))
+    graph: List[NodeSpec] = [sim, *_controller_specs(o)]
+    if o.hil:
+        graph += _driver_specs(o)
+    if o.bag_dir:
+        graph.append(NodeSpec(PACKAGE, 'recorder', T.RECORDER, parameters={'output': str(o.bag_dir)},
+                              required=False))
+    # what the sim waits for before t_0: every subscriber of what it publishes, the commands' publishers
+    subs, pubs = _counts(graph, sim)
+    mine = publications(sim)
+    expect_subs = [f'{t}={subs[t]}' for t in mine if t != T.DIAGNOSTICS and subs.get(t)]
+    wanted_pubs = [T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION]
+    # inter-controller feedback must be matched too (a lost t_0 feedback breaks determinism)
+    for t in (T.ARM_JOINT_VELOCITY_CMD, T.PLATFORM_MOTION):
+        n = subs.get(t, 0) + (1 if t in subscriptions(sim) else 0)
+        expect_subs.append(f'{t}={n}')
+    expect_pubs = [f'{t}={pubs[t]}' for t in wanted_pubs if pubs.get(t)]
+    sim_params.update(expect_subscribers=expect_subs, expect_publishers=expect_pubs)
+    graph[0] = replace(sim, parameters=sim_params)
+    return graph
+
+
+def graph_topics(graph: Sequence[NodeSpec]) -> Dict[str, str]:
+    """topic -> contract type of every contract topic published in ``graph``."""
+    out = {}
+    for s in graph:
+        for t in publications(s):
+            if t in T.TOPIC_BY_NAME:
+                out[t] = T.TOPIC_BY_NAME[t].type
+    return out
+
+
+def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
+    """Problems of a graph against the topic contract (empty list: consistent):
+    every contract topic (except the operator's e-stop) has exactly its contract publisher(s) in the
+    graph, every subscribed contract topic has a publisher, node names are unique."""
+    problems = []
+    names = [s.name for s in graph]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        problems.append(f'duplicate node names {dup}')
+    published: Dict[str, List[str]] = {}
+    for s in graph:
+        for t in publications(s):
+            published.setdefault(t, []).append(s.name)
+    for topic in T.TOPICS:
+        if topic.name == T.ESTOP:
+            continue
+        who = published.get(topic.name, [])
+        if not who:
+            problems.append(f'{topic.name} has no publisher in the graph (contract: {topic.publisher})')
+        elif topic.name != T.DIAGNOSTICS:
+            if len(who) > 1:
+                problems.append(f'{topic.name} has {len(who)} publishers {who}')
+            elif who[0] not in topic.publisher and topic.publisher != 'every node':
+                problems.append(f'{topic.name} is published by {who[0]}, contract says {topic.publisher}')
+    for s in graph:
+        for t in subscriptions(s, graph):
+            if t in T.TOPIC_BY_NAME and t != T.ESTOP and t not in published:
+                problems.append(f'{s.name} subscribes to {t}, which nothing in the graph publishes')
+    return problems
+
+
+__all__ = ['SimOptions', 'sim_graph', 'graph_topics', 'check_graph', 'publications', 'subscriptions',
+           'hil_paths', 'PUBLISHES', 'SUBSCRIBES']

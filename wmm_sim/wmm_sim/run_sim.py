@@ -1,0 +1,406 @@
+"""``make sim``: weld a seam in simulation with the whole ROS graph and report against the paper.
+
+    make sim ARGS='--duration 60 --seam straight_arc_1m --profile production --ic table2 --rate 100
+                   --sensors quantised --disturbance none [--realtime] [--hil] [--out runs] [--sweep]'
+
+It starts every node of :func:`wmm_sim.graph.sim_graph` as its own process (sim, both controllers,
+recorder; ``--hil``: the four drivers against the emulated boards) on a private ROS_DOMAIN_ID, shows
+progress (sim time, real-time factor, e1..e3), shuts everything down (SIGINT, wait, kill) and writes
+``<out>/<timestamp>/`` (and the symlink ``<out>/latest``):
+
+- ``bag/``: every /wmm topic, /diagnostics and /clock (rosbag2 MCAP, ``wmm_sim.nodes.recorder``);
+- ``series.npz``: the run's time series (``wmm_sim.series``). It is recorded by the sim node itself,
+  one row per lockstep step, with the commands that gated the step: it cannot lose a sample the way
+  a subscriber that does not gate the loop (a collector or the recorder under load) can;
+- ``metrics.json``: ``wmm_sim.metrics.compute_metrics`` + wall_time_s + real_time_factor (+ the
+  claims table rows and the sim's run statistics); ``plots/*.png``; ``logs/`` (one per process).
+
+At the end it prints each paper claim beside this run's value, PASS/FAIL. Exit codes: 0 the run
+completed (whatever the claims say), 1 the graph broke (a process died, a stall, a start-up timeout),
+2 a bad option, 130 interrupted.
+
+``--sweep`` runs control rates 50/100/200/1000 Hz x sensors ideal/quantised/delayed x both profiles
+in-process (``wmm_sim.closed_loop``, the same plant, sensors and controller maths without ROS, so a
+24-run sweep takes minutes rather than hours) and writes ``sweep.md`` + ``sweep.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+SWEEP_RATES = (50.0, 100.0, 200.0, 1000.0)
+SWEEP_SENSORS = ('ideal', 'quantised', 'delayed')
+SWEEP_PROFILES = ('paper', 'production')
+EXIT_OK, EXIT_BROKEN, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class UsageError(Exception):
+    """A bad option or value: one sentence (with the valid values); exit code 2."""
+
+
+def registries() -> Dict[str, Sequence[str]]:
+    """The valid values of each choice option, from the modules that define them."""
+    from wmm_control.params import PROFILES
+    from wmm_sim.plant import DISTURBANCE_KINDS
+    from wmm_sim.scenario import INITIAL_CONDITIONS
+    from wmm_sim.seams import SEAMS
+    from wmm_sim.sensors import SENSOR_MODES
+    return {'--seam': sorted(SEAMS), '--profile': sorted(PROFILES), '--ic': sorted(INITIAL_CONDITIONS),
+            '--sensors': list(SENSOR_MODES), '--disturbance': list(DISTURBANCE_KINDS)}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):          # argparse's multi-line usage error -> one sentence, exit 2
+        raise UsageError(_sentence(message))
+
+
+def _sentence(message: str) -> str:
+    m = message.strip()
+    if m.startswith('unrecognized arguments:'):
+        return (f'unknown option {m.split(":", 1)[1].strip()}; valid options: --duration, --seam, --profile, '
+                '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --out, --sweep')
+    if m.startswith('argument '):
+        opt, _, why = m[len('argument '):].partition(': ')
+        opt = opt.split('/')[-1]
+        if why.startswith('expected one argument'):
+            return f'option {opt} needs a value'
+        return f'option {opt}: {why}'
+    return m[0].upper() + m[1:] if m else 'bad command line'
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog='make sim ARGS=...', description='Weld a seam in simulation with the whole ROS graph '
+                'and compare the run with the paper\'s claims.')
+    p.add_argument('--duration', type=float, default=60.0, metavar='S', help='weld duration [s] (default 60)')
+    p.add_argument('--seam', default='straight_arc_1m', metavar='NAME', help='seam of the path library')
+    p.add_argument('--profile', default='production', metavar='paper|production',
+                   help='controller profile (default production)')
+    p.add_argument('--ic', default='table2', metavar='table2|text', help='initial condition (default table2)')
+    p.add_argument('--rate', type=float, default=100.0, metavar='HZ', help='control rate [Hz] (default 100)')
+    p.add_argument('--sensors', default='quantised', metavar='ideal|quantised|delayed',
+                   help='sensor model (default quantised)')
+    p.add_argument('--disturbance', default='none', metavar='NAME', help='platform disturbance (default none)')
+    p.add_argument('--realtime', action='store_true', help='wall-clock pacing (default: lockstep)')
+    p.add_argument('--hil', action='store_true', help='drivers against emulated boards on ptys (real time)')
+    p.add_argument('--out', default='runs', metavar='DIR', help='output directory (default runs)')
+    p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
+    return p
+
+
+def parse_args(argv: Sequence[str]):
+    """Parsed and validated options; :class:`UsageError` with one sentence otherwise."""
+    a = build_parser().parse_args(list(argv))
+    reg = registries()
+    for opt, value in (('--seam', a.seam), ('--profile', a.profile), ('--ic', a.ic), ('--sensors', a.sensors),
+                       ('--disturbance', a.disturbance)):
+        if value not in reg[opt]:
+            raise UsageError(f'{opt} {value!r} is not valid; valid values: {", ".join(reg[opt])}')
+    from wmm_sim.scenario import CONTROL_RATE_RANGE, DURATION_RANGE
+    if not (math.isfinite(a.duration) and DURATION_RANGE[0] <= a.duration <= DURATION_RANGE[1]):
+        raise UsageError(f'--duration {a.duration:g} is not valid; valid values: seconds in '
+                         f'[{DURATION_RANGE[0]:g}, {DURATION_RANGE[1]:g}]')
+    if not (math.isfinite(a.rate) and CONTROL_RATE_RANGE[0] <= a.rate <= CONTROL_RATE_RANGE[1]):
+        raise UsageError(f'--rate {a.rate:g} is not valid; valid values: Hz in '
+                         f'[{CONTROL_RATE_RANGE[0]:g}, {CONTROL_RATE_RANGE[1]:g}]')
+    if a.sweep and (a.realtime or a.hil):
+        raise UsageError('--sweep runs in-process and cannot be combined with --realtime or --hil')
+    try:
+        a.scenario = scenario_of(a)
+    except ValueError as exc:
+        raise UsageError(f'{exc}') from None
+    return a
+
+
+def scenario_of(a, **override):
+    from wmm_sim.scenario import Scenario
+    kw = dict(seam=a.seam, duration_s=float(a.duration), profile=a.profile, ic=a.ic,
+              control_rate_hz=float(a.rate), sensors=a.sensors, disturbance=a.disturbance)
+    kw.update(override)
+    return Scenario(**kw)
+
+
+# ---------------------------------------------------------------------------------- output dir
+def make_run_dir(out: str, now: Optional[datetime] = None) -> Path:
+    """``<out>/<YYYYmmdd-HHMMSS>[-n]/`` (+ ``<out>/latest`` -> it)."""
+    base = Path(out)
+    base.mkdir(parents=True, exist_ok=True)
+    stamp = (now or datetime.now()).strftime('%Y%m%d-%H%M%S')
+    run = base / stamp
+    n = 1
+    while run.exists():
+        n += 1
+        run = base / f'{stamp}-{n}'
+    run.mkdir()
+    latest = base / 'latest'
+    try:
+        if latest.is_symlink() or latest.exists():
+            latest.unlink()
+        latest.symlink_to(run.name)
+    except OSError:
+        pass                        # a file system without symlinks: the run dir is printed anyway
+    return run
+
+
+def _json_default(x):
+    import numpy as np
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return str(x)
+
+
+def write_json(path: Path, data) -> None:
+    path.write_text(json.dumps(data, indent=2, default=_json_default) + '\n')
+
+
+def report(series, scenario, run_dir: Path, wall_time_s: float, extra: Optional[dict] = None,
+           plots: bool = True, out=print) -> dict:
+    """metrics.json (+ claims) and plots of a finished run; prints the claims table; returns metrics."""
+    from wmm_sim.metrics import claims_table, compute_metrics, paper_claims
+    metrics = compute_metrics(series, scenario)
+    metrics['wall_time_s'] = float(wall_time_s)
+    metrics['real_time_factor'] = (metrics['sim_time_s'] / wall_time_s) if wall_time_s > 0 else None
+    rows = paper_claims(metrics)
+    metrics['claims'] = rows
+    if extra:
+        metrics.update(extra)
+    write_json(run_dir / 'metrics.json', metrics)
+    if plots:
+        try:
+            from wmm_sim.plots import make_figures
+            written = make_figures(series, run_dir / 'plots', title=scenario.name,
+                                   on_skip=lambda name, miss: out(f'plots: skipped {name} (missing {", ".join(miss)})'))
+            out(f'plots: {len(written)} figures in {run_dir / "plots"}')
+        except Exception as exc:  # plotting must never lose a finished run's metrics
+            out(f'plots: not written ({type(exc).__name__}: {exc})')
+    out('')
+    out(claims_table(rows))
+    return metrics
+
+
+# ---------------------------------------------------------------------------------- the graph run
+class _Progress:
+    """Reads the sim's /diagnostics (1 Hz) in this process: sim time, RTF, e1..e3, its state."""
+
+    def __init__(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from wmm_control import topics
+        self.latest: Dict[str, str] = {}
+        self.message = ''
+        self.level = None
+        self.others: Dict[str, tuple] = {}
+        self._sim = topics.SIM
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on, 50)
+
+    def _on(self, msg) -> None:
+        for st in msg.status:
+            if st.name == self._sim:
+                self.latest = {kv.key: kv.value for kv in st.values}
+                self.message, self.level = st.message, st.level
+            else:
+                self.others[st.name] = (st.level, st.message)
+
+    def line(self) -> str:
+        v = self.latest
+        if not v:
+            return 'starting the graph ...'
+        parts = [f't = {float(v.get("sim_time_s", 0)):7.2f} / {float(v.get("duration_s", 0) or 0):.0f} s']
+        if 'real_time_factor' in v:
+            parts.append(f'RTF {float(v["real_time_factor"]):5.2f}')
+        if 'e1_mm' in v:
+            parts.append(f'e1 {float(v["e1_mm"]):+6.2f} mm  e2 {float(v["e2_mm"]):+6.2f} mm  '
+                         f'e3 {float(v["e3_deg"]):+6.2f} deg')
+        if self.message and not self.message.startswith(('lockstep: running', 'realtime: running')):
+            parts.append(self.message)
+        return ' | '.join(parts)
+
+
+def run_graph(a, run_dir: Path, out=print, startup_timeout_s: float = float(os.environ.get('WMM_SIM_STARTUP_TIMEOUT_S', 120)), stall_abort_s: float = 120.0) -> int:
+    """Start the sim graph, wait for the weld to finish, report. Returns the exit code."""
+    from wmm_control.testing.graph import RosGraph
+    from wmm_control.testing.isolation import apply_local_dds_env
+    from wmm_sim.graph import SimOptions, check_graph, sim_graph
+    from wmm_sim.sim_core import load_series
+
+    domain = apply_local_dds_env()
+    opts = SimOptions(seam=a.seam, duration_s=a.duration, profile=a.profile, ic=a.ic, control_rate_hz=a.rate,
+                      sensors=a.sensors, disturbance=a.disturbance, realtime=a.realtime, hil=a.hil,
+                      bag_dir=str(run_dir / 'bag'), series_path=str(run_dir / 'series.npz'),
+                      stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'))
+    specs = sim_graph(opts)
+    problems = check_graph(specs)
+    if problems:
+        out('run_sim: the sim graph is inconsistent: ' + '; '.join(problems))
+        return EXIT_BROKEN
+    out(f'run_sim: {a.scenario.name}, {opts.mode}, ROS_DOMAIN_ID {domain}, output {run_dir}')
+    import rclpy
+    rclpy.init()
+    node = rclpy.create_node('wmm_run_sim')
+    progress = _Progress(node)
+    graph = RosGraph(run_dir / 'logs')
+    procs = {}
+    code = EXIT_OK
+    interrupted = []
+    old = signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
+    old_term = signal.signal(signal.SIGTERM, lambda *_: interrupted.append(True))
+    t0 = time.monotonic()
+    tty = sys.stdout.isatty()
+    last_print = 0.0
+    try:
+        for s in specs:
+            procs[s.name] = (s, graph.start(s.package, s.executable, name=s.name, params=s.parameters,
+                                            params_files=s.params_files, remaps=s.remaps,
+                                            extra_args=s.arguments, label=s.name))
+        sim_proc = procs[specs[0].name][1]
+        started_at = None
+        while True:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            now = time.monotonic()
+            if interrupted:
+                out('\nrun_sim: interrupted, shutting the graph down')
+                code = EXIT_INTERRUPTED
+                break
+            if not sim_proc.alive():
+                rc = sim_proc.popen.returncode
+                if rc != 0:
+                    out(f'\nrun_sim: the sim exited with code {rc}')
+                    code = EXIT_BROKEN
+                break
+            dead = [name for name, (s, p) in procs.items() if s.required and not p.alive()]
+            if dead:
+                out(f'\nrun_sim: process(es) died: ' + ', '.join(
+                    f'{n} (exit {procs[n][1].popen.returncode})' for n in dead))
+                code = EXIT_BROKEN
+                break
+            if started_at is None and 'sim_time_s' in progress.latest and 'real_time_factor' in progress.latest:
+                started_at = now
+            if started_at is None and now - t0 > startup_timeout_s:
+                out(f'\nrun_sim: the graph did not start within {startup_timeout_s:.0f} s: {progress.message} '
+                    f'(nodes seen: {", ".join(sorted(node.get_node_names()))})')
+                code = EXIT_BROKEN
+                break
+            if progress.message.startswith('lockstep stalled'):
+                try:
+                    waited = float(progress.message.split()[2])
+                except (IndexError, ValueError):
+                    waited = 0.0
+                if waited > stall_abort_s:
+                    out(f'\nrun_sim: {progress.message}; giving up')
+                    code = EXIT_BROKEN
+                    break
+            if now - last_print >= (0.5 if tty else 5.0):
+                last_print = now
+                line = progress.line()
+                if tty:
+                    sys.stdout.write('\r' + line[:160].ljust(160))
+                    sys.stdout.flush()
+                else:
+                    out(line)
+        wall = (time.monotonic() - (started_at or t0))
+    finally:
+        exit_codes = graph.stop_all(timeout=10.0)
+        signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGTERM, old_term)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if tty:
+        out('')
+    if code == EXIT_BROKEN:
+        out(graph.report(tail_lines=15))
+    stats = {}
+    stats_path = run_dir / 'sim_stats.json'
+    if stats_path.is_file():
+        stats = json.loads(stats_path.read_text())
+        wall = stats.get('wall_time_s') or wall
+    out(f'run_sim: processes stopped: ' + ', '.join(f'{k} {v}' for k, v in exit_codes.items()))
+    series_path = run_dir / 'series.npz'
+    if not series_path.is_file():
+        out('run_sim: no series was written (the weld did not finish)')
+        return code or EXIT_BROKEN
+    series = load_series(series_path)
+    if len(series['t']) < 2:
+        out('run_sim: the series is empty')
+        return code or EXIT_BROKEN
+    extra = {'sim_stats': stats, 'completed': bool(stats.get('completed')), 'mode': opts.mode,
+             'ros_domain_id': domain, 'process_exit_codes': exit_codes}
+    report(series, a.scenario, run_dir, wall, extra, out=out)
+    if not stats.get('completed') and code == EXIT_OK:
+        code = EXIT_BROKEN
+    out(f'\nrun_sim: {"completed" if code == EXIT_OK else "NOT completed"}: wall {wall:.1f} s, '
+        f'real-time factor {(stats.get("real_time_factor") or 0):.2f}, stalls {stats.get("stalls", "?")}; '
+        f'results in {run_dir}')
+    return code
+
+
+# ---------------------------------------------------------------------------------- sweep
+def run_sweep(a, run_dir: Path, out=print) -> int:
+    """Rates x sensors x profiles through the in-process closed loop; sweep.md + sweep.json."""
+    from wmm_sim.closed_loop import run_with_metrics
+    from wmm_sim.metrics import paper_claims
+    out(f'run_sweep: {len(SWEEP_RATES) * len(SWEEP_SENSORS) * len(SWEEP_PROFILES)} runs of {a.duration:g} s, '
+        f'in-process (wmm_sim.closed_loop: same plant, sensors, conversions and controller maths, no ROS)')
+    results = []
+    for profile in SWEEP_PROFILES:
+        for rate in SWEEP_RATES:
+            for sensors in SWEEP_SENSORS:
+                sc = scenario_of(a, profile=profile, control_rate_hz=rate, sensors=sensors)
+                _, m = run_with_metrics(sc)
+                rows = paper_claims(m)
+                results.append({'profile': profile, 'rate_hz': rate, 'sensors': sensors, 'metrics': m,
+                                'claims': rows})
+                sp = m['ee_speed_mm_s'] or {}
+                out(f'  {profile:10s} {rate:6.0f} Hz {sensors:9s} converge {_f(m["converge_time_s"], "s")}  '
+                    f'speed {_f(sp.get("mean"), "mm/s")}  claims passed {sum(r["pass"] for r in rows)}/{len(rows)}'
+                    f'  (RTF {m["real_time_factor"]:.1f})')
+    write_json(run_dir / 'sweep.json', results)
+    (run_dir / 'sweep.md').write_text(sweep_markdown(results, a))
+    out(f'\nrun_sweep: {run_dir / "sweep.md"}, {run_dir / "sweep.json"}')
+    return EXIT_OK
+
+
+def _f(x, unit='', digits=2) -> str:
+    return 'n/a' if x is None else f'{x:.{digits}f} {unit}'.strip()
+
+
+def sweep_markdown(results: List[dict], a) -> str:
+    head = ('| profile | rate [Hz] | sensors | converge [s] | speed mean [mm/s] | speed p5..p95 [mm/s] | '
+            'e1 rms [mm] | e5 final [mm] | posture max [deg] | claims passed |')
+    lines = [f'# Sweep: {a.seam}, {a.ic}, {a.duration:g} s, disturbance {a.disturbance}', '',
+             'In-process closed loop (wmm_sim.closed_loop): the plant, sensors, drivers\' conversions and '
+             'controller maths of the ROS graph, without ROS.', '', head, '|' + '---|' * 10]
+    for r in results:
+        m = r['metrics']
+        sp = m['ee_speed_mm_s'] or {}
+        band = 'n/a' if sp.get('p5') is None else f'{sp["p5"]:.2f}..{sp["p95"]:.2f}'
+        passed = sum(c['pass'] for c in r['claims'])
+        lines.append(f'| {r["profile"]} | {r["rate_hz"]:g} | {r["sensors"]} | {_f(m["converge_time_s"])} | '
+                     f'{_f(sp.get("mean"))} | {band} | {_f(m["e1_rms_mm"], digits=3)} | {_f(m["e5_final_mm"], digits=3)} | '
+                     f'{_f(m["posture_error_max_deg"])} | {passed}/{len(r["claims"])} |')
+    return '\n'.join(lines) + '\n'
+
+
+# ---------------------------------------------------------------------------------- main
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        a = parse_args(argv)
+    except UsageError as exc:
+        print(f'make sim: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    run_dir = make_run_dir(a.out)
+    if a.sweep:
+        return run_sweep(a, run_dir)
+    return run_graph(a, run_dir)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
