@@ -145,9 +145,17 @@ def _driver_specs(o: SimOptions) -> List[NodeSpec]:
     ports = hil_paths(o.hil_dir)
     port_of = {T.TOUCH_SENSOR_DRIVER: ports['touch'], T.JOINT_SENSOR_DRIVER: ports['arm_joints'],
                T.BASE_DRIVER: ports['base'], T.ARM_DRIVER: ports['arm_motors']}
+    from wmm_sim.scenario import Scenario
+    from wmm_sim.sensors import touch_calibration
+    # the touch driver is calibrated for the scenario's roller radius (Eq. 48), as the sim's sensor is
+    cal = touch_calibration(Scenario(**o.scenario_parameters()).roller_radius)
+    touch = {'calibration.roller_radius': cal.roller_radius, 'calibration.linear_offset': cal.linear_offset,
+             'calibration.linear_range': list(cal.linear_range)}
     out = []
     for s in driver_specs(profile=o.profile, autostart=True):
         params = dict(s.parameters, port=port_of[s.name], use_sim_time=True)
+        if s.name == T.TOUCH_SENSOR_DRIVER:
+            params.update(touch)
         out.append(replace(s, parameters=params))
     return out
 

@@ -115,6 +115,9 @@ class SimNode(Node):
         self.mode = p('mode')
         if self.mode not in MODES:
             raise ConfigError(f'mode = {self.mode!r} is not valid; valid values: {", ".join(MODES)}')
+        self.hil = bool(p('hil'))
+        if self.hil:
+            self.mode = 'realtime'     # the boards stream on their own clock: no lockstep through serial
         self.expect_subs = parse_expectations(p('expect_subscribers'), 'expect_subscribers')
         self.expect_pubs = parse_expectations(p('expect_publishers'), 'expect_publishers')
         self.series_path = p('series_path')
@@ -127,6 +130,7 @@ class SimNode(Node):
         self.marker_every = max(1, int(round(rate / float(p('marker_rate_hz')))))
         self.done_future = Future()
         self.exit_code = 0
+        self.boards = self._start_boards(p('hil_dir')) if self.hil else None
 
         q = topics.QOS_DEPTH
         pub = self.create_publisher
@@ -208,6 +212,10 @@ class SimNode(Node):
         d('disturbance', 'none', 'platform disturbance: ' + choices(DISTURBANCE_KINDS))
         d('seed', 0, 'seed of sensor noise and random disturbances', (0, 2 ** 31 - 1))
         d('mode', 'lockstep', 'lockstep (wait for both commands each step) | realtime (wall-clock pacing)')
+        d('hil', False, 'drive emulated boards on ptys (wmm_sim.emulators) for the drivers instead of '
+          'publishing the sensor topics; implies realtime')
+        d('hil_dir', '/tmp/wmm-hil', 'directory of the emulated boards\' pty symlinks (touch, arm_joints, '
+          'arm_motors, base)')
         d('expect_subscribers', list(DEFAULT_EXPECT_SUBSCRIBERS),
           "lockstep: wait before t_0 until each 'topic=count' has that many subscribers")
         d('expect_publishers', list(DEFAULT_EXPECT_PUBLISHERS),
@@ -219,6 +227,43 @@ class SimNode(Node):
         d('series_path', '', "write the run's series (.npz) here at the end ('' = do not record)")
         d('stats_path', '', "write the run statistics (JSON) here at the end ('' = none)")
         d('exit_on_done', True, 'exit (code 0) when the weld duration is reached; false: stay up idle')
+
+    # ------------------------------------------------------------------ hil
+    def _start_boards(self, hil_dir: str) -> dict:
+        """The emulated boards (pty + symlink each) the drivers connect to; the sim is their physics."""
+        from wmm_sim import emulators as E
+        from wmm_sim.graph import hil_paths
+        paths = hil_paths(hil_dir)
+        Path(hil_dir).mkdir(parents=True, exist_ok=True)
+        rate = min(2000.0, self.scenario.control_rate_hz)
+        c = self.core
+        try:
+            boards = {
+                'touch': E.TouchBoardEmulator(link_path=paths['touch'], cal=c.touch_cal, rate_hz=rate),
+                'arm': E.ArmBoardEmulator(joints_path=paths['arm_joints'], motors_path=paths['arm_motors'],
+                                          cal=c.sensors.joint_cal, rate_hz=rate, angles=tuple(c.plant.theta),
+                                          max_rate=c.plant.config.max_joint_rate),
+                'base': E.BaseBoardEmulator(link_path=paths['base'], cal=c.enc_cal, rate_hz=rate,
+                                            max_torque=c.plant.config.max_wheel_torque),
+            }
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f'cannot create the emulated boards in {hil_dir}: {exc}') from None
+        for b in boards.values():
+            b.start()
+        self.get_logger().info('emulated boards: ' + ', '.join(f'{k} {v}' for k, v in paths.items()))
+        return boards
+
+    def _feed_boards(self, s) -> None:
+        """The boards read the plant at t_k (their ADC/encoders quantise as the real ones do)."""
+        b = self.boards
+        b['touch'].set_sensor_state(adc=tuple(int(x) for x in s.frame.touch.adc))
+        b['arm'].set_sensor_state(tuple(self.core.plant.theta))
+        wr, wl = self.core.plant.wheel_angles
+        b['base'].set_sensor_state(right_angle=wr, left_angle=wl)
+
+    def stop_boards(self) -> None:
+        for b in (self.boards or {}).values():
+            b.stop()
 
     # ------------------------------------------------------------------ messages (allocated once)
     def _init_messages(self) -> None:
@@ -369,10 +414,13 @@ class SimNode(Node):
         # the controllers' inputs last, so the truth is on the wire before any command comes back
         self._truth_pub.publish(gt)
         self._true_err_pub.publish(te)
-        self._raw_pub.publish(raw)
-        self._odom_pub.publish(od)
         if s.k % self.marker_every == 0:
             self._publish_markers(s, stamp)
+        if self.boards is not None:
+            self._feed_boards(s)          # the drivers publish the sensor topics
+            return
+        self._raw_pub.publish(raw)
+        self._odom_pub.publish(od)
         self._err_pub.publish(err)
         self._js_pub.publish(js)
         self._enc_pub.publish(enc)
@@ -463,7 +511,12 @@ class SimNode(Node):
             self.missed_periods += todo - 1
         for _ in range(min(todo, 50)):
             arm, base = self._arm, self._base
-            cmd = command_from_messages(arm, base) if arm is not None and base is not None else Command()
+            if self.boards is not None:   # what the boards' servos/motors apply now
+                cmd = Command(theta_dot=self.boards['arm'].last_command(), tau=self.boards['base'].last_command())
+            elif arm is not None and base is not None:
+                cmd = command_from_messages(arm, base)
+            else:
+                cmd = Command()
             try:
                 self.core.apply(cmd)
             except (ValueError, FloatingPointError, RuntimeError) as exc:
@@ -630,6 +683,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         code = 0 if node is None or node.finished else 130
     finally:
         if node is not None:
+            node.stop_boards()
             try:
                 node.destroy_node()
             except Exception:  # already torn down by the shutdown

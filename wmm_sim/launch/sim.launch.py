@@ -1,0 +1,69 @@
+"""The WMM simulation graph: sim + manipulator/platform controllers (+ recorder, + drivers with hil).
+
+    ros2 launch wmm_sim sim.launch.py seam:=straight_arc_1m duration:=60 profile:=production rate:=100 \
+        sensors:=quantised realtime:=false bag:=/tmp/wmm_bag
+
+The nodes come from ``wmm_sim.graph.sim_graph`` (the same NodeSpecs ``make sim`` starts as processes),
+turned into launch_ros actions by ``wmm_control.graph_spec.to_launch_node``. ``make sim`` is the
+supported way to run and report a weld; this file is for the robot PC / RViz users with a full ROS
+install. Needs launch / launch_ros; on machines without them the file still imports, and
+generate_launch_description() says what is missing.
+"""
+try:
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.substitutions import LaunchConfiguration
+    HAVE_LAUNCH = True
+except ImportError:  # launch is not installable here (PyPI ROS); the robot PC has it
+    HAVE_LAUNCH = False
+
+# (name, default, description): the options of make sim
+ARGUMENTS = (
+    ('seam', 'straight_arc_1m', 'seam of wmm_sim.seams'),
+    ('duration', '60.0', 'weld duration [s]'),
+    ('profile', 'production', 'controller profile: paper | production'),
+    ('ic', 'table2', 'initial condition: table2 | text'),
+    ('rate', '100.0', 'control rate [Hz], 50..1000'),
+    ('sensors', 'quantised', 'sensor model: ideal | quantised | delayed'),
+    ('disturbance', 'none', 'platform disturbance: none | constant | sinusoid | bounded_random'),
+    ('seed', '0', 'seed of sensor noise and random disturbances'),
+    ('realtime', 'false', 'true: wall-clock pacing, controllers on trigger timer; false: lockstep'),
+    ('hil', 'false', 'true: the drivers talk to emulated boards on ptys (real time)'),
+    ('hil_dir', '/tmp/wmm-hil', 'directory of the emulated boards\' pty symlinks'),
+    ('bag', '', 'record a rosbag2 MCAP bag into this (new) directory; empty: no recorder'),
+    ('exit_on_done', 'true', 'the sim exits at the end of the weld (false: stays up)'),
+)
+
+
+def _true(text: str) -> bool:
+    return text.strip().lower() in ('true', '1', 'yes', 'on')
+
+
+def options_from(values: dict):
+    """SimOptions from the launch arguments' string values (a ValueError names a bad one)."""
+    from wmm_sim.graph import SimOptions
+    try:
+        return SimOptions(seam=values['seam'], duration_s=float(values['duration']), profile=values['profile'],
+                          ic=values['ic'], control_rate_hz=float(values['rate']), sensors=values['sensors'],
+                          disturbance=values['disturbance'], seed=int(values['seed']),
+                          realtime=_true(values['realtime']), hil=_true(values['hil']),
+                          hil_dir=values['hil_dir'], bag_dir=values['bag'] or None,
+                          exit_on_done=_true(values['exit_on_done']))
+    except ValueError as exc:
+        raise ValueError(f'sim.launch.py: bad argument: {exc}') from None
+
+
+def _nodes(context, *args, **kwargs):
+    from wmm_control.graph_spec import to_launch_node
+    from wmm_sim.graph import sim_graph
+    values = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
+    return [to_launch_node(spec) for spec in sim_graph(options_from(values))]
+
+
+def generate_launch_description():
+    if not HAVE_LAUNCH:
+        raise RuntimeError('sim.launch.py needs the ROS 2 launch and launch_ros packages')
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=desc)
+         for name, default, desc in ARGUMENTS]
+        + [OpaqueFunction(function=_nodes)])
