@@ -1,0 +1,173 @@
+"""The whole sim graph (sim, both controllers, recorder) in lockstep, as make sim runs it.
+
+- graph.py's graph is consistent with the topic contract (every topic has its publisher), in every
+  mode; sim.launch.py compiles and builds the same graph;
+- a 12 s weld with the installed executables: converges, no process dies, every contract topic the
+  sim graph carries is there with its type, metrics.json has every key;
+- ``make sim``'s CLI on the same scenario completes (exit 0) with the run directory, and gives the
+  same metrics as the first run (lockstep is deterministic).
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import py_compile
+import subprocess
+import sys
+from pathlib import Path
+
+if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:   # pytest importlib mode: see test_seams.py
+    sys.modules.pop('wmm_sim', None)
+    importlib.import_module('wmm_sim')
+
+import pytest  # noqa: E402
+
+from wmm_control import topics  # noqa: E402
+from wmm_sim import graph as G  # noqa: E402
+
+DURATION = 12.0
+LAUNCH_FILE = Path(__file__).resolve().parents[1] / 'launch' / 'sim.launch.py'
+RUN_KEYS = {'wall_time_s', 'real_time_factor'}
+
+
+# ---------------------------------------------------------------------------------------------- graph
+@pytest.mark.parametrize('opts', [G.SimOptions(), G.SimOptions(bag_dir='/tmp/b', series_path='/tmp/s.npz'),
+                                  G.SimOptions(realtime=True), G.SimOptions(hil=True, bag_dir='/tmp/b'),
+                                  G.SimOptions(ic='text', profile='paper', hil=True)],
+                         ids=['lockstep', 'lockstep+recorder', 'realtime', 'hil+recorder', 'hil-text-paper'])
+def test_every_contract_topic_has_its_publisher(opts):
+    specs = G.sim_graph(opts)
+    assert G.check_graph(specs) == []
+    published = G.graph_topics(specs)
+    expected = {t.name for t in topics.TOPICS if t.name != topics.ESTOP}
+    assert set(published) == expected
+    names = [s.name for s in specs]
+    assert names[:3] == [topics.SIM, topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER]
+    ctrl = [s for s in specs if s.package == 'wmm_control']
+    for s in ctrl:
+        assert s.parameters['trigger'] == ('timer' if opts.mode == 'realtime' else 'synced')
+        assert s.parameters['use_sim_time'] is True and s.parameters['profile'] == opts.profile
+        assert s.params_files and s.params_files[0].endswith(f'{opts.profile}.yaml')
+    if opts.hil:
+        drivers = {s.name: s for s in specs if s.package == 'wmm_drivers'}
+        assert set(drivers) == {topics.TOUCH_SENSOR_DRIVER, topics.JOINT_SENSOR_DRIVER, topics.BASE_DRIVER,
+                                topics.ARM_DRIVER}
+        assert {d.parameters['port'] for d in drivers.values()} == set(G.hil_paths(opts.hil_dir).values())
+        r_r = drivers[topics.TOUCH_SENSOR_DRIVER].parameters['calibration.roller_radius']
+        assert r_r == pytest.approx({'table2': 0.015455, 'text': 0.023182}[opts.ic], abs=1e-5)
+
+
+def test_a_graph_without_the_sim_is_reported():
+    specs = G.sim_graph(G.SimOptions())[1:]
+    problems = ' '.join(G.check_graph(specs))
+    assert topics.TRACKING_ERROR in problems and 'no publisher' in problems
+
+
+def test_sim_waits_for_every_subscriber_of_its_topics():
+    sim = G.sim_graph(G.SimOptions(bag_dir='/tmp/b', series_path='/tmp/s.npz'))[0]
+    subs = dict(item.rsplit('=', 1) for item in sim.parameters['expect_subscribers'])
+    # both controllers + recorder read E_T and the joints; the platform controller + recorder the encoders
+    assert subs[topics.TRACKING_ERROR] == '3' and subs[topics.JOINT_STATES] == '3'
+    assert subs[topics.WHEEL_ENCODERS] == '2' and subs[topics.CLOCK] == '3'
+    # feedback between the controllers: the other controller + recorder + the sim's series
+    assert subs[topics.ARM_JOINT_VELOCITY_CMD] == '3' and subs[topics.PLATFORM_MOTION] == '3'
+    pubs = dict(item.rsplit('=', 1) for item in sim.parameters['expect_publishers'])
+    assert pubs == {topics.ARM_JOINT_VELOCITY_CMD: '1', topics.BASE_WHEEL_TORQUE_CMD: '1',
+                    topics.PLATFORM_MOTION: '1'}
+
+
+def test_recorder_topic_list_matches_the_graph_table():
+    from wmm_sim.nodes.recorder import DEFAULT_TOPICS
+    assert tuple(DEFAULT_TOPICS) == G.RECORDED_TOPICS
+
+
+def test_launch_file_compiles_and_builds_the_same_graph():
+    py_compile.compile(str(LAUNCH_FILE), doraise=True)
+    spec = importlib.util.spec_from_file_location('sim_launch', LAUNCH_FILE)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    values = {name: default for name, default, _ in mod.ARGUMENTS}
+    assert G.sim_graph(mod.options_from(values)) == G.sim_graph(G.SimOptions())
+    values.update(realtime='true', rate='200', bag='/tmp/bag')
+    o = mod.options_from(values)
+    assert o.mode == 'realtime' and o.control_rate_hz == 200.0 and o.bag_dir == '/tmp/bag'
+    with pytest.raises(ValueError, match='bad argument'):
+        mod.options_from(dict(values, rate='fast'))
+    if not mod.HAVE_LAUNCH:
+        with pytest.raises(RuntimeError, match='launch_ros'):
+            mod.generate_launch_description()
+
+
+# ---------------------------------------------------------------------------------------------- e2e
+def _comparable(metrics: dict) -> dict:
+    from wmm_sim.metrics import METRIC_KEYS
+    return {k: v for k, v in metrics.items() if k in METRIC_KEYS}
+
+
+@pytest.fixture(scope='module')
+def in_process_metrics():
+    from wmm_sim.closed_loop import run_with_metrics
+    from wmm_sim.scenario import Scenario
+    return run_with_metrics(Scenario(duration_s=DURATION))[1]
+
+
+@pytest.mark.graph
+def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_process_metrics, request):
+    from wmm_sim.metrics import METRIC_KEYS
+    from wmm_sim.run_sim import report
+    from wmm_sim.scenario import Scenario
+    from wmm_sim.sim_core import load_series
+    opts = G.SimOptions(duration_s=DURATION, bag_dir=str(tmp_path / 'bag'), series_path=str(tmp_path / 'series.npz'),
+                        stats_path=str(tmp_path / 'stats.json'))
+    specs = G.sim_graph(opts)
+    procs = {s.name: ros_graph.start(s.package, s.executable, name=s.name, params=s.parameters,
+                                     params_files=s.params_files, remaps=s.remaps, extra_args=s.arguments)
+             for s in specs}
+    ros_node.wait_for_topics(G.graph_topics(specs), timeout=60, graph=ros_graph)
+    sim = procs[topics.SIM]
+    sim.popen.wait(timeout=180)
+    assert sim.popen.returncode == 0, ros_graph.report()
+    others = [n for n, p in procs.items() if n != topics.SIM and not p.alive()]
+    assert not others, f'died during the weld: {others}\n{ros_graph.report()}'
+    codes = ros_graph.stop_all(timeout=10)
+    assert all(c == 0 for c in codes.values()), codes
+
+    stats = json.loads((tmp_path / 'stats.json').read_text())
+    assert stats['completed'] and stats['steps'] == int(DURATION * 100) + 1
+    series = load_series(tmp_path / 'series.npz')
+    metrics = report(series, Scenario(duration_s=DURATION), tmp_path, stats['wall_time_s'], plots=False,
+                     out=lambda *_: None)
+    on_disk = json.loads((tmp_path / 'metrics.json').read_text())
+    assert set(METRIC_KEYS) | RUN_KEYS <= set(on_disk)
+    assert on_disk['claims'] and all({'claim', 'paper', 'measured', 'pass'} <= set(r) for r in on_disk['claims'])
+    # the recorder saw the run: one E_T sample per step at least on the controllers' input
+    from wmm_sim.bag import BagReader
+    reader = BagReader(tmp_path / 'bag')
+    reader.require_topics([topics.TRACKING_ERROR, topics.ARM_JOINT_VELOCITY_CMD, topics.CLOCK])
+    request.config.cache_metrics = metrics
+    assert metrics['converge_time_s'] is not None, (
+        f'the graph did not converge in {DURATION} s (final e4 {metrics["e4_final_mm"]:.2f} mm, e5 '
+        f'{metrics["e5_final_mm"]:.2f} mm); the in-process closed loop of the same scenario converges at '
+        f'{in_process_metrics["converge_time_s"]} s (e4 {in_process_metrics["e4_final_mm"]:.2f}, e5 '
+        f'{in_process_metrics["e5_final_mm"]:.2f} mm)')
+
+
+@pytest.mark.graph
+def test_make_sim_cli_completes_and_repeats_the_metrics(tmp_path, request):
+    first = getattr(request.config, 'cache_metrics', None)
+    env = dict(os.environ)
+    env['WMM_SIM_STARTUP_TIMEOUT_S'] = '60'
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', str(DURATION), '--out',
+                           str(tmp_path)], capture_output=True, text=True, timeout=240, env=env)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+    run = (tmp_path / 'latest').resolve()
+    for name in ('metrics.json', 'series.npz', 'sim_stats.json', 'bag', 'logs', 'plots'):
+        assert (run / name).exists(), f'{name} missing in {run}'
+    assert list((run / 'plots').glob('*.png'))
+    assert 'PASS' in proc.stdout or 'FAIL' in proc.stdout      # the claims table was printed
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['completed'] is True and metrics['real_time_factor'] > 0
+    if first is None:
+        pytest.skip('the first graph run did not produce metrics to compare with')
+    assert _comparable(metrics) == _comparable(json.loads(json.dumps(first))), 'two lockstep runs differ'

@@ -1,0 +1,77 @@
+"""make sim's command line (one sentence + valid values, exit 2), run directories and the --sweep."""
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import subprocess
+import sys
+
+if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:   # pytest importlib mode: see test_seams.py
+    sys.modules.pop('wmm_sim', None)
+    importlib.import_module('wmm_sim')
+
+import pytest  # noqa: E402
+
+from wmm_sim import run_sim  # noqa: E402
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['--sensors', 'perfect'], ['--sensors', "'perfect'", 'ideal, quantised, delayed']),
+    (['--profile', 'fast'], ['--profile', 'paper, production']),
+    (['--ic', 'table3'], ['--ic', 'table2, text']),
+    (['--seam', 'zigzag'], ['--seam', 'straight_arc_1m']),
+    (['--disturbance', 'wind'], ['--disturbance', 'none', 'sinusoid']),
+    (['--rate', '20'], ['--rate', '50', '1000']),
+    (['--rate', 'fast'], ['--rate', "invalid float value: 'fast'"]),
+    (['--duration', '-1'], ['--duration', '0.1']),
+    (['--duration'], ['--duration needs a value']),
+    (['--speed', '3'], ['unknown option --speed 3', '--duration', '--sweep']),
+    (['--sweep', '--realtime'], ['--sweep', '--realtime']),
+])
+def test_bad_option_is_one_sentence_with_the_valid_values(argv, words):
+    with pytest.raises(run_sim.UsageError) as exc:
+        run_sim.parse_args(argv)
+    text = str(exc.value)
+    assert '\n' not in text
+    for w in words:
+        assert w in text, text
+
+
+def test_defaults_are_the_documented_ones():
+    a = run_sim.parse_args([])
+    assert (a.profile, a.ic, a.rate, a.sensors, a.duration, a.realtime, a.hil, a.sweep) == \
+        ('production', 'table2', 100.0, 'quantised', 60.0, False, False, False)
+    assert a.scenario.control_rate_hz == 100.0 and a.scenario.disturbance == 'none'
+
+
+def test_cli_exit_code_2_and_the_sentence_on_stderr(tmp_path):
+    env = dict(os.environ)
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--sensors', 'perfect', '--out', str(tmp_path)],
+                          capture_output=True, text=True, timeout=60, env=env)
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert err.count('\n') == 0 and 'ideal, quantised, delayed' in err, err
+    assert not any(tmp_path.iterdir()), 'a bad option must not create a run directory'
+
+
+def test_run_dir_and_latest_symlink(tmp_path):
+    from datetime import datetime
+    now = datetime(2026, 1, 2, 3, 4, 5)
+    a = run_sim.make_run_dir(str(tmp_path), now)
+    b = run_sim.make_run_dir(str(tmp_path), now)
+    assert a.name == '20260102-030405' and b.name == '20260102-030405-2'
+    assert (tmp_path / 'latest').resolve() == b.resolve()
+
+
+def test_sweep_writes_one_row_per_combination(tmp_path, capsys):
+    code = run_sim.main(['--sweep', '--duration', '0.3', '--out', str(tmp_path)])
+    assert code == 0
+    run = (tmp_path / 'latest').resolve()
+    results = json.loads((run / 'sweep.json').read_text())
+    combos = {(r['profile'], r['rate_hz'], r['sensors']) for r in results}
+    assert combos == {(p, r, s) for p in run_sim.SWEEP_PROFILES for r in run_sim.SWEEP_RATES
+                      for s in run_sim.SWEEP_SENSORS}
+    md = (run / 'sweep.md').read_text()
+    assert md.count('\n| paper |') == 12 and md.count('\n| production |') == 12
+    assert 'in-process' in capsys.readouterr().out
