@@ -1,0 +1,51 @@
+# WMM robot PC: the four board drivers and the controllers' robot-side settings.
+# Ports are udev symlinks (doc/protocol.md, "Ports"); calibration values come from the bench
+# calibration of each sensor (defaults = the nominal design values of wmm_drivers.conversions).
+# The base driver's wheel_radius / half_track are set by robot_graph.py from the control profile's
+# geometry (r, b) so odometry and controllers share one geometry.
+touch_sensor_driver:
+  ros__parameters:
+    port: /dev/wmm_touch
+    baud: 115200
+    autostart: true            # no lifecycle manager on the robot; configure retries until the board answers
+    hello_timeout_s: 1.0
+    stale_timeout_s: 0.05      # 5 samples at 100 Hz
+    calibration:
+      roller_radius: 0.01545   # [m] Table 2: r_r = -e1/sin(e3) = 4 mm / sin(15 deg)
+      adc_max: 4095
+joint_sensor_driver:
+  ros__parameters:
+    port: /dev/wmm_arm_joints
+    baud: 115200
+    autostart: true
+    stale_timeout_s: 0.05
+    rate_window_s: 0.05
+base_driver:
+  ros__parameters:
+    port: /dev/wmm_base
+    baud: 115200
+    autostart: true
+    stale_timeout_s: 0.05
+    command_timeout_s: 0.1     # > 5 control periods at 100 Hz; the board's watchdog is 200 ms
+    max_wheel_torque: 2.0      # [N m] refuse anything above (controller limit: 1.5 N m)
+    speed_window_s: 0.05
+    calibration:
+      ticks_per_rev: 4096
+arm_driver:
+  ros__parameters:
+    port: /dev/wmm_arm_motors
+    baud: 115200
+    autostart: true
+    stale_timeout_s: 0.1       # motor status streams at 50 Hz
+    command_timeout_s: 0.1
+    max_joint_rate: 1.5        # [rad/s] refuse anything above (controller limit: 1.0 rad/s)
+manipulator_controller:
+  ros__parameters:
+    trigger: timer
+    control_rate_hz: 100.0
+    input_timeout_s: 0.1
+platform_controller:
+  ros__parameters:
+    trigger: timer
+    control_rate_hz: 100.0
+    input_timeout_s: 0.1
