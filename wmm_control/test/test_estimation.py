@@ -162,3 +162,11 @@ def test_gap_restarts_and_reset():
     assert (v, w) == (0.0, 0.0)
     est.reset()
     assert (est.v, est.w) == (0.0, 0.0)
+
+
+def test_malformed_sample_is_a_clear_value_error():
+    est = PlatformMotionEstimator(G)
+    with pytest.raises(ValueError, match='must be numbers'):
+        est.update('12', 0, TPR, 0.0)
+    with pytest.raises(ValueError, match='must be numbers'):
+        est.update(0, 0, None, 0.0)

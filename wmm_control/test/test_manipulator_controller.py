@@ -215,3 +215,10 @@ def test_benchmark_step_time():
     us = (time.perf_counter() - t0) / n * 1e6
     print(f'\nManipulatorController.step: {us:.2f} us/step')
     assert us > 0
+
+
+@pytest.mark.parametrize('e, theta', [((0.0, 0.0), GOOD_POSTURE), (None, GOOD_POSTURE),
+                                      ((0.0, 0.0, 0.0), (0.1, 'x', 0.0)), ((0.0, 0.0, 0.0), (1, 2, 3, 4))])
+def test_malformed_input_is_a_clear_value_error(e, theta):
+    with pytest.raises(ValueError, match='3 finite numbers'):
+        ManipulatorController(PROD).step(e, theta, 0.0, 0.0, 0.01)

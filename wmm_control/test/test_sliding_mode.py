@@ -378,3 +378,24 @@ def test_benchmark_platform_step_time():
     us = (time.perf_counter() - t0) / n * 1e6
     print(f'\nPlatformController.step: {us:.2f} us/step')
     assert us > 0
+
+
+@pytest.mark.parametrize('theta, thd', [((0.1, 0.2), (0.0, 0.0, 0.0)), (GOOD_POSTURE, None),
+                                        (GOOD_POSTURE, (0.0, '1', 0.0))])
+def test_platform_malformed_input_is_a_clear_value_error(theta, thd):
+    with pytest.raises(ValueError, match='3 finite numbers'):
+        PlatformController(PROD).step(theta, thd, 0.0, 0.0, 0.01)
+
+
+def test_torques_are_eq13_computed_torque_of_the_commanded_acceleration():
+    from wmm_control.kinematics import wheel_speeds
+    from wmm_control.platform_model import computed_torque
+    rng = random.Random(5)
+    for _ in range(100):
+        th = tuple(x + rng.uniform(-0.2, 0.2) for x in GOOD_POSTURE)
+        thd = tuple(rng.uniform(-0.05, 0.05) for _ in range(3))
+        v, w = rng.uniform(-0.02, 0.02), rng.uniform(-0.2, 0.2)
+        cmd = PlatformController(PROD).step(th, thd, v, w, 0.01)
+        assert not cmd.saturated
+        want = computed_torque(cmd.acc_cmd, wheel_speeds(v, w, PROD.geometry), PROD.geometry, PROD.inertia)
+        assert (cmd.tau_rw, cmd.tau_lw) == pytest.approx(want, rel=1e-12, abs=1e-15)

@@ -83,9 +83,15 @@ class PlatformMotionEstimator:
 
         Raises ValueError for non-finite time or counts, time going backwards, ticks_per_rev <= 0.
         """
-        if not ticks_per_rev or ticks_per_rev <= 0:
+        try:
+            tpr_ok = ticks_per_rev > 0
+            finite = isfinite(t + right_ticks + left_ticks)
+        except TypeError:
+            raise ValueError(f'encoder sample must be numbers: t={t!r}, ticks=({right_ticks!r}, '
+                             f'{left_ticks!r}), ticks_per_rev={ticks_per_rev!r}') from None
+        if not tpr_ok:
             raise ValueError(f'ticks_per_rev must be > 0, got {ticks_per_rev!r}')
-        if not isfinite(t + right_ticks + left_ticks):
+        if not finite:
             raise ValueError(f'non-finite encoder sample: t={t!r}, ticks=({right_ticks!r}, {left_ticks!r})')
         k = TWO_PI / ticks_per_rev
         ar = (right_ticks + 0.5) * k         # centre of the count interval (floor quantisation)

@@ -105,11 +105,16 @@ class ManipulatorController:
     def step(self, e, theta, v_P: float, w_P: float, dt: float, w_R: float | None = None
              ) -> ManipulatorCommand:
         """One control step: E_T = e = (e1, e2, e3), joint angles theta, platform motion (v_P, w_P)."""
-        e1, e2, e3 = e
-        t1, t2, t3 = theta
-        if not isfinite(e1 + e2 + e3 + t1 + t2 + t3 + v_P + w_P + dt) or dt <= 0.0:
-            raise ValueError(f'non-finite or invalid input: e={tuple(e)}, theta={tuple(theta)}, '
-                             f'v_P={v_P}, w_P={w_P}, dt={dt}')
+        try:
+            e1, e2, e3 = e
+            t1, t2, t3 = theta
+            ok = isfinite(e1 + e2 + e3 + t1 + t2 + t3 + v_P + w_P + dt) and dt > 0.0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ValueError(f'non-finite or invalid input (want e, theta: 3 finite numbers each; '
+                             f'finite v_P, w_P; dt > 0): e={e!r}, theta={theta!r}, v_P={v_P!r}, '
+                             f'w_P={w_P!r}, dt={dt!r}')
         if w_R is None:
             w_R = self._estimate_w_R(e3, w_P, dt)
         elif not isfinite(w_R):

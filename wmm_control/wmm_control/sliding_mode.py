@@ -22,12 +22,11 @@ with |(B_s f)_i| <= gamma_i, i.e. |f_w| <= gamma2 and |f_v - (D + e5) f_w| <= ga
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import isfinite
+from math import cos, isfinite, sin
 
-from .errors import platform_error
-from .kinematics import arm_jacobian
+from .kinematics import HALF_PI
 from .params import ControlProfile, validate_profile
-from .platform_model import computed_torque
+from .platform_model import mass_matrix
 
 
 class Psi:
@@ -108,6 +107,11 @@ class PlatformController:
         self._K = (p.Q1 + p.gamma1, p.Q2 + p.gamma2)
         self._delta = (p.delta1, p.delta2)
         self._tau_max = profile.limits.max_wheel_torque
+        g = self._g
+        self._L = (g.L1, g.L2, g.L3)
+        self._b, self._r = g.b, g.r
+        (self._Ma, self._Mc), _ = mass_matrix(g, self._inertia)
+        self._qk = g.r ** 2 / (2.0 * g.b) * self._inertia.m_c * g.d     # V-bar = qk w_P [[0,1],[-1,0]]
         self.psi = Psi(p.epsilon)
 
     def reset(self) -> None:
@@ -117,16 +121,28 @@ class PlatformController:
              ) -> PlatformCommand:
         """theta: joint angles; theta_dot: the arm's commanded joint rates (Fig. 8 feedback);
         (v_P, w_P): platform motion estimate; alpha_E: torch angular acceleration feed-forward."""
-        t1, t2, t3 = theta
-        d1, d2, d3 = theta_dot
-        if not isfinite(t1 + t2 + t3 + d1 + d2 + d3 + v_P + w_P + dt + alpha_E) or dt <= 0.0:
-            raise ValueError(f'non-finite or invalid input: theta={tuple(theta)}, '
-                             f'theta_dot={tuple(theta_dot)}, v_P={v_P}, w_P={w_P}, dt={dt}')
-        g = self._g
-        e4, e5, e6 = platform_error(theta, g)
-        J = arm_jacobian(theta, g)
-        e4d = J[0][0] * d1 + J[0][1] * d2 + J[0][2] * d3
-        e5d = J[1][0] * d1 + J[1][1] * d2 + J[1][2] * d3
+        try:
+            t1, t2, t3 = theta
+            d1, d2, d3 = theta_dot
+            ok = isfinite(t1 + t2 + t3 + d1 + d2 + d3 + v_P + w_P + dt + alpha_E) and dt > 0.0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ValueError(f'non-finite or invalid input (want theta, theta_dot: 3 finite numbers '
+                             f'each; finite v_P, w_P, alpha_E; dt > 0): theta={theta!r}, '
+                             f'theta_dot={theta_dot!r}, v_P={v_P!r}, w_P={w_P!r}, dt={dt!r}')
+        # E_mb and its rate J th' (Eq. 32, 15), trigonometry once
+        L1, L2, L3 = self._L
+        a12 = t1 + t2
+        a123 = a12 + t3
+        c1, s1 = L1 * cos(t1), L1 * sin(t1)
+        c12, s12 = L2 * cos(a12), L2 * sin(a12)
+        c123, s123 = L3 * cos(a123), L3 * sin(a123)
+        e4 = c1 + c12 + c123 - self._xM
+        e5 = s1 + s12 + s123 - self._D
+        e6 = a123 - HALF_PI
+        e4d = -(s1 + s12 + s123) * d1 - (s12 + s123) * d2 - s123 * d3
+        e5d = (c1 + c12 + c123) * d1 + (c12 + c123) * d2 + c123 * d3
         e6d = d1 + d2 + d3
         k4, k5, k6 = self._k
         psi = self.psi.update(e6)
@@ -141,8 +157,13 @@ class PlatformController:
         # acc = B_s^-1 r, B_s = [[-1, D + e5], [0, -1]]
         dw = -r2
         dv = py * dw - r1
-        eta = ((v_P + g.b * w_P) / g.r, (v_P - g.b * w_P) / g.r)
-        tr, tl = computed_torque((dv, dw), eta, g, self._inertia)
+        # computed torque (Eq. 13): tau = M-bar N^-1 acc + V-bar eta, eta from (v_P, w_P) by Eq. 7
+        b, r = self._b, self._r
+        er = (dv + b * dw) / r
+        el = (dv - b * dw) / r
+        q = self._qk * w_P
+        tr = self._Ma * er + self._Mc * el + q * (v_P - b * w_P) / r
+        tl = self._Mc * er + self._Ma * el - q * (v_P + b * w_P) / r
         m = max(abs(tr), abs(tl))
         sat_flag = m > self._tau_max
         scale = 1.0
