@@ -53,7 +53,7 @@ def bench_maths(n_batches, per_batch):
     from wmm_control.sliding_mode import PlatformController
     prof = params.load_profile('production')
     mc, pc = ManipulatorController(prof), PlatformController(prof)
-    est = PlatformMotionEstimator(prof.geometry, window_s=prof.estimation.window_s)
+    est = PlatformMotionEstimator.from_profile(prof)
     th0 = params.GOOD_POSTURE
 
     def manip(i):

@@ -89,7 +89,7 @@ class Reference:
     def __init__(self, profile, arm_feedback=True, motion_feedback=True):
         self.mc = ManipulatorController(profile)
         self.pc = PlatformController(profile)
-        self.est = PlatformMotionEstimator(profile.geometry, window_s=profile.estimation.window_s)
+        self.est = PlatformMotionEstimator.from_profile(profile)
         self.prev = None
         self.motion = (0.0, 0.0)
         self.rates = (0.0, 0.0, 0.0)
@@ -106,6 +106,7 @@ class Reference:
             rates = (0.0, 0.0, 0.0)
         m = self.mc.step(s.e, s.theta, motion[0], motion[1], dt)
         p = self.pc.step(s.theta, rates, v, w, dt)
+        self.est.set_torque(p.tau_rw, p.tau_lw)
         self.prev, self.motion, self.rates = t, (v, w), tuple(m.theta_dot)
         return m, p, (v, w)
 
@@ -191,10 +192,11 @@ def test_stale_input_gives_zero_command_error_and_recovers(loop):
     for t, s in runs[:4]:
         assert not loop.step(t, s)[TAU].safe_stop
     since = len(loop.probe.diagnostics)
-    # the encoders go silent for longer than input_timeout_s (stamps: 10 ms apart, timeout 50 ms)
+    # the encoders go silent for longer than input_timeout_s (stamps: 10 ms apart, timeout 50 ms);
+    # the other sensors move on (a stamp is given up on only once a later one has arrived)
     for t, s in runs[4:12]:
         loop.probe.publish(t, s, skip=(topics.WHEEL_ENCODERS,))
-    t_last = runs[11][0]
+    t_last = runs[10][0]
     out = loop.wait(t_last, (TAU,))
     assert out[TAU].safe_stop and (out[TAU].right_torque, out[TAU].left_torque) == (0.0, 0.0)
     st = loop.status(PLAT, lambda st: st.level == b'\x02' and topics.WHEEL_ENCODERS in st.message, since)
@@ -203,7 +205,7 @@ def test_stale_input_gives_zero_command_error_and_recovers(loop):
     since = len(loop.probe.diagnostics)
     for t, s in runs[12:16]:
         out = loop.step(t, s)
-    assert not out[TAU].safe_stop and not out[ARM].safe_stop
+    assert not out[TAU].safe_stop and not out[ARM].safe_stop, loop.probe.latest_status(PLAT).message
     assert out[TAU].right_torque != 0.0
     loop.status(PLAT, lambda st: st.level != b'\x02', since)
 
@@ -285,3 +287,21 @@ def test_estop_latches_until_reset(loop):
     for t, s in runs[6:10]:
         out = loop.step(t, s)
     assert not out[ARM].safe_stop and not out[TAU].safe_stop
+
+
+def test_a_stalled_lockstep_step_is_answered_safely_after_a_wall_clock_wait(loop):
+    """The sim waits for our answer but one sensor never comes: no deadlock, a safe answer + ERROR."""
+    t0 = new_run_start()
+    runs = trajectory(6, t0)
+    for t, s in runs[:2]:
+        loop.step(t, s)
+    t, s = runs[2]
+    since = len(loop.probe.diagnostics)
+    loop.probe.publish(t, s, skip=(topics.WHEEL_ENCODERS,))
+    out = loop.wait(t, (ARM, TAU))
+    assert out[TAU].safe_stop and not out[ARM].safe_stop     # the arm does not need the encoders
+    st = loop.status(PLAT, lambda st: st.level == b'\x02' and topics.WHEEL_ENCODERS in st.message, since)
+    assert 'wall' in st.message
+    for t, s in runs[3:6]:
+        out = loop.step(t, s)
+    assert not out[TAU].safe_stop and not out[ARM].safe_stop

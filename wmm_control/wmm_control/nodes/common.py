@@ -311,6 +311,8 @@ class ControllerNode(Node):
         prev = self._prev
         if prev is not None and t <= prev:
             if t == prev or (t > self._epoch and prev - t <= self.input_timeout_s * NS):
+                if t > self._last_sensor[i]:
+                    self._last_sensor[i] = t   # late, but the input is alive
                 return                     # a repeat of a computed stamp / a late message: once only
             self.get_logger().info(f'sensor stamps went back ({t / NS:.6f} s < {prev / NS:.6f} s): restart')
             self._restart(t)
@@ -358,17 +360,22 @@ class ControllerNode(Node):
     def _try(self, t: int, p: _Pending, force_fault: Optional[str] = None) -> bool:
         """Step t if its sensor set and the feedback stamped t_{k-1} are there, or will never be.
 
-        An input is given up on (-> safe stop for t) when its newest message is older than the newest
-        sensor stamp minus input_timeout_s (it went silent), or when it already sent a later stamp (the
-        one for t was lost). In lockstep the newest stamp is t itself, so this depends on stamps only.
+        A missing input is given up on (-> safe stop for t) only once a later stamp has arrived (the
+        sensors moved on without it) and the input either already sent a later stamp (its message for
+        t was lost) or has been silent for more than input_timeout_s of stamps. Until then it may be in
+        flight and t waits: in lockstep the sim sends nothing later before our answer, so the outcome
+        depends on the stamps only, never on arrival order. (A stalled lockstep is broken by the
+        wall-clock supervisor.)
         """
         prev = self._prev
         fb = None if prev is None else self._fb.get(prev)
         if p.count == self._n and (prev is None or fb is not None) and force_fault is None:
             self._synced_step(t, p, fb, None)
             return True
-        timeout = int(self.input_timeout_s * NS)
         newest = self._newest
+        if newest <= t and force_fault is None:
+            return False                   # nothing later yet: what is missing may be in flight
+        timeout = int(self.input_timeout_s * NS)
         faults = []
         for j in range(self._n):
             if p.msgs[j] is None:
@@ -490,15 +497,14 @@ class ControllerNode(Node):
             p = self._pending[t]
             waited = time.monotonic() - p.since
             if waited > max(self.input_timeout_s, 1.0):
-                if p.count == self._n:
-                    # every sensor of t_k is here but the other controller never answered t_{k-1}
-                    # (it started late or died): answer t_k safely so the lockstep loop goes on.
-                    self._drain(force_fault=f'no feedback on {self.FEEDBACK[0]} after {waited:.1f} s (wall)')
-                else:
-                    missing = [self.SENSORS[j][0] for j in range(self._n) if p.msgs[j] is None]
-                    msg = f'waiting for {", ".join(missing)} stamped {t / NS:.3f} s'
-                    if self._message != msg:
-                        self._set_status(WARN, msg)
+                # t_k has waited for a sensor or for the other controller's t_{k-1} answer for a long
+                # (wall) time: the input died or the other node started late. Answer t_k safely so a
+                # lockstep loop goes on (and the sim sees the fault) instead of stalling.
+                missing = [self.SENSORS[j][0] for j in range(self._n) if p.msgs[j] is None]
+                if self._prev is not None and self._prev not in self._fb:
+                    missing.append(f'feedback {self.FEEDBACK[0]}')
+                self._drain(force_fault=f'waited {waited:.1f} s (wall) for {", ".join(missing) or "inputs"} '
+                                        f'stamped {t / NS:.3f} s')
         if self._supervisor_ticks % 5 == 0:
             self._publish_status()
 

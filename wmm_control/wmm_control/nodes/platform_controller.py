@@ -31,6 +31,11 @@ def check_encoders(m) -> str | None:
     return None
 
 
+def make_estimator(profile) -> PlatformMotionEstimator:
+    """The encoder estimator configured from the profile (model-based observer fed with set_torque)."""
+    return PlatformMotionEstimator.from_profile(profile)
+
+
 class PlatformControllerNode(ControllerNode):
     """Sliding-mode controller of the differential-drive platform (paper Eq. 34-47) as a ROS 2 node."""
 
@@ -56,7 +61,7 @@ class PlatformControllerNode(ControllerNode):
 
     def build(self, profile) -> None:
         self.controller = PlatformController(profile)
-        self.estimator = PlatformMotionEstimator(profile.geometry, window_s=profile.estimation.window_s)
+        self.estimator = make_estimator(profile)
         self._enc_stamp = None
 
     def reset_maths(self) -> None:
@@ -65,7 +70,7 @@ class PlatformControllerNode(ControllerNode):
     def _restart(self, t=None) -> None:
         super()._restart(t)
         if hasattr(self, 'profile'):   # a new run: the encoder history belongs to the old one
-            self.estimator = PlatformMotionEstimator(self.profile.geometry, window_s=self.profile.estimation.window_s)
+            self.estimator = make_estimator(self.profile)
             self._enc_stamp = None
             self.v_p = self.w_p = 0.0
 
@@ -103,6 +108,7 @@ class PlatformControllerNode(ControllerNode):
             if fault is None:
                 c = self._last
                 self._publish_torque(stamp, c.tau_rw, c.tau_lw, bool(c.saturated), False)
+                self.estimator.set_torque(c.tau_rw, c.tau_lw)   # held until the next sample
                 e = self._err
                 e.header.stamp = stamp
                 e.e4, e.e5, e.e6 = c.e4, c.e5, c.e6
@@ -113,6 +119,7 @@ class PlatformControllerNode(ControllerNode):
                     return WARN, 'wheel torque saturated'
                 return OK, 'running'
         self._publish_torque(stamp, 0.0, 0.0, False, True)
+        self.estimator.set_torque(0.0, 0.0)
         return ERROR, fault
 
     def _compute(self, js, te, fb, dt):
