@@ -236,10 +236,6 @@ def validate_profile(p: ControlProfile) -> None:
         raise ValueError(f'not a ControlProfile: {p!r}')
     for flat, value in profile_to_parameters(p).items():
         _check_value(flat, value)
-    # cross-field conditions
-    g = p.geometry
-    if abs(g.L1 * g.L2) <= 0.0:
-        raise ValueError('geometry.L1 and geometry.L2 must be non-zero')
 
 
 def profile_from_parameters(flat: Mapping[str, float], base: ControlProfile) -> ControlProfile:
