@@ -211,3 +211,32 @@ def test_launch_file_compiles_and_builds_both_nodes():
     with pytest.raises(ValueError):
         controller_specs(trigger='often')
     assert not math.isnan(params.load_profile('paper').v_R)
+
+
+def test_timer_mode_runs_on_sim_time(ros_graph, probe):
+    """use_sim_time: the timer follows /clock and the commands are stamped with the sim clock."""
+    from rosgraph_msgs.msg import Clock
+    common = {'trigger': 'timer', 'control_rate_hz': 50.0, 'input_timeout_s': 0.5, 'use_sim_time': True}
+    ros_graph.start('wmm_control', MANIP, name=MANIP, params=common)
+    ros_graph.start('wmm_control', PLAT, name=PLAT, params=common)
+    probe.wait_connected(report=ros_graph.report)
+    clock_pub = probe.node.create_publisher(Clock, topics.CLOCK, 10)
+    probe.spin_until(lambda: clock_pub.get_subscription_count() >= 2, 20.0, '/clock subscribers',
+                     ros_graph.report)
+    arm, tau = probe.by_stamp[ARM], probe.by_stamp[TAU]
+    sim_t = [500 * NS]
+    k = [0]
+
+    def advance():
+        k[0] += 1
+        sim_t[0] += 5_000_000                     # 5 ms of sim time per poll
+        sec, nsec = divmod(sim_t[0], NS)
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = sec, nsec
+        clock_pub.publish(msg)
+        probe.publish(sim_t[0], SensorSet(e=(0.004, 0.006, -0.1), ticks=(k[0], k[0])))
+        good = [t for t, m in arm.items() if not m.safe_stop]
+        return bool(good) and any(not m.safe_stop for m in tau.values())
+    probe.spin_until(advance, 30.0, 'commands on sim time', ros_graph.report)
+    stamps = [t for t, m in arm.items() if not m.safe_stop]
+    assert all(500 * NS < t <= sim_t[0] for t in stamps)   # sim clock, not wall clock (~1.8e9 s)
