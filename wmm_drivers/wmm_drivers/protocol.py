@@ -69,19 +69,25 @@ class Message:
 
     @classmethod
     def unpack(cls, payload: bytes) -> 'Message':
-        flat = list(struct.unpack(cls.FORMAT, payload))
-        args = []
-        for f in fields(cls):
-            n = _TUPLE_LEN.get((cls, f.name), 0)
+        flat = struct.unpack(cls.FORMAT, payload)
+        layout = _LAYOUT.get(cls)
+        if layout is None:
+            layout = _LAYOUT[cls] = tuple(_TUPLE_LEN.get((cls, f.name), 0) for f in fields(cls))
+        if not any(layout):
+            return cls(*flat)
+        args, i = [], 0
+        for n in layout:
             if n:
-                args.append(tuple(flat[:n]))
-                del flat[:n]
+                args.append(tuple(flat[i:i + n]))
+                i += n
             else:
-                args.append(flat.pop(0))
+                args.append(flat[i])
+                i += 1
         return cls(*args)
 
 
 _TUPLE_LEN: Dict[Tuple[type, str], int] = {}
+_LAYOUT: Dict[type, Tuple[int, ...]] = {}
 
 
 def _tuple_field(cls, name, n):
@@ -232,12 +238,25 @@ COMMAND_TYPE = {BoardKind.ARM_MOTORS: JointVelocityCmd, BoardKind.BASE: WheelTor
 
 
 # ------------------------------------------------------------------------------------------------
-def crc16(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xor-out); check '123456789' = 0x29B1."""
-    for byte in data:
-        crc ^= byte << 8
+def _crc_table():
+    table = []
+    for byte in range(256):
+        crc = byte << 8
         for _ in range(8):
             crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC_TABLE = _crc_table()
+
+
+def crc16(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xor-out); check '123456789' = 0x29B1.
+    Table-driven (one lookup per byte): the firmware uses the same table."""
+    table = _CRC_TABLE
+    for byte in data:
+        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ byte]
     return crc
 
 
@@ -307,9 +326,10 @@ def decode_body(body: bytes) -> Tuple[Optional[Message], str]:
         msg = cls.unpack(payload[1:])
     except (struct.error, TypeError, ValueError):
         return None, 'length'
-    for v in _flat_values(msg):
-        if isinstance(v, float) and not math.isfinite(v):
-            return None, 'non_finite'
+    if 'f' in cls.FORMAT:
+        for v in _flat_values(msg):
+            if isinstance(v, float) and not math.isfinite(v):
+                return None, 'non_finite'
     return msg, ''
 
 
