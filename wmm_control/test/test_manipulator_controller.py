@@ -222,3 +222,36 @@ def test_benchmark_step_time():
 def test_malformed_input_is_a_clear_value_error(e, theta):
     with pytest.raises(ValueError, match='3 finite numbers'):
         ManipulatorController(PROD).step(e, theta, 0.0, 0.0, 0.01)
+
+
+def test_set_applied_keeps_the_seam_rate_estimate_right_through_a_stop():
+    """The arm is stopped for 1 s (zeros applied instead of the command) on a straight seam with the
+    platform at rest: told so, the estimate stays ~0; not told, it is disturbed."""
+    p = PROD
+    g = p.geometry
+
+    def run(tell):
+        ctrl = ManipulatorController(p)
+        th = list(GOOD_POSTURE)
+        P = (0.0, 0.0, 0.0)
+        E = torch_world_pose(P, th, g)
+        R = [E[0], E[1] + 0.002, E[2] + 0.05]
+        dt, worst = 0.01, 0.0
+        for k in range(600):
+            e = tracking_error(R, torch_world_pose(P, th, g))
+            cmd = ctrl.step(e, th, 0.0, 0.0, dt)
+            thd = cmd.theta_dot
+            if 20 <= k < 120:               # safe stop: nothing moves
+                thd = (0.0, 0.0, 0.0)
+                if tell:
+                    ctrl.set_applied(thd)
+            th = [a + dt * b for a, b in zip(th, thd)]
+            R[0] += p.v_R * dt if not 20 <= k < 120 else 0.0
+            if k > 20:
+                worst = max(worst, abs(cmd.w_R_hat))
+        return worst
+
+    told, untold = run(True), run(False)
+    print(f"\nmax |w_R_hat| told {told:.2e}, untold {untold:.2e} rad/s")
+    assert told < 1e-3
+    assert untold > 0.01           # a false seam rate of the order of k3 e3

@@ -76,6 +76,11 @@ class ManipulatorController:
         self._last_sum = 0.0       # th1' + th2' + th3' of the last command
         self._started = False
 
+    def set_applied(self, theta_dot) -> None:
+        """The joint rates really applied over the coming period when they differ from the last
+        command (e.g. zeros during a safe stop): keeps the w_R estimate's heading integral right."""
+        self._last_sum = float(theta_dot[0] + theta_dot[1] + theta_dot[2])
+
     @property
     def w_R_hat(self) -> float:
         return self._w_hat
