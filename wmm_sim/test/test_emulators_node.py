@@ -1,0 +1,71 @@
+"""The board_emulators node as a process: boards on pty symlinks, a driver on top, faults by parameter."""
+import importlib
+import math
+import os
+import sys
+
+import pytest
+
+_mod = sys.modules.get('wmm_sim')
+if _mod is not None and getattr(_mod, '__file__', None) is None:
+    del sys.modules['wmm_sim']
+importlib.import_module('wmm_sim')
+
+from wmm_control import topics  # noqa: E402
+from wmm_control.testing.graph import wait_until  # noqa: E402
+
+pytestmark = pytest.mark.graph
+
+
+def _set(probe, graph, name, value):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    client = probe.node.create_client(SetParameters, '/board_emulators/set_parameters')
+    wait_until(client.service_is_ready, 20, probe.spin, 'set_parameters', on_timeout=graph.report)
+    if isinstance(value, str):
+        pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    else:
+        pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
+    for _ in range(5):   # a just-discovered client can miss its first reply
+        fut = client.call_async(req)
+        try:
+            wait_until(fut.done, 3, probe.spin, 'reply')
+            return fut.result().results[0]
+        except TimeoutError:
+            client.remove_pending_request(fut)
+    raise TimeoutError('no reply from /board_emulators/set_parameters\n' + graph.report())
+
+
+def test_node_serves_boards_and_injects_faults(ros_graph, ros_node, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from wmm_msgs.msg import TrackingError
+    paths = {k: str(tmp_path / k) for k in ('touch', 'arm_joints', 'arm_motors', 'base')}
+    ros_graph.start('wmm_sim', 'board_emulators', name='board_emulators',
+                    params={f'{k}_path': v for k, v in paths.items()} | {'touch_e3': 0.1})
+    wait_until(lambda: all(os.path.islink(p) for p in paths.values()), 20, ros_node.spin, 'pty symlinks',
+               on_timeout=ros_graph.report)
+    errs = ros_node.collect(topics.TRACKING_ERROR, TrackingError)
+    diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
+    ros_graph.start('wmm_drivers', 'touch_sensor_driver', name=topics.TOUCH_SENSOR_DRIVER,
+                    params={'port': paths['touch'], 'autostart': True, 'diagnostics_period_s': 0.2})
+    ros_node.wait_for_messages(topics.TRACKING_ERROR, 3, graph=ros_graph)
+    assert errs[-1].valid and errs[-1].e3 == pytest.approx(0.1, abs=1e-3)
+
+    assert _set(ros_node, ros_graph, 'touch_e3', -0.2).successful
+    wait_until(lambda: errs[-1].e3 == pytest.approx(-0.2, abs=1e-3), 10, ros_node.spin, 'new e3')
+
+    refused = _set(ros_node, ros_graph, 'inject', 'touch:meteor')
+    assert not refused.successful and 'unknown fault' in refused.reason
+    assert _set(ros_node, ros_graph, 'inject', 'touch:bad_crc:5').successful
+
+    def crc_rejections():
+        for arr in reversed(diags):
+            for st in arr.status:
+                if st.name.startswith(topics.TOUCH_SENSOR_DRIVER):
+                    return int({kv.key: kv.value for kv in st.values}.get('rejected_crc', 0))
+        return 0
+    wait_until(lambda: crc_rejections() >= 5, 20, ros_node.spin, 'CRC errors in the driver diagnostics',
+               on_timeout=ros_graph.report)
+    assert all(m.valid and math.isfinite(m.e3) for m in errs)
+    ros_graph.assert_alive()
