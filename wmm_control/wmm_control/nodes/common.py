@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
@@ -51,6 +52,14 @@ TIMEOUT_RANGE = (0.001, 60.0)
 DEFAULT_RATE_HZ = 100.0
 DEFAULT_TIMEOUT_S = 0.1
 DEFAULT_EXECUTOR = 'events'
+
+
+_NUMBER = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|nan|inf')
+
+
+def _kind(message: str) -> str:
+    """A status message without its numbers: a change of kind is a state change, new values are not."""
+    return _NUMBER.sub('#', message)
 
 
 class ConfigError(Exception):
@@ -294,6 +303,10 @@ class ControllerNode(Node):
         """
         raise NotImplementedError
 
+    def publish_safe(self, stamp) -> None:
+        """Publish zero commands with safe_stop (used when control_step itself failed)."""
+        raise NotImplementedError
+
     def status_values(self) -> List[Tuple[str, str]]:
         return []
 
@@ -439,7 +452,14 @@ class ControllerNode(Node):
     def _step(self, t: int, stamp, msgs, fb, dt: float, fault: Optional[str]) -> None:
         if self._estop:
             fault = ESTOP_FAULT if fault is None else f'{ESTOP_FAULT}; {fault}'
-        level, message = self.control_step(stamp, msgs, fb, dt, fault)
+        try:
+            level, message = self.control_step(stamp, msgs, fb, dt, fault)
+        except Exception as exc:  # a bug or an unforeseen input must stop the robot, not the node
+            level, message = ERROR, f'internal error in control step: {exc!r}'
+            try:
+                self.publish_safe(stamp)
+            except Exception as exc2:
+                message += f'; zero command failed too: {exc2!r}'
         self.steps += 1
         self.last_stamp_ns = t
         if level == ERROR:
@@ -449,8 +469,10 @@ class ControllerNode(Node):
                 self.reset_maths()         # resume from a fresh controller state, not a stale one
         else:
             self._faulted = False
-        if level != self._level or message != self._message:
+        if level != self._level or (message != self._message and _kind(message) != _kind(self._message)):
             self._set_status(level, message)
+        else:
+            self._message = message        # same state, new numbers: goes out with the 1 Hz status
 
     def _restart(self, t: Optional[int] = None) -> None:
         """Forget every stamp (new run from stamp ``t``, or a mode change) and reset the maths."""
@@ -509,12 +531,14 @@ class ControllerNode(Node):
             self._publish_status()
 
     def _set_status(self, level: bytes, message: str) -> None:
-        changed = level != self._level
+        old = self._level
         self._level, self._message = level, message
-        if changed and level == ERROR:
-            self.get_logger().error(message)
-        elif changed and self._faulted is False and level == OK:
-            self.get_logger().info('running: ' + message)
+        if level == ERROR:
+            self.get_logger().error(message)   # on change only: the caller publishes on change
+        elif old == ERROR:
+            self.get_logger().info('recovered: ' + message)
+        elif old != level and level == OK:
+            self.get_logger().info(message)
         self._publish_status()
 
     def _publish_status(self) -> None:

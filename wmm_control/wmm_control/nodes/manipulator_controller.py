@@ -110,6 +110,9 @@ class ManipulatorControllerNode(ControllerNode):
         self._last = c
         return None
 
+    def publish_safe(self, stamp) -> None:
+        self._publish(stamp, (0.0, 0.0, 0.0), False, False, True)
+
     def _publish(self, stamp, rates, saturated, near_singular, safe_stop):
         m = self._cmd
         m.header.stamp = stamp

@@ -145,6 +145,10 @@ class PlatformControllerNode(ControllerNode):
         self._last = c
         return None
 
+    def publish_safe(self, stamp) -> None:
+        self._publish_torque(stamp, 0.0, 0.0, False, True)
+        self.estimator.set_torque(0.0, 0.0)
+
     def _publish_torque(self, stamp, right, left, saturated, safe_stop):
         m = self._tau
         m.header.stamp = stamp
