@@ -247,6 +247,21 @@ def test_lifecycle_services_and_stale_stream(ros_graph, ros_node, emulators, tmp
     assert tuple(m.position) == pytest.approx((math.pi / 4, math.pi / 2, -math.pi / 4), abs=1e-3)
     assert tuple(m.velocity) == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
 
+    # configure-time parameters are refused while configured; live ones are taken
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    setp = ros_node.node.create_client(SetParameters, f'/{name}/set_parameters')
+    wait_until(setp.service_is_ready, 20, ros_node.spin, 'set_parameters')
+
+    def set_param(pname, pv):
+        return call(setp, SetParameters.Request(parameters=[Parameter(name=pname, value=pv)])).results[0]
+    res = set_param('port', ParameterValue(type=ParameterType.PARAMETER_STRING, string_value='/dev/null'))
+    assert not res.successful and 'read at configure' in res.reason
+    assert set_param('stale_timeout_s', ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                       double_value=0.2)).successful
+    res = set_param('stale_timeout_s', ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))
+    assert not res.successful                 # outside the declared range
+
     emu.inject('stall', duration=2.0)
     st = diag.wait(lambda s: s.level == ERR and s.message.startswith('stale'), 'stale diagnostic', ros_graph)
     diag.wait(lambda s: s.level == OK_, 'recovered after the stall', ros_graph)

@@ -59,6 +59,7 @@ class BoardLink:
         self.hello: Optional[P.Hello] = None
         self.reconnects = 0
         self.lost_reason = ''              # '' while connected
+        self.last_reconnect_error = ''     # why the latest reopen attempt failed
         self.streaming = False
         self._ser = None
         self._lock = threading.Lock()      # serialises writes and port replacement
@@ -200,7 +201,8 @@ class BoardLink:
             try:
                 ser = _open_serial(self.port, self.baud, self.read_timeout)
                 hello = self._handshake(ser)
-            except LinkError:
+            except LinkError as exc:
+                self.last_reconnect_error = str(exc)
                 if ser is not None:
                     try:
                         ser.close()
@@ -208,6 +210,7 @@ class BoardLink:
                         pass
                 continue
             self.decoder.reset()
+            self.last_reconnect_error = ''
             with self._lock:
                 self._ser = ser
                 self.lost_reason = ''

@@ -65,6 +65,7 @@ class BoardDriver(LifecycleNode):
         self._lost_total = 0
         self._logged_configure_error = ''
 
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
         self.create_interfaces()
         self._diag_timer = self.create_timer(self.get_parameter('diagnostics_period_s').value,
@@ -96,6 +97,20 @@ class BoardDriver(LifecycleNode):
 
     def p(self, name):
         return self.get_parameter(name).value
+
+    # read on every use; everything else (port, baud, calibration, ...) is read at configure
+    LIVE_PARAMETERS = frozenset({'stale_timeout_s', 'command_timeout_s', 'max_wheel_torque', 'max_joint_rate',
+                                 'autostart'})
+
+    def _on_set_parameters(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        if self.link is None:
+            return SetParametersResult(successful=True)
+        for prm in params:
+            if prm.name not in self.LIVE_PARAMETERS:
+                return SetParametersResult(successful=False, reason=(
+                    f'{prm.name} is read at configure: deactivate and clean up the node, set it, configure again'))
+        return SetParametersResult(successful=True)
 
     # -- lifecycle -------------------------------------------------------------------------------
     def _autostart(self):
@@ -237,8 +252,9 @@ class BoardDriver(LifecycleNode):
             return OK, f'inactive: {P.BOARD_NAMES[self.BOARD]} connected, not streaming'
         if self.link.lost_reason or not self.link.connected:
             motors = 'motors commanded to zero, ' if self.BOARD in P.COMMAND_TYPE else ''
+            last = self.link.last_reconnect_error
             return ERROR, (f'port {self.link.port} lost ({self.link.lost_reason or "closed"}): {motors}'
-                           f'reconnecting with backoff')
+                           f'reconnecting with backoff' + (f' (last attempt: {last.rstrip(".")})' if last else ''))
         age = self.sample_age()
         if age is not None and age > self.p('stale_timeout_s'):
             return ERROR, f'stale: no sample from the {P.BOARD_NAMES[self.BOARD]} for {age:.2f} s'
