@@ -266,6 +266,16 @@ def test_lifecycle_services_and_stale_stream(ros_graph, ros_node, emulators, tmp
     st = diag.wait(lambda s: s.level == ERR and s.message.startswith('stale'), 'stale diagnostic', ros_graph)
     diag.wait(lambda s: s.level == OK_, 'recovered after the stall', ros_graph)
 
+    # th2 = 0 is outside the joint limits (singular arm): rejected, not published, ERROR diagnostic
+    emu.set_sensor_state((math.pi / 4, 0.0, -math.pi / 4))
+    st = diag.wait(lambda s: s.level == ERR and 'joint_2' in s.message, 'joint limit diagnostic', ros_graph)
+    n = len(js)
+    diag.wait(lambda s: int(diag.value('samples_rejected', s)) > 10, 'more rejected samples', ros_graph)
+    ros_node.spin_for(0.1)
+    assert all(m.position[1] > 0.04 for m in js[n:])
+    emu.set_sensor_state((math.pi / 4, math.pi / 2, -math.pi / 4))
+    diag.wait(lambda s: s.level == OK_, 'back in range', ros_graph)
+
     transition(Transition.TRANSITION_DEACTIVATE)
     wait_until(lambda: not emu.streaming(P.BoardKind.ARM_JOINTS), 5, ros_node.spin, 'stream stopped')
     transition(Transition.TRANSITION_CLEANUP)
