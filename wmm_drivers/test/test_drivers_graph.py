@@ -93,9 +93,10 @@ def test_touch_driver_publishes_eq48_and_flags_lost_contact(ros_graph, ros_node,
 
     emu.set_tracking_error(e2, e3, contact=False)        # roller arm at its end stop
     n = len(errs)
-    wait_until(lambda: len(errs) > n + 3 and not errs[-1].valid, 10, ros_node.spin, 'valid=false')
+    wait_until(lambda: len(errs) > n + 3 and not errs[-1].valid and not raws[-1].in_range, 10, ros_node.spin,
+               'valid=false and in_range=false')
     bad = errs[-1]
-    assert (bad.e1, bad.e2, bad.e3) == (0.0, 0.0, 0.0) and not raws[-1].in_range
+    assert (bad.e1, bad.e2, bad.e3) == (0.0, 0.0, 0.0)
 
 
 def test_wire_faults_counted_and_nothing_invalid_published(ros_graph, ros_node, emulators, tmp_path):
