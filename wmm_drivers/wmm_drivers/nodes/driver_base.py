@@ -133,7 +133,7 @@ class BoardDriver(LifecycleNode):
         if sentence != self._logged_configure_error:
             self.get_logger().error(f'configure failed: {sentence}')
             self._logged_configure_error = sentence
-        self.publish_diagnostics()
+        self.publish_diagnostics('unconfigured')
         return TransitionCallbackReturn.FAILURE
 
     def on_configure(self, state: State) -> TransitionCallbackReturn:
@@ -159,7 +159,7 @@ class BoardDriver(LifecycleNode):
             f'{P.BOARD_NAMES[self.BOARD]} on {link.port}: firmware {hello.fw_major}.{hello.fw_minor}.'
             f'{hello.fw_patch}, serial {hello.serial_number}, {hello.sample_rate_hz} Hz'
             + (f', watchdog {hello.watchdog_ms} ms' if hello.watchdog_ms else ''))
-        self.publish_diagnostics()
+        self.publish_diagnostics('inactive')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
@@ -169,7 +169,7 @@ class BoardDriver(LifecycleNode):
         self.active = True
         self.link.start()
         self.link.set_streaming(True)
-        self.publish_diagnostics()
+        self.publish_diagnostics('active')
         return TransitionCallbackReturn.SUCCESS
 
     def on_deactivate(self, state: State) -> TransitionCallbackReturn:
@@ -178,12 +178,12 @@ class BoardDriver(LifecycleNode):
             self.send_zero()
             self.link.set_streaming(False)
             self.link.stop()
-        self.publish_diagnostics()
+        self.publish_diagnostics('inactive')
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: State) -> TransitionCallbackReturn:
         self._close()
-        self.publish_diagnostics()
+        self.publish_diagnostics('unconfigured')
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: State) -> TransitionCallbackReturn:
@@ -264,14 +264,15 @@ class BoardDriver(LifecycleNode):
         with self._stat_lock:
             return None if self._last_sample_wall is None else time.monotonic() - self._last_sample_wall
 
-    def publish_diagnostics(self) -> None:
+    def publish_diagnostics(self, state: Optional[str] = None) -> None:
+        """Publish now; ``state``: the state being entered (inside a transition callback)."""
         try:
-            self._publish_diagnostics()
+            self._publish_diagnostics(state)
         except Exception as exc:  # context shut down during exit
             if rclpy.ok():
                 self.get_logger().warn(f'diagnostics failed: {exc}')
 
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, state: Optional[str] = None) -> None:
         now = time.monotonic()
         with self._stat_lock:
             dt = now - self._report_wall
@@ -283,7 +284,7 @@ class BoardDriver(LifecycleNode):
         link = self.link
         age = self.sample_age()
         values: List[Tuple[str, str]] = [
-            ('state', self._state_label()), ('port', str(self.p('port'))), ('baud', str(self.p('baud'))),
+            ('state', state or self._state_label()), ('port', str(self.p('port'))), ('baud', str(self.p('baud'))),
             ('sample_rate_hz', f'{self._sample_rate:.1f}'),
             ('last_sample_age_s', 'n/a' if age is None else f'{age:.3f}'),
             ('sequence_gaps', str(self.sequence_gaps)),
