@@ -164,8 +164,9 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
     """The node list of one simulation run (sim first; see the module docstring)."""
     o = options
     sim_params: Dict[str, object] = dict(o.scenario_parameters(), mode=o.mode, hil=bool(o.hil),
-                                         hil_dir=o.hil_dir, series_path=o.series_path, stats_path=o.stats_path,
-                                         exit_on_done=bool(o.exit_on_done))
+                                         hil_dir=o.hil_dir, exit_on_done=bool(o.exit_on_done))
+    # '' cannot be written as '-p name:=' on a command line: unset paths stay at the node's default ('')
+    sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path)) if v})
     sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))
     graph: List[NodeSpec] = [sim, *_controller_specs(o)]
     if o.hil:

@@ -411,19 +411,19 @@ class SimNode(Node):
         self._arm = self._base = None
         self._wait_t = s.t_ns
         self._wait_since = self._published_wall = time.monotonic()
-        # the controllers' inputs last, so the truth is on the wire before any command comes back
+        if self.boards is not None:
+            self._feed_boards(s)          # the drivers publish the sensor topics
+        else:
+            # the controllers' inputs first: they compute while the rest goes out (2 cores overlap)
+            self._err_pub.publish(err)
+            self._js_pub.publish(js)
+            self._enc_pub.publish(enc)
+            self._raw_pub.publish(raw)
+            self._odom_pub.publish(od)
         self._truth_pub.publish(gt)
         self._true_err_pub.publish(te)
         if s.k % self.marker_every == 0:
             self._publish_markers(s, stamp)
-        if self.boards is not None:
-            self._feed_boards(s)          # the drivers publish the sensor topics
-            return
-        self._raw_pub.publish(raw)
-        self._odom_pub.publish(od)
-        self._err_pub.publish(err)
-        self._js_pub.publish(js)
-        self._enc_pub.publish(enc)
 
     def _publish_markers(self, s, stamp) -> None:
         seam, ref, robot, torch = self._m_markers.markers
@@ -669,7 +669,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         node = SimNode()
         executor = _make_executor(opts.executor)
         executor.add_node(node)
-        executor.spin_until_future_complete(node.done_future)
+        # spin_once loop (not spin_until_future_complete: rclpy 7.1.6's EventsExecutor starves timers there)
+        done = node.done_future
+        while rclpy.ok() and not done.done():
+            executor.spin_once(timeout_sec=0.1)
         code = node.exit_code
         node.flush()
     except ConfigError as exc:
