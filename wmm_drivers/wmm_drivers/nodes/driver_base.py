@@ -60,6 +60,8 @@ class BoardDriver(LifecycleNode):
         self._sample_rate = 0.0
         self._last_seq: Optional[int] = None
         self.sequence_gaps = 0
+        self.handler_errors = 0
+        self._last_handler_error: Optional[Tuple[float, str]] = None
         self.board_errors: Dict[str, int] = {}
         self._last_level: Optional[int] = None
         self._lost_total = 0
@@ -216,7 +218,14 @@ class BoardDriver(LifecycleNode):
         with self._stat_lock:
             self._last_sample_wall = time.monotonic()
             self._samples_since_report += 1
-        self.handle_sample(msg)
+        try:
+            self.handle_sample(msg)
+        except Exception as exc:  # a bug in a conversion must not stop the stream; say it loudly
+            self.handler_errors += 1
+            self._last_handler_error = (time.monotonic(), f'{type(exc).__name__}: {exc}')
+            if self.handler_errors == 1 or self.handler_errors % 1000 == 0:
+                self.get_logger().error(f'sample {msg!r} not published: {type(exc).__name__}: {exc} '
+                                        f'({self.handler_errors} so far)')
 
     def _on_lost(self, reason: str) -> None:
         self._lost_total += 1
@@ -258,6 +267,9 @@ class BoardDriver(LifecycleNode):
         age = self.sample_age()
         if age is not None and age > self.p('stale_timeout_s'):
             return ERROR, f'stale: no sample from the {P.BOARD_NAMES[self.BOARD]} for {age:.2f} s'
+        err = self._last_handler_error
+        if err is not None and time.monotonic() - err[0] < 1.0:
+            return ERROR, f'samples dropped by a driver error: {err[1]}'
         return self.driver_status()
 
     def sample_age(self) -> Optional[float]:
@@ -288,6 +300,7 @@ class BoardDriver(LifecycleNode):
             ('sample_rate_hz', f'{self._sample_rate:.1f}'),
             ('last_sample_age_s', 'n/a' if age is None else f'{age:.3f}'),
             ('sequence_gaps', str(self.sequence_gaps)),
+            ('handler_errors', str(self.handler_errors)),
             ('reconnects', str(link.reconnects if link else 0)),
             ('port_lost', str(self._lost_total)),
         ]
