@@ -102,7 +102,7 @@ class BoardDriver(LifecycleNode):
 
     # read on every use; everything else (port, baud, calibration, ...) is read at configure
     LIVE_PARAMETERS = frozenset({'stale_timeout_s', 'command_timeout_s', 'max_wheel_torque', 'max_joint_rate',
-                                 'autostart'})
+                                 'autostart', 'use_sim_time'})
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
