@@ -106,14 +106,15 @@ def _comparable(metrics: dict) -> dict:
 
 
 @pytest.fixture(scope='module')
-def in_process_metrics():
+def in_process():
+    """(series, metrics) of the same scenario through wmm_sim.closed_loop (no ROS)."""
     from wmm_sim.closed_loop import run_with_metrics
     from wmm_sim.scenario import Scenario
-    return run_with_metrics(Scenario(duration_s=DURATION))[1]
+    return run_with_metrics(Scenario(duration_s=DURATION))
 
 
 @pytest.mark.graph
-def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_process_metrics, request):
+def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_process, request):
     from wmm_sim.metrics import METRIC_KEYS
     from wmm_sim.run_sim import report
     from wmm_sim.scenario import Scenario
@@ -146,11 +147,23 @@ def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_proc
     reader = BagReader(tmp_path / 'bag')
     reader.require_topics([topics.TRACKING_ERROR, topics.ARM_JOINT_VELOCITY_CMD, topics.CLOCK])
     request.config.cache_metrics = metrics
+    in_process_series, in_process_metrics = in_process
     assert metrics['converge_time_s'] is not None, (
         f'the graph did not converge in {DURATION} s (final e4 {metrics["e4_final_mm"]:.2f} mm, e5 '
         f'{metrics["e5_final_mm"]:.2f} mm); the in-process closed loop of the same scenario converges at '
         f'{in_process_metrics["converge_time_s"]} s (e4 {in_process_metrics["e4_final_mm"]:.2f}, e5 '
         f'{in_process_metrics["e5_final_mm"]:.2f} mm)')
+    # the ROS graph is the in-process closed loop, step for step: same maths, same one-step feedback
+    # delay, float64 on the wire; any difference is a node doing something the maths does not
+    import numpy as np
+    from wmm_sim.series import SIGNALS
+    differ = {}
+    for k in SIGNALS:
+        a, b = np.asarray(in_process_series[k], float), np.asarray(series[k], float)
+        if a.shape != b.shape or not np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=False):
+            i = int(np.argmax(~np.isclose(a, b, rtol=1e-9, atol=1e-12))) if a.shape == b.shape else -1
+            differ[k] = f'first at row {i}: in-process {a[i] if i >= 0 else a.shape} vs graph {b[i] if i >= 0 else b.shape}'
+    assert not differ, f'graph and in-process closed loop differ: {differ}'
 
 
 @pytest.mark.graph

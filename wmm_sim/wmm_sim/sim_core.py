@@ -199,6 +199,13 @@ class SimCore:
         self._row_stamps.append(s.t_ns)
         self._safe_rows.append(cmd.base_safe_stop)
 
+    def missing_late(self) -> bool:
+        """True while the last recorded row (not a safe stop) still waits for its controller signals."""
+        if not self.record or not self._row_stamps or self._safe_rows[-1]:
+            return False
+        late = self._late.get(self._row_stamps[-1], {})
+        return any(k not in late for k in _LATE_FIELDS)
+
     def series(self) -> Dict[str, np.ndarray]:
         """The recorded rows as ``wmm_sim.series`` arrays, with the late controller signals merged."""
         out = self.recorder.arrays()

@@ -174,6 +174,7 @@ class SimNode(Node):
         self._level, self._message = WARN, 'waiting for the graph'
         self._fatal = ''
         self._last_sample = None
+        self._late_timer = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self._settle_since: Optional[float] = None
@@ -587,6 +588,18 @@ class SimNode(Node):
         self._set_status(OK, f'weld complete: {self.core.n_steps} steps, t = {st["sim_time_s"]:.3f} s, '
                          f'real-time factor {rtf:.2f}' if rtf else 'weld complete')
         self.get_logger().info(self._message)
+        # the last step's PLATFORM_ERROR may still be on its way (it is published after the torque)
+        self._late_deadline = time.monotonic() + 1.0
+        self._late_timer = self.create_timer(0.01, self._await_late, clock=self._steady)
+        self._await_late()
+
+    def _await_late(self) -> None:
+        if self._late_timer is None:
+            return
+        if self.core.missing_late() and time.monotonic() < self._late_deadline:
+            return
+        self._late_timer.cancel()
+        self._late_timer = None
         self._write_outputs()
         if self.exit_on_done and not self.done_future.done():
             self.done_future.set_result(self.exit_code)
