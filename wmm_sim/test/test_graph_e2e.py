@@ -184,3 +184,30 @@ def test_make_sim_cli_completes_and_repeats_the_metrics(tmp_path, request):
     if first is None:
         pytest.skip('the first graph run did not produce metrics to compare with')
     assert _comparable(metrics) == _comparable(json.loads(json.dumps(first))), 'two lockstep runs differ'
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('mode', ['realtime', 'hil'])
+def test_real_time_and_hil_graphs_close_the_loop(tmp_path, mode):
+    """Wall-clock pacing with timer-triggered controllers (and, with --hil, the four drivers against
+    the emulated boards): the run completes and the commands reach the plant."""
+    import numpy as np
+    from wmm_sim.sim_core import load_series
+    env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', '3', f'--{mode}', '--out',
+                           str(tmp_path)], capture_output=True, text=True, timeout=240, env=env)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+    run = (tmp_path / 'latest').resolve()
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['mode'] == 'realtime' and metrics['completed']
+    stats = metrics['sim_stats']
+    assert stats['command_latency']['n'] > 0
+    series = load_series(run / 'series.npz')
+    assert len(series['t']) == 301
+    moving = np.abs(series['th1_dot']) > 0
+    assert moving.any() and np.abs(series['tau_rw']).max() > 0, 'no command reached the plant'
+    # the arm corrects the initial e1 = 4 mm
+    assert abs(series['e1_true'][-1]) < abs(series['e1_true'][0])
+    if mode == 'hil':
+        logs = {p.name.split('-')[0] for p in (run / 'logs').iterdir()}
+        assert {topics.TOUCH_SENSOR_DRIVER, topics.BASE_DRIVER, topics.ARM_DRIVER, topics.JOINT_SENSOR_DRIVER} <= logs
