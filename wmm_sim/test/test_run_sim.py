@@ -75,3 +75,70 @@ def test_sweep_writes_one_row_per_combination(tmp_path, capsys):
     md = (run / 'sweep.md').read_text()
     assert md.count('\n| paper |') == 12 and md.count('\n| production |') == 12
     assert 'in-process' in capsys.readouterr().out
+
+
+def _children(pid: int):
+    """(pid, argv) of the direct children of ``pid`` (the node processes run_sim started)."""
+    from pathlib import Path
+    out = []
+    for p in Path('/proc').iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            ppid = int((p / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+            if ppid == pid:
+                out.append((int(p.name), (p / 'cmdline').read_bytes().split(b'\0')))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def _start_long_run(tmp_path):
+    import time
+    env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60', PYTHONUNBUFFERED='1')
+    proc = subprocess.Popen([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', '600', '--out', str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    lines = []
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:      # the progress line shows the real-time factor once t_0 ran
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if 'RTF' in line:
+            return proc, lines
+    proc.kill()
+    raise AssertionError('run_sim did not start the weld:\n' + ''.join(lines))
+
+
+@pytest.mark.graph
+def test_interrupt_shuts_the_graph_down(tmp_path):
+    import signal
+    proc, _ = _start_long_run(tmp_path)
+    kids = [pid for pid, _ in _children(proc.pid)]
+    assert len(kids) >= 4, kids                  # sim, both controllers, recorder
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130, out
+    assert 'interrupted' in out
+    alive = [pid for pid in kids if os.path.exists(f'/proc/{pid}') and
+             open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()[0] != 'Z']
+    assert not alive, f'node processes left running: {alive}'
+    # what was simulated until the interrupt is still reported
+    run = (tmp_path / 'latest').resolve()
+    assert (run / 'bag').is_dir() and (run / 'logs').is_dir()
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['completed'] is False and 0 < metrics['sim_time_s'] < 600
+    assert 'NOT completed' in out
+
+
+@pytest.mark.graph
+def test_a_dying_controller_breaks_the_run_with_exit_1(tmp_path):
+    import signal
+    proc, _ = _start_long_run(tmp_path)
+    victim = [pid for pid, argv in _children(proc.pid) if any(a.endswith(b'/platform_controller') for a in argv[:2])]
+    assert victim, _children(proc.pid)
+    os.kill(victim[0], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=90)
+    assert proc.returncode == 1, out
+    assert 'died' in out and 'platform_controller' in out

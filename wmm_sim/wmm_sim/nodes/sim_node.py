@@ -645,6 +645,16 @@ class SimNode(Node):
                                    int(round(core.n_steps * NS / self.scenario.control_rate_hz)))
         self._diag_pub.publish(arr)
 
+    def interrupted(self) -> int:
+        """Shut down before the end (SIGINT/SIGTERM): keep what was simulated; exit code 130."""
+        if self.finished:
+            return self.exit_code
+        print(f'sim: interrupted at step {self.core.k}/{self.core.n_steps}', file=sys.stderr, flush=True)
+        if self.started:
+            self._t_end_wall = time.monotonic()
+            self._write_outputs()
+        return 130
+
     def flush(self, timeout_s: float = 2.0) -> None:
         """Wait (bounded) until every subscriber acknowledged what was published (final diagnostic, bag)."""
         from rclpy.duration import Duration
@@ -686,17 +696,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         done = node.done_future
         while rclpy.ok() and not done.done():
             executor.spin_once(timeout_sec=0.1)
-        code = node.exit_code
-        node.flush()
+        if done.done():
+            code = node.exit_code
+            node.flush()
+        else:
+            code = node.interrupted()
     except ConfigError as exc:
         print(f'sim: {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None and node.started and not node.finished:
-            node.get_logger().info(f'interrupted at step {node.core.k}/{node.core.n_steps}')
-            node._t_end_wall = time.monotonic()
-            node._write_outputs()
-        code = 0 if node is None or node.finished else 130
+        code = node.interrupted() if node is not None else 130
     finally:
         if node is not None:
             node.stop_boards()
