@@ -129,12 +129,22 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
     assert stats['ignored_commands'] >= 2
 
 
-def test_bad_parameter_exits_2_with_the_valid_values(ros_graph, tmp_path):
-    proc = _start_sim(ros_graph, tmp_path, seam='no_such_seam')
+@pytest.mark.parametrize('param, value, words', [
+    ('seam', 'no_such_seam', ['no_such_seam', 'straight_arc_1m']),
+    ('sensors', 'perfect', ['perfect', 'ideal', 'quantised']),
+    ('control_rate_hz', 5000.0, ['control_rate_hz']),
+    ('duration_s', 'long', ['duration_s']),
+    ('mode', 'fast', ['fast', 'lockstep', 'realtime']),
+    ('expect_subscribers', ['/wmm/tracking_error'], ['expect_subscribers', "'/topic=count'"]),
+])
+def test_bad_parameter_exits_2_with_one_clear_line(ros_graph, tmp_path, param, value, words):
+    proc = _start_sim(ros_graph, tmp_path, **{param: value})
     proc.popen.wait(timeout=30)
-    assert proc.popen.returncode == 2
+    assert proc.popen.returncode == 2, proc.log()
     log = proc.log()
-    assert 'no_such_seam' in log and 'straight_arc_1m' in log
+    assert 'Traceback' not in log
+    for w in words:
+        assert w in log, log
 
 
 def test_nan_command_is_applied_as_zero_and_reported(ros_graph, ros_node, fake, tmp_path):

@@ -40,6 +40,7 @@ from geometry_msgs.msg import Point
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -199,7 +200,10 @@ class SimNode(Node):
                 desc.floating_point_range = [FloatingPointRange(from_value=rng[0], to_value=rng[1])]
             elif rng is not None and isinstance(default, int) and not isinstance(default, bool):
                 desc.integer_range = [IntegerRange(from_value=rng[0], to_value=rng[1], step=1)]
-            self.declare_parameter(name, default, desc)
+            try:
+                self.declare_parameter(name, default, desc)
+            except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+                raise ConfigError(f'parameter {name}: {exc}') from None
 
         choices = lambda xs: ' | '.join(sorted(xs))  # noqa: E731
         d('seam', 'straight_arc_1m', 'seam (path library wmm_sim.seams): ' + choices(SEAMS))
