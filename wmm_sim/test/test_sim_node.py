@@ -87,7 +87,9 @@ def _wait_stamp(fake, t_ns, graph, timeout=30.0):
 
 
 def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_node, fake, tmp_path):
-    proc = _start_sim(ros_graph, tmp_path)
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
+    proc = _start_sim(ros_graph, tmp_path, stall_warn_s=0.3)
     _wait_stamp(fake, _t(0), ros_graph)
     # every sensor of t_0 is there, stamped exactly t_0
     ros_node.wait_for_messages(topics.JOINT_STATES, 1, graph=ros_graph)
@@ -103,6 +105,11 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
     fake.send_base(_t(0) + 1)
     ros_node.spin_for(1.0)
     assert fake.stamps() == [_t(0)], 'advanced on a command stamped for another step'
+    # the wait is reported as a stall naming the missing command (the sim never skips the step)
+    stalls = [st for d in diags for st in d.status if st.name == topics.SIM and 'stalled' in st.message]
+    assert stalls and stalls[-1].level == DiagnosticStatus.WARN
+    assert topics.BASE_WHEEL_TORQUE_CMD in stalls[-1].message
+    assert topics.ARM_JOINT_VELOCITY_CMD not in stalls[-1].message
     # the right stamp completes the set: exactly one new step
     fake.send_base(_t(0))
     _wait_stamp(fake, _t(1), ros_graph)
@@ -126,7 +133,10 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
     assert series['v_P'][-1] > 0.0
     stats = json.loads((tmp_path / 'stats.json').read_text())
     assert stats['completed'] and stats['steps'] == N_STEPS + 1
-    assert stats['ignored_commands'] >= 2
+    assert stats['ignored_commands'] >= 2 and stats['stalls'] >= 1
+    ros_node.spin_for(0.3)
+    final = [st for d in diags for st in d.status if st.name == topics.SIM][-1]
+    assert final.level == DiagnosticStatus.OK and final.message.startswith('weld complete')
 
 
 @pytest.mark.parametrize('param, value, words', [
