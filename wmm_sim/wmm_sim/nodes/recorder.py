@@ -82,6 +82,7 @@ class Recorder(Node):
         self.bag_path = Path(out)
         self.writer = BagWriter(self.bag_path, chunk_size=p('chunk_size'), custom_data=extra)
         self._depth = int(p('queue_depth'))
+        self._stores = {}
         self._use_receive_stamp = not p('use_sim_time')
         self._subs = {}
         self._received: Dict[str, int] = {}
@@ -164,7 +165,7 @@ class Recorder(Node):
         self.writer.add_topic(topic, type_name, offered, type_description_hash=digest, definition=definition)
         self._received[topic] = 0
 
-        def on_message(data, info, topic=topic):
+        def store(data, info):
             if self._use_receive_stamp and info and info.get('received_timestamp'):
                 t = int(info['received_timestamp'])
             else:
@@ -173,7 +174,8 @@ class Recorder(Node):
             self.writer.write(topic, t, data, publish_time_ns=int(src) if src else t)
             self._received[topic] += 1
 
-        self._subs[topic] = self.create_subscription(msg_cls, topic, on_message,
+        self._stores[topic] = store
+        self._subs[topic] = self.create_subscription(msg_cls, topic, store,
                                                      subscription_qos(offered, self._depth), raw=True)
         self.get_logger().info(f'recording {topic} [{type_name}]')
 
@@ -228,6 +230,21 @@ class Recorder(Node):
     def _flush(self) -> None:
         self.writer.flush()
 
+    def drain(self, limit: int = 10000) -> int:
+        """Take every queued message of every subscription directly (no executor dispatch, which costs
+        several times the write itself in rclpy); returns how many were taken."""
+        n = 0
+        for topic, sub in list(self._subs.items()):
+            store = self._stores[topic]
+            with sub.handle:
+                while n < limit:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    store(taken[0], taken[1])
+                    n += 1
+        return n
+
     def counts(self) -> Dict[str, int]:
         """Messages received so far per recorded topic (topics without a publisher yet: absent)."""
         return dict(self._received)
@@ -265,9 +282,23 @@ class Recorder(Node):
         self.writer.close()
 
 
+def spin(node: Recorder, executor) -> None:
+    """Spin the recorder: drain the subscriptions in a tight loop, the executor for the rest (timers,
+    parameter services, new subscriptions' first message)."""
+    while rclpy.ok():
+        taken = node.drain()
+        executor.spin_once(timeout_sec=0.0 if taken else 0.002)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     from rclpy.executors import ExternalShutdownException
+    import argparse
+    from rclpy.utilities import remove_ros_args
     argv = list(sys.argv if argv is None else argv)
+    ap = argparse.ArgumentParser(prog='recorder', description='Record topics into a rosbag2 MCAP bag.')
+    ap.add_argument('--executor', choices=('single',), default='single',
+                    help='rclpy executor (EventsExecutor hangs with raw message-info subscriptions here)')
+    opts = ap.parse_args(remove_ros_args(argv)[1:])
     rclpy.init(args=argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
     node = None
     code = 0
@@ -276,7 +307,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         from rclpy.executors import SingleThreadedExecutor
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        spin(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # noqa: BLE001 - one clear line, not a traceback
