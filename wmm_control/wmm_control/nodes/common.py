@@ -185,6 +185,8 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._supervisor_ticks = 0
+        self._diag_dirty = False
+        self._last_diag = 0.0
         self.create_timer(0.2, self._supervise, clock=steady)
         self._apply_trigger()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -527,7 +529,7 @@ class ControllerNode(Node):
                     missing.append(f'feedback {self.FEEDBACK[0]}')
                 self._drain(force_fault=f'waited {waited:.1f} s (wall) for {", ".join(missing) or "inputs"} '
                                         f'stamped {t / NS:.3f} s')
-        if self._supervisor_ticks % 5 == 0:
+        if self._supervisor_ticks % 5 == 0 or self._diag_dirty:
             self._publish_status()
 
     def _set_status(self, level: bytes, message: str) -> None:
@@ -539,9 +541,17 @@ class ControllerNode(Node):
             self.get_logger().info('recovered: ' + message)
         elif old != level and level == OK:
             self.get_logger().info(message)
-        self._publish_status()
+        # ERROR (and leaving it) goes out at once; OK <-> WARN flapping (saturation) at most at 10 Hz,
+        # the rest with the supervisor's next tick
+        now = time.monotonic()
+        if level == ERROR or old == ERROR or now - self._last_diag >= 0.1:
+            self._publish_status()
+        else:
+            self._diag_dirty = True
 
     def _publish_status(self) -> None:
+        self._diag_dirty = False
+        self._last_diag = time.monotonic()
         st = DiagnosticStatus(level=self._level if self._level is not None else WARN, name=self.get_name(),
                               message=self._message, hardware_id='wmm')
         values = [('level', _LEVEL_NAME.get(st.level, '?')), ('profile', self.profile_name),
