@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -108,10 +109,15 @@ def main(argv=None) -> int:
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                start_new_session=True)
         t_cpu0 = os.times()
-        pub = subprocess.run([sys.executable, __file__, '--rate', str(args.rate), '--duration', str(duration),
-                              '--publisher-report', str(report)], text=True, timeout=duration + 180)
-        rec.send_signal(2)  # SIGINT: clean close (summary + final metadata.yaml)
-        rec_log, _ = rec.communicate(timeout=60)
+        try:
+            pub = subprocess.run([sys.executable, __file__, '--rate', str(args.rate), '--duration', str(duration),
+                                  '--publisher-report', str(report)], text=True, timeout=duration + 180)
+            rec.send_signal(signal.SIGINT)  # clean close (summary + final metadata.yaml)
+            rec_log, _ = rec.communicate(timeout=60)
+        finally:
+            if rec.poll() is None:  # never leave the recorder behind
+                os.killpg(rec.pid, signal.SIGKILL)
+                rec.wait()
         t_cpu1 = os.times()
         if pub.returncode != 0 or not report.is_file():
             print('bench_recorder: publisher failed', file=sys.stderr)

@@ -149,3 +149,17 @@ def test_player_truncated_bag_plays_healthy_part(tmp_path, synth_bag):
     assert res.returncode == 3
     _one_error_line(res, 'damaged')
     assert f'published {healthy.message_count} message(s)' in res.stdout
+
+
+@pytest.mark.graph
+def test_player_loop_repeats_the_selection(ros_graph, ros_node, tmp_path):
+    from wmm_msgs.msg import TrackingError
+    bag = bag_synth.write_synthetic_bag(tmp_path / 'loop', 10, [T.TRACKING_ERROR], with_clock=False)
+    got = ros_node.collect(T.TRACKING_ERROR, TrackingError, qos=1000)
+    proc = ros_graph.start_command([str(executable_path('wmm_sim', 'player')), str(bag), '--rate', '4',
+                                    '--loop', '--loops', '3', '--clock', 'off', '--wait-subscribers', '1'],
+                                   'player')
+    ros_node.wait_for_messages(T.TRACKING_ERROR, 30, graph=ros_graph)
+    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    assert proc.popen.returncode == 0, proc.log()
+    assert [bag_synth.index_of(T.TRACKING_ERROR, m) for m in got] == list(range(10)) * 3

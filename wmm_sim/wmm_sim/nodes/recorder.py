@@ -95,6 +95,7 @@ class Recorder(Node):
         self.create_timer(p('discovery_period_s'), self._discover)
         self.create_timer(p('flush_period_s'), self._flush)
         self.create_timer(p('report_period_s'), self._report)
+        self.create_timer(p('log_period_s'), self._log_counts)
         self.add_on_set_parameters_callback(self._refuse_changes)
         self.get_logger().info(f'recording {len(self.wanted)} topic(s) into {self.bag_path}')
         self._discover()
@@ -116,6 +117,7 @@ class Recorder(Node):
         d('discovery_period_s', 0.25, 'graph polling period for new publishers [s]', D, 0.01, 10.0)
         d('flush_period_s', 1.0, 'period of chunk flush + metadata.yaml rewrite (crash safety) [s]', D, 0.05, 60.0)
         d('report_period_s', 1.0, 'period of the /diagnostics report [s]', D, 0.1, 60.0)
+        d('log_period_s', 10.0, 'period of the received-counts log line [s]', D, 0.5, 3600.0)
         d('chunk_size', 786432, 'MCAP chunk size [bytes]', I, 1024, 64 * 1024 * 1024)
         d('queue_depth', 1000, 'subscription keep-last depth (no drops while the recorder catches up)', I, 1, 100000)
         d('capture_parameters_of', [T.MANIPULATOR_CONTROLLER, T.PLATFORM_CONTROLLER],
@@ -264,6 +266,10 @@ class Recorder(Node):
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
+
+    def _log_counts(self) -> None:
+        counts = ', '.join(f'{t} {n}' for t, n in sorted(self._received.items()))
+        self.get_logger().info(f'received {sum(self._received.values())} message(s): {counts or "none yet"}')
 
     def report_text(self) -> str:
         lines = [f'{self.bag_path}: {sum(self._received.values())} message(s) received']
