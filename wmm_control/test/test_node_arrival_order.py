@@ -1,0 +1,190 @@
+"""Lockstep bookkeeping of the controller nodes in-process: the result does not depend on the order in
+which one stamp's sensor messages and the other controller's feedback arrive (doc/ARCHITECTURE.md),
+repeats are computed once, and the outputs equal the pure maths. The nodes' subscription callbacks
+are called directly (no DDS), so every interleaving is exercised deterministically."""
+import math
+import random
+
+import pytest
+from geometry_msgs.msg import TwistStamped
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from wmm_msgs.msg import JointVelocityCommand, TrackingError, WheelEncoders
+
+from wmm_control import params, topics
+from wmm_control.estimation import PlatformMotionEstimator
+from wmm_control.manipulator_controller import ManipulatorController
+from wmm_control.nodes.manipulator_controller import ManipulatorControllerNode
+from wmm_control.nodes.platform_controller import PlatformControllerNode
+from wmm_control.sliding_mode import PlatformController
+
+NS = 1_000_000_000
+DT = 10_000_000
+N = 25
+
+
+class Capture:
+    def __init__(self):
+        self.msgs = []
+
+    def publish(self, msg):
+        # the nodes reuse their message objects: keep the values, not the object
+        self.msgs.append(_values(msg))
+
+
+def _values(msg):
+    if hasattr(msg, 'velocity'):
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec, tuple(msg.velocity), msg.safe_stop)
+    if hasattr(msg, 'right_torque'):
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.right_torque, msg.left_torque, msg.safe_stop)
+    if hasattr(msg, 'twist'):
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.twist.linear.x, msg.twist.angular.z)
+    return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.e4, msg.s1, msg.s2)
+
+
+def _stamped(msg, t):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
+    return msg
+
+
+def sensors(k):
+    t = 1000 * NS + k * DT
+    s = k * DT / NS
+    te = _stamped(TrackingError(e1=0.004 * math.cos(5 * s), e2=0.006 - 0.01 * s, e3=-0.1 + 0.2 * s,
+                                valid=True), t)
+    js = _stamped(JointState(name=list(topics.JOINT_NAMES),
+                             position=[math.pi / 4 + 0.03 * math.sin(4 * s), math.pi / 2 - 0.02 * s,
+                                       -math.pi / 4 + 0.05 * s]), t)
+    enc = _stamped(WheelEncoders(right_ticks=3 * k, left_ticks=2 * k, ticks_per_rev=4096), t)
+    return t, te, js, enc
+
+
+def arm_feedback(k):
+    """A synthetic arm command stamped t_k (what the manipulator node would have answered)."""
+    m = JointVelocityCommand()
+    m.velocity = [0.01 * math.sin(k), -0.02 + 0.001 * k, 0.005]
+    return _stamped(m, 1000 * NS + k * DT)
+
+
+def motion_feedback(k):
+    m = TwistStamped()
+    m.twist.linear.x, m.twist.angular.z = 0.0075 + 0.0001 * k, 0.002 * math.cos(k)
+    return _stamped(m, 1000 * NS + k * DT)
+
+
+def make(node_cls, name):
+    node = node_cls(parameter_overrides=[Parameter('trigger', value='synced'),
+                                         Parameter('input_timeout_s', value=0.05)])
+    caps = {}
+    for attr in ('_pub', '_tau_pub', '_motion_pub', '_err_pub'):
+        if hasattr(node, attr):
+            caps[attr] = Capture()
+            setattr(node, attr, caps[attr])
+    cbs = {s.topic_name: s.callback for s in node.subscriptions}
+    return node, caps, cbs
+
+
+def run_platform(order_seed):
+    node, caps, cb = make(PlatformControllerNode, 'p')
+    rng = random.Random(order_seed)
+    try:
+        for k in range(N):
+            t, te, js, enc = sensors(k)
+            batch = [(topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc), (topics.TRACKING_ERROR, te)]
+            if k:
+                batch.append((topics.ARM_JOINT_VELOCITY_CMD, arm_feedback(k - 1)))
+            if order_seed is not None:
+                rng.shuffle(batch)
+                if rng.random() < 0.3:                  # a repeat of one message of this stamp
+                    batch.append(rng.choice(batch))
+            for topic, msg in batch:
+                cb[topic](msg)
+        return {k: v.msgs for k, v in caps.items()}, node.steps
+    finally:
+        node.destroy_node()
+
+
+def run_manipulator(order_seed):
+    node, caps, cb = make(ManipulatorControllerNode, 'm')
+    rng = random.Random(order_seed)
+    try:
+        for k in range(N):
+            t, te, js, enc = sensors(k)
+            batch = [(topics.TRACKING_ERROR, te), (topics.JOINT_STATES, js)]
+            if k:
+                batch.append((topics.PLATFORM_MOTION, motion_feedback(k - 1)))
+            if order_seed is not None:
+                rng.shuffle(batch)
+                if rng.random() < 0.3:
+                    batch.append(rng.choice(batch))
+            for topic, msg in batch:
+                cb[topic](msg)
+        return {k: v.msgs for k, v in caps.items()}, node.steps
+    finally:
+        node.destroy_node()
+
+
+@pytest.fixture(scope='module')
+def canonical(rclpy_session):
+    return run_platform(None), run_manipulator(None)
+
+
+def test_outputs_match_the_pure_maths(canonical):
+    (plat, plat_steps), (manip, manip_steps) = canonical
+    assert plat_steps == N and manip_steps == N
+    prof = params.load_profile('production')
+    pc, mc = PlatformController(prof), ManipulatorController(prof)
+    est = PlatformMotionEstimator.from_profile(prof)
+    for k in range(N):
+        t, te, js, enc = sensors(k)
+        dt = 0.01
+        v, w = est.update(enc.right_ticks, enc.left_ticks, enc.ticks_per_rev, t / NS)
+        th = tuple(js.position)
+        rates = tuple(arm_feedback(k - 1).velocity) if k else (0.0, 0.0, 0.0)
+        p = pc.step(th, rates, v, w, dt)
+        est.set_torque(p.tau_rw, p.tau_lw)
+        mot = motion_feedback(k - 1).twist if k else None
+        m = mc.step((te.e1, te.e2, te.e3), th, mot.linear.x if mot else 0.0, mot.angular.z if mot else 0.0, dt)
+        sec, nsec = divmod(t, NS)
+        assert plat['_tau_pub'][k] == (sec, nsec, p.tau_rw, p.tau_lw, False)
+        assert plat['_motion_pub'][k] == (sec, nsec, v, w)
+        assert manip['_pub'][k] == (sec, nsec, tuple(m.theta_dot), False)
+
+
+@pytest.mark.parametrize('seed', range(12))
+def test_arrival_order_and_repeats_do_not_change_the_result(canonical, seed):
+    (plat, plat_steps), (manip, manip_steps) = canonical
+    got_plat, steps_p = run_platform(seed)
+    got_manip, steps_m = run_manipulator(seed)
+    assert (steps_p, steps_m) == (N, N)          # each stamp computed exactly once
+    assert got_plat == plat                      # bit for bit
+    assert got_manip == manip
+
+
+def test_a_missing_input_waits_until_a_later_stamp_then_gives_up_safely(rclpy_session):
+    node, caps, cb = make(PlatformControllerNode, 'p')
+    try:
+        for k in range(3):
+            t, te, js, enc = sensors(k)
+            for topic, msg in ((topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc),
+                               (topics.TRACKING_ERROR, te)):
+                cb[topic](msg)
+            if k < 2:
+                cb[topics.ARM_JOINT_VELOCITY_CMD](arm_feedback(k))
+        # stamp 3 without encoders: nothing is answered while nothing later has come ...
+        t3, te, js, _ = sensors(3)
+        cb[topics.JOINT_STATES](js)
+        cb[topics.TRACKING_ERROR](te)
+        cb[topics.ARM_JOINT_VELOCITY_CMD](arm_feedback(2))
+        assert len(caps['_tau_pub'].msgs) == 3
+        # ... the encoders send stamp 4: stamp 3's reading was lost -> safe answer for 3, then 4 runs
+        t4, te4, js4, enc4 = sensors(4)
+        cb[topics.WHEEL_ENCODERS](enc4)
+        tau = caps['_tau_pub'].msgs
+        assert len(tau) == 4 and tau[3][:2] == divmod(t3, NS) and tau[3][2:] == (0.0, 0.0, True)
+        cb[topics.ARM_JOINT_VELOCITY_CMD](arm_feedback(3))
+        cb[topics.JOINT_STATES](js4)
+        cb[topics.TRACKING_ERROR](te4)
+        assert len(tau) == 5 and tau[4][:2] == divmod(t4, NS) and tau[4][4] is False
+    finally:
+        node.destroy_node()
