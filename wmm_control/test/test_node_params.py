@@ -99,6 +99,34 @@ def test_set_parameters_refuses_bad_values_with_a_reason_and_applies_good_ones(r
     assert list(out.velocity) == pytest.approx(expected(changed), abs=1e-12)
     assert max(abs(a - b) for a, b in zip(expected(changed), expected(base))) > 1e-6   # the change shows
 
+    # switching the trigger at run time: the timer now publishes by itself (inputs stale -> safe stop)
+    results = set_params(probe, MANIP, {'trigger': 'timer', 'input_timeout_s': 0.2})
+    assert all(r.successful for r in results), [r.reason for r in results]
+    n = len(probe.by_stamp[ARM])
+    probe.spin_until(lambda: len(probe.by_stamp[ARM]) >= n + 3, 20.0, 'timer-mode commands', ros_graph.report)
+    newest = probe.by_stamp[ARM][max(probe.by_stamp[ARM])]
+    assert newest.safe_stop and list(newest.velocity) == [0.0, 0.0, 0.0]
+
+
+def test_parameters_are_declared_typed_ranged_and_described(ros_graph, probe):
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import DescribeParameters
+    ros_graph.start('wmm_control', PLAT, name=PLAT)
+    names = list(params.PARAMETER_SPECS) + ['control_rate_hz', 'input_timeout_s', 'trigger', 'profile',
+                                            'executor']
+    res = _call(probe, DescribeParameters, f'/{PLAT}/describe_parameters', DescribeParameters.Request(names=names))
+    by_name = {d.name: d for d in res.descriptors}
+    assert set(by_name) == set(names)
+    for name, spec in params.PARAMETER_SPECS.items():
+        d = by_name[name]
+        assert d.type == ParameterType.PARAMETER_DOUBLE, name
+        assert spec.description in d.description and spec.unit in d.description, name
+        (rng,) = d.floating_point_range
+        assert (rng.from_value, rng.to_value) == (spec.min, spec.max), name
+    (rng,) = by_name['control_rate_hz'].floating_point_range
+    assert (rng.from_value, rng.to_value) == (50.0, 1000.0)
+    assert by_name['profile'].read_only and by_name['trigger'].type == ParameterType.PARAMETER_STRING
+
 
 def test_both_profiles_load_from_their_yaml_files(ros_graph, probe):
     assert config_path('paper').is_file() and config_path('production').is_file()
