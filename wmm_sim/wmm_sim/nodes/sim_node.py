@@ -57,6 +57,7 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 MODES = ('lockstep', 'realtime')
 EXECUTORS = ('events', 'single')
 DEFAULT_EXECUTOR = 'single'
+MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
 
 # what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
 DEFAULT_EXPECT_SUBSCRIBERS = (f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2',
@@ -506,38 +507,44 @@ class SimNode(Node):
         self.core.add_platform_motion(st.sec * NS + st.nanosec, m.twist.linear.x, m.twist.angular.z)
 
     # ------------------------------------------------------------------ real time
+    def _held_command(self) -> Command:
+        """Real time: the latest command of each controller (zero-order hold; zero before the first)."""
+        if self.boards is not None:        # what the boards' servos and motors apply now
+            return Command(theta_dot=tuple(self.boards['arm'].last_command()),
+                           tau=tuple(self.boards['base'].last_command()))
+        arm, base = self._arm, self._base
+        cmd = Command()
+        if arm is not None:
+            v = arm.velocity
+            cmd.theta_dot = (float(v[0]), float(v[1]), float(v[2]))
+            cmd.arm_saturated, cmd.near_singular = bool(arm.saturated), bool(arm.near_singular)
+            cmd.arm_safe_stop = bool(arm.safe_stop)
+        if base is not None:
+            cmd.tau = (float(base.right_torque), float(base.left_torque))
+            cmd.wheel_saturated, cmd.base_safe_stop = bool(base.saturated), bool(base.safe_stop)
+        return cmd
+
     def _on_rt_tick(self) -> None:
         if self.finished:
             return
-        # sim time follows the wall clock: t_k is due at start + k T; a late tick catches up
+        # sim time follows the wall clock: t_k is due at start + k T; a late tick catches up (bounded)
         due = int((time.monotonic() - self._t_start_wall) / self.core.period)
-        todo = max(1, due - self.core.k)
-        if todo > 1:
-            self.missed_periods += todo - 1
-        for _ in range(min(todo, 50)):
-            arm, base = self._arm, self._base
-            if self.boards is not None:   # what the boards' servos/motors apply now
-                cmd = Command(theta_dot=self.boards['arm'].last_command(), tau=self.boards['base'].last_command())
-            elif arm is not None and base is not None:
-                cmd = command_from_messages(arm, base)
-            else:
-                cmd = Command()
+        steps = min(max(1, due - self.core.k), MAX_CATCH_UP)
+        self.missed_periods += steps - 1
+        for i in range(steps):
             try:
-                self.core.apply(cmd)
+                self.core.apply(self._held_command())
             except (ValueError, FloatingPointError, RuntimeError) as exc:
                 self._fail(f'plant failed at t = {self.core.k * self.core.period:.3f} s: {exc}')
                 return
             if self.core.done:
                 self._finish()
                 return
-            if _ < min(todo, 50) - 1:
-                self.core.sample()         # a caught-up step: sampled (series), not published
-        self._publish_step_keep_cmds()
-
-    def _publish_step_keep_cmds(self) -> None:
+            if i < steps - 1:
+                self.core.sample()         # a caught-up step: sampled (for the series), not published
         arm, base = self._arm, self._base
         self._publish_step()
-        self._arm, self._base = arm, base   # zero-order hold of the latest commands
+        self._arm, self._base = arm, base  # keep holding them
 
     # ------------------------------------------------------------------ supervision / end
     def _supervise(self) -> None:
