@@ -188,3 +188,29 @@ def test_a_missing_input_waits_until_a_later_stamp_then_gives_up_safely(rclpy_se
         assert len(tau) == 5 and tau[4][:2] == divmod(t4, NS) and tau[4][4] is False
     finally:
         node.destroy_node()
+
+
+def test_joint_states_are_read_by_name(rclpy_session):
+    """JointState in another order (or with extra joints) gives the same command; a missing joint is a
+    fault with a safe stop that names it."""
+    outs = []
+    for variant in ('contract', 'shuffled', 'missing'):
+        node, caps, cb = make(ManipulatorControllerNode, 'm')
+        try:
+            t, te, js, _ = sensors(3)
+            if variant == 'shuffled':
+                pos = dict(zip(js.name, js.position))
+                names = ['gripper', 'joint_3', 'joint_1', 'joint_2']
+                pos['gripper'] = 9.0
+                js = _stamped(JointState(name=names, position=[pos[n] for n in names]), t)
+            elif variant == 'missing':
+                js = _stamped(JointState(name=['joint_1', 'joint_3'], position=[0.7, -0.7]), t)
+            cb[topics.TRACKING_ERROR](te)
+            cb[topics.JOINT_STATES](js)
+            outs.append(caps['_pub'].msgs[-1])
+            if variant == 'missing':
+                assert 'joint_2' in node._message
+        finally:
+            node.destroy_node()
+    assert outs[0] == outs[1] and outs[0][3] is False
+    assert outs[2][2:] == ((0.0, 0.0, 0.0), True)
