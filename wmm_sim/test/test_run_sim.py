@@ -142,3 +142,11 @@ def test_a_dying_controller_breaks_the_run_with_exit_1(tmp_path):
     out, _ = proc.communicate(timeout=90)
     assert proc.returncode == 1, out
     assert 'died' in out and 'platform_controller' in out
+
+
+def test_unwritable_output_dir_is_one_sentence(tmp_path, capsys):
+    blocker = tmp_path / 'file'
+    blocker.write_text('not a directory')
+    assert run_sim.main(['--duration', '1', '--out', str(blocker / 'runs')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith('make sim: cannot create the output directory') and '\n' not in err

@@ -256,10 +256,14 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: float = float(os.e
     tty = sys.stdout.isatty()
     last_print = 0.0
     try:
-        for s in specs:
-            procs[s.name] = (s, graph.start(s.package, s.executable, name=s.name, params=s.parameters,
-                                            params_files=s.params_files, remaps=s.remaps,
-                                            extra_args=s.arguments, label=s.name))
+        try:
+            for s in specs:
+                procs[s.name] = (s, graph.start(s.package, s.executable, name=s.name, params=s.parameters,
+                                                params_files=s.params_files, remaps=s.remaps,
+                                                extra_args=s.arguments, label=s.name))
+        except (FileNotFoundError, LookupError) as exc:    # not built / package not found
+            out(f'run_sim: cannot start the graph: {exc}')
+            return EXIT_BROKEN
         sim_proc = procs[specs[0].name][1]
         started_at = None
         while True:
@@ -396,7 +400,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except UsageError as exc:
         print(f'make sim: {exc}', file=sys.stderr)
         return EXIT_USAGE
-    run_dir = make_run_dir(a.out)
+    try:
+        run_dir = make_run_dir(a.out)
+    except OSError as exc:
+        print(f'make sim: cannot create the output directory under {a.out!r}: {exc.strerror or exc}', file=sys.stderr)
+        return EXIT_USAGE
     if a.sweep:
         return run_sweep(a, run_dir)
     return run_graph(a, run_dir)
