@@ -61,8 +61,11 @@ def test_series_from_bag_reproduces_the_run(series, sim_bag):
     # derived: torch pose by FK and R = E + Rot(Phi_E) (e1, e2) agree with the plant's own
     for k in ('X_E', 'Y_E', 'Phi_E', 'X_R', 'Y_R'):
         np.testing.assert_allclose(got[k], series[k], atol=1e-9, err_msg=k)
-    settled = got['t'] > 1.0  # numerical derivative vs the plant's held rates
-    np.testing.assert_allclose(got['v_E'][settled], series['v_E'][settled], atol=1e-3)
+    # v_E: central difference of the stamped poses vs the plant's per-step rates (noisy at 50 Hz
+    # with quantised sensors): same mean welding speed once settled
+    settled = got['t'] > 1.0
+    assert abs(np.mean(got['v_E'][settled]) - np.mean(series['v_E'][settled])) < 3e-4
+    assert abs(np.mean(got['v_E'][settled]) - 7.5e-3) < 1e-3
 
 
 def test_plot_bag_main_writes_figures(sim_bag, tmp_path, capsys):
