@@ -38,6 +38,7 @@ class Figure:
 
 
 BEGINNING_S = 10.0
+PATH_ZOOM_S = 3.0   # Fig. 10 zoom: the paper's errors converge in about 3 s
 
 FIGURES: Tuple[Figure, ...] = (
     Figure('fig11_errors_e1_e3', 'Fig. 11  Tracking errors e1, e2, e3 at beginning', (
@@ -123,8 +124,8 @@ def _time_figure(plt, fig: Figure, s: Mapping[str, np.ndarray], title: str):
 def _path_figure(plt, s: Mapping[str, np.ndarray], title: str):
     t = np.asarray(s['t'], dtype=float)
     f, axes = plt.subplots(1, 2, figsize=(11, 5))
-    begin = (t - t[0] <= BEGINNING_S) if len(t) else slice(None)
-    for ax, sel, sub in ((axes[0], slice(None), 'whole run'), (axes[1], begin, f'first {BEGINNING_S:g} s')):
+    begin = (t - t[0] <= PATH_ZOOM_S) if len(t) else slice(None)
+    for ax, sel, sub in ((axes[0], slice(None), 'whole run'), (axes[1], begin, f'first {PATH_ZOOM_S:g} s (zoom)')):
         ax.plot(np.asarray(s['X_R'])[sel] * MM, np.asarray(s['Y_R'])[sel] * MM, '-', color='tab:red',
                 lw=2.0, label='reference R (seam) X_R, Y_R')
         ax.plot(np.asarray(s['X_E'])[sel] * MM, np.asarray(s['Y_E'])[sel] * MM, '--', color='tab:blue',
