@@ -163,3 +163,28 @@ def test_player_loop_repeats_the_selection(ros_graph, ros_node, tmp_path):
     wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
     assert proc.popen.returncode == 0, proc.log()
     assert [bag_synth.index_of(T.TRACKING_ERROR, m) for m in got] == list(range(10)) * 3
+
+
+@pytest.mark.graph
+def test_player_interrupted_stops_cleanly(ros_graph, ros_node, synth_bag):
+    import signal
+    from wmm_msgs.msg import TrackingError
+    got = ros_node.collect(T.TRACKING_ERROR, TrackingError, qos=1000)
+    proc = ros_graph.start_command([str(executable_path('wmm_sim', 'player')), str(synth_bag), '--rate', '0.05',
+                                    '--topics', T.TRACKING_ERROR, '--clock', 'off', '--wait-subscribers', '1'],
+                                   'player')
+    ros_node.wait_for_messages(T.TRACKING_ERROR, 1, graph=ros_graph)  # playing (40 msgs take ~8 s)
+    proc.signal(signal.SIGINT)
+    wait_until(lambda: not proc.alive(), 20, ros_node.spin, 'player to stop', on_timeout=ros_graph.report)
+    assert proc.popen.returncode == 130 and 'Traceback' not in proc.log(), proc.log()
+    assert 'interrupted after' in proc.log() and len(got) < N
+
+
+def test_recorder_refuses_an_existing_bag_directory(tmp_path):
+    out = tmp_path / 'taken'
+    out.mkdir()
+    (out / 'something').write_text('x')
+    res = subprocess.run([str(executable_path('wmm_sim', 'recorder')), '--ros-args', '-p', f'output:={out}'],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and 'Traceback' not in res.stderr + res.stdout
+    assert 'already exists' in res.stderr

@@ -169,9 +169,12 @@ class Player:
         self._clock_pub.publish(msg)
 
     def play_once(self, rate: float) -> None:
+        import rclpy
         wall0 = time.monotonic()
         last_clock = None
         for t_ns, topic, data in self.plan.items:
+            if not rclpy.ok():  # Ctrl-C / SIGTERM: rclpy's handler shut the context down
+                raise KeyboardInterrupt
             due = wall0 + (t_ns - self.plan.start_ns) / 1e9 / rate
             while True:
                 now = time.monotonic()
@@ -203,7 +206,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         _validate(opts)
         reader = BagReader(opts.bag)
         the_plan = plan(reader, opts.topics, opts.start, opts.duration, parse_remaps(opts.remap), opts.clock)
-        rclpy.init(args=[argv[0]] + ros)  # our a:=b remaps are ours, not rcl's
+        rclpy.init(args=[argv[0]] + ros,  # our a:=b remaps are ours, not rcl's
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
         node = rclpy.create_node('wmm_player')
         player = Player(node, the_plan, opts.clock, opts.clock_hz)
         if opts.wait_subscribers > 0:
@@ -227,14 +231,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'player: error: {exc}', file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        if player is not None:
+            print(f'player: interrupted after {sum(player.published.values())} message(s)', flush=True)
+        return 130
     finally:
         if node is not None:
             # let reliable late messages drain to their readers before the publishers disappear
             end = time.monotonic() + 0.5
             while time.monotonic() < end and rclpy.ok():
                 rclpy.spin_once(node, timeout_sec=0.05)
-            node.destroy_node()
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001 - the context may already be shut down by a signal
+                pass
         rclpy.try_shutdown()
 
 
