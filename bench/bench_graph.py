@@ -107,6 +107,11 @@ def main(argv=None) -> int:
             print(f'lockstep {rate:>4} Hz: RTF {statistics.median(rtfs):6.2f}  round trip '
                   f'p50 {reps[-1]["lockstep_round_trip"]["p50_ms"]:.2f} ms  cpu {reps[-1]["cpu_percent"]}',
                   flush=True)
+        out['lockstep_rtf_by_sim_executor'] = {}
+        for ex in ('events', 'single'):
+            st = run_graph(opts(duration_s=lockstep_cases['100'], control_rate_hz=100.0, executor=ex), tmp, 600)
+            out['lockstep_rtf_by_sim_executor'][ex] = st['real_time_factor']
+            print(f'lockstep  100 Hz, sim executor {ex}: RTF {st["real_time_factor"]:.2f}', flush=True)
         st = run_graph(opts(duration_s=lockstep_cases['100'], control_rate_hz=100.0, bag_dir=str(tmp / 'bag')),
                        tmp, 600)
         out['lockstep_rtf_with_recorder'] = {'100': st['real_time_factor'], 'cpu_percent': st['cpu_percent']}
@@ -125,8 +130,7 @@ def main(argv=None) -> int:
                 print(f'realtime {rate:>4} Hz {ex:6s}: latency p50 {lat["p50_ms"]:.2f} p99 {lat["p99_ms"]:.2f} '
                       f'max {lat["max_ms"]:.2f} ms, missed {st["missed_periods"]}, cpu {st["cpu_percent"]}',
                       flush=True)
-    out['notes'] = ('lockstep_rtf: sim + 2 controllers (separate processes, sim executor single, controllers '
-                    'their default); realtime latency = sim sensor publication -> command arrival at the sim, '
+    out['notes'] = ('lockstep_rtf: sim + 2 controllers (separate processes, default executors: events for all three); realtime latency = sim sensor publication -> command arrival at the sim, '
                     'which with trigger: timer includes up to one control period of waiting for the '
                     "controller's tick; cpu_percent = % of one core per process.")
     Path(a.out).write_text(json.dumps(out, indent=2) + '\n')

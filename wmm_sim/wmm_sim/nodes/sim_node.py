@@ -56,7 +56,7 @@ from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_s
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 MODES = ('lockstep', 'realtime')
 EXECUTORS = ('events', 'single')
-DEFAULT_EXECUTOR = 'single'
+DEFAULT_EXECUTOR = 'events'   # measured faster in lockstep (bench_graph); 'single' also works
 MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
 
 # what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
