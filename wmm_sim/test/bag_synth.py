@@ -8,23 +8,11 @@ a further topic appears only after the first batch (late discovery).
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 
 from wmm_control import topics as T
 
-
-def use_installed_wmm_sim() -> None:
-    """pytest's importlib mode registers the source folder ``wmm_sim/`` as a namespace package named
-    ``wmm_sim`` (parent of ``wmm_sim.test``); swap in the real, installed package."""
-    mod = sys.modules.get('wmm_sim')
-    if mod is not None and getattr(mod, '__file__', None) is None:
-        del sys.modules['wmm_sim']
-    importlib.import_module('wmm_sim')
-
-
-use_installed_wmm_sim()
 
 STEP_NS = 10_000_000
 # topic -> type of the synthetic graph (a mix of wmm_msgs and standard types, plus /clock)
