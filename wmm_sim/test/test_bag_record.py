@@ -57,7 +57,8 @@ def test_record_synthetic_graph_read_back_with_rosbags(ros_graph, ros_node, tmp_
     bag = tmp_path / 'bag_rec'
     topics = list(bag_synth.SYNTH) + [bag_synth.LATE[0]]
     n = 120
-    rec, diag = start_recorder(ros_graph, ros_node, bag, topics, flush_period_s=0.3)
+    rec, diag = start_recorder(ros_graph, ros_node, bag, topics, flush_period_s=0.3,
+                               capture_parameters_of=['wmm_bag_synth'], custom_data=['run=unit test'])
     synth = start_synth(ros_graph, '--count', n, '--rate', 400, '--late-topic')
     wait_until(lambda: 'synth done' in synth.log(), 60, ros_node.spin, 'synthetic publisher',
                on_timeout=ros_graph.report)
@@ -72,6 +73,9 @@ def test_record_synthetic_graph_read_back_with_rosbags(ros_graph, ros_node, tmp_
     assert info['relative_file_paths'] == ['bag_rec_0.mcap'] and (bag / 'bag_rec_0.mcap').is_file()
     assert info['message_count'] == n * len(topics)
     assert info['duration']['nanoseconds'] > 0 and info['starting_time']['nanoseconds_since_epoch'] > 0
+    # custom_data: the parameter's pairs and the captured parameters of the publisher node
+    assert info['custom_data']['run'] == 'unit test'
+    assert __import__('yaml').safe_load(info['custom_data']['wmm.parameters.wmm_bag_synth'])['use_sim_time'] is False
     by_name = {e['topic_metadata']['name']: e for e in info['topics_with_message_count']}
     assert set(by_name) == set(topics)
     for name, e in by_name.items():
