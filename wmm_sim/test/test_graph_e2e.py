@@ -162,7 +162,8 @@ def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_proc
         a, b = np.asarray(in_process_series[k], float), np.asarray(series[k], float)
         if a.shape != b.shape or not np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=False):
             i = int(np.argmax(~np.isclose(a, b, rtol=1e-9, atol=1e-12))) if a.shape == b.shape else -1
-            differ[k] = f'first at row {i}: in-process {a[i] if i >= 0 else a.shape} vs graph {b[i] if i >= 0 else b.shape}'
+            differ[k] = (f'first at row {i}: in-process {a[i] if i >= 0 else a.shape} vs graph '
+                         f'{b[i] if i >= 0 else b.shape}')
     assert not differ, f'graph and in-process closed loop differ: {differ}'
 
 

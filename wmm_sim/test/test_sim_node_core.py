@@ -15,7 +15,8 @@ import pytest  # noqa: E402
 
 from wmm_sim.scenario import Scenario  # noqa: E402
 from wmm_sim.series import SIGNALS, validate_series  # noqa: E402
-from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, load_series, save_series, stamp_ns  # noqa: E402
+from wmm_sim.sim_core import (NS, Command, SimCore, command_from_messages, load_series, save_series,  # noqa: E402
+                              stamp_ns)
 
 
 def test_stamps_are_exact_integer_nanoseconds():

@@ -17,7 +17,7 @@ the topic contract (:func:`check_graph`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T

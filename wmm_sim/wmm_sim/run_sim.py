@@ -224,8 +224,14 @@ class _Progress:
         return ' | '.join(parts)
 
 
-def run_graph(a, run_dir: Path, out=print, startup_timeout_s: float = float(os.environ.get('WMM_SIM_STARTUP_TIMEOUT_S', 120)), stall_abort_s: float = 120.0) -> int:
-    """Start the sim graph, wait for the weld to finish, report. Returns the exit code."""
+def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = None,
+              stall_abort_s: float = 120.0) -> int:
+    """Start the sim graph, wait for the weld to finish, report. Returns the exit code.
+
+    ``startup_timeout_s`` (default: env WMM_SIM_STARTUP_TIMEOUT_S, else 120 s): the graph must have
+    matched and run t_0 by then; a lockstep stall longer than ``stall_abort_s`` breaks the run."""
+    if startup_timeout_s is None:
+        startup_timeout_s = float(os.environ.get('WMM_SIM_STARTUP_TIMEOUT_S', 120))
     from wmm_control.testing.graph import RosGraph
     from wmm_control.testing.isolation import apply_local_dds_env
     from wmm_sim.graph import SimOptions, check_graph, sim_graph
@@ -387,7 +393,8 @@ def sweep_markdown(results: List[dict], a) -> str:
         band = 'n/a' if sp.get('p5') is None else f'{sp["p5"]:.2f}..{sp["p95"]:.2f}'
         passed = sum(c['pass'] for c in r['claims'])
         lines.append(f'| {r["profile"]} | {r["rate_hz"]:g} | {r["sensors"]} | {_f(m["converge_time_s"])} | '
-                     f'{_f(sp.get("mean"))} | {band} | {_f(m["e1_rms_mm"], digits=3)} | {_f(m["e5_final_mm"], digits=3)} | '
+                     f'{_f(sp.get("mean"))} | {band} | {_f(m["e1_rms_mm"], digits=3)} | '
+                     f'{_f(m["e5_final_mm"], digits=3)} | '
                      f'{_f(m["posture_error_max_deg"])} | {passed}/{len(r["claims"])} |')
     return '\n'.join(lines) + '\n'
 

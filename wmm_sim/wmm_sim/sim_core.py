@@ -190,7 +190,8 @@ class SimCore:
             'tau_rw': tau[0], 'tau_lw': tau[1],
             'v_E': vx * math.cos(th_R) + vy * math.sin(th_R), 'w_E': w_E,
             'X_E': s.torch_pose[0], 'Y_E': s.torch_pose[1], 'Phi_E': s.torch_pose[2],
-            'X_R': s.ref_pose[0], 'Y_R': s.ref_pose[1], 's_R': self.sensors.last_contact.s,   # the truth of t_k (a delayed frame is older)
+            # s_R: the truth at t_k (a delayed frame's contact is older)
+            'X_R': s.ref_pose[0], 'Y_R': s.ref_pose[1], 's_R': self.sensors.last_contact.s,
             'arm_saturated': cmd.arm_saturated, 'near_singular': cmd.near_singular,
             'wheel_saturated': cmd.wheel_saturated or abs(tau[0]) > m_lim or abs(tau[1]) > m_lim,
             'safe_stop': safe,
