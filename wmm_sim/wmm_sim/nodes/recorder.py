@@ -10,8 +10,14 @@ The bag is flushed (chunk closed, ``metadata.yaml`` rewritten) every ``flush_per
 SIGKILL, the bag stays readable up to the last flush. Messages received per topic are logged, published
 on ``/diagnostics`` and printed at exit.
 
+The parameters of the nodes in ``capture_parameters_of`` (default: both controllers) are read through
+their parameter services when they appear and stored as YAML in ``custom_data`` under
+``wmm.parameters.<node>`` (``replay_check`` restarts the controllers with them).
+
 Run: ``ros2 run wmm_sim recorder --ros-args -p output:=bags/run1`` (``-p topics:=[...]`` to choose).
-In-process: ``Recorder(output='bags/run1')`` is an ordinary rclpy Node.
+In-process: ``rec = Recorder(output='bags/run1')`` is an ordinary rclpy Node; spin it with
+``spin(rec, executor)`` (drains the subscriptions directly, faster than executor dispatch) or any
+executor, and call ``rec.close()`` at the end (summary + final metadata.yaml).
 """
 from __future__ import annotations
 
