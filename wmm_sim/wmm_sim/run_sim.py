@@ -261,6 +261,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     t0 = time.monotonic()
     tty = sys.stdout.isatty()
     last_print = 0.0
+    last_line = ''
     try:
         try:
             for s in specs:
@@ -307,14 +308,15 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                     out(f'\nrun_sim: {progress.message}; giving up')
                     code = EXIT_BROKEN
                     break
-            if now - last_print >= (0.5 if tty else 5.0):
+            if now - last_print >= (0.5 if tty else 2.0):
                 last_print = now
                 line = progress.line()
                 if tty:
                     sys.stdout.write('\r' + line[:160].ljust(160))
                     sys.stdout.flush()
-                else:
+                elif line != last_line:     # a log file: a line per new report, no repeats
                     out(line)
+                last_line = line
         wall = (time.monotonic() - (started_at or t0))
     finally:
         exit_codes = graph.stop_all(timeout=10.0)
