@@ -582,8 +582,18 @@ def run(node_cls, argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog=node_cls.NODE_NAME, description=(node_cls.__doc__ or '').split('\n')[0])
     parser.add_argument('--executor', choices=EXECUTORS, default=None,
                         help=f'rclpy executor (default: parameter executor, else {DEFAULT_EXECUTOR})')
-    opts = parser.parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    # a malformed --params-file would otherwise be an RCLError traceback from remove_ros_args/init
+    from wmm_control.nodes.paramfiles import check_argv
+    err = check_argv(argv)
+    if err:
+        print(f'{node_cls.NODE_NAME}: {err}', file=sys.stderr, flush=True)
+        return 2
+    try:
+        opts = parser.parse_args(remove_ros_args(argv)[1:])
+        rclpy.init(args=argv)
+    except RuntimeError as exc:           # rclpy's RCLError / RCLInvalidROSArgsError
+        print(f'{node_cls.NODE_NAME}: bad ROS arguments: {str(exc).splitlines()[0]}', file=sys.stderr, flush=True)
+        return 2
     node = None
     code = 0
     try:
