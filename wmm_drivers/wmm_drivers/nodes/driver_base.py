@@ -358,9 +358,28 @@ class BoardDriver(LifecycleNode):
 
 def run(node_cls, args=None) -> None:
     """main() of every driver: spin until SIGINT, then zero the motors and close the port."""
+    import sys
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=args)
-    node = node_cls()
+    from wmm_control.nodes.paramfiles import check_argv
+    argv = list(sys.argv if args is None else args)
+    # a malformed params file or an out-of-range/mistyped value: one line and exit 2, no traceback
+    err = check_argv(argv)
+    if err is None:
+        try:
+            rclpy.init(args=args)
+        except RuntimeError as exc:       # rclpy's RCLError (unparsable --ros-args)
+            err = f'bad ROS arguments: {str(exc).splitlines()[0]}'
+    node = None
+    if err is None:
+        try:
+            node = node_cls()
+        except (ParameterException, ValueError, TypeError) as exc:
+            err = f'bad parameter: {exc}'
+            rclpy.try_shutdown()
+    if err is not None:
+        print(f'{node_cls.NODE_NAME}: {err}', file=sys.stderr, flush=True)
+        raise SystemExit(2)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
