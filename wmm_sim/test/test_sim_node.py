@@ -89,7 +89,7 @@ def _wait_stamp(fake, t_ns, graph, timeout=30.0):
 def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_node, fake, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
-    proc = _start_sim(ros_graph, tmp_path, stall_warn_s=0.3)
+    proc = _start_sim(ros_graph, tmp_path, stall_warn_s=0.3, resend_after_s=0.5)
     _wait_stamp(fake, _t(0), ros_graph)
     # every sensor of t_0 is there, stamped exactly t_0
     ros_node.wait_for_messages(topics.JOINT_STATES, 1, graph=ros_graph)
@@ -99,12 +99,13 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
     # only the arm command: the sim must not advance
     fake.send_arm(_t(0))
     ros_node.spin_for(1.0)
-    assert fake.stamps() == [_t(0)], 'advanced without the wheel-torque command'
+    # not advanced; after resend_after_s the same set of t_0 was published once more (start-up losses)
+    assert fake.stamps() == [_t(0), _t(0)], 'advanced without the wheel-torque command (or no resend)'
     # a torque command with a wrong stamp (the future step, and an old one) does not count
     fake.send_base(_t(1))
     fake.send_base(_t(0) + 1)
     ros_node.spin_for(1.0)
-    assert fake.stamps() == [_t(0)], 'advanced on a command stamped for another step'
+    assert fake.stamps() == [_t(0), _t(0)], 'advanced on a command stamped for another step'
     # the wait is reported as a stall naming the missing command (the sim never skips the step)
     stalls = [st for d in diags for st in d.status if st.name == topics.SIM and 'stalled' in st.message]
     assert stalls and stalls[-1].level == DiagnosticStatus.WARN
@@ -113,8 +114,8 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
     # the right stamp completes the set: exactly one new step
     fake.send_base(_t(0))
     _wait_stamp(fake, _t(1), ros_graph)
-    ros_node.spin_for(0.5)
-    assert fake.stamps() == [_t(0), _t(1)]
+    ros_node.spin_for(0.2)
+    assert list(dict.fromkeys(fake.stamps())) == [_t(0), _t(1)] and fake.stamps().count(_t(0)) == 2
 
     # answer the rest of the weld in order: one step per complete answer, never skipping
     for k in range(1, N_STEPS + 1):
@@ -123,7 +124,7 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
         fake.send_arm(_t(k))
     proc.popen.wait(timeout=30)
     assert proc.popen.returncode == 0, ros_graph.report()
-    assert fake.stamps() == [_t(k) for k in range(N_STEPS + 1)]
+    assert list(dict.fromkeys(fake.stamps())) == [_t(k) for k in range(N_STEPS + 1)]
 
     series = load_series(tmp_path / 'series.npz')
     assert len(series['t']) == N_STEPS + 1
@@ -133,7 +134,7 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
     assert series['v_P'][-1] > 0.0
     stats = json.loads((tmp_path / 'stats.json').read_text())
     assert stats['completed'] and stats['steps'] == N_STEPS + 1
-    assert stats['ignored_commands'] >= 2 and stats['stalls'] >= 1
+    assert stats['ignored_commands'] >= 2 and stats['stalls'] >= 1 and stats['resends'] >= 1
     ros_node.spin_for(0.3)
     final = [st for d in diags for st in d.status if st.name == topics.SIM][-1]
     assert final.level == DiagnosticStatus.OK and final.message.startswith('weld complete')

@@ -126,6 +126,8 @@ class SimNode(Node):
         self.stats_path = p('stats_path')
         self.exit_on_done = bool(p('exit_on_done'))
         self.stall_warn_s = float(p('stall_warn_s'))
+        self.resend_after_s = float(p('resend_after_s'))
+        self.resends = 0
         self.startup_settle_s = float(p('startup_settle_s'))
         self.core = SimCore(self.scenario, record=bool(self.series_path))
         rate = self.scenario.control_rate_hz
@@ -163,6 +165,7 @@ class SimNode(Node):
         self._arm: Optional[JointVelocityCommand] = None
         self._base: Optional[WheelTorqueCommand] = None
         self._wait_t: Optional[int] = None
+        self._resent = False
         self._published_wall = 0.0
         self._wait_since = time.monotonic()
         self._stalled = False
@@ -227,6 +230,9 @@ class SimNode(Node):
         d('expect_publishers', list(DEFAULT_EXPECT_PUBLISHERS),
           "lockstep: wait before t_0 until each 'topic=count' has that many publishers")
         d('startup_settle_s', 0.3, 'wall time to wait after the graph matched, before t_0 [s]', (0.0, 10.0))
+        d('resend_after_s', 1.0, 'lockstep: re-publish the sensor set of t_k once after this wall time without '
+          'both commands (a set lost to discovery at start; controllers ignore a repeat they computed) [s]',
+          (0.05, 600.0))
         d('stall_warn_s', 2.0, 'lockstep: waiting this long for a command is reported as a stall [s]',
           (0.05, 600.0))
         d('marker_rate_hz', 2.0, 'rate of /wmm/sim/markers in sim time [Hz]', (0.1, 50.0))
@@ -416,6 +422,7 @@ class SimNode(Node):
 
         self._arm = self._base = None
         self._wait_t = s.t_ns
+        self._resent = False
         self._wait_since = self._published_wall = time.monotonic()
         if self.boards is not None:
             self._feed_boards(s)          # the drivers publish the sensor topics
@@ -547,9 +554,22 @@ class SimNode(Node):
         self._arm, self._base = arm, base  # keep holding them
 
     # ------------------------------------------------------------------ supervision / end
+    def _resend(self) -> None:
+        """Publish the controllers' inputs of t_k again (the message objects still hold t_k)."""
+        self._resent = True
+        self.resends += 1
+        self.get_logger().warn(f'no answer for t = {self._wait_t / NS:.3f} s after {self.resend_after_s:g} s: '
+                               're-publishing its sensor set')
+        self._clock_pub.publish(self._m_clock)
+        self._err_pub.publish(self._m_err)
+        self._js_pub.publish(self._m_js)
+        self._enc_pub.publish(self._m_enc)
+
     def _supervise(self) -> None:
         if self.started and not self.finished and self.mode == 'lockstep':
             waited = time.monotonic() - self._wait_since
+            if waited > self.resend_after_s and not self._resent and self.boards is None:
+                self._resend()
             if waited > self.stall_warn_s:
                 missing = [t for t, m in ((topics.ARM_JOINT_VELOCITY_CMD, self._arm),
                                           (topics.BASE_WHEEL_TORQUE_CMD, self._base)) if m is None]
@@ -571,7 +591,7 @@ class SimNode(Node):
             'mode': self.mode, 'scenario': self.scenario.to_dict(), 'steps': steps,
             'n_steps': self.core.n_steps, 'completed': self.core.done, 'sim_time_s': sim_t,
             'wall_time_s': wall, 'real_time_factor': (sim_t / wall) if wall > 0 else None,
-            'stalls': self.stalls, 'missed_periods': self.missed_periods,
+            'stalls': self.stalls, 'resends': self.resends, 'missed_periods': self.missed_periods,
             'ignored_commands': self.ignored_commands, 'command_faults': self.core.input_faults,
             'lockstep_round_trip': _percentiles(self._round_trips),
             'command_latency': _percentiles(self._latencies), 'fatal': self._fatal,
