@@ -185,6 +185,7 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._supervisor_ticks = 0
+        self._last_step_wall: Optional[float] = None
         self._diag_dirty = False
         self._last_diag = 0.0
         self.create_timer(0.2, self._supervise, clock=steady)
@@ -255,8 +256,7 @@ class ControllerNode(Node):
             elif p.name in ('control_rate_hz', 'trigger', 'input_timeout_s'):
                 node_changes[p.name] = p.value
         if 'trigger' in node_changes and node_changes['trigger'] not in TRIGGERS:
-            return SetParametersResult(successful=False,
-                                       reason=f'trigger must be one of {list(TRIGGERS)}, got {node_changes["trigger"]!r}')
+            return SetParametersResult(successful=False, reason=f'trigger must be one of {list(TRIGGERS)}, got {node_changes["trigger"]!r}')
         for key, rng in (('control_rate_hz', RATE_RANGE), ('input_timeout_s', TIMEOUT_RANGE)):
             v = node_changes.get(key)
             if v is not None and not (isinstance(v, float) and rng[0] <= v <= rng[1]):
@@ -464,6 +464,7 @@ class ControllerNode(Node):
                 message += f'; zero command failed too: {exc2!r}'
         self.steps += 1
         self.last_stamp_ns = t
+        self._last_step_wall = time.monotonic()
         if level == ERROR:
             self.safe_steps += 1
             if not self._faulted:
@@ -529,6 +530,12 @@ class ControllerNode(Node):
                     missing.append(f'feedback {self.FEEDBACK[0]}')
                 self._drain(force_fault=f'waited {waited:.1f} s (wall) for {", ".join(missing) or "inputs"} '
                                         f'stamped {t / NS:.3f} s')
+        elif (self.steps > 0 and self._level != ERROR and self._last_step_wall is not None
+              and time.monotonic() - self._last_step_wall > max(self.input_timeout_s, 1.0)):
+            # the inputs (sensors, sim, /clock) stopped altogether: nothing is pending, so nothing
+            # above would notice. Say so; the next step (good input) clears it by itself.
+            self._set_status(ERROR, f'no control step for {time.monotonic() - self._last_step_wall:.1f} s '
+                                    '(wall): sensor input stopped (drivers or sim gone?)')
         if self._supervisor_ticks % 5 == 0 or self._diag_dirty:
             self._publish_status()
 
