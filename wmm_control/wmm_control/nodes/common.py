@@ -191,6 +191,7 @@ class ControllerNode(Node):
         self.create_timer(0.2, self._supervise, clock=steady)
         self._apply_trigger()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_pre_set_parameters_callback(self._report_descriptor_refusals)
         self._set_status(WARN, 'waiting for inputs')
 
     # ------------------------------------------------------------------ parameters
@@ -256,17 +257,17 @@ class ControllerNode(Node):
             elif p.name in ('control_rate_hz', 'trigger', 'input_timeout_s'):
                 node_changes[p.name] = p.value
         if 'trigger' in node_changes and node_changes['trigger'] not in TRIGGERS:
-            return SetParametersResult(successful=False, reason=f'trigger must be one of {list(TRIGGERS)}, got {node_changes["trigger"]!r}')
+            return self._refuse_parameters(f'trigger must be one of {list(TRIGGERS)}, got {node_changes["trigger"]!r}')
         for key, rng in (('control_rate_hz', RATE_RANGE), ('input_timeout_s', TIMEOUT_RANGE)):
             v = node_changes.get(key)
             if v is not None and not (isinstance(v, float) and rng[0] <= v <= rng[1]):
-                return SetParametersResult(successful=False, reason=f'{key} must be in [{rng[0]}, {rng[1]}], got {v!r}')
+                return self._refuse_parameters(f'{key} must be in [{rng[0]}, {rng[1]}], got {v!r}')
         profile = None
         if flat != self._flat:
             try:
                 profile = wparams.profile_from_parameters(flat, self._base)
             except (ValueError, TypeError) as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
+                return self._refuse_parameters(str(exc))
         if profile is not None:
             self._flat = flat
             self.profile = profile
@@ -280,6 +281,30 @@ class ControllerNode(Node):
             if (self.trigger, self.control_rate_hz) != old:
                 self._apply_trigger()
         return SetParametersResult(successful=True)
+
+    def _report_descriptor_refusals(self, parameters):
+        """rclpy refuses a wrong type or an out-of-range value by the descriptor before our callback
+        runs: repeat its check here (pre-set, changes nothing) so that refusal is reported as well."""
+        for p in parameters:
+            try:
+                res = self._apply_descriptor(p, check_read_only=True)
+            except Exception:              # undeclared name etc.: rclpy answers it itself
+                continue
+            if not res.successful:
+                self._refuse_parameters(res.reason)
+                break
+        return parameters
+
+    def _refuse_parameters(self, reason: str) -> SetParametersResult:
+        """A refused run-time change: the old values stay; the refusal is logged and sent as a WARN
+        diagnostic once (the node's state is unchanged, so the next status report restores it)."""
+        self.get_logger().warning(f'parameter change refused: {reason}')
+        st = DiagnosticStatus(level=WARN, name=self.get_name(), message=f'parameter change refused: {reason}',
+                              hardware_id='wmm')
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+        return SetParametersResult(successful=False, reason=reason)
 
     def _apply_trigger(self) -> None:
         if self._control_timer is not None:
