@@ -43,7 +43,8 @@ def test_plan_all_topics_in_time_order(synth_bag):
 
 def test_plan_start_duration_topics_remap(synth_bag):
     reader = BagReader(synth_bag)
-    p = plan(reader, [T.TRACKING_ERROR], start_s=0.1, duration_s=0.095, remaps=parse_remaps(['/wmm/tracking_error:=/x']))
+    p = plan(reader, [T.TRACKING_ERROR], start_s=0.1, duration_s=0.095,
+             remaps=parse_remaps(['/wmm/tracking_error:=/x']))
     # bag starts at step 0 (t=10 ms); 0.1 s in = step 10; 95 ms = steps 10..19 -> 10 messages each
     assert p.counts == {'/x': 10, T.CLOCK: 10}
     dec = reader.decoder(T.TRACKING_ERROR)

@@ -164,7 +164,8 @@ class BagReader:
         self.topics[ch.topic] = md.TopicInfo(
             name=ch.topic, type=type_name, serialization_format=ch.message_encoding,
             offered_qos_profiles=qos,
-            type_description_hash=ch.metadata.get('topic_type_hash', '') or (meta.type_description_hash if meta else ''),
+            type_description_hash=(ch.metadata.get('topic_type_hash', '')
+                                   or (meta.type_description_hash if meta else '')),
             definition=schema.data.decode('utf-8', errors='replace') if schema else '',
             definition_encoding=schema.encoding if schema else '')
 

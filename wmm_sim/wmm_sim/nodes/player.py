@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T
-from wmm_sim.bag import BagError, BagReader
+from wmm_sim.bag import BagError, BagReader, DefinitionError, type_hash
 
 EXIT_BAD_INPUT = 2
 EXIT_DAMAGED = 3
@@ -37,6 +37,7 @@ class PlayPlan:
     clock_from_bag: bool
     damage: Optional[str] = None
     counts: Dict[str, int] = field(default_factory=dict)
+    hashes: Dict[str, str] = field(default_factory=dict)  # output topic -> recorded RIHS01 hash
 
 
 def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
@@ -80,8 +81,9 @@ def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: flo
     counts: Dict[str, int] = {}
     for _, topic, _ in items:
         counts[topic] = counts.get(topic, 0) + 1
+    hashes = {remaps.get(t, t): reader.topics[t].type_description_hash for t in chosen}
     return PlayPlan(items, types, qos, t0, items[-1][0] if items else t0, clock_from_bag,
-                    reader.damage, counts)
+                    reader.damage, counts, hashes)
 
 
 def publisher_qos(offered: List[Dict[str, object]], depth: int = 100):
@@ -130,6 +132,17 @@ def _validate(opts) -> None:
         raise BagError('--clock-hz must be > 0')
 
 
+def _spin_once(node, timeout: float) -> None:
+    """spin_once that turns a signal-shut-down context (rclpy raises from the wait set) into Ctrl-C."""
+    import rclpy
+    try:
+        rclpy.spin_once(node, timeout_sec=timeout)
+    except Exception:  # noqa: BLE001 - RCLError / ExternalShutdownException once the context is gone
+        if rclpy.ok():
+            raise
+        raise KeyboardInterrupt from None
+
+
 class Player:
     """Publishes a :class:`PlayPlan` from an rclpy node (created here)."""
 
@@ -146,6 +159,14 @@ class Player:
                 raise BagError(f'topic {topic} has type {type_name}, which is not installed here '
                                f'(leave it out with --topics)') from exc
             self.pubs[topic] = node.create_publisher(cls, topic, publisher_qos(the_plan.qos.get(topic, [])))
+            recorded = the_plan.hashes.get(topic, '')
+            try:
+                here = type_hash(type_name)
+            except DefinitionError:
+                here = ''
+            if recorded.startswith('RIHS01_') and here and recorded != here:
+                print(f'player: warning: {topic} was recorded with {type_name} {recorded[:15]}..., the installed '
+                      f'definition hashes to {here[:15]}... (changed message definition?)', file=sys.stderr)
         self.generate_clock = clock_mode in ('auto', 'generate') and not the_plan.clock_from_bag
         self._clock_pub = (node.create_publisher(Clock, T.CLOCK, publisher_qos([]))
                            if self.generate_clock and T.CLOCK not in self.pubs else None)
@@ -153,13 +174,12 @@ class Player:
         self.published: Dict[str, int] = {}
 
     def wait_for_subscribers(self, n: int, timeout: float) -> None:
-        import rclpy
         pubs = list(self.pubs.items()) + ([(T.CLOCK, self._clock_pub)] if self._clock_pub else [])
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if all(p.get_subscription_count() >= n for _, p in pubs):
                 return
-            rclpy.spin_once(self.node, timeout_sec=0.05)
+            _spin_once(self.node, 0.05)
         short = [t for t, p in pubs if p.get_subscription_count() < n]
         raise BagError(f'no {n} subscriber(s) on {", ".join(short)} after {timeout:.0f} s')
 
@@ -238,8 +258,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if node is not None:
             # let reliable late messages drain to their readers before the publishers disappear
             end = time.monotonic() + 0.5
-            while time.monotonic() < end and rclpy.ok():
-                rclpy.spin_once(node, timeout_sec=0.05)
+            try:
+                while time.monotonic() < end and rclpy.ok():
+                    _spin_once(node, 0.05)
+            except KeyboardInterrupt:
+                pass
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - the context may already be shut down by a signal

@@ -35,7 +35,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from wmm_control import topics as T
-from wmm_sim.bag import BagWriter, DefinitionError, qos_profile_dict
+from wmm_sim.bag import BagWriteError, BagWriter, DefinitionError, qos_profile_dict
 from wmm_sim.bag.definitions import full_message_definition, type_hash
 
 DEFAULT_TOPICS = tuple(dict.fromkeys([t.name for t in T.TOPICS if t.name.startswith('/wmm/')]
@@ -93,6 +93,7 @@ class Recorder(Node):
         self._subs = {}
         self._received: Dict[str, int] = {}
         self._problems: Dict[str, str] = {}
+        self._write_error: Optional[str] = None
         self._lock = threading.Lock()
         self._started = time.monotonic()
         self._capture = {n.lstrip('/'): None for n in p('capture_parameters_of') if n}
@@ -174,13 +175,18 @@ class Recorder(Node):
         self._received[topic] = 0
 
         def store(data, info):
+            self._received[topic] += 1
+            if self._write_error:
+                return
             if self._use_receive_stamp and info and info.get('received_timestamp'):
                 t = int(info['received_timestamp'])
             else:
                 t = self.get_clock().now().nanoseconds
             src = info.get('source_timestamp') if info else None
-            self.writer.write(topic, t, data, publish_time_ns=int(src) if src else t)
-            self._received[topic] += 1
+            try:
+                self.writer.write(topic, t, data, publish_time_ns=int(src) if src else t)
+            except (OSError, BagWriteError) as exc:  # disk full, bag removed: say so, stop writing
+                self._fail(exc)
 
         self._stores[topic] = store
         self._subs[topic] = self.create_subscription(msg_cls, topic, store,
@@ -235,8 +241,17 @@ class Recorder(Node):
         return {n: s for n, s in self._capture.items()}
 
     # -- housekeeping ----------------------------------------------------------------------------
+    def _fail(self, exc: BaseException) -> None:
+        self._write_error = f'writing {self.bag_path} failed: {exc}'
+        self.get_logger().error(self._write_error + ' (recording stopped; the bag holds what was flushed)')
+
     def _flush(self) -> None:
-        self.writer.flush()
+        if self._write_error:
+            return
+        try:
+            self.writer.flush()
+        except (OSError, BagWriteError) as exc:
+            self._fail(exc)
 
     def drain(self, limit: int = 10000) -> int:
         """Take every queued message of every subscription directly (no executor dispatch, which costs
@@ -263,6 +278,8 @@ class Recorder(Node):
         waiting = [t for t in self.wanted if t not in self._subs and t not in self._problems]
         level = DiagnosticStatus.WARN if self._problems else DiagnosticStatus.OK
         message = f'recording {len(self._subs)} topic(s), {total} message(s) into {self.bag_path}'
+        if self._write_error:
+            level, message = DiagnosticStatus.ERROR, self._write_error
         if self._problems:
             message += '; not recordable: ' + ', '.join(sorted(self._problems))
         st = DiagnosticStatus(level=level, name=self.get_name(), message=message, hardware_id='wmm')
@@ -279,6 +296,8 @@ class Recorder(Node):
 
     def report_text(self) -> str:
         lines = [f'{self.bag_path}: {sum(self._received.values())} message(s) received']
+        if self._write_error:
+            lines.append(f'  ERROR: {self._write_error}')
         lines += [f'  {t}: {n}' for t, n in sorted(self._received.items())]
         lines += [f'  {t}: no publisher seen' for t in self.wanted if t not in self._subs and t not in self._problems]
         lines += [f'  {t}: NOT RECORDED, {why}' for t, why in sorted(self._problems.items())]
@@ -291,7 +310,10 @@ class Recorder(Node):
                 self.destroy_subscription(sub)
             except Exception:  # noqa: BLE001 - context may already be shut down
                 pass
-        self.writer.close()
+        try:
+            self.writer.close()
+        except (OSError, BagWriteError) as exc:
+            self._fail(exc)
 
 
 def spin(node: Recorder, executor) -> None:
