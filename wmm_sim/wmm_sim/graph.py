@@ -45,7 +45,7 @@ SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
     T.PLATFORM_CONTROLLER: (T.JOINT_STATES, T.WHEEL_ENCODERS, T.TRACKING_ERROR, T.ARM_JOINT_VELOCITY_CMD,
                             T.ESTOP),
     'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),
-    'sim_hil': (),
+    'sim_hil': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),   # latency statistics only
     T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
     T.ARM_DRIVER: (T.ARM_JOINT_VELOCITY_CMD,),
 }
