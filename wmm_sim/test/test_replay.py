@@ -71,3 +71,15 @@ def test_replay_bag_without_controller_inputs_is_one_error_line(tmp_path):
     res = replay(bag)
     assert res.returncode == 2 and 'Traceback' not in res.stderr
     assert res.stderr.strip().count('\n') == 0 and T.WHEEL_ENCODERS in res.stderr
+
+
+def test_replay_without_recorded_parameters_uses_the_profile_and_the_bag_rate(tmp_path):
+    topics = [T.TRACKING_ERROR, T.JOINT_STATES, T.WHEEL_ENCODERS, T.ARM_JOINT_VELOCITY_CMD]
+    bag = bag_synth.write_synthetic_bag(tmp_path / 'plain', 12, topics, custom_data={'wmm.profile': 'paper'})
+    inp = load_replay_input(BagReader(bag))
+    assert inp.parameters[T.MANIPULATOR_CONTROLLER] == {'profile': 'paper', 'control_rate_hz': 100.0}
+    assert "profile 'paper' at 100 Hz" in inp.parameter_source
+    assert len(inp.steps) == 12 and set(inp.recorded) == {'th1_dot', 'th2_dot', 'th3_dot', 'arm_safe_stop'}
+    assert inp.recorded['th1_dot'][inp.steps[3]] == 3.0  # make_message: velocity[0] = k
+    assert load_replay_input(BagReader(bag), profile='production').parameters[T.PLATFORM_CONTROLLER]['profile'] \
+        == 'production'
