@@ -21,10 +21,12 @@ def test_every_type_is_importable():
         assert cls.__name__ == t.type.rsplit('/', 1)[1]
 
 
-def test_readme_topic_table_is_generated_from_the_contract():
+def test_readme_generated_sections_are_current():
+    from wmm_control import docgen
     text = README.read_text()
-    block = text.split(topics.README_BEGIN, 1)[1].split(topics.README_END, 1)[0].strip()
-    assert block == topics.topic_table_markdown(), \
-        'README topic table is stale: run python -m wmm_control.topics --update-readme README.md'
+    for block in docgen.BLOCKS:
+        begin, end = docgen.markers(block)
+        assert begin in text and end in text, f'README lacks the generated {block}'
+    assert docgen.render(text) == text, 'README is stale: run python -m wmm_control.docgen README.md'
     for t in topics.TOPICS:
-        assert f'`{t.name}`' in block
+        assert f'`{t.name}`' in text
