@@ -13,10 +13,15 @@ Modes (parameter ``mode``):
   driven (the next step is published from the callback of the command that completes the set), so it
   runs as fast as the graph answers; it never skips a step (a wall-clock stall is reported on
   /diagnostics). Before t_0 it waits until the expected subscribers/publishers are matched
-  (``expect_subscribers``/``expect_publishers``, 'topic=count'), so no message of the run is lost.
+  (``expect_subscribers``/``expect_publishers``, 'topic=count'), so no message of the run is lost;
+  a set that got no answer within ``resend_after_s`` is re-published once (the controllers compute a
+  stamp once and ignore the repeat), so a set lost to discovery at start does not hang the run.
 - ``realtime``: a steady-clock timer at the control rate; each tick integrates with the latest
   commands (zero-order hold; zero before the first) and publishes the next step; late ticks are
   caught up and counted as missed periods. Controllers run with ``trigger: timer``.
+- ``hil: true``: the sim embeds the board emulators (``wmm_sim.emulators``, ptys under ``hil_dir``),
+  feeds them the plant's state each period and applies what their servos/motors apply; the four
+  drivers publish the sensor topics. Always real time.
 
 At the end of the weld (t_N = duration) it publishes a final diagnostic, writes the series
 (``series_path``, .npz with the ``wmm_sim.series`` signals) and the run statistics (``stats_path``,
