@@ -58,3 +58,49 @@ def ros_graph(tmp_path, request):
 @pytest.fixture(scope='session')
 def dds_domain_id():
     return DOMAIN_ID
+
+
+# ============================================================================ fault matrix report
+# wmm_sim/test/test_fault_*.py mark each test with @pytest.mark.fault_matrix(fault=..., checked=...);
+# at the end of the session one row per case is printed: fault | what was checked | result.
+FAULT_MATRIX_MARK = 'fault_matrix'
+_FAULT_ROWS: dict = {}      # nodeid -> [fault, checked, result]; insertion order = run order
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', f'{FAULT_MATRIX_MARK}(fault, checked): one row of the fault matrix')
+
+
+@pytest.hookimpl(hookwrapper=True, specname='pytest_runtest_makereport')
+def pytest_runtest_makereport_fault_matrix(item, call):
+    outcome = yield
+    mark = item.get_closest_marker(FAULT_MATRIX_MARK)
+    if mark is None:
+        return
+    rep = outcome.get_result()
+    row = _FAULT_ROWS.setdefault(item.nodeid, [mark.kwargs.get('fault', item.name),
+                                               mark.kwargs.get('checked', ''), 'not run'])
+    if rep.when == 'call' or rep.failed or rep.skipped:
+        if hasattr(rep, 'wasxfail'):
+            result = 'XFAIL: ' + (rep.wasxfail or '') if rep.skipped else 'XPASS'
+        elif rep.skipped:
+            result = 'SKIP'
+        elif rep.failed:
+            result = 'FAIL' if rep.when == 'call' else f'ERROR in {rep.when}'
+        else:
+            result = 'PASS'
+        if row[2] in ('not run', 'PASS') or rep.failed:
+            row[2] = result
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    if not _FAULT_ROWS:
+        return
+    rows = list(_FAULT_ROWS.values())
+    w_fault = max(len('fault'), *(len(r[0]) for r in rows))
+    w_check = min(90, max(len('what was checked'), *(len(r[1]) for r in rows)))
+    terminalreporter.write_sep('=', 'WMM fault matrix')
+    terminalreporter.write_line(f'{"fault":<{w_fault}} | {"what was checked":<{w_check}} | result')
+    terminalreporter.write_line(f'{"-" * w_fault}-+-{"-" * w_check}-+-------')
+    for fault, checked, result in rows:
+        terminalreporter.write_line(f'{fault:<{w_fault}} | {checked:<{w_check}} | {result}')

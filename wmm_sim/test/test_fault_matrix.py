@@ -1,0 +1,300 @@
+"""Fault matrix, controller side: each fault against both controller processes in lockstep + a recorder.
+
+One rig (fault_helpers.Rig) serves the module: the two controllers (trigger: synced, 100 Hz stamps,
+input_timeout_s = 50 ms), a recorder process and a LockstepProbe that plays the sim. Every row injects
+its fault, then checks the invariants of the matrix (fault_helpers docstring): zero motors within 50 ms
+of stamps, /diagnostics naming the fault, recovery, survivors alive without traceback, bags readable.
+Each row starts a new run (stamps below every earlier one: both nodes restart), so rows are independent.
+The summary table (fault | checked | result) is printed by the pytest plugin at the end of the session.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+import fault_helpers as F  # noqa: E402
+from fault_helpers import ARM, ERROR, MANIP, MOTION, NS, PLAT, TAU, WARN  # noqa: E402
+
+from wmm_control import topics  # noqa: E402
+from wmm_control.nodes.lockstep_probe import SensorSet  # noqa: E402
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
+ZERO_50 = 'zero within 50 ms (stamps)'
+INV = 'survivors alive, no traceback, bags readable'
+
+
+@pytest.fixture(scope='module')
+def rig(rclpy_session, tmp_path_factory):
+    r = F.Rig(rclpy_session, tmp_path_factory.mktemp('fault_matrix'))
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def _recovers(rig, runs, nodes=(MANIP, PLAT), since=None):
+    """Good input again: live commands from both controllers and their diagnostics leave ERROR."""
+    since = rig.mark() if since is None else since
+    out = rig.run_good(runs)
+    assert F.is_live(out[ARM]) and F.is_live(out[TAU]), (out[ARM], out[TAU])
+    for n in nodes:
+        rig.status(n, lambda st: st.level != ERROR, since)
+    return out
+
+
+# --------------------------------------------------------------------------------------- sensor stops
+@pytest.mark.fault_matrix(fault='sensor topic stops (/wmm/joint_states)',
+                          checked=f'{ZERO_50} after input_timeout_s; ERROR names topic; recovers; {INV}')
+def test_sensor_topic_stops(rig):
+    runs = F.trajectory(24, F.new_run_start())
+    rig.run_good(runs[:4])
+    t_last_good = runs[3][0]
+    since = rig.mark()
+    for t, s in runs[4:14]:                      # joint states silent for 100 ms of stamps
+        rig.probe.publish(t, s, skip=(topics.JOINT_STATES,))
+    t_end = runs[12][0]                           # the last stamp a later one has already released
+    rig.wait(t_end, (ARM, TAU))
+    t_detect = t_last_good + int(F.TIMEOUT_S * NS)   # stale from here on by the contract
+    for topic in (ARM, TAU):
+        F.assert_zero_within_50ms(rig.probe.by_stamp[topic], runs[4][0], t_detect, t_end)
+    for node in (MANIP, PLAT):
+        rig.fault_named(node, since, topics.JOINT_STATES)
+    rig.wait(runs[13][0], (ARM, TAU))             # released by the wall-clock supervisor
+    _recovers(rig, runs[14:20])
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- NaN / inf
+@pytest.mark.parametrize('what', ['nan_tracking_error', 'inf_joint_angle', 'nan_wheel_speed_ticks'])
+@pytest.mark.fault_matrix(fault='sensor publishes NaN/inf',
+                          checked=f'{ZERO_50} (at the bad stamp); ERROR names topic; recovers; {INV}')
+def test_sensor_nan_inf(rig, what):
+    runs = F.trajectory(10, F.new_run_start())
+    rig.run_good(runs[:3])
+    t, s = runs[3]
+    bad, topic, zeroed = {
+        'nan_tracking_error': (SensorSet(e=(math.nan, s.e[1], s.e[2]), theta=s.theta, ticks=s.ticks),
+                               topics.TRACKING_ERROR, (ARM, TAU)),
+        'inf_joint_angle': (SensorSet(e=s.e, theta=(s.theta[0], math.inf, s.theta[2]), ticks=s.ticks),
+                            topics.JOINT_STATES, (ARM, TAU)),
+        # encoders feed only the platform controller; a non-finite speed must not pass either
+        'nan_wheel_speed_ticks': (SensorSet(e=s.e, theta=s.theta, ticks=s.ticks, wheel_speed=(math.nan, 0.0),
+                                            ticks_per_rev=0), topics.WHEEL_ENCODERS, (TAU,)),
+    }[what]
+    since = rig.mark()
+    rig.step(t, bad)
+    for o in zeroed:
+        F.assert_zero_within_50ms(rig.probe.by_stamp[o], t, t, t)
+    for node in ((MANIP, PLAT) if ARM in zeroed else (PLAT,)):
+        rig.fault_named(node, since, topic)
+    _recovers(rig, runs[4:9])
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- touch sensor
+@pytest.mark.parametrize('what', ['lost_contact_valid_false', 'e_out_of_range'])
+@pytest.mark.fault_matrix(fault='touch sensor out of range (lost contact with the seam)',
+                          checked=f'{ZERO_50}; ERROR names /wmm/tracking_error; recovers on contact; {INV}')
+def test_touch_sensor_out_of_range(rig, what):
+    runs = F.trajectory(12, F.new_run_start())
+    rig.run_good(runs[:3])
+    since = rig.mark()
+    for t, s in runs[3:6]:                        # three stamps without contact
+        bad = (SensorSet(e=(0.0, 0.0, 0.0), valid=False, theta=s.theta, ticks=s.ticks)
+               if what == 'lost_contact_valid_false' else
+               SensorSet(e=(0.0, 0.5, 0.0), theta=s.theta, ticks=s.ticks))
+        rig.step(t, bad)
+    for o in (ARM, TAU):
+        F.assert_zero_within_50ms(rig.probe.by_stamp[o], runs[3][0], runs[3][0], runs[5][0])
+    st = rig.fault_named(MANIP, since, topics.TRACKING_ERROR)
+    assert ('valid = false' in st.message) if what == 'lost_contact_valid_false' else ('out of range' in st.message)
+    rig.fault_named(PLAT, since, topics.TRACKING_ERROR)
+    _recovers(rig, runs[6:11])
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- e-stop
+@pytest.mark.fault_matrix(fault='emergency stop (/wmm/estop latched)',
+                          checked=f'{ZERO_50} of arrival; latched after release; ERROR; resumes only on '
+                                  f'/wmm/estop_reset; {INV}')
+def test_estop_latches_until_reset(rig):
+    runs = F.trajectory(16, F.new_run_start())
+    rig.run_good(runs[:3])
+    since = rig.mark()
+    rig.probe.estop(True)
+    for node in (MANIP, PLAT):                    # both latched (the ERROR goes out on arrival)
+        rig.fault_named(node, since, 'e-stop')
+    rig.probe.estop(False)                        # releasing the button does not clear the latch
+    for t, s in runs[3:8]:
+        rig.step(t, s)
+    # detectable at the first step after the e-stop arrived: runs[3]
+    for o in (ARM, TAU):
+        F.assert_zero_within_50ms(rig.probe.by_stamp[o], runs[3][0], runs[3][0], runs[7][0])
+    since = rig.mark()
+    res = rig.reset_estop()
+    assert res.success, res.message
+    for node in (MANIP, PLAT):                    # one call clears both (they serve the same name)
+        rig.status(node, lambda st: 'e-stop reset' in st.message, since)
+    _recovers(rig, runs[8:14])
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- parameters
+BAD_RUNTIME = [
+    ('negative gain', MANIP, {'manipulator.k1': -1.0}, 'manipulator.k1'),
+    ('negative gain', PLAT, {'platform.k6': -2.0}, 'platform.k6'),
+    ('rate of 0', MANIP, {'control_rate_hz': 0.0}, 'control_rate_hz'),
+    ('wrong type', PLAT, {'input_timeout_s': 'fast'}, 'type'),
+    ('wrong type', MANIP, {'control_rate_hz': 100}, 'type'),
+]
+
+
+@pytest.mark.fault_matrix(fault='invalid parameters at run time (SetParameters, as ros2 param set)',
+                          checked='refused with a reason; WARN diagnostic names it; old values kept; '
+                                  f'commands stay live (no fault to stop for); {INV}')
+def test_invalid_parameters_at_run_time(rig):
+    runs = F.trajectory(10, F.new_run_start())
+    rig.run_good(runs[:3])
+    for what, node, values, needle in BAD_RUNTIME:
+        before = rig.get_params(node, list(values))
+        since = rig.mark()
+        res = rig.set_params(node, values)
+        assert len(res) == 1 and not res[0].successful, (what, res)
+        assert needle in res[0].reason, (what, res[0].reason)
+        rig.fault_named(node, since, 'parameter change refused', needle, levels=(WARN,))
+        assert rig.get_params(node, list(values)) == before, what
+    out = rig.run_good(runs[3:8])
+    assert F.is_live(out[ARM]) and F.is_live(out[TAU])
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- singularity
+@pytest.mark.fault_matrix(fault='arm driven toward a singularity (th2 -> 0, stretched arm)',
+                          checked='near_singular flagged, WARN names it; rates finite and <= max_joint_rate '
+                                  f'(damped, not zeroed: no fault); back to OK at the good posture; {INV}')
+def test_singularity(rig):
+    runs = F.trajectory(30, F.new_run_start())
+    rig.run_good(runs[:3])
+    since = rig.mark()
+    lim = F.CTRL_LIMITS.max_joint_rate
+    outs = []
+    for k, (t, s) in enumerate(runs[3:15]):       # th2 from 0.3 rad down to exactly 0 (singular)
+        th2 = max(0.0, 0.3 - 0.03 * k)
+        out = rig.step(t, SensorSet(e=(0.003, 0.01, 0.05), theta=(0.5, th2, -0.3), ticks=s.ticks))
+        outs.append((th2, out[ARM]))
+    for th2, arm in outs:
+        assert not arm.safe_stop and all(math.isfinite(v) and abs(v) <= lim + 1e-9 for v in arm.velocity), (th2, arm)
+    assert outs[-1][0] == 0.0 and outs[-1][1].near_singular
+    rig.fault_named(MANIP, since, 'singular', levels=(WARN,))
+    since = rig.mark()
+    out = rig.run_good(runs[15:22])
+    assert not out[ARM].near_singular and F.is_live(out[ARM])
+    rig.status(MANIP, lambda st: st.level == F.OK, since)
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- saturation
+@pytest.mark.fault_matrix(fault='actuator saturation (large tracking / posture error)',
+                          checked='saturated flagged, WARN names it; |th\'| <= max_joint_rate, |tau| <= '
+                                  f'max_wheel_torque; back to OK when the error is small; {INV}')
+def test_actuator_saturation(rig):
+    runs = F.trajectory(24, F.new_run_start())
+    rig.run_good(runs[:3])
+    # the production sliding mode stays well inside 1.5 N m for any plausible input: a weaker wheel
+    # motor (a valid run-time change of limits.max_wheel_torque) makes the wheels saturate too
+    old_tau = rig.get_params(PLAT, ['limits.max_wheel_torque'])['limits.max_wheel_torque']
+    tau_lim = 0.01
+    assert rig.set_params(PLAT, {'limits.max_wheel_torque': tau_lim})[0].successful
+    since = rig.mark()
+    lim = F.CTRL_LIMITS
+    outs = []
+    try:
+        for t, s in runs[3:12]:                   # 15 cm off the seam, arm far from its good posture
+            out = rig.step(t, SensorSet(e=(0.15, 0.15, 1.2), theta=(1.5, 1.5, 0.0), ticks=s.ticks))
+            outs.append(out)
+        for out in outs:
+            arm, tau = out[ARM], out[TAU]
+            assert not arm.safe_stop and not tau.safe_stop
+            assert all(abs(v) <= lim.max_joint_rate + 1e-9 for v in arm.velocity), arm
+            assert abs(tau.right_torque) <= tau_lim + 1e-9 and abs(tau.left_torque) <= tau_lim + 1e-9, tau
+        assert any(o[ARM].saturated for o in outs) and any(o[TAU].saturated for o in outs), [
+            (list(o[ARM].velocity), o[TAU].right_torque, o[TAU].left_torque) for o in outs]
+        rig.fault_named(MANIP, since, 'saturated', levels=(WARN,))
+        rig.fault_named(PLAT, since, 'saturated', levels=(WARN,))
+    finally:
+        assert rig.set_params(PLAT, {'limits.max_wheel_torque': old_tau})[0].successful
+    since = rig.mark()
+    out = rig.run_good(runs[12:20])
+    assert not out[ARM].saturated and not out[TAU].saturated
+    rig.status(MANIP, lambda st: st.level == F.OK, since)
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- controller killed
+@pytest.mark.fault_matrix(fault='a controller process killed (SIGKILL platform_controller) and restarted',
+                          checked=f'arm {ZERO_50} of its stale feedback; ERROR names the feedback; '
+                                  f'restarted node rejoins, both live again; {INV}')
+def test_controller_killed_and_restarted(rig):
+    runs = F.trajectory(40, F.new_run_start())
+    rig.run_good(runs[:4])
+    t_last_fb = runs[3][0]
+    victim = rig.ctrl[PLAT]
+    victim.signal(signal.SIGKILL)
+    victim.popen.wait(10)
+    rig.killed.append(victim)
+    since = rig.mark()
+    for t, s in runs[4:16]:
+        rig.probe.publish(t, s)
+    t_end = runs[14][0]
+    rig.wait(t_end, (ARM,))
+    t_detect = t_last_fb + int(F.TIMEOUT_S * NS)
+    F.assert_zero_within_50ms(rig.probe.by_stamp[ARM], runs[4][0], t_detect, t_end)
+    rig.fault_named(MANIP, since, 'feedback', topics.PLATFORM_MOTION)
+    rig.wait(runs[15][0], (ARM,))
+    # on the robot the base driver zeroes the wheels when the torque stream stops (driver rows)
+    since = rig.mark()
+    rig.ctrl[PLAT] = rig.start_controller(PLAT)
+    # the killed node's endpoints stay in the DDS graph until their lease expires, so matched counts
+    # prove nothing: wait for the new process's first diagnostic, then re-send each first set
+    rig.status(PLAT, lambda st: True, since, timeout=30.0)
+    rig.rejoin()
+    _recovers(rig, F.trajectory(6, F.new_run_start()))
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- recorder killed
+@pytest.mark.fault_matrix(fault='the recorder killed with SIGKILL',
+                          checked='its bag readable (rosbags, every message) up to the last flush; '
+                                  f'controllers unaffected (live); a new recorder records; {INV}')
+def test_recorder_sigkill(rig):
+    runs = F.trajectory(30, F.new_run_start())
+    rig.run_good(runs[:10])
+    victim = rig.recorder
+    victim.signal(signal.SIGKILL)
+    victim.popen.wait(10)
+    rig.killed.append(victim)
+    n_killed = F.read_bag_everything(rig.bags[-1], rig.tmp)
+    assert n_killed > 0
+    out = rig.run_good(runs[10:15])
+    assert F.is_live(out[ARM]) and F.is_live(out[TAU])
+    since = rig.mark()
+    rig.recorder = rig.start_recorder()
+    # keep the loop running until the new recorder reports controller commands it wrote
+    more = iter(F.trajectory(3000, F.new_run_start()))
+
+    def recorded():
+        rig.step(*next(more))
+        for arr in rig.probe.diagnostics[since:]:
+            for st in arr.status:
+                if st.name == topics.RECORDER and any(kv.key == ARM and kv.value.isdigit() and int(kv.value) >= 5
+                                                      for kv in st.values):
+                    return True
+        return False
+    F.wait_for(recorded, 30.0, rig.probe.spin_once, 'the new recorder to record commands', rig.graph.report)
+    counts = rig.check_invariants()
+    assert counts[rig.bags[-1].name] > 0 and counts[rig.bags[-2].name] >= n_killed
