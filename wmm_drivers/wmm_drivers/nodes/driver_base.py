@@ -66,6 +66,8 @@ class BoardDriver(LifecycleNode):
         self._last_level: Optional[int] = None
         self._lost_total = 0
         self._logged_configure_error = ''
+        self._rejected_seen = 0
+        self._rejected_wall: Optional[float] = None
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
@@ -270,7 +272,20 @@ class BoardDriver(LifecycleNode):
         err = self._last_handler_error
         if err is not None and time.monotonic() - err[0] < 1.0:
             return ERROR, f'samples dropped by a driver error: {err[1]}'
-        return self.driver_status()
+        level, message = self.driver_status()
+        if level == OK:
+            # corrupted frames are dropped by the decoder (nothing of them is published); say so for a
+            # second after the last one instead of only counting them in the values
+            d = self.link.decoder
+            n, now = d.rejected_total, time.monotonic()
+            if n < self._rejected_seen:            # a new decoder after a reconnect
+                self._rejected_seen = n
+            elif n > self._rejected_seen:
+                self._rejected_seen, self._rejected_wall = n, now
+            if self._rejected_wall is not None and now - self._rejected_wall < 1.0:
+                why = ', '.join(f'{r} {d.rejected[r]}' for r in P.REJECT_REASONS if d.rejected.get(r))
+                return WARN, f'corrupted frames rejected ({n} since connect: {why}); only intact frames used'
+        return level, message
 
     def sample_age(self) -> Optional[float]:
         with self._stat_lock:
