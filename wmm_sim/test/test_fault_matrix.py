@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -298,3 +299,54 @@ def test_recorder_sigkill(rig):
     F.wait_for(recorded, 30.0, rig.probe.spin_once, 'the new recorder to record commands', rig.graph.report)
     counts = rig.check_invariants()
     assert counts[rig.bags[-1].name] > 0 and counts[rig.bags[-2].name] >= n_killed
+
+
+# --------------------------------------------------------------------------------------- sim killed
+def _start_sim(rig, k: int):
+    return rig.graph.start('wmm_sim', 'sim', name=topics.SIM, label=f'sim_{k}', params=dict(
+        duration_s=60.0, control_rate_hz=50.0, sensors='ideal', startup_settle_s=0.2,
+        expect_subscribers=[f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2', f'{topics.WHEEL_ENCODERS}=1'],
+        expect_publishers=[f'{ARM}=1', f'{TAU}=1'],
+        series_path=str(rig.tmp / f'series_{k}.npz'), stats_path=str(rig.tmp / f'stats_{k}.json')))
+
+
+def _live_sim_steps(rig, n: int, timeout: float = 60.0):
+    """Until the controllers answered ``n`` of the sim's stamps with live commands."""
+    def ok():
+        arm, tau = rig.probe.by_stamp[ARM], rig.probe.by_stamp[TAU]
+        return sum(1 for t in arm if t in tau and F.is_live(arm[t]) and not tau[t].safe_stop) >= n
+    F.wait_for(ok, timeout, rig.probe.spin_once, f'{n} live lockstep steps with the sim', rig.graph.report)
+
+
+@pytest.mark.fault_matrix(fault='the sim killed (SIGKILL, lockstep)',
+                          checked='controllers survive, ERROR "no control step ... sensor input stopped", no '
+                                  'command without input (the plant is gone; on the robot the drivers zero '
+                                  f'on command timeout); a new sim run is served; {INV}')
+def test_sim_killed(rig):
+    for d in rig.probe.by_stamp.values():
+        d.clear()
+    sim = _start_sim(rig, 0)
+    _live_sim_steps(rig, 20)
+    since = rig.mark()
+    sim.signal(signal.SIGKILL)
+    sim.popen.wait(10)
+    rig.killed.append(sim)
+    for node in (MANIP, PLAT):
+        rig.fault_named(node, since, 'no control step', 'sensor input stopped')
+    newest = max(rig.probe.by_stamp[ARM])
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        rig.probe.spin_once(0.05)
+    assert max(rig.probe.by_stamp[ARM]) == newest      # nothing commanded without input
+    check = rig.check_invariants()
+    # recovery: a new sim run (stamps from 0 again: both controllers restart on them)
+    for d in rig.probe.by_stamp.values():
+        d.clear()
+    since = rig.mark()
+    sim2 = _start_sim(rig, 1)
+    _live_sim_steps(rig, 20)
+    for node in (MANIP, PLAT):
+        rig.status(node, lambda st: st.level != ERROR, since)
+    sim2.stop()                                   # ends the run (SIGINT): a deliberate stop
+    rig.killed.append(sim2)
+    assert check and rig.check_invariants()
