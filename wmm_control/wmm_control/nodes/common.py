@@ -644,6 +644,11 @@ def run(node_cls, argv: Optional[Sequence[str]] = None) -> int:
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy 7.1.6's EventsExecutor.spin_once can raise a pybind11 conversion RuntimeError while
+        # SIGINT/SIGTERM shuts the context down; that is the shutdown we asked for, not a crash
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             try:
