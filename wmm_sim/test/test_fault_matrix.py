@@ -319,7 +319,7 @@ def _live_sim_steps(rig, n: int, timeout: float = 60.0):
 
 
 @pytest.mark.fault_matrix(fault='the sim killed (SIGKILL, lockstep)',
-                          checked='controllers survive, ERROR "no control step ... sensor input stopped", no '
+                          checked='controllers survive, ERROR "no control step/waited (wall) ... input", no '
                                   'command without input (the plant is gone; on the robot the drivers zero '
                                   f'on command timeout); a new sim run is served; {INV}')
 def test_sim_killed(rig):
@@ -331,8 +331,11 @@ def test_sim_killed(rig):
     sim.signal(signal.SIGKILL)
     sim.popen.wait(10)
     rig.killed.append(sim)
+    # the kill may cut a sensor set in half: then the wall-clock supervisor names the missing input
+    # ('... waited 1.0 s (wall) for /wmm/joint_states ...'), else 'no control step ... input stopped'
     for node in (MANIP, PLAT):
-        rig.fault_named(node, since, 'no control step', 'sensor input stopped')
+        rig.status(node, lambda st: st.level == ERROR and (
+            'sensor input stopped' in st.message or ('waited' in st.message and '(wall)' in st.message)), since)
     newest = max(rig.probe.by_stamp[ARM])
     end = time.monotonic() + 0.5
     while time.monotonic() < end:
@@ -347,6 +350,27 @@ def test_sim_killed(rig):
     _live_sim_steps(rig, 20)
     for node in (MANIP, PLAT):
         rig.status(node, lambda st: st.level != ERROR, since)
-    sim2.stop()                                   # ends the run (SIGINT): a deliberate stop
+    sim2.signal(signal.SIGKILL)                   # (a clean SIGINT stop is the next row)
+    sim2.popen.wait(10)
     rig.killed.append(sim2)
     assert check and rig.check_invariants()
+
+
+SIM_SIGINT_BUG = ('wmm_sim/nodes/sim_node.py main(): EventsExecutor.spin_once raises "RuntimeError: Unable to '
+                  'convert call argument 0" while SIGINT shuts the context down (intermittent); main() only '
+                  'catches KeyboardInterrupt/ExternalShutdownException -> traceback. Sim owner to fix '
+                  '(catch RuntimeError when not rclpy.ok(), as wmm_control.nodes.common.run does)')
+
+
+@pytest.mark.xfail(reason=SIM_SIGINT_BUG, strict=False)
+@pytest.mark.fault_matrix(fault='the sim stopped with SIGINT mid-run (after a restart of the run)',
+                          checked=f'exit 130, no traceback; controllers keep running; {INV}')
+def test_sim_sigint_mid_run(rig):
+    for d in rig.probe.by_stamp.values():
+        d.clear()
+    sim = _start_sim(rig, 2)
+    _live_sim_steps(rig, 20)
+    code = sim.stop()
+    rig.killed.append(sim)
+    assert code == 130, sim.log()[-2000:]
+    rig.check_invariants()

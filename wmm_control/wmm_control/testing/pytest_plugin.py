@@ -78,7 +78,11 @@ def pytest_runtest_makereport_fault_matrix(item, call):
     if mark is None:
         return
     rep = outcome.get_result()
-    row = _FAULT_ROWS.setdefault(item.nodeid, [mark.kwargs.get('fault', item.name),
+    fault = mark.kwargs.get('fault', item.name)
+    callspec = getattr(item, 'callspec', None)
+    if callspec is not None:
+        fault += f' [{callspec.id}]'
+    row = _FAULT_ROWS.setdefault(item.nodeid, [fault,
                                                mark.kwargs.get('checked', ''), 'not run'])
     if rep.when == 'call' or rep.failed or rep.skipped:
         if hasattr(rep, 'wasxfail'):
