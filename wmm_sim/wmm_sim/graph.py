@@ -73,7 +73,7 @@ class SimOptions:
     series_path: str = ''                # the sim writes the series (.npz) here at the end
     stats_path: str = ''                 # ... and its run statistics (JSON)
     hil_dir: str = '/tmp/wmm-hil'        # pty symlinks of the emulated boards (--hil)
-    executor: str = 'events'             # rclpy executor of the sim node (events | single)
+    executor: str = 'single'             # rclpy executor of the sim node (events | single)
     controller_executor: Optional[str] = None   # of the controllers (None: their default)
     exit_on_done: bool = True
 

@@ -61,7 +61,9 @@ from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_s
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 MODES = ('lockstep', 'realtime')
 EXECUTORS = ('events', 'single')
-DEFAULT_EXECUTOR = 'events'   # measured faster in lockstep (bench_graph); 'single' also works
+# 'events' is faster in lockstep (bench_graph) but rclpy 7.1.6's EventsExecutor occasionally stops
+# delivering callbacks: the sim must never hang, so the default is the single-threaded one
+DEFAULT_EXECUTOR = 'single'
 MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
 
 # what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
@@ -188,6 +190,7 @@ class SimNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
         self._settle_since: Optional[float] = None
+        self._last_wait_log = time.monotonic()
         self._start_timer = self.create_timer(0.02, self._try_start, clock=steady)
         self.create_timer(0.2, self._supervise, clock=steady)
         self._diag_ticks = 0
@@ -351,6 +354,9 @@ class SimNode(Node):
             msg = 'waiting for the graph: ' + ', '.join(missing)
             if msg != self._message:
                 self._set_status(WARN, msg)
+            if now - self._last_wait_log > 5.0:
+                self._last_wait_log = now
+                self.get_logger().warn(msg)
             return
         if self._settle_since is None:
             self._settle_since = now     # discovery is seen here first; give the peers' side a moment
@@ -581,6 +587,8 @@ class SimNode(Node):
                 if not self._stalled:
                     self._stalled = True
                     self.stalls += 1
+                    self.get_logger().warn(f'lockstep stalled: waiting for {", ".join(missing)} stamped '
+                                           f'{self._wait_t / NS:.3f} s')
                 self._set_status(WARN, f'lockstep stalled {waited:.1f} s (wall) waiting for '
                                  f'{", ".join(missing)} stamped {self._wait_t / NS:.3f} s')
         self._diag_ticks += 1
