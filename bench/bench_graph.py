@@ -130,8 +130,8 @@ def main(argv=None) -> int:
                 print(f'realtime {rate:>4} Hz {ex:6s}: latency p50 {lat["p50_ms"]:.2f} p99 {lat["p99_ms"]:.2f} '
                       f'max {lat["max_ms"]:.2f} ms, missed {st["missed_periods"]}, cpu {st["cpu_percent"]}',
                       flush=True)
-    out['notes'] = ('lockstep_rtf: sim + 2 controllers (separate processes, default executors: events for all '
-                    'three); realtime latency = sim sensor publication -> command arrival at the sim, '
+    out['notes'] = ('lockstep_rtf: sim + 2 controllers (separate processes, default executors: sim single, '
+                    'controllers events); realtime latency = sim sensor publication -> command arrival at the sim, '
                     'which with trigger: timer includes up to one control period of waiting for the '
                     "controller's tick; cpu_percent = % of one core per process.")
     Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
