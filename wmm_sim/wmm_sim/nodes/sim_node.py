@@ -739,7 +739,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # spin_once loop (not spin_until_future_complete: rclpy 7.1.6's EventsExecutor starves timers there)
         done = node.done_future
         while rclpy.ok() and not done.done():
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RuntimeError:
+                # rclpy 7.1.6's EventsExecutor raises a RuntimeError when SIGINT shuts the context down
+                # under it: that is the requested shutdown, anything else is a real error
+                if rclpy.ok():
+                    raise
         if done.done():
             code = node.exit_code
             node.flush()
