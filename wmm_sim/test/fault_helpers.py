@@ -230,9 +230,29 @@ class Rig:
         res = self.call(GetParameters, f'/{node_name}/get_parameters', GetParameters.Request(names=list(names)))
         return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
 
-    def reset_estop(self):
+    def reset_estop(self, nodes=(MANIP, PLAT), attempts: int = 5) -> int:
+        """Call /wmm/estop_reset until every controller reports the reset; returns the calls needed.
+
+        Both controllers serve the same service name. A fresh client (what ``ros2 service call``
+        makes) is 'ready' once ONE server is matched, so one call can reach only one controller while
+        discovery is incomplete; the other stays latched (safe, but the operator must call again).
+        The diagnostics tell whether it took: repeat until both say so."""
         from std_srvs.srv import Trigger
-        return self.call(Trigger, topics.ESTOP_RESET, Trigger.Request())
+        since = self.mark()
+        pending = list(nodes)
+        for k in range(1, attempts + 1):
+            res = self.call(Trigger, topics.ESTOP_RESET, Trigger.Request())
+            assert res.success, res.message
+            for n in list(pending):
+                try:
+                    self.status(n, lambda st: 'e-stop reset' in st.message, since, timeout=2.0)
+                    pending.remove(n)
+                except TimeoutError:
+                    pass
+            if not pending:
+                return k
+        raise AssertionError(f'{pending} still latched after {attempts} calls of {topics.ESTOP_RESET}\n'
+                             + self.graph.report())
 
     # -- invariants ---------------------------------------------------------------------------------
     def check_invariants(self):

@@ -136,11 +136,8 @@ def test_estop_latches_until_reset(rig):
     # detectable at the first step after the e-stop arrived: runs[3]
     for o in (ARM, TAU):
         F.assert_zero_within_50ms(rig.probe.by_stamp[o], runs[3][0], runs[3][0], runs[7][0])
-    since = rig.mark()
-    res = rig.reset_estop()
-    assert res.success, res.message
-    for node in (MANIP, PLAT):                    # one call clears both (they serve the same name)
-        rig.status(node, lambda st: 'e-stop reset' in st.message, since)
+    calls = rig.reset_estop()                     # until both report 'e-stop reset' (see Rig.reset_estop)
+    print(f'e-stop reset: {calls} call(s) of {topics.ESTOP_RESET} reached both controllers')
     _recovers(rig, runs[8:14])
     rig.check_invariants()
 
@@ -356,19 +353,34 @@ def test_sim_killed(rig):
     assert check and rig.check_invariants()
 
 
-SIM_SIGINT_BUG = ('wmm_sim/nodes/sim_node.py main(): EventsExecutor.spin_once raises "RuntimeError: Unable to '
-                  'convert call argument 0" while SIGINT shuts the context down (intermittent); main() only '
-                  'catches KeyboardInterrupt/ExternalShutdownException -> traceback. Sim owner to fix '
-                  '(catch RuntimeError when not rclpy.ok(), as wmm_control.nodes.common.run does)')
+SIM_SIGINT_BUG = ('wmm_sim/nodes/sim_node.py main() with --executor events: EventsExecutor.spin_once raises '
+                  '"RuntimeError: Unable to convert call argument 0" while SIGINT shuts the context down '
+                  '(intermittent) and main() only catches KeyboardInterrupt/ExternalShutdownException -> '
+                  'traceback. Sim owner to fix (catch RuntimeError when not rclpy.ok(), as '
+                  'wmm_control.nodes.common.run does)')
 
 
-@pytest.mark.xfail(reason=SIM_SIGINT_BUG, strict=False)
+def _start_sim_with(rig, k: int, executor):
+    if executor is None:
+        return _start_sim(rig, k)
+    proc = rig.graph.start('wmm_sim', 'sim', name=topics.SIM, label=f'sim_{k}', extra_args=['--executor', executor],
+                           params=dict(duration_s=60.0, control_rate_hz=50.0, sensors='ideal', startup_settle_s=0.2,
+                                       expect_subscribers=[f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2',
+                                                           f'{topics.WHEEL_ENCODERS}=1'],
+                                       expect_publishers=[f'{ARM}=1', f'{TAU}=1'],
+                                       series_path=str(rig.tmp / f'series_{k}.npz'),
+                                       stats_path=str(rig.tmp / f'stats_{k}.json')))
+    return proc
+
+
+@pytest.mark.parametrize('executor', [None, pytest.param('events', marks=pytest.mark.xfail(
+    reason=SIM_SIGINT_BUG, strict=False))], ids=['default_executor', 'events_executor'])
 @pytest.mark.fault_matrix(fault='the sim stopped with SIGINT mid-run (after a restart of the run)',
                           checked=f'exit 130, no traceback; controllers keep running; {INV}')
-def test_sim_sigint_mid_run(rig):
+def test_sim_sigint_mid_run(rig, executor):
     for d in rig.probe.by_stamp.values():
         d.clear()
-    sim = _start_sim(rig, 2)
+    sim = _start_sim_with(rig, 2 if executor is None else 3, executor)
     _live_sim_steps(rig, 20)
     code = sim.stop()
     rig.killed.append(sim)
