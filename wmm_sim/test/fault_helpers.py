@@ -161,11 +161,21 @@ class Rig:
                                 params={'output': str(bag), 'topics': RECORDED, 'report_period_s': 0.2,
                                         'flush_period_s': 0.1})
 
-    def close(self):
+    def close(self, ghost_timeout: float = 30.0):
+        """Stop everything, then wait (bounded) until the SIGKILLed nodes have left the DDS graph:
+        their endpoints live on until the participant lease expires, and the next test module of
+        the session must not count a ghost subscriber as a match."""
         try:
-            self.node.destroy_node()
-        finally:
             self.graph.stop_all()
+            names = {topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER, topics.RECORDER, topics.SIM}
+            deadline = time.monotonic() + ghost_timeout
+            while names & set(self.node.get_node_names()) and time.monotonic() < deadline:
+                self.probe.spin_once(0.1)
+            left = names & set(self.node.get_node_names())
+            if left:
+                print(f'fault matrix: ghost node(s) {sorted(left)} still in the DDS graph after {ghost_timeout} s')
+        finally:
+            self.node.destroy_node()
 
     def rejoin(self, timeout: float = 30.0) -> None:
         """Warm up a new run after a (re)start: re-publish a step's set (repeats are ignored by the
