@@ -1,23 +1,15 @@
 """Board emulators (ROS-free): protocol on a pty, streaming, firmware watchdog, faults, vanish, baud."""
-import importlib
 import math
 import os
-import sys
 import time
 
 import pytest
 
-# pytest's importlib mode registers the source folder wmm_sim/ as a namespace package: use the real one
-_mod = sys.modules.get('wmm_sim')
-if _mod is not None and getattr(_mod, '__file__', None) is None:
-    del sys.modules['wmm_sim']
-importlib.import_module('wmm_sim')
-
-from wmm_control.testing.graph import wait_until  # noqa: E402
-from wmm_drivers import conversions as C  # noqa: E402
-from wmm_drivers import protocol as P  # noqa: E402
-from wmm_drivers.serial_link import BoardLink, LinkError  # noqa: E402
-from wmm_sim import emulators as E  # noqa: E402
+from wmm_control.testing.graph import wait_until
+from wmm_drivers import conversions as C
+from wmm_drivers import protocol as P
+from wmm_drivers.serial_link import BoardLink, LinkError
+from wmm_sim import emulators as E
 
 
 class Host:

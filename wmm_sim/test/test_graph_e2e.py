@@ -17,14 +17,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:   # pytest importlib mode: see test_seams.py
-    sys.modules.pop('wmm_sim', None)
-    importlib.import_module('wmm_sim')
+import pytest
 
-import pytest  # noqa: E402
-
-from wmm_control import topics  # noqa: E402
-from wmm_sim import graph as G  # noqa: E402
+from wmm_control import topics
+from wmm_sim import graph as G
 
 DURATION = 12.0
 LAUNCH_FILE = Path(__file__).resolve().parents[1] / 'launch' / 'sim.launch.py'

@@ -1,19 +1,14 @@
 """make sim's command line (one sentence + valid values, exit 2), run directories and the --sweep."""
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import subprocess
 import sys
 
-if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:   # pytest importlib mode: see test_seams.py
-    sys.modules.pop('wmm_sim', None)
-    importlib.import_module('wmm_sim')
+import pytest
 
-import pytest  # noqa: E402
-
-from wmm_sim import run_sim  # noqa: E402
+from wmm_sim import run_sim
 
 
 @pytest.mark.parametrize('argv, words', [

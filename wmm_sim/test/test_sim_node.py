@@ -7,20 +7,13 @@ a complete series.
 """
 from __future__ import annotations
 
-import importlib
 import json
-import sys
-
-# pytest's importlib mode registers the source dir wmm_sim/ as a namespace package: use the real one
-if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:
-    sys.modules.pop('wmm_sim', None)
-    importlib.import_module('wmm_sim')
 
 import numpy as np
 import pytest
 
 from wmm_control import topics
-from wmm_sim.sim_core import load_series  # noqa: E402
+from wmm_sim.sim_core import load_series
 
 pytestmark = pytest.mark.graph
 

@@ -1,21 +1,15 @@
 """SimCore (the sim node's ROS-free core): step protocol, stamps, the series and its late signals."""
 from __future__ import annotations
 
-import importlib
 import math
-import sys
 from types import SimpleNamespace
 
-if getattr(sys.modules.get('wmm_sim'), '__file__', None) is None:   # pytest importlib mode: see test_seams.py
-    sys.modules.pop('wmm_sim', None)
-    importlib.import_module('wmm_sim')
+import numpy as np
+import pytest
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from wmm_sim.scenario import Scenario  # noqa: E402
-from wmm_sim.series import SIGNALS, validate_series  # noqa: E402
-from wmm_sim.sim_core import (NS, Command, SimCore, command_from_messages, load_series, save_series,  # noqa: E402
+from wmm_sim.scenario import Scenario
+from wmm_sim.series import SIGNALS, validate_series
+from wmm_sim.sim_core import (NS, Command, SimCore, command_from_messages, load_series, save_series,
                               stamp_ns)
 
 
