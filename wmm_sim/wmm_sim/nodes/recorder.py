@@ -318,10 +318,13 @@ class Recorder(Node):
 
 def spin(node: Recorder, executor) -> None:
     """Spin the recorder: drain the subscriptions in a tight loop, the executor for the rest (timers,
-    parameter services, new subscriptions' first message)."""
+    parameter services, new subscriptions' first message).
+
+    Idle, the executor blocks in its wait set (subscriptions, timers, services), which wakes it as soon
+    as anything arrives: a long timeout costs no latency. (A 2 ms poll here burnt ~half a core idle.)"""
     while rclpy.ok():
         taken = node.drain()
-        executor.spin_once(timeout_sec=0.0 if taken else 0.002)
+        executor.spin_once(timeout_sec=0.0 if taken else 0.1)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
