@@ -76,14 +76,21 @@ def run_graph(opts, tmp: Path, timeout_s: float) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out', required=True, help='JSON output path')
-    ap.add_argument('--quick', action='store_true', help='short runs (smoke test)')
+    ap.add_argument('--quick', action='store_true', help='short runs (smoke test: 3 s real time, 4 s / 1 s lockstep)')
+    ap.add_argument('--rt-duration', type=float, default=60.0,
+                    help='seconds of each real-time run (per rate and executor; issue: 60 s)')
+    ap.add_argument('--lockstep-duration', type=float, default=20.0,
+                    help='simulated seconds of the 100 Hz lockstep runs (500 Hz: a quarter of it)')
+    ap.add_argument('--rates', default='100,200,500', help='real-time control rates [Hz], comma-separated')
     a = ap.parse_args(argv)
 
     from wmm_control.testing.isolation import apply_local_dds_env
     from wmm_sim.graph import SimOptions
     domain = apply_local_dds_env()
-    rt_duration = 3.0 if a.quick else 10.0
-    lockstep_cases = {'100': 4.0 if a.quick else 20.0, '500': 1.0 if a.quick else 5.0}
+    rt_duration = 3.0 if a.quick else a.rt_duration
+    ls = 4.0 if a.quick else a.lockstep_duration
+    lockstep_cases = {'100': ls, '500': ls / 4.0}
+    rt_rates = [r.strip() for r in a.rates.split(',') if r.strip()]
     out = {'lockstep_rtf': {}, 'realtime': {}, 'executor_choice': 'events', 'ros_domain_id': domain}
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
@@ -117,7 +124,7 @@ def main(argv=None) -> int:
         out['lockstep_rtf_with_recorder'] = {'100': st['real_time_factor'], 'cpu_percent': st['cpu_percent']}
         print(f'lockstep  100 Hz + recorder: RTF {st["real_time_factor"]:.2f}', flush=True)
 
-        for rate in ('100', '200', '500'):
+        for rate in rt_rates:
             out['realtime'][rate] = {}
             for ex in ('events', 'single'):
                 st = run_graph(opts(duration_s=rt_duration, control_rate_hz=float(rate), realtime=True,
@@ -126,7 +133,7 @@ def main(argv=None) -> int:
                 out['realtime'][rate][ex] = {
                     'latency_ms': {'p50': lat['p50_ms'], 'p99': lat['p99_ms'], 'max': lat['max_ms'], 'n': lat['n']},
                     'missed_periods': st['missed_periods'], 'cpu_percent': st['cpu_percent'],
-                    'real_time_factor': st['real_time_factor']}
+                    'real_time_factor': st['real_time_factor'], 'duration_s': rt_duration}
                 print(f'realtime {rate:>4} Hz {ex:6s}: latency p50 {lat["p50_ms"]:.2f} p99 {lat["p99_ms"]:.2f} '
                       f'max {lat["max_ms"]:.2f} ms, missed {st["missed_periods"]}, cpu {st["cpu_percent"]}',
                       flush=True)

@@ -85,7 +85,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--out', help='write the JSON here')
     ap.add_argument('--rate', type=float, default=1000.0, help='steps per second (every topic once per step)')
-    ap.add_argument('--duration', type=float, default=10.0, help='seconds of publishing')
+    ap.add_argument('--duration', type=float, default=300.0, help='seconds of publishing (issue: 5 minutes)')
     ap.add_argument('--quick', action='store_true', help='3 s instead of --duration')
     ap.add_argument('--executor', choices=('single',), default='single', help="the recorder's executor")
     ap.add_argument('--publisher-report', help=argparse.SUPPRESS)

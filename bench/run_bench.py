@@ -54,7 +54,14 @@ def main(argv=None) -> int:
     parser.add_argument('--quick', action='store_true', help='fewer repetitions / shorter runs (smoke test)')
     parser.add_argument('--only', nargs='*', help='run only these benchmarks: ' + ', '.join(b[0] for b in BENCHMARKS))
     parser.add_argument('--out-dir', default=str(HERE), help='where results.json / results.md go')
+    parser.add_argument('--rt-duration', type=float, default=60.0,
+                        help='seconds of each real-time graph run, per rate (100/200/500 Hz) and executor')
+    parser.add_argument('--recorder-duration', type=float, default=300.0,
+                        help='seconds of the recorder run at the highest rate (1 kHz)')
     args = parser.parse_args(argv)
+    durations = {'graph': ['--rt-duration', str(args.rt_duration)],
+                 'recorder': ['--duration', str(args.recorder_duration)]}
+    t_start = time.monotonic()
 
     results = {'machine': machine_info(), 'benchmarks': {}, 'errors': {}}
     with tempfile.TemporaryDirectory() as tmp:
@@ -67,7 +74,8 @@ def main(argv=None) -> int:
                 print(f'bench: {key}: {script} missing', flush=True)
                 continue
             out = Path(tmp) / f'{key}.json'
-            cmd = [sys.executable, str(path), '--out', str(out), *extra] + (['--quick'] if args.quick else [])
+            cmd = ([sys.executable, str(path), '--out', str(out), *extra, *durations.get(key, [])]
+                   + (['--quick'] if args.quick else []))
             print(f'bench: {key}: {" ".join(cmd[1:])}', flush=True)
             t0 = time.monotonic()
             proc = subprocess.run(cmd, text=True)
@@ -78,6 +86,8 @@ def main(argv=None) -> int:
             data['bench_wall_s'] = round(time.monotonic() - t0, 1)
             results['benchmarks'][key] = data
 
+    results['machine']['bench_wall_s'] = round(time.monotonic() - t_start, 1)
+    results['machine']['quick'] = bool(args.quick)
     merged = flatten_top_level(results)
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -112,40 +122,91 @@ def flatten_top_level(results: dict) -> dict:
     return merged
 
 
+def _cpu_max_100hz(r):
+    """Largest CPU share [% of one core] of any process of the 100 Hz real-time runs (both executors)."""
+    runs = r['realtime']['100']
+    return max(v for ex in runs.values() for v in ex['cpu_percent'].values())
+
+
+def _rt(r, rate, field):
+    ex = r['realtime'][rate][r['executor_choice']]
+    return ex['latency_ms']['p99'] if field == 'p99' else ex[field]
+
+
+# (label, getter, target text, predicate, shortfall(v) -> text, why it is missed)
 TARGETS = [
-    # (label, getter, target description, predicate)
     ('manipulator controller step [us] (median)', lambda r: r['controller_step_us']['manipulator']['median'],
-     '<= 20', lambda v: v <= 20),
+     '<= 20', lambda v: v <= 20, lambda v: f'{v / 20:.1f}x too slow', 'pure Python maths'),
     ('platform controller step [us] (median)', lambda r: r['controller_step_us']['platform']['median'],
-     '<= 20', lambda v: v <= 20),
+     '<= 20', lambda v: v <= 20, lambda v: f'{v / 20:.1f}x too slow', 'pure Python maths'),
+    ('plant RK4 step at 1 kHz [us] (median)', lambda r: r['plant_step_us']['median'], '(info)',
+     None, None, ''),
     ('in-process sim at 1 kHz [x real time] (median)', lambda r: r['inprocess_rtf']['median'], '>= 50',
-     lambda v: v >= 50),
+     lambda v: v >= 50, lambda v: f'{50 / v:.1f}x short ({1e6 / v / 1000:.0f} us per 1 ms step, budget 20 us)',
+     'one step = plant RK4 + touch-contact Newton + ADC/driver conversions + estimator + two controllers + '
+     'a series row, each a few us of interpreted Python; no single hot spot is left (see the sim_core notes)'),
     ('lockstep graph at 100 Hz [x real time]', lambda r: r['lockstep_rtf']['100']['median'], '>= 20',
-     lambda v: v >= 20),
-    ('real time 500 Hz: p99 latency [ms]', lambda r: r['realtime']['500'][r['executor_choice']]['latency_ms']['p99'],
-     '<= 2', lambda v: v <= 2),
-    ('real time 500 Hz: missed periods', lambda r: r['realtime']['500'][r['executor_choice']]['missed_periods'],
-     '0', lambda v: v == 0),
+     lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)',
+     'each step is a DDS round trip through two controller processes (sensor set out, two commands back, '
+     'one waiting on the other\'s feedback); rclpy publish/take/executor dispatch cost ~50-100 us per '
+     'message in Python on 2 shared cores'),
+    ('lockstep graph at 500 Hz [x real time]', lambda r: r['lockstep_rtf']['500']['median'], '(info)',
+     None, None, ''),
+    ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,
+     lambda v: f'{v - 2:.2f} ms over', 'timer-triggered controllers wait up to one period (2 ms) for their '
+     'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '
+     'adds the rest'),
+    ('real time 500 Hz: missed periods', lambda r: _rt(r, '500', 'missed_periods'), '0', lambda v: v == 0,
+     lambda v: f'{v:g} missed', 'a step of the sim node (sample, 8 publishes, plant) plus the OS scheduling '
+     'of 4 processes on 2 cores exceeds the 2 ms period now and then'),
+    ('CPU per process at 100 Hz real time [% of a core] (max)', _cpu_max_100hz, '< 15',
+     lambda v: v < 15, lambda v: f'{v - 15:.1f} points over', 'rclpy executor wake-ups and per-message '
+     'Python (de)serialisation'),
     ('recorder drops at the highest rate', lambda r: r['recorder']['published'] - r['recorder']['received'],
-     '0', lambda v: v == 0),
+     '0', lambda v: v == 0, lambda v: f'{v:g} dropped', 'the recorder could not keep up (see per_topic)'),
     ('decoder [frames/s]', lambda r: r['decoder_frames_per_s']['median'], '>= 10x highest sensor rate (5000)',
-     lambda v: v >= 5000),
+     lambda v: v >= 5000, lambda v: f'{5000 / v:.1f}x short', 'pure Python COBS/CRC'),
 ]
 
 
 def render_markdown(r: dict) -> str:
     m = r['machine']
+    quick = ' QUICK RUN (smoke test, short durations: not the figures of record).' if m.get('quick') else ''
     lines = [f"# Benchmarks ({m['date_utc']})", '',
              f"Machine: {m.get('cpu_model', m['machine'])}, {m['cpus']} cores; Python {m['python']}; "
-             f"ROS 2 {m['ros_distro']} (rclpy {m['rclpy']}, {m['rmw']}). Figures compare only within this run.", '',
-             '| figure | measured | target | met |', '|---|---|---|---|']
-    for label, get, target, ok in TARGETS:
+             f"ROS 2 {m['ros_distro']} (rclpy {m['rclpy']}, {m['rmw']}). Figures compare only within this run. "
+             f"Whole bench: {m.get('bench_wall_s', '?')} s wall.{quick}", '',
+             '| figure | measured | target | met | shortfall | why |', '|---|---|---|---|---|---|']
+    for label, get, target, ok, short, why in TARGETS:
         try:
             v = get(r)
-        except (KeyError, TypeError):
-            lines.append(f'| {label} | not measured | {target} | - |')
+        except (KeyError, TypeError, ValueError):
+            lines.append(f'| {label} | not measured | {target} | - | | |')
             continue
-        lines.append(f'| {label} | {v:.4g} | {target} | {"yes" if ok(v) else "NO"} |')
+        if ok is None:
+            lines.append(f'| {label} | {v:.4g} | {target} | | | |')
+        elif ok(v):
+            lines.append(f'| {label} | {v:.4g} | {target} | yes | | |')
+        else:
+            lines.append(f'| {label} | {v:.4g} | {target} | NO | {short(v)} | {why} |')
+    rt = r.get('realtime') or {}
+    if rt:
+        lines += ['', '## Real time per rate and controller executor', '',
+                  '| rate [Hz] | executor | latency p50 / p99 / max [ms] | missed periods | CPU [% of a core] |',
+                  '|---|---|---|---|---|']
+        for rate, per_ex in rt.items():
+            for ex, d in per_ex.items():
+                lat = d['latency_ms']
+                cpu = ', '.join(f'{k} {v:g}' for k, v in sorted(d.get('cpu_percent', {}).items()))
+                lines.append(f"| {rate} | {ex} | {_f(lat['p50'])} / {_f(lat['p99'])} / {_f(lat['max'])} | "
+                             f"{d['missed_periods']} | {cpu} |")
+    ls = r.get('lockstep_rtf') or {}
+    if ls:
+        lines += ['', '## Lockstep real-time factor', '', '| rate [Hz] | RTF (median) | runs | round trip p50 [ms] |',
+                  '|---|---|---|---|']
+        for rate, d in ls.items():
+            rtt = (d.get('round_trip_ms') or {}).get('p50_ms')
+            lines.append(f"| {rate} | {d['median']:.3g} | {', '.join(f'{x:.3g}' for x in d['runs'])} | {_f(rtt)} |")
     if r.get('errors'):
         lines += ['', 'Benchmarks that failed to run: ' + ', '.join(f'{k} ({v})' for k, v in r['errors'].items())]
     for bench, data in r['raw'].items():
@@ -153,6 +214,10 @@ def render_markdown(r: dict) -> str:
         if notes:
             lines += ['', f'**{bench}**: {notes}']
     return '\n'.join(lines) + '\n'
+
+
+def _f(x) -> str:
+    return '-' if x is None else f'{x:.3g}'
 
 
 if __name__ == '__main__':
