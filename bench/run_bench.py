@@ -143,8 +143,9 @@ TARGETS = [
      None, None, ''),
     ('in-process sim at 1 kHz [x real time] (median)', lambda r: r['inprocess_rtf']['median'], '>= 50',
      lambda v: v >= 50, lambda v: f'{50 / v:.1f}x short ({1e6 / v / 1000:.0f} us per 1 ms step, budget 20 us)',
-     'one step = plant RK4 + touch-contact Newton + ADC/driver conversions + estimator + two controllers + '
-     'a series row, each a few us of interpreted Python; no single hot spot is left (see the sim_core notes)'),
+     lambda r: 'every part of a step is a few us of interpreted Python and none dominates; measured share '
+     '[%]: ' + ', '.join(f'{k} {v:g}' for k, v in r['raw']['sim_core']['inprocess_step_share_percent'].items())
+     + ' (sensors = contact Newton + the drivers\' ADC/joint conversions, kept for fidelity)'),
     ('lockstep graph at 100 Hz [x real time]', lambda r: r['lockstep_rtf']['100']['median'], '>= 20',
      lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)',
      'each step is a DDS round trip through two controller processes (sensor set out, two commands back, '
@@ -188,6 +189,10 @@ def render_markdown(r: dict) -> str:
         elif ok(v):
             lines.append(f'| {label} | {v:.4g} | {target} | yes | | |')
         else:
+            try:
+                why = why(r) if callable(why) else why
+            except (KeyError, TypeError):
+                why = 'see the notes'
             lines.append(f'| {label} | {v:.4g} | {target} | NO | {short(v)} | {why} |')
     rt = r.get('realtime') or {}
     if rt:
