@@ -153,17 +153,21 @@ class ClosedLoop:
         # --- record t_k ---
         pose = plant.platform_pose
         v, w = plant.platform_velocity()
-        held = rates if plant.config.servo == 'ideal' else plant.theta_dot
-        mr = plant.config.max_joint_rate
-        held = tuple(max(-mr, min(mr, x)) for x in held)
+        cfg = plant.config
+        h1, h2, h3 = rates if cfg.servo == 'ideal' else plant.theta_dot
+        mr = cfg.max_joint_rate
+        held = (max(-mr, min(mr, h1)), max(-mr, min(mr, h2)), max(-mr, min(mr, h3)))
         vx, vy, w_E = kinematics.torch_world_velocity(pose, v, w, plant.theta, held, g)
         th_R = truth.ref_pose[2]
         v_E = vx * math.cos(th_R) + vy * math.sin(th_R)
         e_mb = (pc.e4, pc.e5, pc.e6) if pc is not None else platform_error(js.angles, g)
         th = plant.theta
-        m_lim = plant.config.max_wheel_torque
+        m_lim = cfg.max_wheel_torque
+        te = frame.touch.e
+        ws = plant.wheel_speeds
+        ref = truth.ref_pose
         row = {
-            't': t, 'e1': frame.touch.e[0], 'e2': frame.touch.e[1], 'e3': frame.touch.e[2],
+            't': t, 'e1': te[0], 'e2': te[1], 'e3': te[2],
             'e_valid': frame.touch.valid,
             'e1_true': truth.e1, 'e2_true': truth.e2, 'e3_true': truth.e3, 'in_contact': truth.in_contact,
             'e4': e_mb[0], 'e5': e_mb[1], 'e6': e_mb[2],
@@ -174,10 +178,10 @@ class ClosedLoop:
             'th1_dot': rates[0], 'th2_dot': rates[1], 'th3_dot': rates[2],
             'v_P': v, 'w_P': w, 'v_P_est': v_est, 'w_P_est': w_est,
             'X_P': pose[0], 'Y_P': pose[1], 'Phi_P': pose[2],
-            'w_rw': plant.wheel_speeds[0], 'w_lw': plant.wheel_speeds[1],
+            'w_rw': ws[0], 'w_lw': ws[1],
             'tau_rw': tau[0], 'tau_lw': tau[1],
             'v_E': v_E, 'w_E': w_E, 'X_E': torch[0], 'Y_E': torch[1], 'Phi_E': torch[2],
-            'X_R': truth.ref_pose[0], 'Y_R': truth.ref_pose[1], 's_R': truth.s,
+            'X_R': ref[0], 'Y_R': ref[1], 's_R': truth.s,
             'arm_saturated': bool(mc.saturated) if mc else False,
             'near_singular': bool(mc.near_singular) if mc else False,
             'wheel_saturated': bool(pc is not None and pc.saturated) or abs(tau[0]) > m_lim

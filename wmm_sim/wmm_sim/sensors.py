@@ -213,6 +213,8 @@ class SensorSuite:
         self.config = config
         self.geometry = geometry or TouchSensorGeometry.from_calibration(touch_cal)
         self._rng = random.Random(config.seed)     # plain floats: numpy per sample costs more
+        self._gauss = self._rng.gauss
+        self._noise = config.adc_noise_counts
         self.estimate_joint_rates = True           # the closed loop does not read them
         self._rates = conv.JointRateEstimator(self.joint_cal.rate_window_s)
         self._queue: Deque[SensorFrame] = deque()
@@ -241,14 +243,16 @@ class SensorSuite:
                 if not chk.in_range:
                     reading = reading._replace(in_range=False, reason=chk.reason)
         else:
-            n = self.config.adc_noise_counts
-            vals = [c.angle_rotary_1, c.angle_rotary_2, c.d_e]
+            n = self._noise
+            a1, a2, de = c.angle_rotary_1, c.angle_rotary_2, c.d_e
             if n > 0:
-                # noise in value units: one count of each pot times a Gaussian in counts
-                gains = (cal.rotary_1_gain, cal.rotary_2_gain, cal.linear_gain)
-                gauss = self._rng.gauss
-                vals = [v + gauss(0.0, n) * gain for v, gain in zip(vals, gains)]
-            adc = conv.adc_from_touch(vals[0], vals[1], vals[2], cal)
+                # noise in value units: one count of each pot times a Gaussian in counts (drawn in
+                # this order: rotary 1, rotary 2, linear; unrolled, it runs every step)
+                gauss = self._gauss
+                a1 = a1 + gauss(0.0, n) * cal.rotary_1_gain
+                a2 = a2 + gauss(0.0, n) * cal.rotary_2_gain
+                de = de + gauss(0.0, n) * cal.linear_gain
+            adc = conv.adc_from_touch(a1, a2, de, cal)
             reading = conv.touch_sensor_from_adc(*adc, cal)
         e = conv.tracking_error_from_reading(reading, cal) if reading.in_range else (0.0, 0.0, 0.0)
         return TouchSample(tuple(adc), reading, tuple(e), bool(reading.in_range)), c
