@@ -353,11 +353,7 @@ def test_sim_killed(rig):
     assert check and rig.check_invariants()
 
 
-SIM_SIGINT_BUG = ('wmm_sim/nodes/sim_node.py main() with --executor events: EventsExecutor.spin_once raises '
-                  '"RuntimeError: Unable to convert call argument 0" while SIGINT shuts the context down '
-                  '(intermittent) and main() only catches KeyboardInterrupt/ExternalShutdownException -> '
-                  'traceback. Sim owner to fix (catch RuntimeError when not rclpy.ok(), as '
-                  'wmm_control.nodes.common.run does)')
+# (the sim's SIGINT traceback with --executor events, reported by this row, is fixed in 549e8a7)
 
 
 def _start_sim_with(rig, k: int, executor):
@@ -373,8 +369,7 @@ def _start_sim_with(rig, k: int, executor):
     return proc
 
 
-@pytest.mark.parametrize('executor', [None, pytest.param('events', marks=pytest.mark.xfail(
-    reason=SIM_SIGINT_BUG, strict=False))], ids=['default_executor', 'events_executor'])
+@pytest.mark.parametrize('executor', [None, 'events'], ids=['default_executor', 'events_executor'])
 @pytest.mark.fault_matrix(fault='the sim stopped with SIGINT mid-run (after a restart of the run)',
                           checked=f'exit 130, no traceback; controllers keep running; {INV}')
 def test_sim_sigint_mid_run(rig, executor):
