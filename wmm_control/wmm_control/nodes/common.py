@@ -646,7 +646,12 @@ def run(node_cls, argv: Optional[Sequence[str]] = None) -> int:
         pass
     except RuntimeError:
         # rclpy 7.1.6's EventsExecutor.spin_once can raise a pybind11 conversion RuntimeError while
-        # SIGINT/SIGTERM shuts the context down; that is the shutdown we asked for, not a crash
+        # SIGINT/SIGTERM shuts the context down; that is the shutdown we asked for, not a crash. The
+        # error can come just BEFORE rclpy.ok() turns false (seen on the sim node), so give the
+        # shutdown a moment to complete before calling it a real error.
+        deadline = time.monotonic() + 1.0
+        while rclpy.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
         if rclpy.ok():
             raise
     finally:
