@@ -180,6 +180,18 @@ class _Replayer:
                                      QoSProfile(depth=1000))
         self._clock = Clock()
 
+    def restamped(self, items: List[Tuple[str, bytes]]):
+        """A function t_ns -> the same sensor set with every header stamped t_ns."""
+        from rclpy.serialization import deserialize_message
+        msgs = [(topic, deserialize_message(data, self.pubs[topic].msg_type)) for topic, data in items]
+
+        def at(t_ns: int):
+            sec, nsec = divmod(t_ns, 1_000_000_000)
+            for _, m in msgs:
+                m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+            return msgs
+        return at
+
     def publish_step(self, t_ns: int, items: List[Tuple[str, bytes]]) -> None:
         self._clock.clock.sec, self._clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
         self.clock_pub.publish(self._clock)
@@ -223,6 +235,25 @@ def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: floa
                    and node.count_subscribers(T.PLATFORM_MOTION) >= 2
                    and node.count_subscribers(T.ARM_JOINT_VELOCITY_CMD) >= 2,
                    start_timeout, 'the controllers to connect (discovery)')
+        # Close the loop before the real run: discovery is pairwise, so the graph API above cannot show
+        # that each controller's feedback writer already matched the other's reader, and a lost
+        # feedback message stalls the lockstep. Step the first sensor set at stamps after the bag's
+        # end until both answer with live (not safe-stop) commands; the real run's earlier stamps then
+        # restart both nodes with fresh state (wmm_control.nodes.common: stamps going back).
+        warm_ns, dt_ns = inp.steps[-1] + 10 * 1_000_000_000, 10_000_000
+        first = rep.restamped(inp.sensors[inp.steps[0]])
+        good, deadline = 0, time.monotonic() + start_timeout
+        while good < 3:
+            rep.publish_step(warm_ns, first(warm_ns))
+            spin_until(lambda: all(warm_ns in rep.got[c] for c in COMMAND_TOPICS), step_timeout,
+                       'the controllers to answer the warm-up steps')
+            live = all(not getattr(rep.got[c][warm_ns], 'safe_stop', False) for c in COMMAND_TOPICS)
+            good = good + 1 if live else 0
+            warm_ns += dt_ns
+            if time.monotonic() > deadline:
+                raise BagError('the controllers keep answering the warm-up with safe_stop\n' + graph.report(15))
+        for c in COMMAND_TOPICS:
+            rep.got[c].clear()
         for k, t in enumerate(inp.steps):
             rep.publish_step(t, inp.sensors[t])
             spin_until(lambda: all(t in rep.got[c] for c in COMMAND_TOPICS), step_timeout,
