@@ -110,6 +110,23 @@ def in_process():
 
 
 @pytest.mark.graph
+def _check_subscribers_column(ros_node, ros_graph, node_names):
+    """The topic table's subscribers column (wmm_control.topics) is what the live graph subscribes."""
+    import re
+    from wmm_control.testing.graph import wait_until
+    names = set(node_names) - {topics.RECORDER}          # the recorder takes everything (not listed)
+    checked = [t for t in topics.TOPICS if t.name != topics.CLOCK]   # /clock: every use_sim_time node
+    expected = {(t.name, n) for t in checked for n in names
+                if re.search(rf'(?<![\w/]){re.escape(n)}(?![\w/])', ' '.join(t.subscribers))}
+
+    def live():
+        return {(t.name, i.node_name) for t in checked
+                for i in ros_node.node.get_subscriptions_info_by_topic(t.name) if i.node_name in names}
+    wait_until(lambda: expected <= live(), 30, ros_node.spin, 'the listed subscribers',
+               on_timeout=lambda: f'missing {sorted(expected - live())}\n' + ros_graph.report())
+    assert live() == expected, f'subscribed but not in the table: {sorted(live() - expected)}'
+
+
 def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_process, request):
     from wmm_sim.metrics import METRIC_KEYS
     from wmm_sim.run_sim import report
@@ -124,6 +141,7 @@ def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_proc
     ros_node.wait_for_topics(G.graph_topics(specs), timeout=60, graph=ros_graph)
     sim = procs[topics.SIM]
     from wmm_control.testing.graph import wait_until
+    _check_subscribers_column(ros_node, ros_graph, {s.name for s in specs})
     wait_until(lambda: not sim.alive(), 180, ros_node.spin, 'the sim to finish the weld',
                on_timeout=ros_graph.report)
     assert sim.popen.returncode == 0, ros_graph.report()
