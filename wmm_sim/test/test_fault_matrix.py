@@ -353,12 +353,6 @@ def test_sim_killed(rig):
     assert check and rig.check_invariants()
 
 
-SIM_SIGINT_BUG = ('wmm_sim/nodes/sim_node.py main() with --executor events: EventsExecutor.spin_once raises '
-                  '"RuntimeError: Unable to convert call argument 0" on SIGINT (intermittent); the 549e8a7 guard '
-                  're-raises because rclpy.ok() is still True at that instant -> traceback, exit 1. Sim owner '
-                  'to fix (wait briefly for the shutdown, as wmm_control.nodes.common.run does)')
-
-
 def _start_sim_with(rig, k: int, executor):
     if executor is None:
         return _start_sim(rig, k)
@@ -372,8 +366,7 @@ def _start_sim_with(rig, k: int, executor):
     return proc
 
 
-@pytest.mark.parametrize('executor', [None, pytest.param('events', marks=pytest.mark.xfail(
-    reason=SIM_SIGINT_BUG, strict=False))], ids=['default_executor', 'events_executor'])
+@pytest.mark.parametrize('executor', [None, 'events'], ids=['default_executor', 'events_executor'])
 @pytest.mark.fault_matrix(fault='the sim stopped with SIGINT mid-run (after a restart of the run)',
                           checked=f'exit 130, no traceback; controllers keep running; {INV}')
 def test_sim_sigint_mid_run(rig, executor):

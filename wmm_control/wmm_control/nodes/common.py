@@ -66,6 +66,19 @@ class ConfigError(Exception):
     """A parameter given at start is unusable; main() prints it as one line and exits non-zero."""
 
 
+def shutdown_in_progress(wait_s: float = 1.0) -> bool:
+    """True when rclpy's context is shutting down (SIGINT/SIGTERM), waiting up to ``wait_s`` for it.
+
+    rclpy 7.1.6's EventsExecutor.spin_once can raise a pybind11 conversion RuntimeError while the
+    signal handler shuts the context down -- that is the shutdown we asked for, not a crash -- and the
+    error can come just BEFORE rclpy.ok() turns false, so give the shutdown a moment to complete.
+    """
+    deadline = time.monotonic() + wait_s
+    while rclpy.ok() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return not rclpy.ok()
+
+
 def stamp_ns(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
 
@@ -645,14 +658,7 @@ def run(node_cls, argv: Optional[Sequence[str]] = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # rclpy 7.1.6's EventsExecutor.spin_once can raise a pybind11 conversion RuntimeError while
-        # SIGINT/SIGTERM shuts the context down; that is the shutdown we asked for, not a crash. The
-        # error can come just BEFORE rclpy.ok() turns false (seen on the sim node), so give the
-        # shutdown a moment to complete before calling it a real error.
-        deadline = time.monotonic() + 1.0
-        while rclpy.ok() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        if rclpy.ok():
+        if not shutdown_in_progress():
             raise
     finally:
         if node is not None:

@@ -48,6 +48,7 @@ class LockstepProbe:
     def __init__(self, node, executor=None):
         self.node = node
         self.executor = executor
+        self.resend_s = 1.0      # step(): re-publish an unanswered sensor set after this long (wall)
         q = topics.QOS_DEPTH
         self.pub_error = node.create_publisher(TrackingError, topics.TRACKING_ERROR, q)
         self.pub_joints = node.create_publisher(JointState, topics.JOINT_STATES, q)
@@ -165,9 +166,22 @@ class LockstepProbe:
 
     def step(self, t_ns: int, s: SensorSet, outputs: Iterable[str] = COMMANDS, timeout: float = 10.0,
              report=None) -> dict:
-        """Publish one sensor set and wait for the outputs stamped the same."""
-        self.publish(t_ns, s)
-        return self.wait(t_ns, outputs, timeout, report)
+        """Publish one sensor set and wait for the outputs stamped the same.
+
+        The set is re-published every ``resend_s`` while unanswered, as the sim does: a set lost to
+        discovery (a reader not yet matched to our writer) must not stall the test; the controllers
+        compute a stamp once and ignore repeats.
+        """
+        outputs = tuple(outputs)
+        deadline = time.monotonic() + timeout
+        while True:
+            self.publish(t_ns, s)
+            try:
+                return self.wait(t_ns, outputs, min(self.resend_s, max(0.0, deadline - time.monotonic())),
+                                 report)
+            except TimeoutError:
+                if time.monotonic() >= deadline:
+                    raise
 
     def latest_status(self, node_name: str):
         """The newest DiagnosticStatus of ``node_name`` received so far (or None)."""

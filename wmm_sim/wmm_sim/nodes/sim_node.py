@@ -56,6 +56,7 @@ from wmm_msgs.msg import (JointVelocityCommand, PlatformError, TouchSensorRaw, T
 from geometry_msgs.msg import TwistStamped
 
 from wmm_control import topics
+from wmm_control.nodes.common import shutdown_in_progress
 from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_series
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -742,9 +743,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             try:
                 executor.spin_once(timeout_sec=0.1)
             except RuntimeError:
-                # rclpy 7.1.6's EventsExecutor raises a RuntimeError when SIGINT shuts the context down
-                # under it: that is the requested shutdown, anything else is a real error
-                if rclpy.ok():
+                # rclpy 7.1.6's EventsExecutor under SIGINT: the requested shutdown, not a crash
+                if not shutdown_in_progress():
                     raise
         if done.done():
             code = node.exit_code
