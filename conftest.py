@@ -6,6 +6,7 @@
 # and shadow the real ones from the colcon workspace.
 import wmm_control  # noqa: F401
 import wmm_drivers  # noqa: F401
+import wmm_msgs.msg  # noqa: F401
 import wmm_sim  # noqa: F401
 
 pytest_plugins = ['wmm_control.testing.pytest_plugin']
