@@ -146,10 +146,16 @@ class Rig:
         self.probe = LockstepProbe(self.node)
         self.killed: List[object] = []          # processes killed on purpose
         self.bags: List[Path] = []
-        self.ctrl = {exe: self.start_controller(exe) for exe in (MANIP, PLAT)}
-        self.recorder = self.start_recorder()
-        self.probe.wait_connected(report=self.graph.report)
-        self.probe.warm_up(new_run_start(), SensorSet(e=(0.004, 0.006, -0.1)), report=self.graph.report)
+        try:
+            self.ctrl = {exe: self.start_controller(exe) for exe in (MANIP, PLAT)}
+            self.recorder = self.start_recorder()
+            self.probe.wait_connected(report=self.graph.report)
+            self.probe.warm_up(new_run_start(), SensorSet(e=(0.004, 0.006, -0.1)), report=self.graph.report)
+        except BaseException:
+            # the fixture's teardown never runs when set-up fails: never leave processes behind
+            self.graph.stop_all()
+            self.node.destroy_node()
+            raise
 
     def start_controller(self, exe: str):
         return self.graph.start('wmm_control', exe, name=exe, params=CTRL_PARAMS)
