@@ -58,7 +58,14 @@ def main(argv=None) -> int:
                         help='seconds of each real-time graph run, per rate (100/200/500 Hz) and executor')
     parser.add_argument('--recorder-duration', type=float, default=300.0,
                         help='seconds of the recorder run at the highest rate (1 kHz)')
+    parser.add_argument('--render-only', action='store_true',
+                        help='re-render results.md from the existing results.json (no measurement)')
     args = parser.parse_args(argv)
+    if args.render_only:
+        merged = json.loads((Path(args.out_dir) / 'results.json').read_text())
+        (Path(args.out_dir) / 'results.md').write_text(render_markdown(merged))
+        print(render_markdown(merged))
+        return 0
     durations = {'graph': ['--rt-duration', str(args.rt_duration)],
                  'recorder': ['--duration', str(args.recorder_duration)]}
     t_start = time.monotonic()
@@ -167,6 +174,10 @@ TARGETS = [
      '0', lambda v: v == 0, lambda v: f'{v:g} dropped', 'the recorder could not keep up (see per_topic)'),
     ('decoder [frames/s]', lambda r: r['decoder_frames_per_s']['median'], '>= 10x highest sensor rate (5000)',
      lambda v: v >= 5000, lambda v: f'{5000 / v:.1f}x short', 'pure Python COBS/CRC'),
+    ('driver latency, board sample -> ROS topic, p99 [ms]', lambda r: r['driver_latency_ms']['p99'], '< 2',
+     lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over',
+     'the emulated board (a Python process on a pseudo-terminal) and the driver share 2 cores: the tail is '
+     'scheduling of the reader thread and the executor, the median is about 1 ms'),
 ]
 
 
