@@ -22,6 +22,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T
 from wmm_control.graph_spec import NodeSpec
+from wmm_sim.scenario import Scenario
 
 PACKAGE = 'wmm_sim'
 SIM_SENSOR_TOPICS = (T.TOUCH_SENSOR_RAW, T.TRACKING_ERROR, T.JOINT_STATES, T.WHEEL_ENCODERS, T.ODOM)
@@ -59,14 +60,15 @@ RECORDED_TOPICS = tuple(dict.fromkeys([t.name for t in T.TOPICS if t.name.starts
 class SimOptions:
     """What ``make sim`` / ``sim.launch.py`` let the user choose (the scenario fields + how to run)."""
 
-    seam: str = 'straight_arc_1m'
-    duration_s: float = 60.0
-    profile: str = 'production'
-    ic: str = 'table2'
-    control_rate_hz: float = 100.0
-    sensors: str = 'quantised'
-    disturbance: str = 'none'
-    seed: int = 0
+    # the scenario's defaults are Scenario's (one source of truth)
+    seam: str = Scenario.seam
+    duration_s: float = Scenario.duration_s
+    profile: str = Scenario.profile
+    ic: str = Scenario.ic
+    control_rate_hz: float = Scenario.control_rate_hz
+    sensors: str = Scenario.sensors
+    disturbance: str = Scenario.disturbance
+    seed: int = Scenario.seed
     realtime: bool = False
     hil: bool = False
     bag_dir: Optional[str] = None        # record a bag here (None: no recorder)
