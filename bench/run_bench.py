@@ -181,6 +181,26 @@ TARGETS = [
 ]
 
 
+def executor_verdict(rt: dict) -> str:
+    """Which controller executor the product uses, and why, from this run's real-time figures."""
+    wins, rows = 0, []
+    for rate, per_ex in rt.items():
+        if {'events', 'single'} <= set(per_ex):
+            e, s = per_ex['events'], per_ex['single']
+            better = e['latency_ms']['p99'] <= s['latency_ms']['p99']
+            wins += better
+            rows.append(f"{rate} Hz: p99 {e['latency_ms']['p99']:.2f} vs {s['latency_ms']['p99']:.2f} ms, "
+                        f"missed {e['missed_periods']} vs {s['missed_periods']}")
+    if not rows:
+        return 'Executor: only one executor was measured.'
+    verdict = 'events' if wins * 2 > len(rows) else 'single'
+    return (f'Executor (events vs single, controllers): {"; ".join(rows)} -> {verdict} has the lower p99 '
+            f'latency at {max(wins, len(rows) - wins)} of {len(rows)} rates. The controllers default to rclpy.experimental.EventsExecutor (driven by spin_once: its '
+            'spin() stalls in rclpy 7.1.6); the sim node keeps SingleThreadedExecutor because the '
+            'EventsExecutor occasionally stopped delivering its callbacks in the lockstep loop (a hung '
+            'weld is worse than a few per cent of speed; see lockstep RTF per sim executor in results.json).')
+
+
 def render_markdown(r: dict) -> str:
     m = r['machine']
     quick = ' QUICK RUN (smoke test, short durations: not the figures of record).' if m.get('quick') else ''
@@ -216,6 +236,7 @@ def render_markdown(r: dict) -> str:
                 cpu = ', '.join(f'{k} {v:g}' for k, v in sorted(d.get('cpu_percent', {}).items()))
                 lines.append(f"| {rate} | {ex} | {_f(lat['p50'])} / {_f(lat['p99'])} / {_f(lat['max'])} | "
                              f"{d['missed_periods']} | {cpu} |")
+        lines += ['', executor_verdict(rt)]
     ls = r.get('lockstep_rtf') or {}
     if ls:
         lines += ['', '## Lockstep real-time factor', '', '| rate [Hz] | RTF (median) | runs | round trip p50 [ms] |',
