@@ -479,26 +479,17 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ commands
     def _on_arm(self, msg: JointVelocityCommand) -> None:
-        now = time.monotonic()
-        self._latencies.append(now - self._published_wall)
-        if self.mode != 'lockstep':
-            self._arm = msg
-            return
-        if self._wait_t is None or self.finished:
-            return
-        st = msg.header.stamp
-        if st.sec * NS + st.nanosec != self._wait_t:
-            self.ignored_commands += 1
-            return
-        self._arm = msg
-        if self._base is not None:
-            self._lockstep_complete(now)
+        self._on_command('_arm', '_base', msg)
 
     def _on_base(self, msg: WheelTorqueCommand) -> None:
+        self._on_command('_base', '_arm', msg)
+
+    def _on_command(self, mine: str, other: str, msg) -> None:
+        """Hold a controller's command; in lockstep only the one stamped t_k, and the set completes the step."""
         now = time.monotonic()
         self._latencies.append(now - self._published_wall)
         if self.mode != 'lockstep':
-            self._base = msg
+            setattr(self, mine, msg)
             return
         if self._wait_t is None or self.finished:
             return
@@ -506,8 +497,8 @@ class SimNode(Node):
         if st.sec * NS + st.nanosec != self._wait_t:
             self.ignored_commands += 1
             return
-        self._base = msg
-        if self._arm is not None:
+        setattr(self, mine, msg)
+        if getattr(self, other) is not None:
             self._lockstep_complete(now)
 
     def _lockstep_complete(self, now: float) -> None:
