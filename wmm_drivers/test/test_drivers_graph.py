@@ -4,11 +4,11 @@ The emulators run as threads in the test process (their device-model API sets th
 reads the applied motor outputs); each driver is its own process started by ``ros_graph``.
 """
 import math
-import time
 
 import pytest
 
 from wmm_control import topics
+from wmm_control.testing.graph import DiagnosticsWatch as Diag
 from wmm_control.testing.graph import wait_until
 
 pytestmark = pytest.mark.graph
@@ -25,50 +25,6 @@ FAST = {'reconnect_backoff_min_s': 0.1, 'reconnect_backoff_max_s': 0.5, 'diagnos
 
 def msg_type(topic):
     return topics.message_class(topics.TOPIC_BY_NAME[topic].type)
-
-
-class Diag:
-    """Collects /diagnostics statuses of one node."""
-
-    def __init__(self, probe, node_name):
-        from diagnostic_msgs.msg import DiagnosticArray
-        self.probe, self.prefix, self.statuses = probe, node_name + ':', []
-        probe.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._cb, 50)
-
-    def _cb(self, arr):
-        self.statuses += [s for s in arr.status if s.name.startswith(self.prefix)]
-
-    def last(self):
-        return self.statuses[-1] if self.statuses else None
-
-    def value(self, key, status=None):
-        st = status or self.last()
-        return None if st is None else {kv.key: kv.value for kv in st.values}.get(key)
-
-    def wait(self, pred, what, graph, timeout=20.0):
-        """The first status received from now on that satisfies ``pred``."""
-        start = len(self.statuses)
-        found = []
-
-        def ok():
-            found.extend(s for s in self.statuses[start:] if pred(s))
-            return bool(found)
-        wait_until(ok, timeout, self.probe.spin, what,
-                   on_timeout=lambda: f'last status: {self.last()}\n' + graph.report())
-        return found[0]
-
-
-@pytest.fixture
-def emulators(tmp_path):
-    made = []
-
-    def make(cls, **kw):
-        emu = cls(**kw).start()
-        made.append(emu)
-        return emu
-    yield make
-    for emu in made:
-        emu.stop()
 
 
 def test_touch_driver_publishes_eq48_and_flags_lost_contact(ros_graph, ros_node, emulators, tmp_path):
@@ -112,9 +68,9 @@ def test_wire_faults_counted_and_nothing_invalid_published(ros_graph, ros_node, 
     emu.inject('bad_crc', count=5)
     emu.inject('truncated', count=5)
     emu.inject('garbage', count=5)
-    st = diag.wait(lambda s: int(diag.value('frames_rejected', s) or 0) >= 10
-                   and int(diag.value('rejected_crc', s) or 0) >= 5, 'rejected frames in diagnostics', ros_graph)
-    assert diag.value('state', st) == 'active'
+    st = diag.wait(lambda s: int(Diag.value(s, 'frames_rejected') or 0) >= 10
+                   and int(Diag.value(s, 'rejected_crc') or 0) >= 5, 'rejected frames in diagnostics', ros_graph)
+    assert Diag.value(st, 'state') == 'active'
     n = len(errs)
     wait_until(lambda: len(errs) > n + 5, 10, ros_node.spin, 'data after the faults')
     # every published value is the one the board measured: nothing corrupted got through
@@ -155,7 +111,7 @@ def test_port_vanishes_zero_motors_error_and_reconnect(ros_graph, ros_node, emul
     wait_until(lambda: not emu.vanished, 10, ros_node.spin, 'port back')
     # commands keep flowing: the driver must reconnect by itself and the board must see them again
     drive_until(lambda: emu.last_command() == pytest.approx((0.4, -0.2)), 'torques after reconnect')
-    st = diag.wait(lambda s: s.level == OK_ and int(diag.value('reconnects', s)) >= 1, 'OK after reconnect',
+    st = diag.wait(lambda s: s.level == OK_ and int(Diag.value(s, 'reconnects')) >= 1, 'OK after reconnect',
                    ros_graph)
     n = len(enc)
     wait_until(lambda: len(enc) > n + 5, 10, ros_node.spin, 'encoders after reconnect')
@@ -210,7 +166,7 @@ def test_wrong_port_and_wrong_board_fail_configure_with_one_sentence(ros_graph, 
         wait_until(lambda: text in proc.log(), 10, ros_node.spin, 'log line', on_timeout=ros_graph.report)
         lines = [ln for ln in proc.log().splitlines() if 'configure failed' in ln]
         assert len(lines) == 1, lines        # said once, not once per retry
-    assert d_touch.value('state') == 'unconfigured'
+    assert Diag.value(d_touch.last(), 'state') == 'unconfigured'
     ros_graph.assert_alive()                 # a bad port is a diagnostic, not a crash
 
 
@@ -271,7 +227,7 @@ def test_lifecycle_services_and_stale_stream(ros_graph, ros_node, emulators, tmp
     emu.set_sensor_state((math.pi / 4, 0.0, -math.pi / 4))
     st = diag.wait(lambda s: s.level == ERR and 'joint_2' in s.message, 'joint limit diagnostic', ros_graph)
     n = len(js)
-    diag.wait(lambda s: int(diag.value('samples_rejected', s)) > 10, 'more rejected samples', ros_graph)
+    diag.wait(lambda s: int(Diag.value(s, 'samples_rejected')) > 10, 'more rejected samples', ros_graph)
     ros_node.spin_for(0.1)
     assert all(m.position[1] > 0.04 for m in js[n:])
     emu.set_sensor_state((math.pi / 4, math.pi / 2, -math.pi / 4))

@@ -18,52 +18,13 @@ sys.path.insert(0, str(Path(__file__).parent))
 import fault_helpers as F  # noqa: E402
 
 from wmm_control import topics  # noqa: E402
+from wmm_control.testing.graph import DiagnosticsWatch as Diag  # noqa: E402
 from wmm_control.testing.graph import wait_until  # noqa: E402
 from wmm_sim import emulators as E  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 FAST = {'reconnect_backoff_min_s': 0.1, 'reconnect_backoff_max_s': 0.5, 'diagnostics_period_s': 0.2}
 INV = 'driver alive, no traceback'
-
-
-class Diag:
-    """/diagnostics statuses of one driver (their name is '<node>: <board>')."""
-
-    def __init__(self, probe, node_name):
-        from diagnostic_msgs.msg import DiagnosticArray
-        self.probe, self.prefix, self.statuses = probe, node_name + ':', []
-        probe.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._cb, 50)
-
-    def _cb(self, arr):
-        self.statuses += [s for s in arr.status if s.name.startswith(self.prefix)]
-
-    @staticmethod
-    def value(st, key):
-        return {kv.key: kv.value for kv in st.values}.get(key)
-
-    def wait(self, pred, what, graph, timeout=20.0, since=None):
-        start = len(self.statuses) if since is None else since
-        found = []
-
-        def ok():
-            found.extend(s for s in self.statuses[start:] if pred(s))
-            return bool(found)
-        wait_until(ok, timeout, self.probe.spin, what,
-                   on_timeout=lambda: f'last: {self.statuses[-1:]}\n' + graph.report())
-        return found[0]
-
-
-@pytest.fixture
-def emulators():
-    made = []
-
-    def make(cls, **kw):
-        emu = cls(**kw).start()
-        made.append(emu)
-        return emu
-    yield make
-    for emu in made:
-        emu.stop()
 
 
 def _msg(topic):

@@ -235,3 +235,37 @@ class GraphProbe:
         wait_until(lambda: len(bucket) >= count, timeout, self.spin, f'{count} message(s) on {topic}',
                    on_timeout=(graph.report if graph else None))
         return bucket
+
+
+class DiagnosticsWatch:
+    """Collects the /diagnostics statuses of one node (status names are '<node>: <what>')."""
+
+    def __init__(self, probe: GraphProbe, node_name: str):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from wmm_control import topics
+        self.probe, self.prefix, self.statuses = probe, node_name + ':', []
+        probe.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._cb, 50)
+
+    def _cb(self, arr) -> None:
+        self.statuses += [s for s in arr.status if s.name.startswith(self.prefix)]
+
+    def last(self):
+        return self.statuses[-1] if self.statuses else None
+
+    @staticmethod
+    def value(status, key: str):
+        """The value of ``key`` in a DiagnosticStatus (None if the status or the key is missing)."""
+        return None if status is None else {kv.key: kv.value for kv in status.values}.get(key)
+
+    def wait(self, pred, what: str, graph: Optional[RosGraph], timeout: float = 20.0,
+             since: Optional[int] = None):
+        """The first status received from index ``since`` (default: now) on that satisfies ``pred``."""
+        start = len(self.statuses) if since is None else since
+        found = []
+
+        def ok():
+            found.extend(s for s in self.statuses[start:] if pred(s))
+            return bool(found)
+        wait_until(ok, timeout, self.probe.spin, what,
+                   on_timeout=lambda: f'last status: {self.last()}\n' + (graph.report() if graph else ''))
+        return found[0]

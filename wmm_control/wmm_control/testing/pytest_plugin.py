@@ -55,6 +55,20 @@ def ros_graph(tmp_path, request):
         request.node.add_report_section('call', 'node logs', report)
 
 
+@pytest.fixture
+def emulators():
+    """``make(cls, **kw)`` starts a board emulator (anything with start()/stop()); all stop at teardown."""
+    made = []
+
+    def make(cls, **kw):
+        emu = cls(**kw).start()
+        made.append(emu)
+        return emu
+    yield make
+    for emu in made:
+        emu.stop()
+
+
 @pytest.fixture(scope='session')
 def dds_domain_id():
     return DOMAIN_ID
