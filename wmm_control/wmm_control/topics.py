@@ -64,7 +64,9 @@ class Topic:
     """One row of the topic contract (and of the README's topic table).
 
     ``subscribers`` names the nodes of our graphs that subscribe (checked against the live graph by
-    wmm_sim's end-to-end test); the recorder subscribes to every topic and is not listed."""
+    wmm_sim's end-to-end test); the recorder subscribes to every topic and is not listed. A rate
+    "while subscribed" means the publisher skips the topic while it has no subscriber
+    (nodes/listeners.py: each publish costs the lockstep tens of microseconds)."""
 
     name: str
     type: str
@@ -79,7 +81,7 @@ class Topic:
 _SENSOR_PUB = 'touch_sensor_driver (robot) / wmm_sim (sim)'
 TOPICS: Tuple[Topic, ...] = (
     Topic(TOUCH_SENSOR_RAW, 'wmm_msgs/msg/TouchSensorRaw', _SENSOR_PUB, ('diagnostic tools',),
-          'sensor rate (sim: control rate)', 'ADC counts; rad, m',
+          'sensor rate (sim: control rate, while subscribed)', 'ADC counts; rad, m',
           'Potentiometer readings of the touch sensor (Fig. 6/7) and their calibrated values'),
     Topic(TRACKING_ERROR, 'wmm_msgs/msg/TrackingError', _SENSOR_PUB,
           (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER), 'sensor rate (sim: control rate)', 'm, m, rad',
@@ -91,7 +93,7 @@ TOPICS: Tuple[Topic, ...] = (
           (PLATFORM_CONTROLLER,), 'sensor rate (sim: control rate)', 'counts, rad/s',
           'Accumulated wheel encoder counts and wheel speeds w_rw, w_lw'),
     Topic(ODOM, 'nav_msgs/msg/Odometry', 'base_driver (robot) / wmm_sim (sim)', ('operator tools (RViz)',),
-          'sensor rate (sim: control rate)', 'm, rad, m/s, rad/s',
+          'sensor rate (sim: control rate, while subscribed)', 'm, rad, m/s, rad/s',
           'Platform pose (X_P, Y_P, Phi_P) and twist (v_P, w_P) integrated from the encoders (Eq. 2-7)'),
     Topic(ARM_JOINT_VELOCITY_CMD, 'wmm_msgs/msg/JointVelocityCommand', MANIPULATOR_CONTROLLER,
           ('arm_driver (robot) / wmm_sim (sim)', PLATFORM_CONTROLLER), 'control rate', 'rad/s',
@@ -104,19 +106,19 @@ TOPICS: Tuple[Topic, ...] = (
           'control rate', 'm/s, rad/s',
           'Platform motion estimate v_P (linear.x), w_P (angular.z): feedback into the manipulator controller'),
     Topic(PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError', PLATFORM_CONTROLLER, (SIM + ' (series)',),
-          'control rate',
+          'control rate, while subscribed',
           'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
     Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
           'on event', '-', 'true latches zero commands until the service ' + ESTOP_RESET + ' is called'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
-    Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every physics step',
+    Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',
           's', 'Simulation time (lockstep: advances only after the controllers answered)', sim_only=True),
-    Topic(SIM_GROUND_TRUTH, 'nav_msgs/msg/Odometry', SIM, ('operator tools (RViz)',), 'control rate', 'm, rad',
+    Topic(SIM_GROUND_TRUTH, 'nav_msgs/msg/Odometry', SIM, ('operator tools (RViz)',), 'control rate, while subscribed', 'm, rad',
           'True platform pose and twist (simulation only; controllers never read it)', sim_only=True),
-    Topic(SIM_TRUE_TRACKING_ERROR, 'wmm_msgs/msg/TrackingError', SIM, ('operator tools',), 'control rate',
+    Topic(SIM_TRUE_TRACKING_ERROR, 'wmm_msgs/msg/TrackingError', SIM, ('operator tools',), 'control rate, while subscribed',
           'm, m, rad', 'True E_T from the poses by Eq. 18 (simulation only)', sim_only=True),
-    Topic(SIM_MARKERS, 'visualization_msgs/msg/MarkerArray', SIM, ('operator tools (RViz)',), '2 Hz', 'm',
+    Topic(SIM_MARKERS, 'visualization_msgs/msg/MarkerArray', SIM, ('operator tools (RViz)',), '2 Hz, while subscribed', 'm',
           'Seam, reference point R, platform and torch markers for RViz', sim_only=True),
 )
 

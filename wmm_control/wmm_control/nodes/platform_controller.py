@@ -20,6 +20,7 @@ from wmm_control.estimation import PlatformMotionEstimator
 from wmm_control.nodes.common import ERROR, NS, OK, WARN, ControllerNode, finite, joint_positions, run, \
     stamp_ns
 from wmm_control.nodes.manipulator_controller import check_joints, check_tracking_error
+from wmm_control.nodes.listeners import ListenedPublishers
 from wmm_control.sliding_mode import PlatformController
 
 MAX_JOINT_RATE_FB = 100.0   # [rad/s] plausibility of the fed-back arm command
@@ -58,6 +59,7 @@ class PlatformControllerNode(ControllerNode):
         self._tau_pub = self.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, q)
         self._motion_pub = self.create_publisher(TwistStamped, topics.PLATFORM_MOTION, q)
         self._err_pub = self.create_publisher(PlatformError, topics.PLATFORM_ERROR, q)
+        self._listened = ListenedPublishers(self, [self._err_pub])   # E_mb is for monitoring only
 
     def build(self, profile) -> None:
         self.controller = PlatformController(profile)
@@ -98,29 +100,34 @@ class PlatformControllerNode(ControllerNode):
         enc_fault = self._estimate(enc)
         if enc_fault:
             self.v_p = self.w_p = 0.0   # unknown motion: report rest (the torques are zero too)
+        # torque first: it is what the plant (the sim's lockstep) waits for; the motion feedback is
+        # needed by the manipulator controller only at the next stamp
+        if fault is None:
+            fault = enc_fault or self._compute(js, te, fb, dt)
+        if fault is None:
+            c = self._last
+            self._publish_torque(stamp, c.tau_rw, c.tau_lw, bool(c.saturated), False)
+            self.estimator.set_torque(c.tau_rw, c.tau_lw)   # held until the next sample
+        else:
+            self._publish_torque(stamp, 0.0, 0.0, False, True)
+            self.estimator.set_torque(0.0, 0.0)
         m = self._motion
         m.header.stamp = stamp
         m.twist.linear.x = self.v_p
         m.twist.angular.z = self.w_p
         self._motion_pub.publish(m)
-        if fault is None:
-            fault = enc_fault or self._compute(js, te, fb, dt)
-            if fault is None:
-                c = self._last
-                self._publish_torque(stamp, c.tau_rw, c.tau_lw, bool(c.saturated), False)
-                self.estimator.set_torque(c.tau_rw, c.tau_lw)   # held until the next sample
-                e = self._err
-                e.header.stamp = stamp
-                e.e4, e.e5, e.e6 = c.e4, c.e5, c.e6
-                e.e4_dot, e.e5_dot, e.e6_dot = c.e4_dot, c.e5_dot, c.e6_dot
-                e.s1, e.s2, e.psi = c.s1, c.s2, float(c.psi)
-                self._err_pub.publish(e)
-                if c.saturated:
-                    return WARN, 'wheel torque saturated'
-                return OK, 'running'
-        self._publish_torque(stamp, 0.0, 0.0, False, True)
-        self.estimator.set_torque(0.0, 0.0)
-        return ERROR, fault
+        if fault is not None:
+            return ERROR, fault
+        if self._err_pub in self._listened:
+            e = self._err
+            e.header.stamp = stamp
+            e.e4, e.e5, e.e6 = c.e4, c.e5, c.e6
+            e.e4_dot, e.e5_dot, e.e6_dot = c.e4_dot, c.e5_dot, c.e6_dot
+            e.s1, e.s2, e.psi = c.s1, c.s2, float(c.psi)
+            self._err_pub.publish(e)
+        if c.saturated:
+            return WARN, 'wheel torque saturated'
+        return OK, 'running'
 
     def _compute(self, js, te, fb, dt):
         f = check_tracking_error(te)

@@ -57,6 +57,7 @@ from geometry_msgs.msg import TwistStamped
 
 from wmm_control import topics
 from wmm_control.nodes.common import shutdown_in_progress
+from wmm_control.nodes.listeners import ListenedPublishers
 from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_series
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -65,6 +66,8 @@ EXECUTORS = ('events', 'single')
 # 'events' is faster in lockstep (bench_graph) but rclpy 7.1.6's EventsExecutor occasionally stops
 # delivering callbacks: the sim must never hang, so the default is the single-threaded one
 DEFAULT_EXECUTOR = 'single'
+# lockstep: how often (wall) the executor runs the timers and services between the direct waits of pump_step
+SPIN_EVERY_S = 0.02
 MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
 
 # what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
@@ -159,13 +162,18 @@ class SimNode(Node):
         self._publishers_all = [self._clock_pub, self._raw_pub, self._err_pub, self._js_pub, self._enc_pub,
                                 self._odom_pub, self._truth_pub, self._true_err_pub, self._marker_pub,
                                 self._diag_pub]
-        self.create_subscription(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, self._on_arm, q)
-        self.create_subscription(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, self._on_base, q)
+        sub = self.create_subscription
+        self._step_subs = [sub(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, self._on_arm, q),
+                           sub(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, self._on_base, q)]
         # controller internals for the series only (never gate the lockstep)
         if self.series_path:
-            self.create_subscription(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100)
-            self.create_subscription(TwistStamped, topics.PLATFORM_MOTION, self._on_platform_motion, 100)
+            self._step_subs += [sub(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100),
+                                sub(TwistStamped, topics.PLATFORM_MOTION, self._on_platform_motion, 100)]
+        self._step_waitset = None
         self._init_messages()
+        # the outputs only tools read (the controllers' inputs and /clock are always published)
+        self._listened = ListenedPublishers(self, [self._raw_pub, self._odom_pub, self._truth_pub,
+                                                   self._true_err_pub, self._marker_pub])
 
         # run state
         self.started = False
@@ -365,6 +373,7 @@ class SimNode(Node):
             return
         self.started = True
         self._start_timer.cancel()
+        self._listened.refresh()
         self._t_start_wall = now
         self._set_status(OK, f'{self.mode}: running')
         if self.mode == 'lockstep':
@@ -375,62 +384,33 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ one step
     def _publish_step(self) -> None:
-        """Sample t_k and publish /clock + the sensor set + ground truth stamped t_k."""
+        """Sample t_k and publish the sensor set, /clock and ground truth stamped t_k.
+
+        Order matters in lockstep: the controllers' inputs go out first so the controllers compute while
+        the sim publishes the rest (2 cores overlap); topics with no subscriber are not built at all
+        (ListenedPublishers: each publish costs ~20 us + ~30 us per subscriber in rclpy).
+        """
         s = self.core.sample()
         self._last_sample = s
         stamp = to_time(s.t_ns)
         fr = s.frame
-        m = self._m_clock
-        m.clock = stamp
-        self._clock_pub.publish(m)
-        # touch sensor: raw board counts + their calibrated values, and E_T by Eq. 48
-        touch = fr.touch
-        rd = touch.reading
-        raw = self._m_raw
-        raw.header.stamp = stamp
-        raw.sequence = s.k & 0xFFFFFFFF
-        raw.device_time_us = (s.t_ns // 1000) & 0xFFFFFFFF
-        raw.adc_rotary_1, raw.adc_rotary_2, raw.adc_linear = (int(c) for c in touch.adc)
-        fin = lambda x: x if math.isfinite(x) else 0.0  # noqa: E731
-        raw.angle_rotary_1 = fin(rd.angle_rotary_1)
-        raw.angle_rotary_2 = fin(rd.angle_rotary_2)
-        raw.displacement_linear = fin(rd.displacement)
-        raw.in_range = bool(rd.in_range)
+        listened = self._listened
+        # the controllers' inputs: E_T by Eq. 48, joints (angles from the encoder counts, rates by the
+        # joint driver's estimator), wheel encoders
         err = self._m_err
         err.header.stamp = stamp
         err.e1, err.e2, err.e3 = s.touch_e
         err.valid = bool(s.touch_valid)
-        # joints (angles from the encoder counts, rates by the joint driver's estimator)
         js = self._m_js
         js.header.stamp = stamp
         js.position = [float(a) for a in fr.joints.angles]
         js.velocity = [float(r) for r in fr.joints.rates]
-        # wheel encoders + encoder odometry (the base driver's integrator)
         enc = self._m_enc
         enc.header.stamp = stamp
         enc.sequence = s.k & 0xFFFFFFFF
         enc.right_ticks, enc.left_ticks = s.ticks
         tw = s.odom_twist
         enc.right_speed, enc.left_speed = float(tw.right_speed), float(tw.left_speed)
-        od = self._m_odom
-        od.header.stamp = stamp
-        pose = s.odom_pose
-        od.pose.pose.position.x, od.pose.pose.position.y = float(pose.x), float(pose.y)
-        od.pose.pose.orientation.z = math.sin(pose.phi / 2)
-        od.pose.pose.orientation.w = math.cos(pose.phi / 2)
-        od.twist.twist.linear.x, od.twist.twist.angular.z = float(tw.v), float(tw.w)
-        # ground truth
-        gt = self._m_truth
-        gt.header.stamp = stamp
-        X, Y, Phi = s.true_pose
-        gt.pose.pose.position.x, gt.pose.pose.position.y = float(X), float(Y)
-        gt.pose.pose.orientation.z = math.sin(Phi / 2)
-        gt.pose.pose.orientation.w = math.cos(Phi / 2)
-        gt.twist.twist.linear.x, gt.twist.twist.angular.z = float(s.true_twist[0]), float(s.true_twist[1])
-        te = self._m_true_err
-        te.header.stamp = stamp
-        te.e1, te.e2, te.e3 = (float(x) for x in s.true_e)
-        te.valid = bool(s.in_contact)
 
         self._arm = self._base = None
         self._wait_t = s.t_ns
@@ -439,15 +419,52 @@ class SimNode(Node):
         if self.boards is not None:
             self._feed_boards(s)          # the drivers publish the sensor topics
         else:
-            # the controllers' inputs first: they compute while the rest goes out (2 cores overlap)
             self._err_pub.publish(err)
             self._js_pub.publish(js)
             self._enc_pub.publish(enc)
-            self._raw_pub.publish(raw)
-            self._odom_pub.publish(od)
-        self._truth_pub.publish(gt)
-        self._true_err_pub.publish(te)
-        if s.k % self.marker_every == 0:
+        m = self._m_clock
+        m.clock = stamp
+        self._clock_pub.publish(m)
+        if self.boards is None:
+            if self._raw_pub in listened:         # raw board counts + their calibrated values
+                touch = fr.touch
+                rd = touch.reading
+                raw = self._m_raw
+                raw.header.stamp = stamp
+                raw.sequence = s.k & 0xFFFFFFFF
+                raw.device_time_us = (s.t_ns // 1000) & 0xFFFFFFFF
+                raw.adc_rotary_1, raw.adc_rotary_2, raw.adc_linear = (int(c) for c in touch.adc)
+                fin = lambda x: x if math.isfinite(x) else 0.0  # noqa: E731
+                raw.angle_rotary_1 = fin(rd.angle_rotary_1)
+                raw.angle_rotary_2 = fin(rd.angle_rotary_2)
+                raw.displacement_linear = fin(rd.displacement)
+                raw.in_range = bool(rd.in_range)
+                self._raw_pub.publish(raw)
+            if self._odom_pub in listened:        # encoder odometry (the base driver's integrator)
+                od = self._m_odom
+                od.header.stamp = stamp
+                pose = s.odom_pose
+                od.pose.pose.position.x, od.pose.pose.position.y = float(pose.x), float(pose.y)
+                od.pose.pose.orientation.z = math.sin(pose.phi / 2)
+                od.pose.pose.orientation.w = math.cos(pose.phi / 2)
+                od.twist.twist.linear.x, od.twist.twist.angular.z = float(tw.v), float(tw.w)
+                self._odom_pub.publish(od)
+        if self._truth_pub in listened:
+            gt = self._m_truth
+            gt.header.stamp = stamp
+            X, Y, Phi = s.true_pose
+            gt.pose.pose.position.x, gt.pose.pose.position.y = float(X), float(Y)
+            gt.pose.pose.orientation.z = math.sin(Phi / 2)
+            gt.pose.pose.orientation.w = math.cos(Phi / 2)
+            gt.twist.twist.linear.x, gt.twist.twist.angular.z = float(s.true_twist[0]), float(s.true_twist[1])
+            self._truth_pub.publish(gt)
+        if self._true_err_pub in listened:
+            te = self._m_true_err
+            te.header.stamp = stamp
+            te.e1, te.e2, te.e3 = (float(x) for x in s.true_e)
+            te.valid = bool(s.in_contact)
+            self._true_err_pub.publish(te)
+        if s.k % self.marker_every == 0 and self._marker_pub in listened:
             self._publish_markers(s, stamp)
 
     def _publish_markers(self, s, stamp) -> None:
@@ -462,6 +479,39 @@ class SimNode(Node):
         torch.pose.position.x, torch.pose.position.y = float(XE), float(YE)
         torch.pose.orientation.z, torch.pose.orientation.w = math.sin(PhiE / 2), math.cos(PhiE / 2)
         self._marker_pub.publish(self._m_markers)
+
+    # ------------------------------------------------------------------ lockstep fast path
+    @property
+    def stepping(self) -> bool:
+        """Lockstep and running: the main loop waits with :meth:`pump_step` instead of the executor."""
+        return self.mode == 'lockstep' and self.started and not self.finished
+
+    def pump_step(self, timeout_s: float) -> int:
+        """Wait up to ``timeout_s`` for the per-step subscriptions only, take every message and run its
+        callback directly; returns how many were taken.
+
+        Why: rclpy's executor rebuilds its wait set over every entity (timers, 6 parameter services,
+        subscriptions) for each callback it dispatches, which was most of a lockstep step's wall time
+        (4 messages per step). Timers and services still run: main() spins the executor between pumps.
+        """
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        ws = self._step_waitset
+        if ws is None:
+            ws = self._step_waitset = _rclpy.WaitSet(len(self._step_subs), 0, 0, 0, 0, 0, self.context.handle)
+        ws.clear_entities()
+        for s in self._step_subs:
+            ws.add_subscription(s.handle)
+        ws.wait(int(timeout_s * 1e9))
+        n = 0
+        for s in self._step_subs:
+            while True:
+                with s.handle:
+                    taken = s.handle.take_message(s.msg_type, False)
+                if taken is None:
+                    break
+                n += 1
+                s.callback(taken[0])
+        return n
 
     def _advance(self, cmd: Command) -> None:
         """Apply ``cmd`` over one period; publish the next step or finish."""
@@ -730,8 +780,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         executor.add_node(node)
         # spin_once loop (not spin_until_future_complete: rclpy 7.1.6's EventsExecutor starves timers there)
         done = node.done_future
+        last_spin = 0.0
         while rclpy.ok() and not done.done():
             try:
+                if node.stepping:
+                    node.pump_step(0.01)
+                    now = time.monotonic()
+                    if now - last_spin < SPIN_EVERY_S:
+                        continue
+                    last_spin = now
+                    executor.spin_once(timeout_sec=0.0)
+                    continue
                 executor.spin_once(timeout_sec=0.1)
             except RuntimeError:
                 # rclpy 7.1.6's EventsExecutor under SIGINT: the requested shutdown, not a crash
