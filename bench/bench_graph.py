@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of the whole sim graph (separate processes, as make sim runs it). Not a test: prints numbers.
 
+- the DDS floor of a lockstep step (bench_dds_floor.py: the same message pattern with no work);
 - lockstep real-time factor at 100 and 500 Hz (sim + both controllers, no recorder; one 100 Hz run
   with the recorder as well);
 - real time at 100/200/500 Hz, per controller executor (events | single): latency from the sim's
@@ -101,6 +102,13 @@ def main(argv=None) -> int:
             n += 1
             return SimOptions(stats_path=str(tmp / f'stats{n}.json'), **kw)
 
+        # the ceiling first, in the same run: the lockstep message pattern with no work in it
+        from bench_dds_floor import measure as measure_floor
+        out['dds_floor'] = {}
+        for pattern in ('minimal', 'contract'):
+            f = out['dds_floor'][pattern] = measure_floor(pattern, 500 if a.quick else 3000)
+            print(f'DDS floor {pattern:8s}: {f["rtf_at_100hz"]:6.2f}x real time at 100 Hz, round trip p50 '
+                  f'{f["round_trip_p50_ms"]:.3f} ms', flush=True)
         for rate, duration in lockstep_cases.items():
             reps = []
             for _ in range(1 if a.quick else 2):
@@ -137,7 +145,8 @@ def main(argv=None) -> int:
                 print(f'realtime {rate:>4} Hz {ex:6s}: latency p50 {lat["p50_ms"]:.2f} p99 {lat["p99_ms"]:.2f} '
                       f'max {lat["max_ms"]:.2f} ms, missed {st["missed_periods"]}, cpu {st["cpu_percent"]}',
                       flush=True)
-    out['notes'] = ('lockstep_rtf: sim + 2 controllers (separate processes, default executors: sim single, '
+    out['notes'] = ('dds_floor: bench_dds_floor.py (3 processes, the topics of a lockstep step, no work: the '
+                    'ceiling of lockstep_rtf on this machine); lockstep_rtf: sim + 2 controllers (separate processes, default executors: sim single, '
                     'controllers events); realtime latency = sim sensor publication -> command arrival at the sim, '
                     'which with trigger: timer includes up to one control period of waiting for the '
                     "controller's tick; cpu_percent = % of one core per process.")

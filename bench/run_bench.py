@@ -115,6 +115,7 @@ def flatten_top_level(results: dict) -> dict:
         'plant_step_us': ('sim_core', 'plant_step_us'),
         'inprocess_rtf': ('sim_core', 'inprocess_rtf'),
         'lockstep_rtf': ('graph', 'lockstep_rtf'),
+        'dds_floor': ('graph', 'dds_floor'),
         'realtime': ('graph', 'realtime'),
         'executor_choice': ('graph', 'executor_choice'),
         'recorder': ('recorder', 'recorder'),
@@ -140,6 +141,18 @@ def _rt(r, rate, field):
     return ex['latency_ms']['p99'] if field == 'p99' else ex[field]
 
 
+def _lockstep_why(r) -> str:
+    f = r['dds_floor']
+    c, m = f['contract'], f['minimal']
+    v = r['lockstep_rtf']['100']['median']
+    return (f"the topics of one step with no work at all (bench_dds_floor: 3 processes, 4 messages out, "
+            f"3 back, 12 deliveries) reach only {c['rtf_at_100hz']:.3g}x here (round trip "
+            f"{c['round_trip_p50_ms']:.2f} ms; one message each way: {m['rtf_at_100hz']:.3g}x), so 20x is "
+            f"out of reach for this topic contract in rclpy + Fast DDS on 2 cores whatever the nodes do; the "
+            f"graph reaches {100 * v / c['rtf_at_100hz']:.0f} % of that floor (the rest: plant, sensors, "
+            f"controller maths and checks). Each publish costs ~20 us + ~30 us per subscriber")
+
+
 # (label, getter, target text, predicate, shortfall(v) -> text, why it is missed)
 TARGETS = [
     ('manipulator controller step [us] (median)', lambda r: r['controller_step_us']['manipulator']['median'],
@@ -153,11 +166,10 @@ TARGETS = [
      lambda r: 'every part of a step is a few us of interpreted Python and none dominates; measured share '
      '[%]: ' + ', '.join(f'{k} {v:g}' for k, v in r['raw']['sim_core']['inprocess_step_share_percent'].items())
      + ' (sensors = contact Newton + the drivers\' ADC/joint conversions, kept for fidelity)'),
+    ('DDS floor of a lockstep step, no work, at 100 Hz [x real time]',
+     lambda r: r['dds_floor']['contract']['rtf_at_100hz'], '(info)', None, None, ''),
     ('lockstep graph at 100 Hz [x real time]', lambda r: r['lockstep_rtf']['100']['median'], '>= 20',
-     lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)',
-     'each step is a DDS round trip through two controller processes (sensor set out, two commands back, '
-     'one waiting on the other\'s feedback); rclpy publish/take/executor dispatch cost ~50-100 us per '
-     'message in Python on 2 shared cores'),
+     lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)', _lockstep_why),
     ('lockstep graph at 500 Hz [x real time]', lambda r: r['lockstep_rtf']['500']['median'], '(info)',
      None, None, ''),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,

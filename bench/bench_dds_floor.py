@@ -1,0 +1,235 @@
+#!/usr/bin/env python3
+"""The DDS floor of one lockstep step: the message pattern of the sim graph with no work in it.
+
+Three processes, as in ``make sim``: a "sim" that publishes one stamp's sensor set and waits (directly
+on a wait set, as the sim node does) for both commands stamped the same, and two "controllers" (rclpy
+EventsExecutor, as the controller nodes) that answer as soon as their inputs of that stamp are in,
+without any maths. The real-time factor this reaches at 100 Hz is the ceiling of the whole graph on this
+machine with rclpy and Fast DDS; the real graph (bench_graph.py) adds the plant, the sensors and the
+controllers' maths and checks.
+
+Patterns:
+- ``contract``: the topics of a lockstep step (README topic table): TRACKING_ERROR, JOINT_STATES,
+  WHEEL_ENCODERS and /clock out; ARM_JOINT_VELOCITY_CMD (to the sim and the platform controller),
+  BASE_WHEEL_TORQUE_CMD and PLATFORM_MOTION (to the manipulator controller and the sim) back;
+- ``minimal``: one message out to both, one back from each (the absolute floor of a 3-process round
+  trip).
+
+    scripts/localnet.sh python bench/bench_dds_floor.py --out /tmp/floor.json [--steps 3000]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+NS = 1_000_000_000
+PREFIX = '/wmm_bench_floor'
+
+
+def _topics():
+    from geometry_msgs.msg import TwistStamped
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+    from wmm_msgs.msg import JointVelocityCommand, TrackingError, WheelEncoders, WheelTorqueCommand
+    from wmm_control import topics as T
+    n = lambda t: PREFIX + t  # noqa: E731  (own names: never mixed up with a real graph)
+    return {
+        'contract': {
+            'out': [(n(T.TRACKING_ERROR), TrackingError), (n(T.JOINT_STATES), JointState),
+                    (n(T.WHEEL_ENCODERS), WheelEncoders), (n(T.CLOCK), Clock)],
+            # role -> (inputs that complete a stamp, other subscriptions, outputs in publish order)
+            'manip': ([n(T.TRACKING_ERROR), n(T.JOINT_STATES)], [(n(T.CLOCK), Clock),
+                                                                 (n(T.PLATFORM_MOTION), TwistStamped)],
+                      [(n(T.ARM_JOINT_VELOCITY_CMD), JointVelocityCommand)]),
+            'platform': ([n(T.TRACKING_ERROR), n(T.JOINT_STATES), n(T.WHEEL_ENCODERS)],
+                         [(n(T.CLOCK), Clock), (n(T.ARM_JOINT_VELOCITY_CMD), JointVelocityCommand)],
+                         [(n(T.BASE_WHEEL_TORQUE_CMD), WheelTorqueCommand), (n(T.PLATFORM_MOTION), TwistStamped)]),
+            'waits': [(n(T.ARM_JOINT_VELOCITY_CMD), JointVelocityCommand),
+                      (n(T.BASE_WHEEL_TORQUE_CMD), WheelTorqueCommand)],
+            'extra': [(n(T.PLATFORM_MOTION), TwistStamped)],
+        },
+        'minimal': {
+            'out': [(n('/ping'), Header)],
+            'manip': ([n('/ping')], [], [(n('/pong_manip'), Header)]),
+            'platform': ([n('/ping')], [], [(n('/pong_platform'), Header)]),
+            'waits': [(n('/pong_manip'), Header), (n('/pong_platform'), Header)],
+            'extra': [],
+        },
+    }
+
+
+def _stamp_of(msg):
+    h = getattr(msg, 'header', None)
+    st = h.stamp if h is not None else (msg.clock if hasattr(msg, 'clock') else msg.stamp)
+    return st.sec * NS + st.nanosec
+
+
+def _set_stamp(msg, sec, nsec):
+    h = getattr(msg, 'header', msg)
+    st = h.clock if hasattr(h, 'clock') else h.stamp
+    st.sec, st.nanosec = sec, nsec
+
+
+def run_controller(pattern: str, role: str) -> int:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    rclpy.init()
+    node = rclpy.create_node(f'bench_floor_{role}')
+    need, others, outs = _topics()[pattern][role]
+    pubs = [(node.create_publisher(cls, topic, 10), cls()) for topic, cls in outs]
+    for _, m in pubs:
+        if hasattr(m, 'velocity') and not isinstance(m.velocity, float):
+            m.velocity = [0.0, 0.0, 0.0]
+    got = {}
+    done = []
+
+    def on_input(topic):
+        def cb(msg):
+            t = _stamp_of(msg)
+            if t < 0 or (hasattr(msg, 'header') and msg.header.frame_id == 'stop'):
+                done.append(1)
+                return
+            s = got.setdefault(t, set())
+            s.add(topic)
+            if len(s) == len(need):
+                del got[t]
+                for pub, m in pubs:
+                    _set_stamp(m, t // NS, t % NS)
+                    pub.publish(m)
+        return cb
+
+    for topic in need:
+        cls = dict(_topics()[pattern]['out'])[topic]
+        node.create_subscription(cls, topic, on_input(topic), 10)
+    for topic, cls in others:
+        node.create_subscription(cls, topic, lambda m: None, 10)
+    ex = EventsExecutor()
+    ex.add_node(node)
+    while not done and rclpy.ok():
+        ex.spin_once(timeout_sec=0.2)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def run_sim(pattern: str, steps: int, warmup: int) -> dict:
+    import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    rclpy.init()
+    node = rclpy.create_node('bench_floor_sim')
+    p = _topics()[pattern]
+    pubs = [(node.create_publisher(cls, topic, 10), cls()) for topic, cls in p['out']]
+    for _, m in pubs:
+        if hasattr(m, 'name'):
+            m.name = ['joint_1', 'joint_2', 'joint_3']
+            m.position = [0.1, 0.2, 0.3]
+            m.velocity = [0.0, 0.0, 0.0]
+    subs = [node.create_subscription(cls, topic, lambda m: None, 10) for topic, cls in p['waits']]
+    subs += [node.create_subscription(cls, topic, lambda m: None, 10) for topic, cls in p['extra']]
+    n_wait = len(p['waits'])
+    deadline = time.monotonic() + 60
+    want_subs = {'contract': [2, 2, 1, 2], 'minimal': [2]}[pattern]
+    while time.monotonic() < deadline:
+        if (all(pub.get_subscription_count() >= w for (pub, _), w in zip(pubs, want_subs))
+                and all(s.get_publisher_count() >= 1 for s in subs)):
+            break
+        time.sleep(0.05)
+    else:
+        raise RuntimeError('the controller processes were not discovered within 60 s')
+    ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, node.context.handle)
+    round_trips = []
+
+    def step(k):
+        t = (k + 1) * NS // 100
+        for pub, m in pubs:
+            _set_stamp(m, t // NS, t % NS)
+        t0 = time.perf_counter()
+        for pub, m in pubs:
+            pub.publish(m)
+        have = set()
+        while len(have) < n_wait:
+            ws.clear_entities()
+            for s in subs:
+                ws.add_subscription(s.handle)
+            ws.wait(NS)
+            for i, s in enumerate(subs):
+                while True:
+                    with s.handle:
+                        r = s.handle.take_message(s.msg_type, False)
+                    if r is None:
+                        break
+                    if i < n_wait and _stamp_of(r[0]) == t:
+                        have.add(i)
+            if time.perf_counter() - t0 > 5.0:
+                raise RuntimeError(f'no answer for step {k} within 5 s')
+        round_trips.append(time.perf_counter() - t0)
+
+    for k in range(warmup):          # proves every link before timing (discovery is asymmetric)
+        step(k)
+    round_trips.clear()
+    t_start = time.perf_counter()
+    for k in range(warmup, warmup + steps):
+        step(k)
+    wall = time.perf_counter() - t_start
+    for pub, m in pubs:               # stop the controllers
+        if hasattr(m, 'header'):
+            m.header.frame_id = 'stop'
+            pub.publish(m)
+    time.sleep(0.2)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    round_trips.sort()
+    return {'steps_per_s': steps / wall, 'rtf_at_100hz': steps / wall / 100.0, 'steps': steps,
+            'round_trip_p50_ms': 1e3 * round_trips[len(round_trips) // 2],
+            'round_trip_p99_ms': 1e3 * round_trips[int(len(round_trips) * 0.99)]}
+
+
+def measure(pattern: str, steps: int) -> dict:
+    me = str(Path(__file__).resolve())
+    procs = [subprocess.Popen([sys.executable, me, '--role', role, '--pattern', pattern])
+             for role in ('manip', 'platform')]
+    try:
+        return run_sim(pattern, steps, warmup=20)
+    finally:
+        for pr in procs:
+            try:
+                pr.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pr.kill()
+                pr.wait()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--out', help='JSON output path')
+    ap.add_argument('--steps', type=int, default=3000)
+    ap.add_argument('--role', choices=('manip', 'platform'), help=argparse.SUPPRESS)
+    ap.add_argument('--pattern', choices=('contract', 'minimal'), default='contract', help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.role:
+        return run_controller(a.pattern, a.role)
+    if not a.out:
+        ap.error('--out is required')
+    if 'ROS_DOMAIN_ID' not in os.environ or os.environ.get('WMM_IN_LOCALNET') is None:
+        from wmm_control.testing.isolation import apply_local_dds_env
+        apply_local_dds_env()
+    out = {}
+    for pattern in ('minimal', 'contract'):
+        r = out[pattern] = measure(pattern, a.steps)
+        print(f'DDS floor {pattern:8s}: {r["steps_per_s"]:7.0f} steps/s = {r["rtf_at_100hz"]:5.2f}x real time at '
+              f'100 Hz, round trip p50 {r["round_trip_p50_ms"]:.3f} ms', flush=True)
+    out['notes'] = ('3 processes, no maths: the sim side waits on a wait set, the controllers use the '
+                    'EventsExecutor; contract = the topics of one lockstep step, minimal = one message each way')
+    Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
+    print(f'bench_dds_floor: {a.out}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
