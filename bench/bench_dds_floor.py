@@ -29,6 +29,7 @@ from pathlib import Path
 
 NS = 1_000_000_000
 PREFIX = '/wmm_bench_floor'
+LOOPS = ('events', 'single', 'waitset')
 
 
 def _topics():
@@ -76,8 +77,9 @@ def _set_stamp(msg, sec, nsec):
     st.sec, st.nanosec = sec, nsec
 
 
-def run_controller(pattern: str, role: str) -> int:
+def run_controller(pattern: str, role: str, loop: str) -> int:
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
     rclpy.init()
     node = rclpy.create_node(f'bench_floor_{role}')
@@ -104,15 +106,32 @@ def run_controller(pattern: str, role: str) -> int:
                     pub.publish(m)
         return cb
 
+    subs = []
     for topic in need:
         cls = dict(_topics()[pattern]['out'])[topic]
-        node.create_subscription(cls, topic, on_input(topic), 10)
+        subs.append(node.create_subscription(cls, topic, on_input(topic), 10))
     for topic, cls in others:
-        node.create_subscription(cls, topic, lambda m: None, 10)
-    ex = EventsExecutor()
-    ex.add_node(node)
-    while not done and rclpy.ok():
-        ex.spin_once(timeout_sec=0.2)
+        subs.append(node.create_subscription(cls, topic, lambda m: None, 10))
+    if loop == 'waitset':             # no executor: a wait set over the subscriptions, callbacks called here
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, node.context.handle)
+        while not done and rclpy.ok():
+            ws.clear_entities()
+            for s in subs:
+                ws.add_subscription(s.handle)
+            ws.wait(NS // 5)
+            for s in subs:
+                while True:
+                    with s.handle:
+                        r = s.handle.take_message(s.msg_type, False)
+                    if r is None:
+                        break
+                    s.callback(r[0])
+    else:
+        ex = EventsExecutor() if loop == 'events' else SingleThreadedExecutor()
+        ex.add_node(node)
+        while not done and rclpy.ok():
+            ex.spin_once(timeout_sec=0.2)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
@@ -190,9 +209,9 @@ def run_sim(pattern: str, steps: int, warmup: int) -> dict:
             'round_trip_p99_ms': 1e3 * round_trips[int(len(round_trips) * 0.99)]}
 
 
-def measure(pattern: str, steps: int) -> dict:
+def measure(pattern: str, steps: int, loop: str = 'events') -> dict:
     me = str(Path(__file__).resolve())
-    procs = [subprocess.Popen([sys.executable, me, '--role', role, '--pattern', pattern])
+    procs = [subprocess.Popen([sys.executable, me, '--role', role, '--pattern', pattern, '--loop', loop])
              for role in ('manip', 'platform')]
     try:
         return run_sim(pattern, steps, warmup=20)
@@ -211,17 +230,28 @@ def main(argv=None) -> int:
     ap.add_argument('--steps', type=int, default=3000)
     ap.add_argument('--role', choices=('manip', 'platform'), help=argparse.SUPPRESS)
     ap.add_argument('--pattern', choices=('contract', 'minimal'), default='contract', help=argparse.SUPPRESS)
+    ap.add_argument('--loop', choices=LOOPS, default='events',
+                    help="the controllers' loop: events (as the controller nodes), single, waitset (no executor)")
+    ap.add_argument('--compare-loops', action='store_true', help='measure the contract pattern with every loop')
     a = ap.parse_args(argv)
     if a.role:
-        return run_controller(a.pattern, a.role)
+        return run_controller(a.pattern, a.role, a.loop)
     if not a.out:
         ap.error('--out is required')
     if 'ROS_DOMAIN_ID' not in os.environ or os.environ.get('WMM_IN_LOCALNET') is None:
         from wmm_control.testing.isolation import apply_local_dds_env
         apply_local_dds_env()
     out = {}
+    if a.compare_loops:
+        for rep in range(2):
+            for loop in LOOPS:
+                r = measure('contract', a.steps, loop)
+                out.setdefault(loop, []).append(r['rtf_at_100hz'])
+                print(f'contract, controllers {loop:8s}: {r["rtf_at_100hz"]:5.2f}x', flush=True)
+        Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
+        return 0
     for pattern in ('minimal', 'contract'):
-        r = out[pattern] = measure(pattern, a.steps)
+        r = out[pattern] = measure(pattern, a.steps, a.loop)
         print(f'DDS floor {pattern:8s}: {r["steps_per_s"]:7.0f} steps/s = {r["rtf_at_100hz"]:5.2f}x real time at '
               f'100 Hz, round trip p50 {r["round_trip_p50_ms"]:.3f} ms', flush=True)
     out['notes'] = ('3 processes, no maths: the sim side waits on a wait set, the controllers use the '
