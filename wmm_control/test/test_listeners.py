@@ -1,7 +1,7 @@
-"""ListenedPublishers: a topic nobody subscribes to is skipped, a new subscriber is seen at the next refresh."""
-from rclpy.clock import ClockType
+"""listened(): a topic is built and published only while a subscriber is matched."""
+import pytest
 
-from wmm_control.nodes.listeners import DEFAULT_PERIOD_S, ListenedPublishers
+from wmm_control.nodes.listeners import listened
 
 
 class FakePublisher:
@@ -12,28 +12,31 @@ class FakePublisher:
         return self.subscribers
 
 
-class FakeNode:
-    def __init__(self):
-        self.timers = []
-
-    def create_timer(self, period, callback, clock=None):
-        self.timers.append((period, callback, clock))
-
-
-def test_membership_follows_the_subscriber_counts_at_each_refresh():
-    node = FakeNode()
-    quiet, heard = FakePublisher(0), FakePublisher(2)
-    lp = ListenedPublishers(node, [quiet, heard])
-    assert heard in lp and quiet not in lp          # counted at construction already
-    quiet.subscribers, heard.subscribers = 1, 0     # `ros2 topic echo` on one, the other's reader left
-    assert heard in lp and quiet not in lp          # unchanged until the next refresh
-    period, refresh, clock = node.timers[0]
-    refresh()
-    assert quiet in lp and heard not in lp
-    assert period == DEFAULT_PERIOD_S
-    assert clock.clock_type == ClockType.STEADY_TIME   # refreshes while sim time stands still (lockstep)
+def test_follows_the_matched_subscriber_count_at_each_call():
+    pub = FakePublisher(0)
+    assert not listened(pub)
+    pub.subscribers = 1           # `ros2 topic echo` matched: the very next publish goes out
+    assert listened(pub)
+    pub.subscribers = 0
+    assert not listened(pub)
 
 
-def test_a_publisher_not_given_is_never_listened():
-    lp = ListenedPublishers(FakeNode(), [FakePublisher(1)])
-    assert FakePublisher(5) not in lp
+@pytest.mark.graph
+def test_a_real_publisher_sees_a_subscriber_of_the_same_process():
+    import rclpy
+    from std_msgs.msg import Header
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node('listeners_test', context=ctx)
+        pub = node.create_publisher(Header, '/wmm_test/listened', 10)
+        assert not listened(pub)
+        node.create_subscription(Header, '/wmm_test/listened', lambda m: None, 10)
+        import time
+        deadline = time.monotonic() + 10
+        while not listened(pub) and time.monotonic() < deadline:
+            time.sleep(0.01)   # polling the match state, not a fixed sleep
+        assert listened(pub)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -31,6 +31,9 @@ class Capture:
         # the nodes reuse their message objects: keep the values, not the object
         self.msgs.append(_values(msg))
 
+    def get_subscription_count(self):
+        return 1      # the capture is the subscriber (tools-only topics are sent only when matched)
+
 
 def _values(msg):
     if hasattr(msg, 'velocity'):

@@ -20,7 +20,7 @@ from wmm_control.estimation import PlatformMotionEstimator
 from wmm_control.nodes.common import ERROR, NS, OK, WARN, ControllerNode, finite, joint_positions, run, \
     stamp_ns
 from wmm_control.nodes.manipulator_controller import check_joints, check_tracking_error
-from wmm_control.nodes.listeners import ListenedPublishers
+from wmm_control.nodes.listeners import listened
 from wmm_control.sliding_mode import PlatformController
 
 MAX_JOINT_RATE_FB = 100.0   # [rad/s] plausibility of the fed-back arm command
@@ -59,7 +59,6 @@ class PlatformControllerNode(ControllerNode):
         self._tau_pub = self.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, q)
         self._motion_pub = self.create_publisher(TwistStamped, topics.PLATFORM_MOTION, q)
         self._err_pub = self.create_publisher(PlatformError, topics.PLATFORM_ERROR, q)
-        self._listened = ListenedPublishers(self, [self._err_pub])   # E_mb is for monitoring only
 
     def build(self, profile) -> None:
         self.controller = PlatformController(profile)
@@ -118,7 +117,7 @@ class PlatformControllerNode(ControllerNode):
         self._motion_pub.publish(m)
         if fault is not None:
             return ERROR, fault
-        if self._err_pub in self._listened:
+        if listened(self._err_pub):        # E_mb is for monitoring and the sim's series only
             e = self._err
             e.header.stamp = stamp
             e.e4, e.e5, e.e6 = c.e4, c.e5, c.e6

@@ -57,7 +57,7 @@ from geometry_msgs.msg import TwistStamped
 
 from wmm_control import topics
 from wmm_control.nodes.common import shutdown_in_progress
-from wmm_control.nodes.listeners import ListenedPublishers
+from wmm_control.nodes.listeners import listened
 from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_series
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -66,7 +66,7 @@ EXECUTORS = ('events', 'single')
 # 'events' is faster in lockstep (bench_graph) but rclpy 7.1.6's EventsExecutor occasionally stops
 # delivering callbacks: the sim must never hang, so the default is the single-threaded one
 DEFAULT_EXECUTOR = 'single'
-# lockstep: how often (wall) the executor runs the timers and services between the direct waits of pump_step
+# while running: how often (wall) the executor runs the timers and services between the direct waits of pump()
 SPIN_EVERY_S = 0.02
 MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
 
@@ -171,9 +171,6 @@ class SimNode(Node):
                                 sub(TwistStamped, topics.PLATFORM_MOTION, self._on_platform_motion, 100)]
         self._step_waitset = None
         self._init_messages()
-        # the outputs only tools read (the controllers' inputs and /clock are always published)
-        self._listened = ListenedPublishers(self, [self._raw_pub, self._odom_pub, self._truth_pub,
-                                                   self._true_err_pub, self._marker_pub])
 
         # run state
         self.started = False
@@ -203,7 +200,6 @@ class SimNode(Node):
         self._start_timer = self.create_timer(0.02, self._try_start, clock=steady)
         self.create_timer(0.2, self._supervise, clock=steady)
         self._diag_ticks = 0
-        self._rt_timer = None
         self.get_logger().info(f'{self.mode} simulation of {self.scenario.name}, {self.core.n_steps} steps; '
                                f'waiting for subscribers {self.expect_subs} and publishers {self.expect_pubs}')
 
@@ -373,14 +369,9 @@ class SimNode(Node):
             return
         self.started = True
         self._start_timer.cancel()
-        self._listened.refresh()
         self._t_start_wall = now
         self._set_status(OK, f'{self.mode}: running')
-        if self.mode == 'lockstep':
-            self._publish_step()
-        else:
-            self._publish_step()
-            self._rt_timer = self.create_timer(self.core.period, self._on_rt_tick, clock=self._steady)
+        self._publish_step()     # t_0; then pump() paces the steps (lockstep: answers; real time: wall clock)
 
     # ------------------------------------------------------------------ one step
     def _publish_step(self) -> None:
@@ -388,13 +379,12 @@ class SimNode(Node):
 
         Order matters in lockstep: the controllers' inputs go out first so the controllers compute while
         the sim publishes the rest (2 cores overlap); topics with no subscriber are not built at all
-        (ListenedPublishers: each publish costs ~20 us + ~30 us per subscriber in rclpy).
+        (nodes/listeners.py: each publish costs ~20 us + ~30 us per subscriber in rclpy).
         """
         s = self.core.sample()
         self._last_sample = s
         stamp = to_time(s.t_ns)
         fr = s.frame
-        listened = self._listened
         # the controllers' inputs: E_T by Eq. 48, joints (angles from the encoder counts, rates by the
         # joint driver's estimator), wheel encoders
         err = self._m_err
@@ -426,7 +416,7 @@ class SimNode(Node):
         m.clock = stamp
         self._clock_pub.publish(m)
         if self.boards is None:
-            if self._raw_pub in listened:         # raw board counts + their calibrated values
+            if listened(self._raw_pub):         # raw board counts + their calibrated values
                 touch = fr.touch
                 rd = touch.reading
                 raw = self._m_raw
@@ -440,7 +430,7 @@ class SimNode(Node):
                 raw.displacement_linear = fin(rd.displacement)
                 raw.in_range = bool(rd.in_range)
                 self._raw_pub.publish(raw)
-            if self._odom_pub in listened:        # encoder odometry (the base driver's integrator)
+            if listened(self._odom_pub):        # encoder odometry (the base driver's integrator)
                 od = self._m_odom
                 od.header.stamp = stamp
                 pose = s.odom_pose
@@ -449,7 +439,7 @@ class SimNode(Node):
                 od.pose.pose.orientation.w = math.cos(pose.phi / 2)
                 od.twist.twist.linear.x, od.twist.twist.angular.z = float(tw.v), float(tw.w)
                 self._odom_pub.publish(od)
-        if self._truth_pub in listened:
+        if listened(self._truth_pub):
             gt = self._m_truth
             gt.header.stamp = stamp
             X, Y, Phi = s.true_pose
@@ -458,13 +448,13 @@ class SimNode(Node):
             gt.pose.pose.orientation.w = math.cos(Phi / 2)
             gt.twist.twist.linear.x, gt.twist.twist.angular.z = float(s.true_twist[0]), float(s.true_twist[1])
             self._truth_pub.publish(gt)
-        if self._true_err_pub in listened:
+        if listened(self._true_err_pub):
             te = self._m_true_err
             te.header.stamp = stamp
             te.e1, te.e2, te.e3 = (float(x) for x in s.true_e)
             te.valid = bool(s.in_contact)
             self._true_err_pub.publish(te)
-        if s.k % self.marker_every == 0 and self._marker_pub in listened:
+        if s.k % self.marker_every == 0 and listened(self._marker_pub):
             self._publish_markers(s, stamp)
 
     def _publish_markers(self, s, stamp) -> None:
@@ -483,8 +473,22 @@ class SimNode(Node):
     # ------------------------------------------------------------------ lockstep fast path
     @property
     def stepping(self) -> bool:
-        """Lockstep and running: the main loop waits with :meth:`pump_step` instead of the executor."""
-        return self.mode == 'lockstep' and self.started and not self.finished
+        """Running: the main loop calls :meth:`pump` instead of spinning the executor."""
+        return self.started and not self.finished
+
+    def pump(self) -> None:
+        """One turn of the main loop while running. Lockstep: wait for the commands (their callbacks
+        advance the plant). Real time: wait for commands until t_{k+1} is due on the wall clock
+        (start + (k+1) T), then tick. Waiting here rather than on an rclpy timer keeps the executor's
+        per-callback wait-set rebuild off every period (CPU and missed periods at 500 Hz)."""
+        if self.mode == 'lockstep':
+            self.pump_step(0.01)
+            return
+        wait = self._t_start_wall + (self.core.k + 1) * self.core.period - time.monotonic()
+        if wait > 0:
+            self.pump_step(min(wait, 0.01))
+        else:
+            self._on_rt_tick()
 
     def pump_step(self, timeout_s: float) -> int:
         """Wait up to ``timeout_s`` for the per-step subscriptions only, take every message and run its
@@ -492,7 +496,8 @@ class SimNode(Node):
 
         Why: rclpy's executor rebuilds its wait set over every entity (timers, 6 parameter services,
         subscriptions) for each callback it dispatches, which was most of a lockstep step's wall time
-        (4 messages per step). Timers and services still run: main() spins the executor between pumps.
+        (4 messages per step). Timers and services still run: main() spins the executor every
+        SPIN_EVERY_S between pumps.
         """
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         ws = self._step_waitset
@@ -667,8 +672,6 @@ class SimNode(Node):
     def _finish(self) -> None:
         self.finished = True
         self._t_end_wall = time.monotonic()
-        if self._rt_timer is not None:
-            self._rt_timer.cancel()
         st = self.stats()
         rtf = st['real_time_factor']
         self._set_status(OK, f'weld complete: {self.core.n_steps} steps, t = {st["sim_time_s"]:.3f} s, '
@@ -695,8 +698,6 @@ class SimNode(Node):
         self._fatal = reason
         self._t_end_wall = time.monotonic()
         self.exit_code = 1
-        if self._rt_timer is not None:
-            self._rt_timer.cancel()
         self._set_status(ERROR, reason)
         self.get_logger().error(reason)
         self._write_outputs()
@@ -784,7 +785,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         while rclpy.ok() and not done.done():
             try:
                 if node.stepping:
-                    node.pump_step(0.01)
+                    node.pump()
                     now = time.monotonic()
                     if now - last_spin < SPIN_EVERY_S:
                         continue
