@@ -7,9 +7,21 @@ kind; any failure raises :class:`LinkError` whose message is ONE sentence for th
 ``on_message``; when the port vanishes (USB unplugged, EIO) it calls ``on_lost(reason)``, then
 reopens the same path with exponential backoff, redoes the handshake, re-enables streaming and calls
 ``on_reconnect(hello)`` -- the node never restarts.
+
+I/O after the handshake goes straight to the file descriptor (pyserial opens it non-blocking and sets
+termios): the reader blocks in ``select`` on the port and a wake-up pipe (``stop()`` interrupts it at
+once, otherwise it wakes only when bytes arrive or every ``idle_timeout`` s) and takes everything
+available with one ``os.read``, so a frame is decoded and handed on in one pass, with no 1-byte read
+and no polling. Writes use :func:`write_all`: ``os.write``, and only when the kernel buffer is full a
+``select`` for writability, bounded by ``write_timeout``. (pyserial's ``write`` raises
+``SerialTimeoutException`` after a *completed* write when the call itself took longer than the
+timeout, e.g. when the writing thread waited for the GIL on a loaded machine; with a short timeout
+that marked healthy ports as lost several times per minute.)
 """
 from __future__ import annotations
 
+import os
+import select
 import threading
 import time
 from typing import Callable, Optional
@@ -39,17 +51,40 @@ def _open_serial(port: str, baud: int, timeout: float):
         raise LinkError(f'cannot open serial port {port} at {baud} baud: {exc}.') from None
 
 
+def write_all(fd: int, data: bytes, timeout: float) -> None:
+    """Write every byte of ``data`` to the non-blocking ``fd``; wait (``select``) only while the kernel
+    buffer is full, at most ``timeout`` s in all. Raises ``TimeoutError`` when the device stops taking
+    bytes and ``OSError`` (EIO, EBADF) when the port is gone."""
+    view = memoryview(data)
+    deadline = None
+    while view:
+        try:
+            n = os.write(fd, view)
+        except BlockingIOError:
+            n = 0
+        view = view[n:]
+        if not view:
+            return
+        now = time.monotonic()
+        if deadline is None:
+            deadline = now + timeout
+        if now >= deadline or not select.select([], [fd], [], deadline - now)[1]:
+            raise TimeoutError(f'{len(view)} of {len(data)} bytes not accepted within {timeout * 1e3:.0f} ms')
+
+
 class BoardLink:
     """One serial port talking to one board interface (see protocol.BoardKind)."""
 
     def __init__(self, port: str, baud: int, board: P.BoardKind, *, hello_timeout: float = 1.0,
-                 read_timeout: float = 0.02, backoff_min: float = 0.2, backoff_max: float = 2.0,
+                 read_timeout: float = 0.02, write_timeout: float = 0.1, idle_timeout: float = 0.5,
+                 backoff_min: float = 0.2, backoff_max: float = 2.0,
                  on_message: Optional[Callable[[P.Message], None]] = None,
                  on_lost: Optional[Callable[[str], None]] = None,
                  on_reconnect: Optional[Callable[[P.Hello], None]] = None,
                  clock: Callable[[], float] = time.monotonic):
         self.port, self.baud, self.board = port, int(baud), P.BoardKind(board)
         self.hello_timeout, self.read_timeout = hello_timeout, read_timeout
+        self.write_timeout, self.idle_timeout = write_timeout, idle_timeout
         self.backoff_min, self.backoff_max = backoff_min, backoff_max
         self.on_message = on_message or (lambda m: None)
         self.on_lost = on_lost or (lambda r: None)
@@ -65,6 +100,17 @@ class BoardLink:
         self._lock = threading.Lock()      # serialises writes and port replacement
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
+        self._wake_r, self._wake_w = os.pipe()     # stop() wakes the reader out of select()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+
+    def __del__(self):
+        for fd in (getattr(self, '_wake_r', None), getattr(self, '_wake_w', None)):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
 
     # -- connection --------------------------------------------------------------------------
     @property
@@ -95,7 +141,7 @@ class BoardLink:
             while self.clock() < deadline:
                 if self.clock() >= next_ask:
                     # a leading delimiter flushes any half frame the board may hold
-                    ser.write(b'\x00' + P.encode(P.HelloRequest()))
+                    write_all(ser.fileno(), b'\x00' + P.encode(P.HelloRequest()), self.write_timeout)
                     next_ask = self.clock() + 0.2
                 for msg in decoder.feed(ser.read(256)):
                     if isinstance(msg, P.Hello):
@@ -136,7 +182,7 @@ class BoardLink:
             if ser is None or self.lost_reason:
                 return False
             try:
-                ser.write(data)
+                write_all(ser.fileno(), data, self.write_timeout)
                 return True
             except Exception as exc:
                 self._mark_lost(f'write failed: {exc}')
@@ -155,15 +201,37 @@ class BoardLink:
         if self._thread is not None and self._thread.is_alive():
             return
         self._stop.clear()
+        try:
+            while os.read(self._wake_r, 64):
+                pass
+        except OSError:              # empty (EAGAIN)
+            pass
         self._thread = threading.Thread(target=self._run, name=f'link-{self.port}', daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
         self._stop.set()
+        try:
+            os.write(self._wake_w, b'x')
+        except OSError:              # pipe full: the reader is awake anyway
+            pass
         t = self._thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout=2.0)
         self._thread = None
+
+    def _read_available(self, fd: int) -> bytes:
+        """Block until bytes arrive (or stop() / idle_timeout), then return all of them (b'' if none)."""
+        ready = select.select([fd, self._wake_r], [], [], self.idle_timeout)[0]
+        if fd not in ready:
+            return b''
+        try:
+            data = os.read(fd, 4096)
+        except BlockingIOError:
+            return b''
+        if not data:   # readable with nothing to read: the other end is gone (a closed pty, unplugged USB)
+            raise OSError('device reports readiness to read but returned no data (device disconnected?)')
+        return data
 
     def _run(self) -> None:
         backoff = self.backoff_min
@@ -172,8 +240,8 @@ class BoardLink:
             ser = self._ser
             if ser is not None and not self.lost_reason:
                 try:
-                    data = ser.read(max(1, ser.in_waiting))
-                except Exception as exc:  # vanished port: SerialException / OSError(EIO)
+                    data = self._read_available(ser.fileno())
+                except Exception as exc:  # vanished port: OSError(EIO), EBADF, closed under us
                     self._mark_lost(f'read failed: {exc}')
                     continue
                 if data:
