@@ -238,3 +238,32 @@ def test_lifecycle_services_and_stale_stream(ros_graph, ros_node, emulators, tmp
     transition(Transition.TRANSITION_CLEANUP)
     assert call(get, GetState.Request()).current_state.id == State.PRIMARY_STATE_UNCONFIGURED
     ros_graph.assert_alive()
+
+
+def test_samples_stamped_on_the_board_clock_and_a_board_reset_is_survived(ros_graph, ros_node, emulators, tmp_path):
+    """The stamp is the board's device time mapped to ROS time (conversions.DeviceClockMapper): a
+    board that has been up for 1000 s still gives stamps on the ROS clock; when it resets (device
+    time back to 0) the driver restarts the mapping and its estimators, keeps publishing, never
+    stamps back in time, and counts the reset in its diagnostics."""
+    emu = emulators(E.ArmBoardEmulator, joints_path=str(tmp_path / 'arm_j'), motors_path=str(tmp_path / 'arm_m'))
+    emu._t0 -= 1000.0                                    # device clock: 1000 s of uptime
+    js = ros_node.collect(topics.JOINT_STATES, msg_type(topics.JOINT_STATES))
+    diag = Diag(ros_node, topics.JOINT_SENSOR_DRIVER)
+    ros_graph.start('wmm_drivers', 'joint_sensor_driver', name=topics.JOINT_SENSOR_DRIVER,
+                    params={'port': emu.paths()['arm_joints'], 'autostart': True, **FAST})
+    ros_node.wait_for_messages(topics.JOINT_STATES, 20, graph=ros_graph)
+    stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
+    now = ros_node.node.get_clock().now().nanoseconds * 1e-9
+    assert abs(stamp(js[-1]) - now) < 1.0              # ROS time, not the board's uptime
+    n = len(js)
+    emu._t0 = emu.clock()                               # the board resets: device time restarts at 0
+    st = diag.wait(lambda s: int(Diag.value(s, 'device_clock_resets') or 0) >= 1, 'the reset in diagnostics',
+                   ros_graph)
+    wait_until(lambda: len(js) > n + 20, 10, ros_node.spin, 'samples after the reset')
+    now = ros_node.node.get_clock().now().nanoseconds * 1e-9
+    assert abs(stamp(js[-1]) - now) < 1.0
+    stamps = [stamp(m) for m in js]
+    assert all(b >= a for a, b in zip(stamps, stamps[1:]))
+    assert tuple(js[-1].velocity) == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)   # the estimator restarted
+    assert Diag.value(st, 'handler_errors') == '0'
+    ros_graph.assert_alive()

@@ -409,3 +409,88 @@ class JointRateEstimator:
             am = sum(s[1][j] for s in self._samples) / n
             out.append(sum((s[0] - tm) * (s[1][j] - am) for s in self._samples) / stt)
         return tuple(out)
+
+
+# ------------------------------------------------------------------------------------------------
+# Board clock -> host (ROS) time
+# ------------------------------------------------------------------------------------------------
+class DeviceClockMapper:
+    """Maps a board's device time to host (ROS) time, so a sample is stamped when it was *taken*.
+
+    Sample k is taken at device time s_k [s] (``device_time_us`` unwrapped) and read by the host at
+    host time r_k [s]: r_k - s_k = o + n_k, with o the offset between the two clocks and n_k the noise
+    of the reading: the transport delay (USB, scheduling; >= 0, with a long tail under load) and, when
+    the host clock is a simulation's /clock, its steps and stalls (which make n_k negative). The offset
+    is estimated robustly as the median over a sliding window of W = ``window_s`` seconds of device time,
+    and the stamp is the device time on the host clock:
+
+        o_k = median{ r_i - s_i : s_k - W < s_i <= s_k },      t_k = s_k + o_k,  clipped to r_k +- L
+
+    - the stamps are spaced as the board sampled, whatever the delays: late samples (up to half of the
+      window) and a host clock that stalls and jumps move o_k by (almost) nothing; clock drift between
+      board and host is followed within the window (100 ppm x 1 s = 0.1 ms);
+    - the constant bias of the stamps is the median delay (0.1-1 ms on USB); a stamp is never more than
+      L = ``max_error_s`` away from its receive time (bounds the error right after a change of regime)
+      and never goes back in time;
+    - a board reset restarts the estimate -- device time going back, or jumping ahead of the host clock
+      by more than ``jump_tolerance_s`` (a reset after the 32-bit microsecond clock's half range, 35.8
+      min, unwraps as a jump forward; a host clock that stood still for longer, e.g. a paused
+      simulation, looks the same and is handled the same) -- and :meth:`update` reports it (``reset``) so the caller restarts
+      whatever integrates over device time; a host clock going back (a restarted simulation) restarts
+      the estimate too.
+    """
+
+    def __init__(self, window_s: float = 1.0, max_error_s: float = 0.1, jump_tolerance_s: float = 1.0):
+        for name, v in (('window_s', window_s), ('max_error_s', max_error_s), ('jump_tolerance_s', jump_tolerance_s)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be a positive number, got {v!r}')
+        self.window_s = float(window_s)
+        self.max_error_s = float(max_error_s)
+        self.jump_tolerance_s = float(jump_tolerance_s)
+        self.resets = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self._window: Deque[Tuple[float, float]] = deque()   # (s_i, r_i - s_i) in arrival order
+        self._sorted: list = []                              # the r_i - s_i of the window, sorted
+        self._last_s: Optional[float] = None
+        self._last_r: Optional[float] = None
+        self._last_t: Optional[float] = None
+
+    @property
+    def offset(self) -> Optional[float]:
+        """Current estimate o_k [s] (host time - device time), None before the first sample."""
+        v = self._sorted
+        if not v:
+            return None
+        n = len(v)
+        return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+    def update(self, device_s: float, host_s: float) -> Tuple[float, bool]:
+        """Feed one sample (device time s_k, host receive time r_k, both [s]) -> (t_k [s], reset).
+
+        ``reset`` is True when the board's clock restarted (the estimate restarted from this sample)."""
+        from bisect import bisect_left, insort
+        floor = self._last_t                     # stamps never go back, also across a board reset ...
+        reset = False
+        if self._last_r is not None and host_s < self._last_r - self.max_error_s:
+            self.reset()                         # ... unless the host clock went back (a restarted simulation)
+            floor = None
+        elif self._last_s is not None and (
+                device_s < self._last_s
+                or (device_s - self._last_s) - (host_s - self._last_r) > self.jump_tolerance_s):
+            reset = True
+            self.resets += 1
+            self.reset()
+        d = host_s - device_s
+        self._window.append((device_s, d))
+        insort(self._sorted, d)
+        while self._window[0][0] <= device_s - self.window_s:
+            _, old = self._window.popleft()
+            del self._sorted[bisect_left(self._sorted, old)]
+        t = device_s + self.offset
+        t = min(max(t, host_s - self.max_error_s), host_s + self.max_error_s)
+        if floor is not None and t < floor:
+            t = floor
+        self._last_s, self._last_r, self._last_t = device_s, host_s, t
+        return t, reset

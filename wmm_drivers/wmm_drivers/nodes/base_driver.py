@@ -78,7 +78,7 @@ class BaseDriver(BoardDriver):
         pose, tw = self.odom.update(r, l, t)
         if not all(math.isfinite(x) for x in (*pose, tw.v, tw.w)):
             return
-        stamp = self.stamp()
+        stamp = self.sample_stamp          # when the board took it (device clock)
         enc = WheelEncoders()
         enc.header.stamp = stamp
         enc.header.frame_id = topics.PLATFORM_FRAME

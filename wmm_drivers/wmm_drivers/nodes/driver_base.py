@@ -2,6 +2,10 @@
 
 configure: validate parameters, open the port, hello handshake (fails with ONE sentence);
 activate: enable the sample stream; deactivate: zero the motors, stop the stream; cleanup: close.
+Every sample is stamped with the time it was taken on the board: its ``device_time_us`` mapped to ROS
+time by :class:`~wmm_drivers.conversions.DeviceClockMapper` (parameters ``clock_window_s``,
+``clock_max_error_s``), not with the time the host happened to read it; a board reset (device
+time going back) restarts the mapping and the subclass's stream state.
 A vanished port is handled by :class:`~wmm_drivers.serial_link.BoardLink` (ERROR diagnostic, motors
 zero, reconnect with backoff); a stalled stream gives a 'stale' ERROR diagnostic. ``autostart``
 configures + activates at start (tests, sim); with it a failed configure is retried every
@@ -18,8 +22,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import State, TransitionCallbackReturn
+from rclpy.time import Time
 
 from wmm_control import topics
+from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
 from wmm_drivers.serial_link import BoardLink, LinkError
 
@@ -47,6 +53,10 @@ class BoardDriver(LifecycleNode):
         self._declare('reconnect_backoff_max_s', 2.0, 'largest retry delay (exponential backoff) [s]',
                       (0.05, 60.0))
         self._declare('diagnostics_period_s', 1.0, 'period of the /diagnostics report [s]', (0.05, 10.0))
+        self._declare('clock_window_s', 1.0, 'window of the device-clock -> ROS-time offset estimate '
+                      '(least transport delay seen in it) [s]', (0.05, 60.0))
+        self._declare('clock_max_error_s', 0.1, 'a sample stamp is kept within this of its receive time [s]',
+                      (0.001, 1.0))
         self._declare('autostart', False, 'configure and activate at start (no lifecycle manager)')
         self.declare_driver_parameters()
 
@@ -68,6 +78,10 @@ class BoardDriver(LifecycleNode):
         self._logged_configure_error = ''
         self._rejected_seen = 0
         self._rejected_wall: Optional[float] = None
+        self.clock_map = C.DeviceClockMapper()
+        self._device_unwrap = C.Unwrapper(32)
+        self.sample_stamp = None                # header stamp of the sample being handled
+        self.sample_delay_s = float('nan')      # receive time - stamp of the latest sample
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
@@ -145,6 +159,7 @@ class BoardDriver(LifecycleNode):
             if self.p('reconnect_backoff_min_s') > self.p('reconnect_backoff_max_s'):
                 raise ValueError('reconnect_backoff_min_s must not exceed reconnect_backoff_max_s')
             self.configure_driver()
+            self.clock_map = C.DeviceClockMapper(self.p('clock_window_s'), self.p('clock_max_error_s'))
         except ValueError as exc:
             return self._fail_configure(f'invalid parameters: {exc}.')
         link = BoardLink(self.p('port'), self.p('baud'), self.BOARD,
@@ -166,7 +181,12 @@ class BoardDriver(LifecycleNode):
         self.publish_diagnostics('inactive')
         return TransitionCallbackReturn.SUCCESS
 
+    def _reset_clock(self) -> None:
+        self.clock_map.reset()
+        self._device_unwrap = C.Unwrapper(32)
+
     def on_activate(self, state: State) -> TransitionCallbackReturn:
+        self._reset_clock()
         self.reset_stream_state()
         self._last_seq = None
         self._last_sample_wall = time.monotonic()   # the stale clock starts now
@@ -213,10 +233,24 @@ class BoardDriver(LifecycleNode):
             return
         if not isinstance(msg, P.SAMPLE_TYPE[self.BOARD]) or not self.active:
             return
+        received_ns = self.get_clock().now().nanoseconds
         seq = msg.sequence
         if self._last_seq is not None and seq != (self._last_seq + 1) & 0xFFFFFFFF:
             self.sequence_gaps += 1
         self._last_seq = seq
+        # the time the board took the sample, on the ROS clock (a board reset restarts the stream state)
+        t, board_reset = self.clock_map.update(self._device_unwrap.update(msg.device_time_us) * 1e-6,
+                                               received_ns * 1e-9)
+        if board_reset:
+            self.get_logger().warn(f'{P.BOARD_NAMES[self.BOARD]}: device clock jumped against the ROS clock (board '
+                                   f'reset?): clock mapping and stream state restarted')
+            self._device_unwrap = C.Unwrapper(32)      # the new clock starts near 0: unwrap it afresh
+            self.clock_map.reset()
+            t, _ = self.clock_map.update(self._device_unwrap.update(msg.device_time_us) * 1e-6, received_ns * 1e-9)
+            self.reset_stream_state()
+        stamp_ns = int(round(t * 1e9))
+        self.sample_delay_s = (received_ns - stamp_ns) * 1e-9
+        self.sample_stamp = Time(nanoseconds=stamp_ns, clock_type=self.get_clock().clock_type).to_msg()
         with self._stat_lock:
             self._last_sample_wall = time.monotonic()
             self._samples_since_report += 1
@@ -242,6 +276,7 @@ class BoardDriver(LifecycleNode):
         self._last_seq = None
         with self._stat_lock:
             self._last_sample_wall = time.monotonic()   # the stale clock restarts with the stream
+        self._reset_clock()
         self.reset_stream_state()
         self.send_zero()      # the board restarts with zero outputs; make it explicit
         self.publish_diagnostics()
@@ -318,6 +353,8 @@ class BoardDriver(LifecycleNode):
             ('handler_errors', str(self.handler_errors)),
             ('reconnects', str(link.reconnects if link else 0)),
             ('port_lost', str(self._lost_total)),
+            ('sample_delay_ms', f'{self.sample_delay_s * 1e3:.3f}'),
+            ('device_clock_resets', str(self.clock_map.resets)),
         ]
         if link is not None:
             d = link.decoder

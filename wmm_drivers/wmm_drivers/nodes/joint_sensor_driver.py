@@ -60,7 +60,7 @@ class JointSensorDriver(BoardDriver):
         t = self.clock_unwrap.update(msg.device_time_us) * 1e-6
         rates = self.estimator.update(reading.angles, t)
         js = JointState()
-        js.header.stamp = self.stamp()
+        js.header.stamp = self.sample_stamp     # when the board took it (device clock)
         js.header.frame_id = topics.PLATFORM_FRAME
         js.name = list(topics.JOINT_NAMES)
         js.position = [float(a) for a in reading.angles]

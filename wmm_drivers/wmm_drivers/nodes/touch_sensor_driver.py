@@ -60,7 +60,7 @@ class TouchSensorDriver(BoardDriver):
         if msg.adc_max != cal.adc_max:
             reading = reading._replace(in_range=False, reason=f'board ADC full scale {msg.adc_max} != '
                                        f'calibration.adc_max {cal.adc_max}')
-        stamp = self.stamp()
+        stamp = self.sample_stamp          # when the board took it (device clock)
         raw = TouchSensorRaw()
         raw.header.stamp = stamp
         raw.header.frame_id = topics.TORCH_FRAME
