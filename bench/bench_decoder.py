@@ -6,7 +6,7 @@
   and encode_frames_per_s.
 - driver_latency_ms: touch board emulator (pty) -> touch_sensor_driver process -> /wmm/touch_sensor/raw
   at a probe: receive time minus the sample's device time (same monotonic clock, same process as the
-  emulator). command_latency_ms: probe publishes /wmm/base/wheel_torque_cmd -> base_driver -> pty ->
+  emulator), with the board streaming at --rate (default 500 Hz: the rate of the target). command_latency_ms: probe publishes /wmm/base/wheel_torque_cmd -> base_driver -> pty ->
   base board emulator applies it.
 Prints the numbers and writes JSON to --out. Run through scripts/localnet.sh (it starts rclpy).
 """
@@ -68,7 +68,7 @@ def bench_decoder(reps: int, n_frames: int) -> dict:
             'encode_frames_per_s': encode_rate, 'frame_bytes_mean': len(stream) / n_frames}
 
 
-def bench_driver_latency(n_samples: int) -> dict:
+def bench_driver_latency(n_samples: int, rate_hz: float = 500.0) -> dict:
     from wmm_control.testing.isolation import apply_local_dds_env
     apply_local_dds_env()
     import rclpy
@@ -86,7 +86,7 @@ def bench_driver_latency(n_samples: int) -> dict:
             self.applied_at.setdefault(round(msg.right_torque, 4), time.monotonic())
 
     tmp = tempfile.mkdtemp(prefix='wmm_bench_decoder_')
-    touch = E.TouchBoardEmulator(os.path.join(tmp, 'touch')).start()
+    touch = E.TouchBoardEmulator(os.path.join(tmp, 'touch'), rate_hz=rate_hz).start()
     base = TimedBase(os.path.join(tmp, 'base'), watchdog_s=5.0).start()
     rclpy.init()
     node = rclpy.create_node('bench_decoder_probe')
@@ -105,7 +105,7 @@ def bench_driver_latency(n_samples: int) -> dict:
         probe.wait_for_subscribers(topics.BASE_WHEEL_TORQUE_CMD, graph=graph)
         wait_until(lambda: len(sensor_lat) > 20, 30, probe.spin, 'touch samples', on_timeout=graph.report)
         sensor_lat.clear()
-        wait_until(lambda: len(sensor_lat) >= n_samples, 60, probe.spin, 'latency samples')
+        wait_until(lambda: len(sensor_lat) >= n_samples, 60 + n_samples / rate_hz, probe.spin, 'latency samples')
         # warm-up command until the base driver forwards, then timed ones
         wait_until(lambda: (pub.publish(WheelTorqueCommand(right_torque=0.0001)), base.applied_at)[1],
                    30, probe.spin, 'first command')
@@ -121,13 +121,15 @@ def bench_driver_latency(n_samples: int) -> dict:
         rclpy.shutdown()
         touch.stop()
         base.stop()
-    return {'driver_latency_ms': stats(sensor_lat), 'command_latency_ms': stats(cmd_lat)}
+    return {'driver_latency_ms': stats(sensor_lat), 'command_latency_ms': stats(cmd_lat),
+            'driver_latency_rate_hz': rate_hz}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out', required=True, help='JSON output path')
     ap.add_argument('--quick', action='store_true', help='fewer frames / samples')
+    ap.add_argument('--rate', type=float, default=500.0, help='sample rate of the board in the latency run [Hz]')
     ap.add_argument('--no-ros', action='store_true', help='decoder only (no driver latency)')
     args = ap.parse_args(argv)
     res = bench_decoder(reps=3 if args.quick else 7, n_frames=3000 if args.quick else 30000)
@@ -135,10 +137,10 @@ def main(argv=None) -> int:
           f"(with 5 % corrupted frames {res['decoder_with_faults_frames_per_s']['median']:.0f}); "
           f"encode {res['encode_frames_per_s']:.0f} frames/s", flush=True)
     if not args.no_ros:
-        lat = bench_driver_latency(200 if args.quick else 1000)
+        lat = bench_driver_latency(200 if args.quick else 5000, args.rate)
         res.update(lat)
         d, c = lat['driver_latency_ms'], lat['command_latency_ms']
-        print(f"driver latency (board sample -> ROS topic): median {d['median']:.2f} ms, p99 {d['p99']:.2f} ms; "
+        print(f"driver latency at {args.rate:g} Hz (board sample -> ROS topic): median {d['median']:.2f} ms, p99 {d['p99']:.2f} ms; "
               f"command latency (ROS -> board): median {c['median']:.2f} ms, p99 {c['p99']:.2f} ms", flush=True)
     with open(args.out, 'w') as f:
         json.dump(res, f, indent=2)
