@@ -8,6 +8,11 @@
   at a probe: receive time minus the sample's device time (same monotonic clock, same process as the
   emulator), with the board streaming at --rate (default 500 Hz: the rate of the target). command_latency_ms: probe publishes /wmm/base/wheel_torque_cmd -> base_driver -> pty ->
   base board emulator applies it.
+- driver_stages_ms: where the driver latency goes, at the same rate: the real touch_sensor_driver node
+  in a child process with its reader thread instrumented (wrapped, nothing changed), timed from the
+  sample's device time to (1) the reader thread returning from select with the bytes, (2) the decoded
+  sample reaching the driver's handler, (3) both messages published. The rest of driver_latency_ms
+  is DDS delivery and the probe's executor.
 Prints the numbers and writes JSON to --out. Run through scripts/localnet.sh (it starts rclpy).
 """
 from __future__ import annotations
@@ -125,6 +130,53 @@ def bench_driver_latency(n_samples: int, rate_hz: float = 500.0) -> dict:
             'driver_latency_rate_hz': rate_hz}
 
 
+_STAGES_CHILD = r'''
+import json, sys, time
+import rclpy
+from wmm_drivers import serial_link as SL
+from wmm_drivers.nodes import touch_sensor_driver as TD
+port, t0, seconds = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+rows, woke = [], [0.0]
+read = SL.BoardLink._read_available
+def timed_read(self, fd):
+    data = read(self, fd)
+    woke[0] = time.monotonic()
+    return data
+SL.BoardLink._read_available = timed_read
+handle = TD.TouchSensorDriver.handle_sample
+def timed_handle(self, msg):
+    t_in = time.monotonic()
+    handle(self, msg)
+    dev = t0 + msg.device_time_us * 1e-6
+    rows.append((woke[0] - dev, t_in - dev, time.monotonic() - dev))
+TD.TouchSensorDriver.handle_sample = timed_handle
+rclpy.init(args=['--ros-args', '-p', 'port:=' + port, '-p', 'autostart:=true'])
+node = TD.TouchSensorDriver()
+end = time.monotonic() + seconds
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+node._close()
+node.destroy_node()
+rclpy.shutdown()
+print(json.dumps(rows))
+'''
+
+
+def bench_driver_stages(n_samples: int, rate_hz: float = 500.0) -> dict:
+    import subprocess
+    from wmm_sim import emulators as E
+    tmp = tempfile.mkdtemp(prefix='wmm_bench_stages_')
+    touch = E.TouchBoardEmulator(os.path.join(tmp, 'touch'), rate_hz=rate_hz).start()
+    try:
+        out = subprocess.run([sys.executable, '-c', _STAGES_CHILD, touch.path, repr(touch._t0),
+                              str(2.0 + n_samples / rate_hz)], capture_output=True, text=True, timeout=120)
+    finally:
+        touch.stop()
+    rows = json.loads(out.stdout.strip().splitlines()[-1])[int(rate_hz):]   # skip the first second
+    names = ('device_time_to_reader_awake', 'device_time_to_handler', 'device_time_to_published')
+    return {'driver_stages_ms': {k: stats([r[i] * 1e3 for r in rows]) for i, k in enumerate(names)}}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out', required=True, help='JSON output path')
@@ -139,6 +191,10 @@ def main(argv=None) -> int:
     if not args.no_ros:
         lat = bench_driver_latency(200 if args.quick else 5000, args.rate)
         res.update(lat)
+        stages = bench_driver_stages(200 if args.quick else 5000, args.rate)
+        res.update(stages)
+        for k, v in stages['driver_stages_ms'].items():
+            print(f"  {k.replace('_', ' ')}: median {v['median']:.3f} ms, p99 {v['p99']:.3f} ms", flush=True)
         d, c = lat['driver_latency_ms'], lat['command_latency_ms']
         print(f"driver latency at {args.rate:g} Hz (board sample -> ROS topic): median {d['median']:.2f} ms, p99 {d['p99']:.2f} ms; "
               f"command latency (ROS -> board): median {c['median']:.2f} ms, p99 {c['p99']:.2f} ms", flush=True)

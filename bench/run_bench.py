@@ -120,6 +120,7 @@ def flatten_top_level(results: dict) -> dict:
         'recorder': ('recorder', 'recorder'),
         'decoder_frames_per_s': ('decoder', 'decoder_frames_per_s'),
         'driver_latency_ms': ('decoder', 'driver_latency_ms'),
+        'driver_stages_ms': ('decoder', 'driver_stages_ms'),
     }
     for key, (bench, field) in lift.items():
         if bench in b and field in b[bench]:
@@ -175,10 +176,22 @@ TARGETS = [
     ('decoder [frames/s]', lambda r: r['decoder_frames_per_s']['median'], '>= 10x highest sensor rate (5000)',
      lambda v: v >= 5000, lambda v: f'{5000 / v:.1f}x short', 'pure Python COBS/CRC'),
     ('driver latency, board sample -> ROS topic, p99 [ms]', lambda r: r['driver_latency_ms']['p99'], '< 2',
-     lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over',
-     'the emulated board (a Python process on a pseudo-terminal) and the driver share 2 cores: the tail is '
-     'scheduling of the reader thread and the executor, the median is about 1 ms'),
+     lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over', lambda r: _driver_latency_why(r)),
 ]
+
+
+def _driver_latency_why(r: dict) -> str:
+    """Where the driver latency goes, from this run's stage timing (bench_decoder driver_stages_ms)."""
+    st = r.get('driver_stages_ms')
+    if not st:
+        return 'the board emulator, the driver and the probe share 2 cores: the tail is scheduling'
+    a, h, p = (st[k] for k in ('device_time_to_reader_awake', 'device_time_to_handler', 'device_time_to_published'))
+    d = r['driver_latency_ms']
+    return (f"board sample -> driver's reader thread awake: median {a['median']:.2f} / p99 {a['p99']:.2f} ms; "
+            f"-> decoded in the handler {h['median']:.2f} / {h['p99']:.2f} ms; -> both messages published "
+            f"{p['median']:.2f} / {p['p99']:.2f} ms; DDS + probe: the rest of {d['median']:.2f} / {d['p99']:.2f} ms. "
+            'The tail is the reader thread waiting for a CPU (emulator, driver and probe processes on 2 cores '
+            'with the rest of the load), not work in the driver')
 
 
 def executor_verdict(rt: dict) -> str:
