@@ -236,3 +236,34 @@ def test_fault_names_are_checked():
         assert touch.path.startswith('/dev/pts/')
         with pytest.raises(ValueError, match='unknown fault'):
             touch.inject('meteor')
+
+
+def test_boards_sample_the_moving_plant_at_their_own_instants():
+    """A fed state + its rates: a sample taken h seconds later reads state + rates h (first-order
+    hold, at most MAX_EXTRAPOLATION_S), not the state frozen at the physics step."""
+    from wmm_sim.emulators import MAX_EXTRAPOLATION_S
+    now = [100.0]
+    clock = lambda: now[0]  # noqa: E731
+    arm = E.ArmBoardEmulator(clock=clock)
+    base = E.BaseBoardEmulator(clock=clock)
+    try:
+        cal = arm.cal
+        th, rates = (0.7, 1.5, -0.8), (0.2, -0.1, 0.05)
+        arm.set_sensor_state(th, rates=rates, at=100.0)
+        now[0] = 100.008
+        sample = arm._make_sample(P.BoardKind.ARM_JOINTS, 0, 0)
+        assert sample.counts == C.counts_from_joint_angles([a + w * 0.008 for a, w in zip(th, rates)], cal)
+        now[0] = 101.0                                    # the sim stalled: no runaway extrapolation
+        far = arm._make_sample(P.BoardKind.ARM_JOINTS, 1, 0)
+        assert far.counts == C.counts_from_joint_angles(
+            [a + w * MAX_EXTRAPOLATION_S for a, w in zip(th, rates)], cal)
+        arm.set_sensor_state(th)                          # no rates: the plain state
+        assert arm._make_sample(P.BoardKind.ARM_JOINTS, 2, 0).counts == C.counts_from_joint_angles(th, cal)
+
+        base.set_sensor_state(right_angle=3.0, left_angle=2.0, right_speed=0.3, left_speed=0.25, at=101.0)
+        now[0] = 101.006
+        assert base.ticks() == (C.angle_to_ticks(3.0 + 0.3 * 0.006, base.cal),
+                                C.angle_to_ticks(2.0 + 0.25 * 0.006, base.cal))
+    finally:
+        arm.stop()
+        base.stop()

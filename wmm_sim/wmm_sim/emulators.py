@@ -16,6 +16,12 @@ Device-model API (what the physics sim calls, from any thread)::
     emu.inject('garbage' | 'bad_crc' | 'truncated', count=1); emu.inject('stall' | 'vanish', duration=s)
     emu.stop()
 
+Sampling a moving plant: a physics sim updates the state once per physics/control step, but a real
+board samples continuous motion at its own instants. ``set_sensor_state(..., rates, at=t)`` gives the
+state at this emulator's clock time t and its rates; a sample taken at t' reads state + rates (t' - t)
+(first-order hold, at most ``MAX_EXTRAPOLATION_S`` ahead), so each sample is consistent with its
+``device_time_us`` instead of repeating or skipping states when the two clocks beat.
+
 With ``integrate=True`` (default for the standalone node) the arm integrates its applied joint rates
 into the joint angles and the base integrates ``set_sensor_state(right_speed=, left_speed=)`` into
 ticks, so the boards are alive without a physics sim.
@@ -39,6 +45,7 @@ from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
 
 FAULTS = ('garbage', 'bad_crc', 'truncated', 'stall', 'vanish')
+MAX_EXTRAPOLATION_S = 0.05     # first-order hold of a fed state: never further ahead than this [s]
 FW_VERSION = (1, 0, 0)
 
 _BAUDS = {getattr(termios, f'B{b}'): b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800,
@@ -413,16 +420,28 @@ class ArmBoardEmulator(BoardEmulator):
         self.integrate = integrate
         self.max_rate = max_rate
         self._angles = list(angles)
+        self._angle_rates = [0.0, 0.0, 0.0]
+        self._angles_at: Optional[float] = None
         self._applied = [0.0, 0.0, 0.0]
         self._last_cmd_seq = 0
         self._saturated = False
         self._status_every = max(1, int(round(self.rate_hz / status_rate_hz)))
         self._status_count = 0
 
-    def set_sensor_state(self, angles: Tuple[float, float, float]) -> None:
-        """True joint angles th1..th3 [rad] (the encoders quantise them)."""
+    def set_sensor_state(self, angles: Tuple[float, float, float],
+                         rates: Optional[Tuple[float, float, float]] = None, at: Optional[float] = None) -> None:
+        """True joint angles th1..th3 [rad] (the encoders quantise them); with ``rates`` [rad/s] and
+        ``at`` (this emulator's clock when the angles hold) later samples read the moving joints."""
         with self._lock:
             self._angles = [float(a) for a in angles]
+            self._angle_rates = [float(r) for r in rates] if rates is not None else [0.0, 0.0, 0.0]
+            self._angles_at = at if rates is not None else None
+
+    def _sampled_angles(self) -> List[float]:
+        if self._angles_at is None:
+            return self._angles
+        h = min(max(self.clock() - self._angles_at, 0.0), MAX_EXTRAPOLATION_S)
+        return [a + w * h for a, w in zip(self._angles, self._angle_rates)]
 
     def last_command(self) -> Tuple[float, float, float]:
         """Joint rates the servos apply now [rad/s]; zeros while the watchdog is tripped."""
@@ -456,7 +475,8 @@ class ArmBoardEmulator(BoardEmulator):
 
     def _make_sample(self, kind, seq, time_us):
         if kind == P.BoardKind.ARM_JOINTS:
-            return P.JointSample(seq, time_us, C.counts_from_joint_angles(self._angles, self.cal), self._flags())
+            return P.JointSample(seq, time_us, C.counts_from_joint_angles(self._sampled_angles(), self.cal),
+                                 self._flags())
         self._status_count += 1
         if self._status_count % self._status_every:
             return None
@@ -475,13 +495,18 @@ class BaseBoardEmulator(BoardEmulator):
         self.integrate = integrate
         self._wheel = [0.0, 0.0]       # wheel angles right, left [rad]
         self._speed = [0.0, 0.0]
+        self._wheel_at: Optional[float] = None
         self._torque = [0.0, 0.0]
         self._saturated = False
 
     def set_sensor_state(self, right_angle: Optional[float] = None, left_angle: Optional[float] = None,
-                         right_speed: Optional[float] = None, left_speed: Optional[float] = None) -> None:
-        """True wheel angles [rad] (forward positive) and/or speeds [rad/s] used when ``integrate``."""
+                         right_speed: Optional[float] = None, left_speed: Optional[float] = None,
+                         at: Optional[float] = None) -> None:
+        """True wheel angles [rad] (forward positive) and/or speeds [rad/s], integrated when
+        ``integrate``; otherwise with ``at`` (this emulator's clock when the angles hold) later samples
+        read angle + speed (t - at)."""
         with self._lock:
+            self._wheel_at = at
             if right_angle is not None:
                 self._wheel[0] = float(right_angle)
             if left_angle is not None:
@@ -497,8 +522,12 @@ class BaseBoardEmulator(BoardEmulator):
             return tuple(self._torque)
 
     def ticks(self) -> Tuple[int, int]:
-        return (C.angle_to_ticks(self._wheel[0], self.cal) * self.cal.right_sign,
-                C.angle_to_ticks(self._wheel[1], self.cal) * self.cal.left_sign)
+        wheel = self._wheel
+        if self._wheel_at is not None and not self.integrate:
+            h = min(max(self.clock() - self._wheel_at, 0.0), MAX_EXTRAPOLATION_S)
+            wheel = [a + w * h for a, w in zip(wheel, self._speed)]
+        return (C.angle_to_ticks(wheel[0], self.cal) * self.cal.right_sign,
+                C.angle_to_ticks(wheel[1], self.cal) * self.cal.left_sign)
 
     def _apply_command(self, msg):
         t = [msg.right_torque, msg.left_torque]

@@ -275,12 +275,16 @@ class SimNode(Node):
         return boards
 
     def _feed_boards(self, s) -> None:
-        """The boards read the plant at t_k (their ADC/encoders quantise as the real ones do)."""
+        """The boards read the plant at t_k (their ADC/encoders quantise as the real ones do). t_k is
+        due on the steady clock at start + k T (the boards' clock); with the joint and wheel rates the
+        boards sample the moving plant at their own instants (emulators: first-order hold)."""
         b = self.boards
+        p = self.core.plant
+        at = self._t_start_wall + s.k * self.core.period
         b['touch'].set_sensor_state(adc=tuple(int(x) for x in s.frame.touch.adc))
-        b['arm'].set_sensor_state(tuple(self.core.plant.theta))
-        wr, wl = self.core.plant.wheel_angles
-        b['base'].set_sensor_state(right_angle=wr, left_angle=wl)
+        b['arm'].set_sensor_state(tuple(p.theta), rates=tuple(p.theta_dot), at=at)
+        (wr, wl), (sr, sl) = p.wheel_angles, p.wheel_speeds
+        b['base'].set_sensor_state(right_angle=wr, left_angle=wl, right_speed=sr, left_speed=sl, at=at)
 
     def stop_boards(self) -> None:
         for b in (self.boards or {}).values():
