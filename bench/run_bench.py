@@ -132,9 +132,10 @@ def flatten_top_level(results: dict) -> dict:
 
 
 def _cpu_max_100hz(r):
-    """Largest CPU share [% of one core] of any process of the 100 Hz real-time runs (both executors)."""
-    runs = r['realtime']['100']
-    return max(v for ex in runs.values() for v in ex['cpu_percent'].values())
+    """Largest CPU share [% of one core] of any process of the 100 Hz real-time run with the executor
+    the product ships (``executor_choice``); the other executor's figures are in the per-rate table."""
+    run = r['realtime']['100'][r['executor_choice']]
+    return max(run['cpu_percent'].values())
 
 
 def _rt(r, rate, field):
@@ -178,9 +179,9 @@ TARGETS = [
      'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '
      'adds the rest'),
     ('real time 500 Hz: missed periods', lambda r: _rt(r, '500', 'missed_periods'), '0', lambda v: v == 0,
-     lambda v: f'{v:g} missed', 'a step of the sim node (sample, 8 publishes, plant) plus the OS scheduling '
+     lambda v: f'{v:g} missed', 'a step of the sim node (sample, the sensor publishes, plant) plus the OS scheduling '
      'of 4 processes on 2 cores exceeds the 2 ms period now and then'),
-    ('CPU per process at 100 Hz real time [% of a core] (max)', _cpu_max_100hz, '< 15',
+    ('CPU per process at 100 Hz real time [% of a core] (max, product executor)', _cpu_max_100hz, '< 15',
      lambda v: v < 15, lambda v: f'{v - 15:.1f} points over', 'rclpy executor wake-ups and per-message '
      'Python (de)serialisation'),
     ('recorder drops at the highest rate', lambda r: r['recorder']['published'] - r['recorder']['received'],
