@@ -267,3 +267,18 @@ def test_samples_stamped_on_the_board_clock_and_a_board_reset_is_survived(ros_gr
     assert tuple(js[-1].velocity) == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)   # the estimator restarted
     assert Diag.value(st, 'handler_errors') == '0'
     ros_graph.assert_alive()
+
+
+def test_use_sim_time_driver_starts_and_reports_before_any_clock(ros_graph, ros_node, emulators, tmp_path):
+    """With use_sim_time and no /clock yet (the sim starts its clock only once every board streams),
+    autostart and the diagnostics run on the steady clock: the driver activates and streams anyway."""
+    emu = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'))
+    diag = Diag(ros_node, topics.BASE_DRIVER)
+    ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
+                    params={'port': emu.path, 'autostart': True, 'use_sim_time': True, **FAST})
+    wait_until(lambda: emu.streaming(), 20, ros_node.spin, 'the board stream enabled by the driver '
+               '(configure + activate with a frozen sim clock)', on_timeout=ros_graph.report)
+    n = len(diag.statuses)
+    diag.wait(lambda s: True, 'diagnostics from the driver with no /clock', ros_graph, timeout=10)
+    assert ros_node.node.count_publishers(topics.CLOCK) == 0     # nothing else advanced the clock
+    assert len(diag.statuses) > n

@@ -168,3 +168,29 @@ def test_nan_command_is_applied_as_zero_and_reported(ros_graph, ros_node, fake, 
     assert stats['command_faults'] == N_STEPS
     series = load_series(tmp_path / 'series.npz')
     assert np.all(np.isfinite(series['X_P'])) and series['v_P'][-1] == 0.0
+
+
+@pytest.mark.parametrize('mode', ['realtime', 'hil'])
+def test_real_time_and_hil_start_only_once_the_graph_is_up(ros_graph, ros_node, fake, tmp_path, mode):
+    """Real time waits for the graph before t_0 as lockstep does (a weld whose first periods run before
+    the controllers are up starts uncontrolled); with --hil also until every board port streams
+    (every driver active). Here one expected publisher never comes, and with hil no driver runs."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
+    diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
+    clocks = ros_node.collect(topics.CLOCK, Clock)
+    extra = dict(mode='realtime', expect_publishers=['/wmm/test/never=1'])
+    if mode == 'hil':
+        extra = dict(hil=True, hil_dir=str(tmp_path / 'hil'))
+    proc = _start_sim(ros_graph, tmp_path, **extra)
+    want = 'not streaming' if mode == 'hil' else '/wmm/test/never: 0/1 publishers'
+
+    def waiting():
+        return [st for d in diags for st in d.status if st.name == topics.SIM and want in st.message]
+    from wmm_control.testing.graph import wait_until
+    wait_until(lambda: bool(waiting()), 20, ros_node.spin, f'a diagnostic naming {want!r}',
+               on_timeout=ros_graph.report)
+    ros_node.spin_for(1.0)                  # well past startup_settle_s: still nothing may start
+    assert proc.alive() and not clocks and not fake.stamps(), 'the sim started before the graph was up'
+    if mode == 'hil':
+        assert all(n in waiting()[-1].message for n in ('touch', 'arm_joints', 'arm_motors', 'base'))

@@ -18,6 +18,7 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.lifecycle import Node as LifecycleNode
@@ -86,11 +87,14 @@ class BoardDriver(LifecycleNode):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
         self.create_interfaces()
+        # steady clock: with use_sim_time the sim's /clock starts only once the drivers stream, so
+        # timers on the node's clock would never start them (and diagnostics must report a stalled clock)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(self.get_parameter('diagnostics_period_s').value,
-                                             self.publish_diagnostics)
+                                             self.publish_diagnostics, clock=steady)
         self._autostart_timer = None
         if self.get_parameter('autostart').value:
-            self._autostart_timer = self.create_timer(0.01, self._autostart)
+            self._autostart_timer = self.create_timer(0.01, self._autostart, clock=steady)
 
     # -- parameters ------------------------------------------------------------------------------
     def _declare(self, name, default, description, rng: Optional[Tuple[float, float]] = None):

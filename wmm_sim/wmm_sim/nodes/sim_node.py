@@ -239,9 +239,9 @@ class SimNode(Node):
         d('hil_dir', '/tmp/wmm-hil', 'directory of the emulated boards\' pty symlinks (touch, arm_joints, '
           'arm_motors, base)')
         d('expect_subscribers', list(DEFAULT_EXPECT_SUBSCRIBERS),
-          "lockstep: wait before t_0 until each 'topic=count' has that many subscribers")
+          "wait before t_0 until each 'topic=count' has that many subscribers")
         d('expect_publishers', list(DEFAULT_EXPECT_PUBLISHERS),
-          "lockstep: wait before t_0 until each 'topic=count' has that many publishers")
+          "wait before t_0 until each 'topic=count' has that many publishers")
         d('startup_settle_s', 0.3, 'wall time to wait after the graph matched, before t_0 [s]', (0.0, 10.0))
         d('resend_after_s', 1.0, 'lockstep: re-publish the sensor set of t_k once after this wall time without '
           'both commands (a set lost to discovery at start; controllers ignore a repeat they computed) [s]',
@@ -356,7 +356,13 @@ class SimNode(Node):
     def _try_start(self) -> None:
         if self.started:
             return
-        missing = self._missing() if self.mode == 'lockstep' else []
+        # both modes wait for the graph: in real time too, a weld whose first periods run before the
+        # controllers (or, with --hil, the drivers) are up starts uncontrolled and depends on start-up
+        # timing (measured: the arm was first commanded 0.19 s, the wheels 0.29 s after t_0)
+        missing = self._missing()
+        if self.boards is not None:    # every driver active = it has enabled its board port's stream
+            missing += [f'board port {kind.name.lower()} not streaming (driver not active)'
+                        for b in self.boards.values() for kind, port in b.ports.items() if not port.streaming]
         now = time.monotonic()
         if missing:
             self._settle_since = None
