@@ -22,12 +22,10 @@ ERROR = b'\x02'
 
 
 def _call(probe, srv_type, name, request, timeout=15.0):
+    from wmm_control.testing.graph import call_idempotent
     client = probe.node.create_client(srv_type, name)
-    try:
-        probe.spin_until(client.service_is_ready, timeout, f'service {name}')
-        future = client.call_async(request)
-        probe.spin_until(future.done, timeout, f'response of {name}')
-        return future.result()
+    try:       # parameter services only: idempotent, so a response lost to discovery is asked again
+        return call_idempotent(client, request, timeout, lambda dt: probe.spin_once(dt), name)
     finally:
         probe.node.destroy_client(client)
 

@@ -225,12 +225,12 @@ class Rig:
         return self.status(node, lambda st: st.level in levels and all(w in st.message for w in words), since)
 
     def call(self, srv_type, name, request, timeout=15.0):
+        """An idempotent service call (parameters, e-stop reset): re-sent if the response is lost."""
+        from wmm_control.testing.graph import call_idempotent
         client = self.node.create_client(srv_type, name)
         try:
-            self.probe.spin_until(client.service_is_ready, timeout, f'service {name}', self.graph.report)
-            future = client.call_async(request)
-            self.probe.spin_until(future.done, timeout, f'response of {name}', self.graph.report)
-            return future.result()
+            return call_idempotent(client, request, timeout, lambda dt: self.probe.spin_once(dt), name,
+                                   self.graph.report)
         finally:
             self.node.destroy_client(client)
 

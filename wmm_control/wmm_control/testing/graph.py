@@ -174,6 +174,35 @@ def wait_until(predicate: Callable[[], bool], timeout: float, spin: Optional[Cal
             time.sleep(0.02)
 
 
+def call_idempotent(client, request, timeout: float, spin: Callable[[float], None], what: str = 'service',
+                    on_timeout: Optional[Callable[[], str]] = None, resend_s: float = 2.0):
+    """Call an idempotent service (get/set/describe parameters, a reset), re-sending the request every
+    ``resend_s`` until a response arrives; its result.
+
+    Why: ``service_is_ready()`` only means the client's request writer matched the server's reader.
+    Discovery is pairwise, so the server's response writer may not have matched the client's reader
+    yet, and a response sent before that is lost (a known ROS 2 race, seen on the loaded 2-core CI
+    machine as a 15 s timeout). Never use it for a request that must not run twice (lifecycle
+    transitions).
+    """
+    wait_until(client.service_is_ready, timeout, spin, f'{what} (service ready)', on_timeout)
+    deadline = time.monotonic() + timeout
+    futures, next_send = [], 0.0
+    while True:
+        for f in futures:
+            if f.done():
+                return f.result()
+        now = time.monotonic()
+        if now > deadline:
+            extra = ('\n' + on_timeout()) if on_timeout else ''
+            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for the response of {what} '
+                               f'({len(futures)} requests sent){extra}')
+        if now >= next_send:
+            futures.append(client.call_async(request))
+            next_send = now + resend_s
+        spin(0.05)
+
+
 class GraphProbe:
     """An rclpy node in the test process that waits for discovery and collects messages."""
 
