@@ -217,3 +217,76 @@ def test_joint_states_are_read_by_name(rclpy_session):
             node.destroy_node()
     assert outs[0] == outs[1] and outs[0][3] is False
     assert outs[2][2:] == ((0.0, 0.0, 0.0), True)
+
+
+def test_feedback_lost_before_matching_is_given_up_once_a_newer_one_arrives():
+    """The start-up race: the platform's motion stamped t_0 was sent before the two nodes had matched,
+    so it never arrives; motion stamped t_1 does (reliable, in order: t_0 is lost for good). The
+    manipulator must answer t_1 with a safe stop naming the lost feedback instead of waiting forever
+    (the sim only re-sends t_1), and step normally again from t_2."""
+    node, caps, cb = make(ManipulatorControllerNode, 'm')
+    try:
+        for k in range(2):
+            t, te, js, enc = sensors(k)
+            cb[topics.TRACKING_ERROR](te)
+            cb[topics.JOINT_STATES](js)
+        assert len(caps['_pub'].msgs) == 1                   # t_0 answered, t_1 waits for motion t_0
+        cb[topics.TRACKING_ERROR](sensors(1)[1])             # the sim's re-send: still waiting
+        assert len(caps['_pub'].msgs) == 1
+        cb[topics.PLATFORM_MOTION](motion_feedback(1))       # newer feedback: t_0's is lost
+        out = caps['_pub'].msgs
+        assert len(out) == 2 and out[1][:2] == divmod(sensors(1)[0], NS) and out[1][-1] is True
+        assert 'lost' in node._message and topics.PLATFORM_MOTION in node._message
+        t, te, js, enc = sensors(2)
+        cb[topics.TRACKING_ERROR](te)
+        cb[topics.JOINT_STATES](js)
+        assert len(out) == 3 and out[2][-1] is False         # live again with motion t_1
+    finally:
+        node.destroy_node()
+
+
+def test_both_feedbacks_lost_give_up_when_the_set_is_re_sent():
+    """Both nodes' t_0 feedback lost (neither can answer t_1, so no newer feedback ever comes): the
+    sim's re-send of t_1's set, later than input_timeout_s (wall) after it was complete, makes the
+    manipulator answer t_1 with a safe stop; an immediate repeat (a duplicate) does not."""
+    node, caps, cb = make(ManipulatorControllerNode, 'm')
+    try:
+        for k in range(2):
+            t, te, js, enc = sensors(k)
+            cb[topics.TRACKING_ERROR](te)
+            cb[topics.JOINT_STATES](js)
+        cb[topics.JOINT_STATES](sensors(1)[2])               # a duplicate right away: keep waiting
+        assert len(caps['_pub'].msgs) == 1
+        import time
+        time.sleep(0.1)                                      # > input_timeout_s (0.05 s): the sim's re-send
+        cb[topics.TRACKING_ERROR](sensors(1)[1])
+        out = caps['_pub'].msgs
+        assert len(out) == 2 and out[1][-1] is True and 're-sent' in node._message
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('which', ['manipulator', 'platform'])
+def test_an_answer_lost_to_discovery_is_sent_again_when_the_set_is_re_sent(which):
+    """The sim re-sends t_0's set because our answer never reached it (our writer had not matched its
+    reader yet): the node sends the same answer again, unchanged, and does not compute t_0 twice. An
+    immediate duplicate of the set does not trigger it."""
+    import time
+    cls = ManipulatorControllerNode if which == 'manipulator' else PlatformControllerNode
+    node, caps, cb = make(cls, which)
+    out = caps['_pub' if which == 'manipulator' else '_tau_pub'].msgs
+    try:
+        t, te, js, enc = sensors(0)
+        for topic, msg in ((topics.TRACKING_ERROR, te), (topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc)):
+            if topic in cb:
+                cb[topic](msg)
+        assert len(out) == 1 and node.steps == 1
+        cb[topics.JOINT_STATES](js)                          # a duplicate right away: nothing
+        assert len(out) == 1
+        time.sleep(0.1)                                      # > input_timeout_s: the sender's re-send
+        cb[topics.JOINT_STATES](js)
+        assert len(out) == 2 and out[1] == out[0] and node.steps == 1
+        if which == 'platform':
+            assert caps['_motion_pub'].msgs[-1] == caps['_motion_pub'].msgs[0]
+    finally:
+        node.destroy_node()

@@ -146,12 +146,14 @@ def descriptor_for(name: str, value, spec=None, read_only: bool = False) -> Para
 class _Pending:
     """Sensor messages collected for one stamp t_k (synced mode)."""
 
-    __slots__ = ('msgs', 'count', 'since')
+    __slots__ = ('msgs', 'count', 'since', 'complete_at', 'resent')
 
     def __init__(self, n: int):
         self.msgs: List[object] = [None] * n
         self.count = 0
         self.since = time.monotonic()
+        self.complete_at: Optional[float] = None   # wall time the last sensor of the set arrived
+        self.resent = False                         # a sensor of the set arrived again (sender re-sent)
 
 
 class ControllerNode(Node):
@@ -343,6 +345,10 @@ class ControllerNode(Node):
         """
         raise NotImplementedError
 
+    def republish_last(self) -> None:
+        """Publish the last step's outputs again, unchanged (their messages still hold its stamp)."""
+        raise NotImplementedError
+
     def publish_safe(self, stamp) -> None:
         """Publish zero commands with safe_stop (used when control_step itself failed)."""
         raise NotImplementedError
@@ -366,6 +372,11 @@ class ControllerNode(Node):
             if t == prev or (t > self._epoch and prev - t <= self.input_timeout_s * NS):
                 if t > self._last_sensor[i]:
                     self._last_sensor[i] = t   # late, but the input is alive
+                if t == prev and self._last_step_wall is not None and (
+                        time.monotonic() - self._last_step_wall > self.input_timeout_s):
+                    # the sender re-sent a set we answered long ago: our answer was lost (e.g. sent
+                    # before its reader had matched). Send the same answer again; never compute twice.
+                    self.republish_last()
                 return                     # a repeat of a computed stamp / a late message: once only
             self.get_logger().info(f'sensor stamps went back ({t / NS:.6f} s < {prev / NS:.6f} s): restart')
             self._restart(t)
@@ -383,6 +394,10 @@ class ControllerNode(Node):
                 del self._pending[min(self._pending)]
         if p.msgs[i] is None:
             p.count += 1
+            if p.count == self._n:
+                p.complete_at = time.monotonic()
+        else:
+            p.resent = True
         p.msgs[i] = msg
         self._drain()
 
@@ -426,7 +441,17 @@ class ControllerNode(Node):
             self._synced_step(t, p, fb, None)
             return True
         newest = self._newest
-        if newest <= t and force_fault is None:
+        # The feedback stamped t_{k-1} is given up on while t_k's sensors are complete (the sim sends
+        # nothing later before our answer, so waiting would stall the lockstep forever) when either
+        # - feedback newer than t_{k-1} arrived: the other node's writer is reliable and in order, so
+        #   t_{k-1}'s message is lost for good (e.g. sent before the two nodes had matched), or
+        # - the sender re-sent t_k's set more than input_timeout_s (wall) after it was complete: both
+        #   nodes may be waiting for each other's lost t_{k-1} feedback.
+        fb_lost = p.count == self._n and prev is not None and fb is None and (
+            (self._last_fb is not None and self._last_fb > prev)
+            or (p.resent and p.complete_at is not None
+                and time.monotonic() - p.complete_at > self.input_timeout_s))
+        if newest <= t and force_fault is None and not fb_lost:
             return False                   # nothing later yet: what is missing may be in flight
         timeout = int(self.input_timeout_s * NS)
         faults = []
@@ -445,6 +470,9 @@ class ControllerNode(Node):
             last = self._last_fb
             if last is not None and last > prev:
                 faults.append(f'feedback {self.FEEDBACK[0]} stamped {prev / NS:.3f} s lost')
+            elif fb_lost:
+                faults.append(f'feedback {self.FEEDBACK[0]} stamped {prev / NS:.3f} s lost (the sensor set '
+                              f'was re-sent, nothing newer came)')
             else:
                 age = newest - (last if last is not None else self._epoch)
                 if age <= timeout and force_fault is None:

@@ -110,6 +110,9 @@ class ManipulatorControllerNode(ControllerNode):
         self._last = c
         return None
 
+    def republish_last(self) -> None:
+        self._pub.publish(self._cmd)
+
     def publish_safe(self, stamp) -> None:
         self._publish(stamp, (0.0, 0.0, 0.0), False, False, True)
 

@@ -151,6 +151,12 @@ class PlatformControllerNode(ControllerNode):
         self._last = c
         return None
 
+    def republish_last(self) -> None:
+        self._tau_pub.publish(self._tau)
+        self._motion_pub.publish(self._motion)
+        if listened(self._err_pub) and self._err.header.stamp == self._tau.header.stamp:
+            self._err_pub.publish(self._err)
+
     def publish_safe(self, stamp) -> None:
         self._publish_torque(stamp, 0.0, 0.0, False, True)
         self.estimator.set_torque(0.0, 0.0)

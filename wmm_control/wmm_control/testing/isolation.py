@@ -45,8 +45,39 @@ def claim_domain_id(lock_dir: Optional[Path] = None) -> int:
         f.write(f'{os.getpid()}\n')
         f.flush()
         _held.append(f)
+        remove_stale_shm_ports(domain)
         return domain
     raise RuntimeError(f'no free ROS_DOMAIN_ID in {DOMAIN_MIN}..{DOMAIN_MAX}: every lock in {lock_dir} is held')
+
+
+def shm_port_names(domain_id: int):
+    """The /dev/shm names of Fast DDS's shared-memory ports of ``domain_id``: a port is numbered like its
+    UDP twin (7400 + 250 d + offset, offset < 250), with a named mutex beside it."""
+    base = 7400 + 250 * domain_id
+    for port in range(base, base + 250):
+        yield f'fastrtps_port{port}'
+        yield f'sem.fastrtps_port{port}_mutex'
+
+
+def remove_stale_shm_ports(domain_id: int, shm_dir: Path = Path('/dev/shm')) -> int:
+    """Unlink the shared-memory port files of ``domain_id`` left by earlier runs; how many.
+
+    Why: the port files are named by domain and participant index, so they outlive a process killed
+    with SIGKILL (the fault tests do it on purpose) and are reused by the next run on that domain,
+    possibly with a mutex still held by the dead process. Only called once this process holds the
+    domain's claim, so no run of ours is using them; a live process keeps what it mapped, new
+    participants create fresh files.
+    """
+    n = 0
+    if not shm_dir.is_dir():
+        return 0
+    for name in shm_port_names(domain_id):
+        try:
+            (shm_dir / name).unlink()
+            n += 1
+        except OSError:          # absent, or another user's: leave it
+            pass
+    return n
 
 
 def local_dds_env(domain_id: int) -> Dict[str, str]:
