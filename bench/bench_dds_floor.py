@@ -113,20 +113,10 @@ def run_controller(pattern: str, role: str, loop: str) -> int:
     for topic, cls in others:
         subs.append(node.create_subscription(cls, topic, lambda m: None, 10))
     if loop == 'waitset':             # no executor: a wait set over the subscriptions, callbacks called here
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-        ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, node.context.handle)
+        from wmm_control.nodes.direct_wait import DirectWait
+        waiter = DirectWait(node, subs)
         while not done and rclpy.ok():
-            ws.clear_entities()
-            for s in subs:
-                ws.add_subscription(s.handle)
-            ws.wait(NS // 5)
-            for s in subs:
-                while True:
-                    with s.handle:
-                        r = s.handle.take_message(s.msg_type, False)
-                    if r is None:
-                        break
-                    s.callback(r[0])
+            waiter.wait(0.2)
     else:
         ex = EventsExecutor() if loop == 'events' else SingleThreadedExecutor()
         ex.add_node(node)
@@ -139,7 +129,6 @@ def run_controller(pattern: str, role: str, loop: str) -> int:
 
 def run_sim(pattern: str, steps: int, warmup: int) -> dict:
     import rclpy
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     rclpy.init()
     node = rclpy.create_node('bench_floor_sim')
     p = _topics()[pattern]
@@ -149,9 +138,13 @@ def run_sim(pattern: str, steps: int, warmup: int) -> dict:
             m.name = ['joint_1', 'joint_2', 'joint_3']
             m.position = [0.1, 0.2, 0.3]
             m.velocity = [0.0, 0.0, 0.0]
-    subs = [node.create_subscription(cls, topic, lambda m: None, 10) for topic, cls in p['waits']]
+    answered = {}                     # wait topic -> stamps answered
+
+    def on_answer(topic):
+        return lambda m: answered.setdefault(topic, set()).add(_stamp_of(m))
+    subs = [node.create_subscription(cls, topic, on_answer(topic), 10) for topic, cls in p['waits']]
     subs += [node.create_subscription(cls, topic, lambda m: None, 10) for topic, cls in p['extra']]
-    n_wait = len(p['waits'])
+    waits = [topic for topic, _ in p['waits']]
     deadline = time.monotonic() + 60
     want_subs = {'contract': [2, 2, 1, 2], 'minimal': [2]}[pattern]
     while time.monotonic() < deadline:
@@ -161,7 +154,8 @@ def run_sim(pattern: str, steps: int, warmup: int) -> dict:
         time.sleep(0.05)
     else:
         raise RuntimeError('the controller processes were not discovered within 60 s')
-    ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, node.context.handle)
+    from wmm_control.nodes.direct_wait import DirectWait
+    waiter = DirectWait(node, subs)
     round_trips = []
 
     def step(k):
@@ -171,23 +165,12 @@ def run_sim(pattern: str, steps: int, warmup: int) -> dict:
         t0 = time.perf_counter()
         for pub, m in pubs:
             pub.publish(m)
-        have = set()
-        while len(have) < n_wait:
-            ws.clear_entities()
-            for s in subs:
-                ws.add_subscription(s.handle)
-            ws.wait(NS)
-            for i, s in enumerate(subs):
-                while True:
-                    with s.handle:
-                        r = s.handle.take_message(s.msg_type, False)
-                    if r is None:
-                        break
-                    if i < n_wait and _stamp_of(r[0]) == t:
-                        have.add(i)
+        while not all(t in answered.get(w, ()) for w in waits):
+            waiter.wait(1.0)
             if time.perf_counter() - t0 > 5.0:
                 raise RuntimeError(f'no answer for step {k} within 5 s')
         round_trips.append(time.perf_counter() - t0)
+        answered.clear()
 
     for k in range(warmup):          # proves every link before timing (discovery is asymmetric)
         step(k)

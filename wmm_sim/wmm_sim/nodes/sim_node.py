@@ -57,6 +57,7 @@ from geometry_msgs.msg import TwistStamped
 
 from wmm_control import topics
 from wmm_control.nodes.common import shutdown_in_progress
+from wmm_control.nodes.direct_wait import DirectWait
 from wmm_control.nodes.listeners import listened
 from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_series
 
@@ -169,7 +170,7 @@ class SimNode(Node):
         if self.series_path:
             self._step_subs += [sub(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100),
                                 sub(TwistStamped, topics.PLATFORM_MOTION, self._on_platform_motion, 100)]
-        self._step_waitset = None
+        self._step_wait = None
         self._init_messages()
 
         # run state
@@ -501,32 +502,13 @@ class SimNode(Node):
             self._on_rt_tick()
 
     def pump_step(self, timeout_s: float) -> int:
-        """Wait up to ``timeout_s`` for the per-step subscriptions only, take every message and run its
-        callback directly; returns how many were taken.
-
-        Why: rclpy's executor rebuilds its wait set over every entity (timers, 6 parameter services,
-        subscriptions) for each callback it dispatches, which was most of a lockstep step's wall time
-        (4 messages per step). Timers and services still run: main() spins the executor every
-        SPIN_EVERY_S between pumps.
-        """
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-        ws = self._step_waitset
-        if ws is None:
-            ws = self._step_waitset = _rclpy.WaitSet(len(self._step_subs), 0, 0, 0, 0, 0, self.context.handle)
-        ws.clear_entities()
-        for s in self._step_subs:
-            ws.add_subscription(s.handle)
-        ws.wait(int(timeout_s * 1e9))
-        n = 0
-        for s in self._step_subs:
-            while True:
-                with s.handle:
-                    taken = s.handle.take_message(s.msg_type, False)
-                if taken is None:
-                    break
-                n += 1
-                s.callback(taken[0])
-        return n
+        """Wait up to ``timeout_s`` for the per-step subscriptions only and run their callbacks here
+        (nodes/direct_wait.py: the executor's per-callback wait-set rebuild was most of a lockstep
+        step's wall time); how many messages. main() spins the executor every SPIN_EVERY_S between
+        pumps for the timers and services."""
+        if self._step_wait is None:
+            self._step_wait = DirectWait(self, self._step_subs)
+        return self._step_wait.wait(timeout_s)
 
     def _advance(self, cmd: Command) -> None:
         """Apply ``cmd`` over one period; publish the next step or finish."""

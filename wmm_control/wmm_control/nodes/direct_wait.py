@@ -1,0 +1,38 @@
+"""Wait on a fixed set of subscriptions and run their callbacks here, without an executor.
+
+Why: rclpy's executor rebuilds its wait set over every entity of the node (timers, the parameter
+services, subscriptions) for each callback it dispatches. On a hot path with a few known
+subscriptions (the sim's lockstep step, the DDS floor benchmark) that rebuild was most of the wall
+time; a wait set over just those subscriptions, reused, is not. Timers and services still need the
+executor: spin it between waits.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+
+class DirectWait:
+    """``wait(timeout_s)``: block until a message is queued on one of ``subscriptions`` (or timeout),
+    then take every queued message and call its subscription's callback with it; how many."""
+
+    def __init__(self, node, subscriptions: Sequence):
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        self._subs = list(subscriptions)
+        self._ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, node.context.handle)
+
+    def wait(self, timeout_s: float) -> int:
+        ws = self._ws
+        ws.clear_entities()
+        for s in self._subs:
+            ws.add_subscription(s.handle)
+        ws.wait(int(timeout_s * 1e9))
+        n = 0
+        for s in self._subs:
+            while True:
+                with s.handle:
+                    taken = s.handle.take_message(s.msg_type, False)
+                if taken is None:
+                    break
+                n += 1
+                s.callback(taken[0])
+        return n
