@@ -87,6 +87,14 @@ def make(node_cls, name):
     return node, caps, cbs
 
 
+def feed(cb, k):
+    """Deliver the sensor set of step k to every sensor subscription the node has, in order."""
+    t, te, js, enc = sensors(k)
+    for topic, msg in ((topics.TRACKING_ERROR, te), (topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc)):
+        if topic in cb:
+            cb[topic](msg)
+
+
 def run_platform(order_seed):
     node, caps, cb = make(PlatformControllerNode, 'p')
     rng = random.Random(order_seed)
@@ -226,10 +234,8 @@ def test_feedback_lost_before_matching_is_given_up_once_a_newer_one_arrives():
     (the sim only re-sends t_1), and step normally again from t_2."""
     node, caps, cb = make(ManipulatorControllerNode, 'm')
     try:
-        for k in range(2):
-            t, te, js, enc = sensors(k)
-            cb[topics.TRACKING_ERROR](te)
-            cb[topics.JOINT_STATES](js)
+        feed(cb, 0)
+        feed(cb, 1)
         assert len(caps['_pub'].msgs) == 1                   # t_0 answered, t_1 waits for motion t_0
         cb[topics.TRACKING_ERROR](sensors(1)[1])             # the sim's re-send: still waiting
         assert len(caps['_pub'].msgs) == 1
@@ -237,9 +243,7 @@ def test_feedback_lost_before_matching_is_given_up_once_a_newer_one_arrives():
         out = caps['_pub'].msgs
         assert len(out) == 2 and out[1][:2] == divmod(sensors(1)[0], NS) and out[1][-1] is True
         assert 'lost' in node._message and topics.PLATFORM_MOTION in node._message
-        t, te, js, enc = sensors(2)
-        cb[topics.TRACKING_ERROR](te)
-        cb[topics.JOINT_STATES](js)
+        feed(cb, 2)
         assert len(out) == 3 and out[2][-1] is False         # live again with motion t_1
     finally:
         node.destroy_node()
@@ -251,10 +255,8 @@ def test_both_feedbacks_lost_give_up_when_the_set_is_re_sent():
     manipulator answer t_1 with a safe stop; an immediate repeat (a duplicate) does not."""
     node, caps, cb = make(ManipulatorControllerNode, 'm')
     try:
-        for k in range(2):
-            t, te, js, enc = sensors(k)
-            cb[topics.TRACKING_ERROR](te)
-            cb[topics.JOINT_STATES](js)
+        feed(cb, 0)
+        feed(cb, 1)
         cb[topics.JOINT_STATES](sensors(1)[2])               # a duplicate right away: keep waiting
         assert len(caps['_pub'].msgs) == 1
         import time
@@ -276,10 +278,8 @@ def test_an_answer_lost_to_discovery_is_sent_again_when_the_set_is_re_sent(which
     node, caps, cb = make(cls, which)
     out = caps['_pub' if which == 'manipulator' else '_tau_pub'].msgs
     try:
-        t, te, js, enc = sensors(0)
-        for topic, msg in ((topics.TRACKING_ERROR, te), (topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc)):
-            if topic in cb:
-                cb[topic](msg)
+        feed(cb, 0)
+        js = sensors(0)[2]
         assert len(out) == 1 and node.steps == 1
         cb[topics.JOINT_STATES](js)                          # a duplicate right away: nothing
         assert len(out) == 1

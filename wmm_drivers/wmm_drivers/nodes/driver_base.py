@@ -248,8 +248,7 @@ class BoardDriver(LifecycleNode):
         if board_reset:
             self.get_logger().warn(f'{P.BOARD_NAMES[self.BOARD]}: device clock jumped against the ROS clock (board '
                                    f'reset?): clock mapping and stream state restarted')
-            self._device_unwrap = C.Unwrapper(32)      # the new clock starts near 0: unwrap it afresh
-            self.clock_map.reset()
+            self._reset_clock()                         # the new clock starts near 0: unwrap it afresh
             t, _ = self.clock_map.update(self._device_unwrap.update(msg.device_time_us) * 1e-6, received_ns * 1e-9)
             self.reset_stream_state()
         stamp_ns = int(round(t * 1e9))
