@@ -132,11 +132,15 @@ def _validate(opts) -> None:
         raise BagError('--clock-hz must be > 0')
 
 
-def _spin_once(node, timeout: float) -> None:
-    """spin_once that turns a signal-shut-down context (rclpy raises from the wait set) into Ctrl-C."""
+def _spin_once(executor, timeout: float) -> None:
+    """spin_once that turns a signal-shut-down context (rclpy raises from the wait set) into Ctrl-C.
+
+    Takes the player's own executor, built before playback: ``rclpy.spin_once(node)`` would build the
+    global executor lazily, and a Ctrl-C that shuts the context down while that constructor runs makes
+    rclpy print an ignored-exception traceback from ``Executor.__del__`` (``_sigint_gc``)."""
     import rclpy
     try:
-        rclpy.spin_once(node, timeout_sec=timeout)
+        executor.spin_once(timeout_sec=timeout)
     except Exception:  # noqa: BLE001 - RCLError / ExternalShutdownException once the context is gone
         if rclpy.ok():
             raise
@@ -147,8 +151,11 @@ class Player:
     """Publishes a :class:`PlayPlan` from an rclpy node (created here)."""
 
     def __init__(self, node, the_plan: PlayPlan, clock_mode: str, clock_hz: float):
+        from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
         self.node = node
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
         self.plan = the_plan
         self._clock_msg = Clock
         self.pubs = {}
@@ -179,7 +186,7 @@ class Player:
         while time.monotonic() < end:
             if all(p.get_subscription_count() >= n for _, p in pubs):
                 return
-            _spin_once(self.node, 0.05)
+            _spin_once(self.executor, 0.05)
         short = [t for t, p in pubs if p.get_subscription_count() < n]
         raise BagError(f'no {n} subscriber(s) on {", ".join(short)} after {timeout:.0f} s')
 
@@ -259,11 +266,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             # let reliable late messages drain to their readers before the publishers disappear
             end = time.monotonic() + 0.5
             try:
-                while time.monotonic() < end and rclpy.ok():
-                    _spin_once(node, 0.05)
+                while player is not None and time.monotonic() < end and rclpy.ok():
+                    _spin_once(player.executor, 0.05)
             except KeyboardInterrupt:
                 pass
             try:
+                if player is not None:
+                    player.executor.shutdown(timeout_sec=0)
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - the context may already be shut down by a signal
                 pass
