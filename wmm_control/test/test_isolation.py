@@ -28,3 +28,46 @@ def test_a_claimed_domain_is_exclusive(tmp_path: Path):
     assert lock.is_file() and lock.read_text().strip().isdigit()
     b = I.claim_domain_id(tmp_path)          # the same process claims another one, never the same
     assert a != b and I.DOMAIN_MIN <= b <= I.DOMAIN_MAX
+
+
+def _segment(shm: Path, name: str, age_s: float):
+    import os
+    import time
+    for f in (shm / name, shm / f'{name}_el'):
+        f.write_bytes(b'x')
+        os.utime(f, (time.time() - age_s, time.time() - age_s))
+
+
+def test_only_unheld_old_segments_are_removed(tmp_path: Path):
+    import fcntl
+    _segment(tmp_path, 'fastrtps_00000000000000aa', 120)   # zombie: nobody holds its lock
+    _segment(tmp_path, 'fastrtps_00000000000000bb', 120)   # alive: its lock is held
+    _segment(tmp_path, 'fastrtps_00000000000000cc', 1)     # being created: too young to judge
+    (tmp_path / 'fastrtps_port7910').write_text('x')        # ports are remove_stale_shm_ports' job
+    with open(tmp_path / 'fastrtps_00000000000000bb_el', 'ab') as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        assert I.remove_zombie_shm_segments(tmp_path, min_age_s=60) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        'fastrtps_00000000000000bb', 'fastrtps_00000000000000bb_el',
+        'fastrtps_00000000000000cc', 'fastrtps_00000000000000cc_el', 'fastrtps_port7910']
+    assert I.remove_zombie_shm_segments(tmp_path / 'absent') == 0
+
+
+def test_a_live_participants_segment_is_never_removed(tmp_path: Path):
+    """The real thing: this process's own Fast DDS segment in /dev/shm survives a clean-up."""
+    import rclpy
+    shm = Path('/dev/shm')
+    before = {p.name for p in shm.glob('fastrtps_*_el')} if shm.is_dir() else set()
+    rclpy.init()
+    try:
+        node = rclpy.create_node('isolation_probe')
+        mine = {p.name for p in shm.glob('fastrtps_*_el')} - before
+        assert mine, 'Fast DDS created no shared-memory segment (profile without SHM?)'
+        import os
+        for n in mine:                  # old enough to judge: only the held lock can save it
+            os.utime(shm / n, (0, 0))
+        I.remove_zombie_shm_segments(shm)
+        assert all((shm / n).exists() and (shm / n[:-3]).exists() for n in mine)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

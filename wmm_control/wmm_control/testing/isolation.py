@@ -9,7 +9,9 @@ from __future__ import annotations
 import fcntl
 import os
 import random
+import re
 import tempfile
+import time
 from pathlib import Path
 from typing import Dict, Optional
 
@@ -77,6 +79,42 @@ def remove_stale_shm_ports(domain_id: int, shm_dir: Path = Path('/dev/shm')) -> 
             n += 1
         except OSError:          # absent, or another user's: leave it
             pass
+    return n
+
+
+_SEGMENT_LOCK = re.compile(r'^fastrtps_[0-9a-f]{16}_el$')
+
+
+def remove_zombie_shm_segments(shm_dir: Path = Path('/dev/shm'), min_age_s: float = 60.0) -> int:
+    """Unlink the Fast DDS shared-memory segments whose owner process is gone; how many.
+
+    Why: every participant maps a segment ``fastrtps_<16 hex>`` (a few hundred kB) with a lock file
+    ``<segment>_el`` that its process holds with ``flock`` while alive; a process killed with SIGKILL
+    (the fault tests do it on purpose) leaves both behind, and /dev/shm fills up run after run. Same rule
+    as Fast DDS's ``fastdds shm clean``: a lock file nobody holds marks a zombie. Unlike that tool it
+    leaves segments younger than ``min_age_s``, so a participant that has created its lock file but
+    not locked it yet (another run starting now) is never touched.
+    """
+    n = 0
+    try:
+        names = os.listdir(shm_dir)
+    except OSError:
+        return 0
+    now = time.time()
+    for name in names:
+        if not _SEGMENT_LOCK.match(name):
+            continue
+        lock = shm_dir / name
+        try:
+            if now - lock.stat().st_mtime < min_age_s:
+                continue
+            with open(lock, 'ab') as f:            # another user's file: OSError, left alone
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                (shm_dir / name[:-3]).unlink(missing_ok=True)
+                lock.unlink()
+            n += 1
+        except OSError:                             # held (alive), gone meanwhile, or not ours
+            continue
     return n
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 
 from wmm_control.testing.graph import GraphProbe, RosGraph
-from wmm_control.testing.isolation import apply_local_dds_env
+from wmm_control.testing.isolation import apply_local_dds_env, remove_zombie_shm_segments
 
 DOMAIN_ID = apply_local_dds_env()
 
@@ -82,6 +82,8 @@ _FAULT_ROWS: dict = {}      # nodeid -> [fault, checked, result]; insertion orde
 
 
 def pytest_configure(config):
+    # the fault tests SIGKILL nodes on purpose: their Fast DDS segments would pile up in /dev/shm
+    remove_zombie_shm_segments()
     config.addinivalue_line('markers', f'{FAULT_MATRIX_MARK}(fault, checked): one row of the fault matrix')
 
 
@@ -109,6 +111,10 @@ def pytest_runtest_makereport_fault_matrix(item, call):
             result = 'PASS'
         if row[2] in ('not run', 'PASS') or rep.failed:
             row[2] = result
+
+
+def pytest_sessionfinish(session, exitstatus):
+    remove_zombie_shm_segments()
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
