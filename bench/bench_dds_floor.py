@@ -15,6 +15,10 @@ Patterns:
 - ``minimal``: one message out to both, one back from each (the absolute floor of a 3-process round
   trip).
 
+QoS: ``reliable`` (the contract's: reliable, keep last 10, volatile) or ``best_effort`` (the same with
+best-effort reliability, what sensor streams often use: it saves Fast DDS's reliability bookkeeping, and
+shows how far a QoS change of the contract would move the floor).
+
     scripts/localnet.sh python bench/bench_dds_floor.py --out /tmp/floor.json [--steps 3000]
 """
 from __future__ import annotations
@@ -30,6 +34,14 @@ from pathlib import Path
 NS = 1_000_000_000
 PREFIX = '/wmm_bench_floor'
 LOOPS = ('events', 'single', 'waitset')
+QOS = ('reliable', 'best_effort')
+
+
+def _qos(name: str):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from wmm_control.topics import QOS_DEPTH
+    return QoSProfile(depth=QOS_DEPTH, reliability=(ReliabilityPolicy.RELIABLE if name == 'reliable'
+                                                    else ReliabilityPolicy.BEST_EFFORT))
 
 
 def _topics():
@@ -77,14 +89,15 @@ def _set_stamp(msg, sec, nsec):
     st.sec, st.nanosec = sec, nsec
 
 
-def run_controller(pattern: str, role: str, loop: str) -> int:
+def run_controller(pattern: str, role: str, loop: str, qos: str = 'reliable') -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
     rclpy.init()
     node = rclpy.create_node(f'bench_floor_{role}')
     need, others, outs = _topics()[pattern][role]
-    pubs = [(node.create_publisher(cls, topic, 10), cls()) for topic, cls in outs]
+    q = _qos(qos)
+    pubs = [(node.create_publisher(cls, topic, q), cls()) for topic, cls in outs]
     for _, m in pubs:
         if hasattr(m, 'velocity') and not isinstance(m.velocity, float):
             m.velocity = [0.0, 0.0, 0.0]
@@ -109,9 +122,9 @@ def run_controller(pattern: str, role: str, loop: str) -> int:
     subs = []
     for topic in need:
         cls = dict(_topics()[pattern]['out'])[topic]
-        subs.append(node.create_subscription(cls, topic, on_input(topic), 10))
+        subs.append(node.create_subscription(cls, topic, on_input(topic), q))
     for topic, cls in others:
-        subs.append(node.create_subscription(cls, topic, lambda m: None, 10))
+        subs.append(node.create_subscription(cls, topic, lambda m: None, q))
     if loop == 'waitset':             # no executor: a wait set over the subscriptions, callbacks called here
         from wmm_control.nodes.direct_wait import DirectWait
         waiter = DirectWait(node, subs)
@@ -127,12 +140,13 @@ def run_controller(pattern: str, role: str, loop: str) -> int:
     return 0
 
 
-def run_sim(pattern: str, steps: int, warmup: int) -> dict:
+def run_sim(pattern: str, steps: int, warmup: int, qos: str = 'reliable') -> dict:
     import rclpy
     rclpy.init()
     node = rclpy.create_node('bench_floor_sim')
     p = _topics()[pattern]
-    pubs = [(node.create_publisher(cls, topic, 10), cls()) for topic, cls in p['out']]
+    q = _qos(qos)
+    pubs = [(node.create_publisher(cls, topic, q), cls()) for topic, cls in p['out']]
     for _, m in pubs:
         if hasattr(m, 'name'):
             m.name = ['joint_1', 'joint_2', 'joint_3']
@@ -142,8 +156,8 @@ def run_sim(pattern: str, steps: int, warmup: int) -> dict:
 
     def on_answer(topic):
         return lambda m: answered.setdefault(topic, set()).add(_stamp_of(m))
-    subs = [node.create_subscription(cls, topic, on_answer(topic), 10) for topic, cls in p['waits']]
-    subs += [node.create_subscription(cls, topic, lambda m: None, 10) for topic, cls in p['extra']]
+    subs = [node.create_subscription(cls, topic, on_answer(topic), q) for topic, cls in p['waits']]
+    subs += [node.create_subscription(cls, topic, lambda m: None, q) for topic, cls in p['extra']]
     waits = [topic for topic, _ in p['waits']]
     deadline = time.monotonic() + 60
     want_subs = {'contract': [2, 2, 1, 2], 'minimal': [2]}[pattern]
@@ -162,11 +176,17 @@ def run_sim(pattern: str, steps: int, warmup: int) -> dict:
         t = (k + 1) * NS // 100
         for pub, m in pubs:
             _set_stamp(m, t // NS, t % NS)
-        t0 = time.perf_counter()
+        t0 = sent = time.perf_counter()
         for pub, m in pubs:
             pub.publish(m)
         while not all(t in answered.get(w, ()) for w in waits):
-            waiter.wait(1.0)
+            waiter.wait(0.1 if k < warmup else 1.0)
+            if k < warmup and time.perf_counter() - sent > 0.3:
+                # a reader matched on one side only loses what came before (best effort always,
+                # reliable volatile too): re-send the warm-up step, the controllers answer it again
+                sent = time.perf_counter()
+                for pub, m in pubs:
+                    pub.publish(m)
             if time.perf_counter() - t0 > 5.0:
                 raise RuntimeError(f'no answer for step {k} within 5 s')
         round_trips.append(time.perf_counter() - t0)
@@ -192,12 +212,13 @@ def run_sim(pattern: str, steps: int, warmup: int) -> dict:
             'round_trip_p99_ms': 1e3 * round_trips[int(len(round_trips) * 0.99)]}
 
 
-def measure(pattern: str, steps: int, loop: str = 'events') -> dict:
+def measure(pattern: str, steps: int, loop: str = 'events', qos: str = 'reliable') -> dict:
     me = str(Path(__file__).resolve())
-    procs = [subprocess.Popen([sys.executable, me, '--role', role, '--pattern', pattern, '--loop', loop])
+    procs = [subprocess.Popen([sys.executable, me, '--role', role, '--pattern', pattern, '--loop', loop,
+                               '--qos', qos])
              for role in ('manip', 'platform')]
     try:
-        return run_sim(pattern, steps, warmup=20)
+        return dict(run_sim(pattern, steps, warmup=20, qos=qos), qos=qos)
     finally:
         for pr in procs:
             try:
@@ -205,6 +226,11 @@ def measure(pattern: str, steps: int, loop: str = 'events') -> dict:
             except subprocess.TimeoutExpired:
                 pr.kill()
                 pr.wait()
+
+
+# (result key, pattern, QoS): what bench_graph and this script's main measure
+FLOOR_CASES = (('minimal', 'minimal', 'reliable'), ('contract', 'contract', 'reliable'),
+               ('contract_best_effort', 'contract', 'best_effort'))
 
 
 def main(argv=None) -> int:
@@ -215,10 +241,12 @@ def main(argv=None) -> int:
     ap.add_argument('--pattern', choices=('contract', 'minimal'), default='contract', help=argparse.SUPPRESS)
     ap.add_argument('--loop', choices=LOOPS, default='events',
                     help="the controllers' loop: events (as the controller nodes), single, waitset (no executor)")
+    ap.add_argument('--qos', choices=QOS, default='reliable',
+                    help='reliability of every topic (the contract: reliable)')
     ap.add_argument('--compare-loops', action='store_true', help='measure the contract pattern with every loop')
     a = ap.parse_args(argv)
     if a.role:
-        return run_controller(a.pattern, a.role, a.loop)
+        return run_controller(a.pattern, a.role, a.loop, a.qos)
     if not a.out:
         ap.error('--out is required')
     if 'ROS_DOMAIN_ID' not in os.environ or os.environ.get('WMM_IN_LOCALNET') is None:
@@ -233,12 +261,13 @@ def main(argv=None) -> int:
                 print(f'contract, controllers {loop:8s}: {r["rtf_at_100hz"]:5.2f}x', flush=True)
         Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
         return 0
-    for pattern in ('minimal', 'contract'):
-        r = out[pattern] = measure(pattern, a.steps, a.loop)
-        print(f'DDS floor {pattern:8s}: {r["steps_per_s"]:7.0f} steps/s = {r["rtf_at_100hz"]:5.2f}x real time at '
+    for key, pattern, qos in FLOOR_CASES:
+        r = out[key] = measure(pattern, a.steps, a.loop, qos if a.qos == 'reliable' else a.qos)
+        print(f'DDS floor {key:20s}: {r["steps_per_s"]:7.0f} steps/s = {r["rtf_at_100hz"]:5.2f}x real time at '
               f'100 Hz, round trip p50 {r["round_trip_p50_ms"]:.3f} ms', flush=True)
     out['notes'] = ('3 processes, no maths: the sim side waits on a wait set, the controllers use the '
-                    'EventsExecutor; contract = the topics of one lockstep step, minimal = one message each way')
+                    'EventsExecutor; contract = the topics of one lockstep step, minimal = one message each way; '
+                    'contract_best_effort = contract with best-effort reliability on every topic')
     Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
     print(f'bench_dds_floor: {a.out}')
     return 0

@@ -103,11 +103,11 @@ def main(argv=None) -> int:
             return SimOptions(stats_path=str(tmp / f'stats{n}.json'), **kw)
 
         # the ceiling first, in the same run: the lockstep message pattern with no work in it
-        from bench_dds_floor import measure as measure_floor
+        from bench_dds_floor import FLOOR_CASES, measure as measure_floor
         out['dds_floor'] = {}
-        for pattern in ('minimal', 'contract'):
-            f = out['dds_floor'][pattern] = measure_floor(pattern, 500 if a.quick else 3000)
-            print(f'DDS floor {pattern:8s}: {f["rtf_at_100hz"]:6.2f}x real time at 100 Hz, round trip p50 '
+        for key, pattern, qos in FLOOR_CASES:
+            f = out['dds_floor'][key] = measure_floor(pattern, 500 if a.quick else 3000, qos=qos)
+            print(f'DDS floor {key:20s}: {f["rtf_at_100hz"]:6.2f}x real time at 100 Hz, round trip p50 '
                   f'{f["round_trip_p50_ms"]:.3f} ms', flush=True)
         for rate, duration in lockstep_cases.items():
             reps = []

@@ -152,7 +152,10 @@ def _lockstep_why(r) -> str:
             f"{c['round_trip_p50_ms']:.2f} ms; one message each way: {m['rtf_at_100hz']:.3g}x), so 20x is "
             f"out of reach for this topic contract in rclpy + Fast DDS on 2 cores whatever the nodes do; the "
             f"graph reaches {100 * v / c['rtf_at_100hz']:.0f} % of that floor (the rest: plant, sensors, "
-            f"controller maths and checks). Each publish costs ~20 us + ~30 us per subscriber")
+            f"controller maths and checks). Each publish costs ~20 us + ~30 us per subscriber"
+            + (f". Best-effort reliability on every topic (a QoS change of the contract) would lift the "
+               f"floor only to {f['contract_best_effort']['rtf_at_100hz']:.3g}x"
+               if 'contract_best_effort' in f else ''))
 
 
 # (label, getter, target text, predicate, shortfall(v) -> text, why it is missed)
@@ -170,6 +173,8 @@ TARGETS = [
      + ' (sensors = contact Newton + the drivers\' ADC/joint conversions, kept for fidelity)'),
     ('DDS floor of a lockstep step, no work, at 100 Hz [x real time]',
      lambda r: r['dds_floor']['contract']['rtf_at_100hz'], '(info)', None, None, ''),
+    ('DDS floor, every topic best effort, at 100 Hz [x real time]',
+     lambda r: r['dds_floor']['contract_best_effort']['rtf_at_100hz'], '(info)', None, None, ''),
     ('lockstep graph at 100 Hz [x real time]', lambda r: r['lockstep_rtf']['100']['median'], '>= 20',
      lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)', _lockstep_why),
     ('lockstep graph at 500 Hz [x real time]', lambda r: r['lockstep_rtf']['500']['median'], '(info)',
