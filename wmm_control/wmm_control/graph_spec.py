@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Dict, List, Sequence, Tuple
+from typing import Callable, Dict, List, Sequence, Tuple
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,28 @@ class NodeSpec:
     def ros_arguments(self) -> List[str]:
         from wmm_control.testing.graph import ros_args
         return ros_args(self.name, self.parameters, self.params_files, self.remaps)
+
+
+def launch_description(arguments: Sequence[Tuple[str, str, str]], specs_from: Callable[[Dict[str, str]], Sequence[NodeSpec]],
+                       launch_file: str):
+    """The ``LaunchDescription`` of a WMM launch file: one ``DeclareLaunchArgument`` per
+    ``(name, default, description)`` and an ``OpaqueFunction`` that turns the arguments' values (strings)
+    into nodes with ``specs_from(values)`` and :func:`to_launch_node`. Written once for the three launch
+    files; without launch / launch_ros (PyPI ROS) it says what is missing."""
+    try:
+        from launch import LaunchDescription
+        from launch.actions import DeclareLaunchArgument, OpaqueFunction
+        from launch.substitutions import LaunchConfiguration
+    except ImportError:
+        raise RuntimeError(f'{launch_file} needs the ROS 2 launch and launch_ros packages') from None
+
+    def nodes(context, *args, **kwargs):
+        values = {name: LaunchConfiguration(name).perform(context) for name, _, _ in arguments}
+        return [to_launch_node(spec) for spec in specs_from(values)]
+
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=desc) for name, default, desc in arguments]
+        + [OpaqueFunction(function=nodes)])
 
 
 def to_launch_node(spec: NodeSpec, extra_parameters: Sequence[dict] = ()):

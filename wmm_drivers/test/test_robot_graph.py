@@ -1,7 +1,5 @@
 """robot.launch.py and robot_graph: the launch file compiles, and the graph agrees with the topic
 contract, the installed executables and the parameters the nodes really declare."""
-import importlib.util
-import py_compile
 from pathlib import Path
 
 import pytest
@@ -15,17 +13,23 @@ PKG = Path(__file__).resolve().parents[1]
 LAUNCH = PKG / 'launch' / 'robot.launch.py'
 
 
-def test_launch_file_compiles_and_imports():
-    py_compile.compile(str(LAUNCH), doraise=True)
-    spec = importlib.util.spec_from_file_location('robot_launch', LAUNCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+def test_launch_file_starts_the_robot_graph_of_its_specs():
+    from wmm_control.testing.fake_launch import (evaluate, have_launch, launch_modules, load_launch_file,
+                                                 node_summary, spec_summary)
+    mod = load_launch_file(LAUNCH)
     assert {a[0] for a in mod.ARGUMENTS} == {'profile', 'robot_config', 'autostart', 'control_rate_hz'}
-    if mod.HAVE_LAUNCH:          # robot PC: the description builds
-        assert mod.generate_launch_description() is not None
-    else:
+    if not have_launch():
         with pytest.raises(RuntimeError, match='launch_ros'):
             mod.generate_launch_description()
+    with launch_modules() as real:      # the whole description path, with stand-ins here
+        for args, expected in (({}, robot_graph.robot_specs(control_rate_hz=100.0)),
+                               ({'profile': 'paper', 'autostart': 'false', 'control_rate_hz': '200'},
+                                robot_graph.robot_specs(profile='paper', autostart=False, control_rate_hz=200.0))):
+            nodes = evaluate(mod.generate_launch_description(), args)
+            assert len(nodes) == len(expected)
+            if not real:
+                assert [node_summary(n) for n in nodes] == [spec_summary(s) for s in expected]
+                assert all(executable_path(n.package, n.executable).is_file() for n in nodes)
 
 
 def test_graph_has_every_robot_node_once_and_they_are_installed():

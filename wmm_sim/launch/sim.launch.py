@@ -9,13 +9,7 @@ supported way to run and report a weld; this file is for the robot PC / RViz use
 install. Needs launch / launch_ros; on machines without them the file still imports, and
 generate_launch_description() says what is missing.
 """
-try:
-    from launch import LaunchDescription
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
-    from launch.substitutions import LaunchConfiguration
-    HAVE_LAUNCH = True
-except ImportError:  # launch is not installable here (PyPI ROS); the robot PC has it
-    HAVE_LAUNCH = False
+from wmm_control.graph_spec import launch_description
 
 # (name, default, description): the options of make sim
 ARGUMENTS = (
@@ -53,17 +47,11 @@ def options_from(values: dict):
         raise ValueError(f'sim.launch.py: bad argument: {exc}') from None
 
 
-def _nodes(context, *args, **kwargs):
-    from wmm_control.graph_spec import to_launch_node
+def specs_from(values: dict):
+    """The NodeSpecs of the graph for the launch arguments' values (what ``make sim`` starts)."""
     from wmm_sim.graph import sim_graph
-    values = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
-    return [to_launch_node(spec) for spec in sim_graph(options_from(values))]
+    return sim_graph(options_from(values))
 
 
 def generate_launch_description():
-    if not HAVE_LAUNCH:
-        raise RuntimeError('sim.launch.py needs the ROS 2 launch and launch_ros packages')
-    return LaunchDescription(
-        [DeclareLaunchArgument(name, default_value=default, description=desc)
-         for name, default, desc in ARGUMENTS]
-        + [OpaqueFunction(function=_nodes)])
+    return launch_description(ARGUMENTS, specs_from, 'sim.launch.py')
