@@ -58,9 +58,11 @@ def test_a_live_participants_segment_is_never_removed(tmp_path: Path):
     import rclpy
     shm = Path('/dev/shm')
     before = {p.name for p in shm.glob('fastrtps_*_el')} if shm.is_dir() else set()
-    rclpy.init()
+    from rclpy.context import Context
+    ctx = Context()                     # its own participant, whatever else this session runs
+    rclpy.init(context=ctx)
     try:
-        node = rclpy.create_node('isolation_probe')
+        node = rclpy.create_node('isolation_probe', context=ctx)
         mine = {p.name for p in shm.glob('fastrtps_*_el')} - before
         assert mine, 'Fast DDS created no shared-memory segment (profile without SHM?)'
         import os
@@ -70,4 +72,4 @@ def test_a_live_participants_segment_is_never_removed(tmp_path: Path):
         assert all((shm / n).exists() and (shm / n[:-3]).exists() for n in mine)
         node.destroy_node()
     finally:
-        rclpy.try_shutdown()
+        rclpy.try_shutdown(context=ctx)
