@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'manipulator_controller = wmm_control.nodes.manipulator_controller:main',
             'platform_controller = wmm_control.nodes.platform_controller:main',
+            'estop_reset = wmm_control.nodes.estop_reset:main',
         ],
     },
 )

@@ -6,6 +6,7 @@ the tests do not depend on each other. The reference is H1's pure maths on the s
 """
 import itertools
 import math
+import subprocess
 
 import pytest
 
@@ -14,7 +15,7 @@ from wmm_control.estimation import PlatformMotionEstimator
 from wmm_control.manipulator_controller import ManipulatorController
 from wmm_control.nodes.lockstep_probe import NS, LockstepProbe, SensorSet
 from wmm_control.sliding_mode import PlatformController
-from wmm_control.testing.graph import RosGraph
+from wmm_control.testing.graph import RosGraph, executable_path
 
 pytestmark = pytest.mark.graph
 
@@ -272,21 +273,36 @@ def test_estop_latches_until_reset(loop):
         out = loop.step(t, s)
         assert out[ARM].safe_stop and out[TAU].safe_stop
         assert list(out[ARM].velocity) == [0.0, 0.0, 0.0] and out[TAU].right_torque == 0.0
-    node = loop.probe.node
-    client = node.create_client(Trigger, topics.ESTOP_RESET)
+    since = len(loop.probe.diagnostics)
+    # what the operator runs: one command, each controller's own ~/estop_reset, one line per node
+    res = subprocess.run([str(executable_path('wmm_control', 'estop_reset')), '--timeout', '30'],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert f'{MANIP}: ok: e-stop cleared' in res.stdout and f'{PLAT}: ok: e-stop cleared' in res.stdout, res.stdout
+    for name in (MANIP, PLAT):
+        loop.status(name, lambda st: 'e-stop reset' in st.message, since)
+    # a second call is harmless and says so
+    client = loop.probe.node.create_client(Trigger, topics.estop_reset_service(MANIP))
     try:
         loop.probe.spin_until(lambda: client.service_is_ready(), 15.0, 'the e-stop reset service')
-        since = len(loop.probe.diagnostics)
         future = client.call_async(Trigger.Request())
         loop.probe.spin_until(future.done, 15.0, 'the e-stop reset response')
-        assert future.result().success
-        for name in (MANIP, PLAT):     # one call resets both nodes (they serve the same name)
-            loop.status(name, lambda st: 'e-stop reset' in st.message, since)
+        assert future.result().success and future.result().message == 'e-stop was not latched'
     finally:
-        node.destroy_client(client)
+        loop.probe.node.destroy_client(client)
     for t, s in runs[6:10]:
         out = loop.step(t, s)
     assert not out[ARM].safe_stop and not out[TAU].safe_stop
+
+
+def test_estop_reset_names_a_node_that_does_not_answer():
+    res = subprocess.run([str(executable_path('wmm_control', 'estop_reset')), 'no_such_controller',
+                          '--timeout', '1'], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 1 and 'Traceback' not in res.stdout + res.stderr
+    assert 'no_such_controller: FAILED: no service /no_such_controller/estop_reset within 1 s' in res.stdout
+    bad = subprocess.run([str(executable_path('wmm_control', 'estop_reset')), '--timeout', '0'],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and '--timeout must be > 0' in bad.stderr
 
 
 def test_a_stalled_lockstep_step_is_answered_safely_after_a_wall_clock_wait(loop):

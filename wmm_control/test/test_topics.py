@@ -30,3 +30,12 @@ def test_readme_generated_sections_are_current():
     assert docgen.render(text) == text, 'README is stale: run python -m wmm_control.docgen README.md'
     for t in topics.TOPICS:
         assert f'`{t.name}`' in text
+
+
+def test_estop_reset_is_a_service_of_each_controller():
+    from wmm_control.nodes.estop_reset import service_name
+    assert topics.ESTOP_RESET.startswith('~/')            # node-private: never one name with two servers
+    assert [topics.estop_reset_service(n) for n in topics.ESTOP_RESET_NODES] == [
+        '/manipulator_controller/estop_reset', '/platform_controller/estop_reset']
+    assert service_name('/robot1/platform_controller') == '/robot1/platform_controller/estop_reset'
+    assert service_name('platform_controller') == 'platform_controller/estop_reset'   # our namespace

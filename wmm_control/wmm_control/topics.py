@@ -34,9 +34,6 @@ SIM_GROUND_TRUTH = '/wmm/sim/ground_truth'
 SIM_TRUE_TRACKING_ERROR = '/wmm/sim/tracking_error'
 SIM_MARKERS = '/wmm/sim/markers'
 
-# services
-ESTOP_RESET = '/wmm/estop_reset'
-
 # node names (the executables are named the same)
 MANIPULATOR_CONTROLLER = 'manipulator_controller'
 PLATFORM_CONTROLLER = 'platform_controller'
@@ -46,6 +43,18 @@ JOINT_SENSOR_DRIVER = 'joint_sensor_driver'
 BASE_DRIVER = 'base_driver'
 ARM_DRIVER = 'arm_driver'
 RECORDER = 'wmm_recorder'
+
+# services: each controller serves its own e-stop reset (node-private, like ~/set_parameters). One
+# shared name served by both would let a fresh client (ros2 service call) reach whichever server it
+# discovered first and leave the other latched; `ros2 run wmm_control estop_reset` calls them all.
+ESTOP_RESET = '~/estop_reset'
+ESTOP_RESET_NODES = (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER)
+
+
+def estop_reset_service(node_name: str) -> str:
+    """The absolute name of ``node_name``'s e-stop reset service (std_srvs/srv/Trigger)."""
+    return '/' + node_name.strip('/') + ESTOP_RESET[1:]
+
 
 # joint names in sensor_msgs/JointState, in this order (th1, th2, th3)
 JOINT_NAMES = ('joint_1', 'joint_2', 'joint_3')
@@ -109,7 +118,8 @@ TOPICS: Tuple[Topic, ...] = (
           'control rate, while subscribed',
           'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
     Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
-          'on event', '-', 'true latches zero commands until the service ' + ESTOP_RESET + ' is called'),
+          'on event', '-', 'true latches zero commands until reset: ros2 run wmm_control estop_reset '
+          '(calls each controller\'s ~/estop_reset service)'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',

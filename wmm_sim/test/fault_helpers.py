@@ -246,29 +246,18 @@ class Rig:
         res = self.call(GetParameters, f'/{node_name}/get_parameters', GetParameters.Request(names=list(names)))
         return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
 
-    def reset_estop(self, nodes=(MANIP, PLAT), attempts: int = 5) -> int:
-        """Call /wmm/estop_reset until every controller reports the reset; returns the calls needed.
-
-        Both controllers serve the same service name. A fresh client (what ``ros2 service call``
-        makes) is 'ready' once ONE server is matched, so one call can reach only one controller while
-        discovery is incomplete; the other stays latched (safe, but the operator must call again).
-        The diagnostics tell whether it took: repeat until both say so."""
-        from std_srvs.srv import Trigger
+    def reset_estop(self, nodes=(MANIP, PLAT)) -> str:
+        """Reset the e-stop as the operator does (``ros2 run wmm_control estop_reset``: each controller's
+        own ~/estop_reset, once); both must report the reset in their diagnostics. Returns the tool's output."""
+        import subprocess
+        from wmm_control.testing.graph import executable_path
         since = self.mark()
-        pending = list(nodes)
-        for k in range(1, attempts + 1):
-            res = self.call(Trigger, topics.ESTOP_RESET, Trigger.Request())
-            assert res.success, res.message
-            for n in list(pending):
-                try:
-                    self.status(n, lambda st: 'e-stop reset' in st.message, since, timeout=2.0)
-                    pending.remove(n)
-                except TimeoutError:
-                    pass
-            if not pending:
-                return k
-        raise AssertionError(f'{pending} still latched after {attempts} calls of {topics.ESTOP_RESET}\n'
-                             + self.graph.report())
+        res = subprocess.run([str(executable_path('wmm_control', 'estop_reset')), *nodes, '--timeout', '30'],
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stdout + res.stderr + self.graph.report()
+        for n in nodes:
+            self.status(n, lambda st: 'e-stop reset' in st.message, since, timeout=10.0)
+        return res.stdout
 
     # -- invariants ---------------------------------------------------------------------------------
     def check_invariants(self):

@@ -121,8 +121,8 @@ def test_touch_sensor_out_of_range(rig, what):
 
 # --------------------------------------------------------------------------------------- e-stop
 @pytest.mark.fault_matrix(fault='emergency stop (/wmm/estop latched)',
-                          checked=f'{ZERO_50} of arrival; latched after release; ERROR; resumes only on '
-                                  f'/wmm/estop_reset; {INV}')
+                          checked=f'{ZERO_50} of arrival; latched after release; ERROR; resumes only after '
+                                  f'one estop_reset command (each controller\'s ~/estop_reset); {INV}')
 def test_estop_latches_until_reset(rig):
     runs = F.trajectory(16, F.new_run_start())
     rig.run_good(runs[:3])
@@ -136,8 +136,7 @@ def test_estop_latches_until_reset(rig):
     # detectable at the first step after the e-stop arrived: runs[3]
     for o in (ARM, TAU):
         F.assert_zero_within_50ms(rig.probe.by_stamp[o], runs[3][0], runs[3][0], runs[7][0])
-    calls = rig.reset_estop()                     # until both report 'e-stop reset' (see Rig.reset_estop)
-    print(f'e-stop reset: {calls} call(s) of {topics.ESTOP_RESET} reached both controllers')
+    print(rig.reset_estop(), end='')              # one command; both report 'e-stop reset'
     _recovers(rig, runs[8:14])
     rig.check_invariants()
 

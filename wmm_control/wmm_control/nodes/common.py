@@ -44,7 +44,7 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 _LEVEL_NAME = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 NS = 1_000_000_000
 JOINT_LIST = list(topics.JOINT_NAMES)
-ESTOP_FAULT = f'e-stop latched (call {topics.ESTOP_RESET})'
+ESTOP_FAULT = 'e-stop latched (reset: ros2 run wmm_control estop_reset)'
 
 # Node-level parameters: name -> (default, description, (min, max) or choices)
 RATE_RANGE = (50.0, 1000.0)
@@ -567,7 +567,8 @@ class ControllerNode(Node):
     def _on_estop(self, msg: Bool) -> None:
         if msg.data and not self._estop:
             self._estop = True
-            self.get_logger().error('e-stop: zero commands until ' + topics.ESTOP_RESET)
+            self.get_logger().error('e-stop: zero commands until ' + self.resolve_service_name(topics.ESTOP_RESET)
+                                    + ' is called (ros2 run wmm_control estop_reset calls both controllers)')
             self._set_status(ERROR, ESTOP_FAULT)
 
     def _on_estop_reset(self, request, response):

@@ -1,0 +1,87 @@
+"""``ros2 run wmm_control estop_reset [NODE ...]``: clear the e-stop latch of the WMM controllers.
+
+Each controller serves its own ``~/estop_reset`` (std_srvs/srv/Trigger). This tool waits for every
+named node's service (default: both controllers), calls each once and prints one line per node, so one
+command resets the whole robot and says which node did or did not answer. Relative node names follow
+this tool's namespace (``--ros-args -r __ns:=/robot1``).
+
+Exit status: 0 every node answered with success; 1 a node did not answer within ``--timeout`` or
+refused; 2 bad usage; 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import List, Optional, Sequence
+
+from wmm_control import topics
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def service_name(node: str) -> str:
+    """The reset service of ``node``: absolute if ``node`` is, else relative (resolved in our namespace)."""
+    return node.rstrip('/') + topics.ESTOP_RESET[1:]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='estop_reset', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('nodes', nargs='*', default=list(topics.ESTOP_RESET_NODES), metavar='NODE',
+                   help='controllers to reset (default: %(default)s)')
+    p.add_argument('--timeout', type=float, default=10.0, metavar='S',
+                   help='seconds to wait for each service and its answer (default 10)')
+    return p
+
+
+def reset(node, names: Sequence[str], timeout: float, executor) -> List[tuple]:
+    """Call every node's reset service; ``[(node, ok, message)]`` in the order given."""
+    from std_srvs.srv import Trigger
+    results = []
+    clients = [(n, node.create_client(Trigger, service_name(n))) for n in names]
+    for n, client in clients:
+        if not client.wait_for_service(timeout_sec=timeout):
+            results.append((n, False, f'no service {node.resolve_service_name(service_name(n))} within '
+                                      f'{timeout:g} s (is the node running?)'))
+            continue
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+        if not future.done():
+            results.append((n, False, f'no answer within {timeout:g} s'))
+        else:
+            res = future.result()
+            results.append((n, bool(res.success), res.message))
+    for _, client in clients:
+        node.destroy_client(client)
+    return results
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.utilities import remove_ros_args
+    argv = list(sys.argv if argv is None else argv)
+    opts = build_parser().parse_args(remove_ros_args(argv)[1:])
+    if not opts.timeout > 0:
+        print('estop_reset: error: --timeout must be > 0', file=sys.stderr)
+        return EXIT_USAGE
+    node = None
+    try:
+        rclpy.init(args=argv)
+        node = rclpy.create_node('estop_reset')
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        results = reset(node, opts.nodes, opts.timeout, executor)
+        for n, ok, message in results:
+            print(f'{n}: {"ok" if ok else "FAILED"}: {message}', flush=True)
+        return EXIT_OK if all(ok for _, ok, _ in results) else EXIT_FAILED
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
