@@ -1,5 +1,4 @@
 """make setup: clear one-sentence failures for bad environments, and an idempotent wheel repair."""
-import os
 import shutil
 import subprocess
 import sys

@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from math import cos, isfinite, sin
 
-from .kinematics import HALF_PI
 from .params import ControlProfile, validate_profile
 
 

@@ -220,12 +220,12 @@ def test_lifecycle_services_and_stale_stream(ros_graph, ros_node, emulators, tmp
     assert not res.successful                 # outside the declared range
 
     emu.inject('stall', duration=2.0)
-    st = diag.wait(lambda s: s.level == ERR and s.message.startswith('stale'), 'stale diagnostic', ros_graph)
+    diag.wait(lambda s: s.level == ERR and s.message.startswith('stale'), 'stale diagnostic', ros_graph)
     diag.wait(lambda s: s.level == OK_, 'recovered after the stall', ros_graph)
 
     # th2 = 0 is outside the joint limits (singular arm): rejected, not published, ERROR diagnostic
     emu.set_sensor_state((math.pi / 4, 0.0, -math.pi / 4))
-    st = diag.wait(lambda s: s.level == ERR and 'joint_2' in s.message, 'joint limit diagnostic', ros_graph)
+    diag.wait(lambda s: s.level == ERR and 'joint_2' in s.message, 'joint limit diagnostic', ros_graph)
     n = len(js)
     diag.wait(lambda s: int(Diag.value(s, 'samples_rejected')) > 10, 'more rejected samples', ros_graph)
     ros_node.spin_for(0.1)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Deque, NamedTuple, Optional, Sequence, Tuple
 
 HALF_PI = 0.5 * math.pi

@@ -14,7 +14,7 @@ import itertools
 import math
 import time
 from pathlib import Path
-from typing import Dict, Iterable, List, Optional, Sequence
+from typing import Dict, Iterable, List, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus
 

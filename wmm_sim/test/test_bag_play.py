@@ -102,6 +102,7 @@ def test_player_generates_clock_for_bag_without_one(ros_graph, ros_node, tmp_pat
     assert ns == sorted(ns) and len(ns) >= 20
     reader = BagReader(bag)
     assert ns[-1] == reader.end_ns and ns[0] >= reader.start_ns  # bag (log) time, never ahead
+    assert len(got) == 20
 
 
 # ---------------------------------------------------------------- bad input

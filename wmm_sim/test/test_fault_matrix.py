@@ -19,7 +19,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 import fault_helpers as F  # noqa: E402
-from fault_helpers import ARM, ERROR, MANIP, MOTION, NS, PLAT, TAU, WARN  # noqa: E402
+from fault_helpers import ARM, ERROR, MANIP, NS, PLAT, TAU, WARN  # noqa: E402
 
 from wmm_control import topics  # noqa: E402
 from wmm_control.nodes.lockstep_probe import SensorSet  # noqa: E402

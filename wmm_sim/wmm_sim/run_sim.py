@@ -288,7 +288,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                 break
             dead = [name for name, (s, p) in procs.items() if s.required and not p.alive()]
             if dead:
-                out(f'\nrun_sim: process(es) died: ' + ', '.join(
+                out('\nrun_sim: process(es) died: ' + ', '.join(
                     f'{n} (exit {procs[n][1].popen.returncode})' for n in dead))
                 code = EXIT_BROKEN
                 break
@@ -333,7 +333,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     if stats_path.is_file():
         stats = json.loads(stats_path.read_text())
         wall = stats.get('wall_time_s') or wall
-    out(f'run_sim: processes stopped: ' + ', '.join(f'{k} {v}' for k, v in exit_codes.items()))
+    out('run_sim: processes stopped: ' + ', '.join(f'{k} {v}' for k, v in exit_codes.items()))
     series_path = run_dir / 'series.npz'
     if not series_path.is_file():
         out('run_sim: no series was written (the weld did not finish)')

@@ -335,7 +335,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap = argparse.ArgumentParser(prog='recorder', description='Record topics into a rosbag2 MCAP bag.')
     ap.add_argument('--executor', choices=('single',), default='single',
                     help='rclpy executor (EventsExecutor hangs with raw message-info subscriptions here)')
-    opts = ap.parse_args(remove_ros_args(argv)[1:])
+    ap.parse_args(remove_ros_args(argv)[1:])   # --help, and a clear error for unknown options
     rclpy.init(args=argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
     node = None
     code = 0
