@@ -13,7 +13,6 @@ the robot PC. On a machine with the real packages, :func:`launch_modules` yields
 from __future__ import annotations
 
 import contextlib
-import importlib
 import sys
 import types
 from pathlib import Path
@@ -121,9 +120,9 @@ def _fake_modules() -> Dict[str, types.ModuleType]:
 
 def have_launch() -> bool:
     """Whether the real launch and launch_ros packages are importable (the robot PC)."""
-    try:
-        importlib.import_module('launch')
-        importlib.import_module('launch_ros.actions')
+    try:   # names, not modules: a folder called launch/ on sys.path imports as an empty namespace package
+        from launch import LaunchDescription  # noqa: F401
+        from launch_ros.actions import Node  # noqa: F401
         return True
     except ImportError:
         return False
