@@ -12,6 +12,13 @@
   <exec_depend>wmm_control</exec_depend>
   <exec_depend>wmm_drivers</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- mcap and mcap-ros2-support (the recorder and player) have no rosdep key on Ubuntu 24.04:
+       make setup installs them, pinned, from requirements/python.txt -->
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
