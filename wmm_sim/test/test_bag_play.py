@@ -53,6 +53,43 @@ def test_plan_start_duration_topics_remap(synth_bag):
     assert plan(reader, [T.TRACKING_ERROR], clock='off').counts == {T.TRACKING_ERROR: N}
 
 
+class _StreamReader:
+    """Stands in for BagReader.messages: yields (topic, log time) in the given order, counting reads."""
+
+    def __init__(self, times):
+        self.times, self.read = times, 0
+
+    def messages(self, topics, start_ns=None, end_ns=None):
+        from wmm_sim.bag import BagMessage
+        for t in self.times:
+            self.read += 1
+            yield BagMessage('/a', t, t, b'%d' % t)
+
+
+def _stream_plan(reader):
+    from wmm_sim.nodes.player import PlayPlan
+    return PlayPlan(reader, ['/a'], {}, {'/a': 'x/msg/Y'}, {}, 0, None, False)
+
+
+def test_plan_streams_in_bounded_memory_and_sorts_receive_order_jitter():
+    ms = 1_000_000
+    times = [k * ms for k in range(100_000)]             # 100 s at 1 kHz
+    times[500], times[501] = times[501], times[500]      # receive-order jitter inside the window
+    reader = _StreamReader(times)
+    out = []
+    for t, topic, data in _stream_plan(reader).iter_items():
+        out.append(t)
+        assert reader.read - len(out) <= 1001            # never more than the 1 s window in memory
+    assert out == sorted(times)
+
+
+def test_plan_keeps_a_message_older_than_the_window_instead_of_dropping_it():
+    ms = 1_000_000
+    times = [k * ms for k in range(3000)] + [5 * ms]     # 3 s late: beyond the 1 s window
+    out = [t for t, _, _ in _stream_plan(_StreamReader(times)).iter_items()]
+    assert sorted(out) == sorted(times) and out.index(5 * ms, 6) > 1000   # played late, not lost
+
+
 def test_plan_rejects_missing_topic_and_bad_arguments(synth_bag):
     reader = BagReader(synth_bag)
     with pytest.raises(BagError, match='/wmm/odom'):

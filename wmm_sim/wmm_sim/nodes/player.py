@@ -5,6 +5,7 @@ are published as they are (raw publishers), with the bag's timing scaled by ``--
 ``--start`` seconds into the bag for ``--duration`` seconds, for the ``--topics`` chosen, renamed by
 ``--remap a:=b``, ``--loop``-ed. ``/clock`` (so ``use_sim_time`` nodes follow): replayed from the bag
 when it recorded ``/clock``, else generated from the bag time (``--clock auto``, the default).
+The bag is read as it plays (1 s of bag time in memory), so its size does not matter.
 
 Bad input (no such bag, corrupt, unknown message type, missing topic) -> one line
 ``player: error: ...`` on stderr and exit 2. A damaged bag (truncated / no summary) plays its healthy
@@ -13,10 +14,11 @@ part, then reports the damage in one line and exits 3.
 from __future__ import annotations
 
 import argparse
+import heapq
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T
 from wmm_sim.bag import BagError, BagReader, DefinitionError, type_hash
@@ -25,19 +27,53 @@ EXIT_BAD_INPUT = 2
 EXIT_DAMAGED = 3
 
 
+# rosbag2 writes messages in receive order, so log times are (nearly) sorted already: a heap over this
+# much bag time puts them in order while holding only that window in memory, never the whole bag
+REORDER_WINDOW_NS = 1_000_000_000
+
+
 @dataclass
 class PlayPlan:
-    """What to publish: (bag time ns, output topic, cdr bytes), sorted by bag time."""
+    """What to publish: (bag time ns, output topic, cdr bytes) in bag-time order, read from the bag as
+    it plays (:meth:`iter_items`), so a bag of any size plays in bounded memory."""
 
-    items: List[Tuple[int, str, bytes]]
+    reader: BagReader
+    topics: List[str]                           # input topics, in the bag
+    remaps: Dict[str, str]
     types: Dict[str, str]                       # output topic -> type
     qos: Dict[str, List[Dict[str, object]]]     # output topic -> offered profiles in the bag
     start_ns: int                               # bag time that maps to playback start
-    end_ns: int
+    end_ns: Optional[int]                       # last bag time to play (None: to the end)
     clock_from_bag: bool
     damage: Optional[str] = None
-    counts: Dict[str, int] = field(default_factory=dict)
     hashes: Dict[str, str] = field(default_factory=dict)  # output topic -> recorded RIHS01 hash
+
+    def iter_items(self, window_ns: int = REORDER_WINDOW_NS) -> Iterator[Tuple[int, str, bytes]]:
+        """The messages in bag-time order; equal times keep file (= receive) order. A message more than
+        ``window_ns`` older than one read before it comes out late (the player sends it at once)."""
+        heap: List[Tuple[int, int, str, bytes]] = []
+        for seq, m in enumerate(self.reader.messages(self.topics, start_ns=self.start_ns, end_ns=self.end_ns)):
+            heapq.heappush(heap, (m.log_time_ns, seq, self.remaps.get(m.topic, m.topic), m.data))
+            while heap[0][0] <= m.log_time_ns - window_ns:
+                t, _, topic, data = heapq.heappop(heap)
+                yield t, topic, data
+        while heap:
+            t, _, topic, data = heapq.heappop(heap)
+            yield t, topic, data
+
+    @property
+    def items(self) -> List[Tuple[int, str, bytes]]:
+        """All of :meth:`iter_items` as a list (small bags, tests)."""
+        return list(self.iter_items())
+
+    @property
+    def counts(self) -> Dict[str, int]:
+        """Messages per output topic in the played range (one pass over the bag)."""
+        out: Dict[str, int] = {}
+        for m in self.reader.messages(self.topics, start_ns=self.start_ns, end_ns=self.end_ns):
+            topic = self.remaps.get(m.topic, m.topic)
+            out[topic] = out.get(topic, 0) + 1
+        return out
 
 
 def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
@@ -73,17 +109,10 @@ def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: flo
     remaps = remaps or {}
     t0 = reader.start_ns + int(round(start_s * 1e9))
     t1 = None if duration_s is None else t0 + int(round(duration_s * 1e9))
-    items = [(m.log_time_ns, remaps.get(m.topic, m.topic), m.data)
-             for m in reader.messages(chosen, start_ns=t0, end_ns=t1)]
-    items.sort(key=lambda x: x[0])  # stable: equal times keep file (= receive) order
     types = {remaps.get(t, t): reader.topics[t].type for t in chosen}
     qos = {remaps.get(t, t): reader.topics[t].offered_qos_profiles for t in chosen}
-    counts: Dict[str, int] = {}
-    for _, topic, _ in items:
-        counts[topic] = counts.get(topic, 0) + 1
     hashes = {remaps.get(t, t): reader.topics[t].type_description_hash for t in chosen}
-    return PlayPlan(items, types, qos, t0, items[-1][0] if items else t0, clock_from_bag,
-                    reader.damage, counts, hashes)
+    return PlayPlan(reader, chosen, remaps, types, qos, t0, t1, clock_from_bag, reader.damage, hashes)
 
 
 def publisher_qos(offered: List[Dict[str, object]], depth: int = 100):
@@ -199,7 +228,7 @@ class Player:
         import rclpy
         wall0 = time.monotonic()
         last_clock = None
-        for t_ns, topic, data in self.plan.items:
+        for t_ns, topic, data in self.plan.iter_items():
             if not rclpy.ok():  # Ctrl-C / SIGTERM: rclpy's handler shut the context down
                 raise KeyboardInterrupt
             due = wall0 + (t_ns - self.plan.start_ns) / 1e9 / rate
