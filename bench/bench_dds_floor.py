@@ -140,7 +140,7 @@ def run_controller(pattern: str, role: str, loop: str, qos: str = 'reliable') ->
     return 0
 
 
-def run_sim(pattern: str, steps: int, warmup: int, qos: str = 'reliable') -> dict:
+def run_sim(pattern: str, steps: int, warmup: int, qos: str = 'reliable', pids=()) -> dict:
     import rclpy
     rclpy.init()
     node = rclpy.create_node('bench_floor_sim')
@@ -195,10 +195,18 @@ def run_sim(pattern: str, steps: int, warmup: int, qos: str = 'reliable') -> dic
     for k in range(warmup):          # proves every link before timing (discovery is asymmetric)
         step(k)
     round_trips.clear()
+    from bench_graph import cpu_seconds
+    procs = [os.getpid(), *pids]
+
+    def cpu():
+        vals = [cpu_seconds(p) for p in procs]
+        return None if None in vals else sum(vals)
+    cpu0 = cpu()
     t_start = time.perf_counter()
     for k in range(warmup, warmup + steps):
         step(k)
     wall = time.perf_counter() - t_start
+    cpu1 = cpu()
     for pub, m in pubs:               # stop the controllers
         if hasattr(m, 'header'):
             m.header.frame_id = 'stop'
@@ -207,7 +215,11 @@ def run_sim(pattern: str, steps: int, warmup: int, qos: str = 'reliable') -> dic
     node.destroy_node()
     rclpy.try_shutdown()
     round_trips.sort()
+    cpu_s = None if cpu0 is None or cpu1 is None else cpu1 - cpu0
     return {'steps_per_s': steps / wall, 'rtf_at_100hz': steps / wall / 100.0, 'steps': steps,
+            # CPU of the 3 processes over the timed steps: how busy the machine's cores were
+            'cpu_ms_per_step': None if cpu_s is None else 1e3 * cpu_s / steps,
+            'cpu_cores_busy': None if cpu_s is None else cpu_s / wall, 'cores': os.cpu_count(),
             'round_trip_p50_ms': 1e3 * round_trips[len(round_trips) // 2],
             'round_trip_p99_ms': 1e3 * round_trips[int(len(round_trips) * 0.99)]}
 
@@ -218,7 +230,7 @@ def measure(pattern: str, steps: int, loop: str = 'events', qos: str = 'reliable
                                '--qos', qos])
              for role in ('manip', 'platform')]
     try:
-        return dict(run_sim(pattern, steps, warmup=20, qos=qos), qos=qos)
+        return dict(run_sim(pattern, steps, warmup=20, qos=qos, pids=[pr.pid for pr in procs]), qos=qos)
     finally:
         for pr in procs:
             try:
@@ -264,7 +276,8 @@ def main(argv=None) -> int:
     for key, pattern, qos in FLOOR_CASES:
         r = out[key] = measure(pattern, a.steps, a.loop, qos if a.qos == 'reliable' else a.qos)
         print(f'DDS floor {key:20s}: {r["steps_per_s"]:7.0f} steps/s = {r["rtf_at_100hz"]:5.2f}x real time at '
-              f'100 Hz, round trip p50 {r["round_trip_p50_ms"]:.3f} ms', flush=True)
+              f'100 Hz, round trip p50 {r["round_trip_p50_ms"]:.3f} ms, CPU {r["cpu_ms_per_step"] or 0:.2f} ms per '
+              f'step ({r["cpu_cores_busy"] or 0:.2f} of {r["cores"]} cores busy)', flush=True)
     out['notes'] = ('3 processes, no maths: the sim side waits on a wait set, the controllers use the '
                     'EventsExecutor; contract = the topics of one lockstep step, minimal = one message each way; '
                     'contract_best_effort = contract with best-effort reliability on every topic')

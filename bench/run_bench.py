@@ -149,7 +149,10 @@ def _lockstep_why(r) -> str:
     v = r['lockstep_rtf']['100']['median']
     return (f"the topics of one step with no work at all (bench_dds_floor: 3 processes, 4 messages out, "
             f"3 back, 12 deliveries) reach only {c['rtf_at_100hz']:.3g}x here (round trip "
-            f"{c['round_trip_p50_ms']:.2f} ms; one message each way: {m['rtf_at_100hz']:.3g}x), so 20x is "
+            f"{c['round_trip_p50_ms']:.2f} ms; one message each way: {m['rtf_at_100hz']:.3g}x)"
+            + (f", CPU-bound: {c['cpu_ms_per_step']:.2f} ms of CPU per step, {c['cpu_cores_busy']:.2f} of "
+               f"{c['cores']} cores busy" if c.get('cpu_ms_per_step') else '')
+            + f", so 20x is "
             f"out of reach for this topic contract in rclpy + Fast DDS on 2 cores whatever the nodes do; the "
             f"graph reaches {100 * v / c['rtf_at_100hz']:.0f} % of that floor (the rest: plant, sensors, "
             f"controller maths and checks). Each publish costs ~20 us + ~30 us per subscriber"
