@@ -173,8 +173,9 @@ class _Replayer:
         self.pubs = {t: node.create_publisher(T.message_class(T.TOPIC_BY_NAME[t].type), t, qos)
                      for t in inp.sensor_topics}
         self.got: Dict[str, Dict[int, object]] = {t: {} for t in COMMAND_TOPICS}
+        self.subs = {}
         for t in COMMAND_TOPICS:
-            node.create_subscription(T.message_class(T.TOPIC_BY_NAME[t].type), t,
+            self.subs[t] = node.create_subscription(T.message_class(T.TOPIC_BY_NAME[t].type), t,
                                      lambda m, t=t: self.got[t].__setitem__(
                                          m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, m),
                                      QoSProfile(depth=1000))
@@ -231,7 +232,7 @@ def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: floa
         need_subs = {T.TRACKING_ERROR: 2, T.JOINT_STATES: 2, T.WHEEL_ENCODERS: 1, T.CLOCK: 2}
         spin_until(lambda: all(rep.pubs[t].get_subscription_count() >= n for t, n in need_subs.items()
                                if t in rep.pubs) and rep.clock_pub.get_subscription_count() >= 2
-                   and all(node.count_publishers(t) >= 1 for t in COMMAND_TOPICS)
+                   and all(rep.subs[t].get_publisher_count() >= 1 for t in COMMAND_TOPICS)   # matched here
                    and node.count_subscribers(T.PLATFORM_MOTION) >= 2
                    and node.count_subscribers(T.ARM_JOINT_VELOCITY_CMD) >= 2,
                    start_timeout, 'the controllers to connect (discovery)')
@@ -242,16 +243,24 @@ def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: floa
         # restart both nodes with fresh state (wmm_control.nodes.common: stamps going back).
         warm_ns, dt_ns = inp.steps[-1] + 10 * 1_000_000_000, 10_000_000
         first = rep.restamped(inp.sensors[inp.steps[0]])
+        # A warm-up step that gets no answer within a second (a message lost to one-sided matching, in
+        # either direction) is not waited for again: the next stamp is a fresh step for both nodes.
         good, deadline = 0, time.monotonic() + start_timeout
         while good < 3:
             rep.publish_step(warm_ns, first(warm_ns))
-            spin_until(lambda: all(warm_ns in rep.got[c] for c in COMMAND_TOPICS), step_timeout,
-                       'the controllers to answer the warm-up steps')
-            live = all(not getattr(rep.got[c][warm_ns], 'safe_stop', False) for c in COMMAND_TOPICS)
+            try:
+                spin_until(lambda: all(warm_ns in rep.got[c] for c in COMMAND_TOPICS), min(step_timeout, 1.0),
+                           'a warm-up step')
+                live = all(not getattr(rep.got[c][warm_ns], 'safe_stop', False) for c in COMMAND_TOPICS)
+            except BagError:
+                if graph.dead():
+                    raise
+                live = False
             good = good + 1 if live else 0
             warm_ns += dt_ns
             if time.monotonic() > deadline:
-                raise BagError('the controllers keep answering the warm-up with safe_stop\n' + graph.report(15))
+                raise BagError(f'the controllers did not answer 3 warm-up steps in a row with live commands '
+                               f'within {start_timeout:g} s\n' + graph.report(15))
         for c in COMMAND_TOPICS:
             rep.got[c].clear()
         for k, t in enumerate(inp.steps):
