@@ -214,25 +214,15 @@ def test_timer_mode_stops_without_inputs_and_runs_with_fresh_ones(ros_graph, pro
 
 
 def test_launch_file_starts_both_controllers_of_their_specs():
-    from wmm_control.testing.fake_launch import (evaluate, have_launch, launch_modules, load_launch_file,
-                                                 node_summary, spec_summary)
-    from wmm_control.testing.graph import executable_path
+    from wmm_control.testing.fake_launch import assert_launch_file_starts, load_launch_file
     path = PKG_DIR / 'launch' / 'controllers.launch.py'
     mod = load_launch_file(path)        # no launch import at module level: this works without launch
     assert {a[0] for a in mod.ARGUMENTS} >= {'profile', 'trigger', 'use_sim_time'}
-    if not have_launch():
-        with pytest.raises(RuntimeError, match='launch_ros'):
-            mod.generate_launch_description()
-    with launch_modules() as real:      # the whole description path, with stand-ins here
-        for values, expected in (({}, controller_specs('production', control_rate_hz=100.0)),
-                                 ({'profile': 'paper', 'trigger': 'synced', 'use_sim_time': 'true',
-                                   'control_rate_hz': '200'},
-                                  controller_specs('paper', trigger='synced', use_sim_time=True, control_rate_hz=200.0))):
-            nodes = evaluate(mod.generate_launch_description(), values)
-            assert len(nodes) == len(expected) == 2
-            if not real:
-                assert [node_summary(n) for n in nodes] == [spec_summary(s) for s in expected]
-                assert all(executable_path(n.package, n.executable).is_file() for n in nodes)
+    cases = (({}, controller_specs('production', control_rate_hz=100.0)),
+             ({'profile': 'paper', 'trigger': 'synced', 'use_sim_time': 'true', 'control_rate_hz': '200'},
+              controller_specs('paper', trigger='synced', use_sim_time=True, control_rate_hz=200.0)))
+    assert all(len(expected) == 2 for _, expected in cases)
+    assert_launch_file_starts(mod, cases)
     specs = controller_specs('paper', trigger='synced', use_sim_time=True, control_rate_hz=200.0)
     assert [s.executable for s in specs] == [MANIP, PLAT]
     for s in specs:

@@ -14,22 +14,13 @@ LAUNCH = PKG / 'launch' / 'robot.launch.py'
 
 
 def test_launch_file_starts_the_robot_graph_of_its_specs():
-    from wmm_control.testing.fake_launch import (evaluate, have_launch, launch_modules, load_launch_file,
-                                                 node_summary, spec_summary)
+    from wmm_control.testing.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH)
     assert {a[0] for a in mod.ARGUMENTS} == {'profile', 'robot_config', 'autostart', 'control_rate_hz'}
-    if not have_launch():
-        with pytest.raises(RuntimeError, match='launch_ros'):
-            mod.generate_launch_description()
-    with launch_modules() as real:      # the whole description path, with stand-ins here
-        for args, expected in (({}, robot_graph.robot_specs(control_rate_hz=100.0)),
-                               ({'profile': 'paper', 'autostart': 'false', 'control_rate_hz': '200'},
-                                robot_graph.robot_specs(profile='paper', autostart=False, control_rate_hz=200.0))):
-            nodes = evaluate(mod.generate_launch_description(), args)
-            assert len(nodes) == len(expected)
-            if not real:
-                assert [node_summary(n) for n in nodes] == [spec_summary(s) for s in expected]
-                assert all(executable_path(n.package, n.executable).is_file() for n in nodes)
+    assert_launch_file_starts(mod, (
+        ({}, robot_graph.robot_specs(control_rate_hz=100.0)),
+        ({'profile': 'paper', 'autostart': 'false', 'control_rate_hz': '200'},
+         robot_graph.robot_specs(profile='paper', autostart=False, control_rate_hz=200.0))))
 
 
 def test_graph_has_every_robot_node_once_and_they_are_installed():

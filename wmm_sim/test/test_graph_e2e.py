@@ -77,9 +77,7 @@ def test_recorder_topic_list_matches_the_graph_table():
 
 
 def test_launch_file_starts_the_graph_make_sim_starts():
-    from wmm_control.testing.fake_launch import (evaluate, have_launch, launch_modules, load_launch_file,
-                                                 node_summary, spec_summary)
-    from wmm_control.testing.graph import executable_path
+    from wmm_control.testing.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH_FILE)
     values = {name: default for name, default, _ in mod.ARGUMENTS}
     assert G.sim_graph(mod.options_from(values)) == G.sim_graph(G.SimOptions())
@@ -87,21 +85,11 @@ def test_launch_file_starts_the_graph_make_sim_starts():
     assert o.mode == 'realtime' and o.control_rate_hz == 200.0 and o.bag_dir == '/tmp/bag'
     with pytest.raises(ValueError, match='bad argument'):
         mod.options_from(dict(values, rate='fast'))
-    if not have_launch():
-        with pytest.raises(RuntimeError, match='launch_ros'):
-            mod.generate_launch_description()
-    with launch_modules() as real:      # the whole description path, with stand-ins here
-        for args, opts in (({}, G.SimOptions()),
-                           ({'realtime': 'true', 'rate': '200', 'bag': '/tmp/wmm_bag', 'seam': 'arc_0p5m'},
-                            G.SimOptions(realtime=True, control_rate_hz=200.0, bag_dir='/tmp/wmm_bag',
-                                         seam='arc_0p5m')),
-                           ({'hil': 'true'}, G.SimOptions(hil=True))):
-            nodes = evaluate(mod.generate_launch_description(), args)
-            expected = G.sim_graph(opts)
-            assert len(nodes) == len(expected)
-            if not real:
-                assert [node_summary(n) for n in nodes] == [spec_summary(s) for s in expected]
-                assert all(executable_path(n.package, n.executable).is_file() for n in nodes)
+    assert_launch_file_starts(mod, (
+        ({}, G.sim_graph(G.SimOptions())),
+        ({'realtime': 'true', 'rate': '200', 'bag': '/tmp/wmm_bag', 'seam': 'arc_0p5m'},
+         G.sim_graph(G.SimOptions(realtime=True, control_rate_hz=200.0, bag_dir='/tmp/wmm_bag', seam='arc_0p5m'))),
+        ({'hil': 'true'}, G.sim_graph(G.SimOptions(hil=True)))))
 
 
 # ---------------------------------------------------------------------------------------------- e2e

@@ -188,3 +188,22 @@ def spec_summary(spec) -> tuple:
 def node_summary(node: Node) -> tuple:
     """The same fields of a stand-in Node, to compare with :func:`spec_summary`."""
     return (node.package, node.executable, node.name, node.parameters, node.remappings, node.arguments)
+
+
+def assert_launch_file_starts(mod, cases) -> None:
+    """The checks every WMM launch file gets: without launch / launch_ros its description says what is
+    missing; and for each ``(launch arguments, expected NodeSpecs)`` in ``cases`` it starts exactly those
+    nodes (with the stand-ins here: package, executable, name, parameters, remappings, arguments, and
+    every executable installed; with the real packages: as many nodes)."""
+    import pytest
+    from wmm_control.testing.graph import executable_path
+    if not have_launch():
+        with pytest.raises(RuntimeError, match='launch_ros'):
+            mod.generate_launch_description()
+    with launch_modules() as real:
+        for args, expected in cases:
+            nodes = evaluate(mod.generate_launch_description(), args)
+            assert len(nodes) == len(expected)
+            if not real:
+                assert [node_summary(n) for n in nodes] == [spec_summary(s) for s in expected]
+                assert all(executable_path(n.package, n.executable).is_file() for n in nodes)
