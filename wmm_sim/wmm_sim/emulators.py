@@ -46,6 +46,13 @@ from wmm_drivers import protocol as P
 
 FAULTS = ('garbage', 'bad_crc', 'truncated', 'stall', 'vanish')
 MAX_EXTRAPOLATION_S = 0.05     # first-order hold of a fed state: never further ahead than this [s]
+
+
+def first_order_hold(values, rates, at: float, now: float) -> List[float]:
+    """``values`` (which held at clock time ``at``, changing at ``rates``) read at ``now``: values +
+    rates (now - at), with the lead clamped to 0..MAX_EXTRAPOLATION_S."""
+    h = min(max(now - at, 0.0), MAX_EXTRAPOLATION_S)
+    return [v + w * h for v, w in zip(values, rates)]
 FW_VERSION = (1, 0, 0)
 
 _BAUDS = {getattr(termios, f'B{b}'): b for b in (9600, 19200, 38400, 57600, 115200, 230400, 460800,
@@ -440,8 +447,7 @@ class ArmBoardEmulator(BoardEmulator):
     def _sampled_angles(self) -> List[float]:
         if self._angles_at is None:
             return self._angles
-        h = min(max(self.clock() - self._angles_at, 0.0), MAX_EXTRAPOLATION_S)
-        return [a + w * h for a, w in zip(self._angles, self._angle_rates)]
+        return first_order_hold(self._angles, self._angle_rates, self._angles_at, self.clock())
 
     def last_command(self) -> Tuple[float, float, float]:
         """Joint rates the servos apply now [rad/s]; zeros while the watchdog is tripped."""
@@ -524,8 +530,7 @@ class BaseBoardEmulator(BoardEmulator):
     def ticks(self) -> Tuple[int, int]:
         wheel = self._wheel
         if self._wheel_at is not None and not self.integrate:
-            h = min(max(self.clock() - self._wheel_at, 0.0), MAX_EXTRAPOLATION_S)
-            wheel = [a + w * h for a, w in zip(wheel, self._speed)]
+            wheel = first_order_hold(wheel, self._speed, self._wheel_at, self.clock())
         return (C.angle_to_ticks(wheel[0], self.cal) * self.cal.right_sign,
                 C.angle_to_ticks(wheel[1], self.cal) * self.cal.left_sign)
 
