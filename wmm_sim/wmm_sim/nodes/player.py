@@ -14,6 +14,7 @@ part, then reports the damage in one line and exits 3.
 from __future__ import annotations
 
 import argparse
+import collections
 import heapq
 import sys
 import time
@@ -69,11 +70,7 @@ class PlayPlan:
     @property
     def counts(self) -> Dict[str, int]:
         """Messages per output topic in the played range (one pass over the bag)."""
-        out: Dict[str, int] = {}
-        for m in self.reader.messages(self.topics, start_ns=self.start_ns, end_ns=self.end_ns):
-            topic = self.remaps.get(m.topic, m.topic)
-            out[topic] = out.get(topic, 0) + 1
-        return out
+        return dict(collections.Counter(topic for _, topic, _ in self.iter_items()))
 
 
 def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
