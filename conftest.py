@@ -1,5 +1,5 @@
 # Shared pytest set-up for every package's tests: loopback-only DDS on a claimed ROS_DOMAIN_ID, and
-# the graph harness fixtures (wmm_control/wmm_control/testing/pytest_plugin.py).
+# the graph harness fixtures (test_support/wmm_test_support/pytest_plugin.py).
 #
 # Import the installed packages before collection: pytest's importlib mode would otherwise register
 # the source folders (wmm_sim/, wmm_drivers/, ...: parents of <pkg>/test) as empty namespace packages
@@ -9,4 +9,4 @@ import wmm_drivers  # noqa: F401
 import wmm_msgs.msg  # noqa: F401
 import wmm_sim  # noqa: F401
 
-pytest_plugins = ['wmm_control.testing.pytest_plugin']
+pytest_plugins = ['wmm_test_support.pytest_plugin']

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_common import use_test_support
+
 NS = 1_000_000_000
 
 
@@ -129,8 +131,9 @@ def bench_round_trip(executor_name, n_steps, log_dir):
     import rclpy
     from rclpy.experimental import EventsExecutor
 
-    from wmm_control.nodes.lockstep_probe import LockstepProbe, SensorSet
-    from wmm_control.testing.graph import RosGraph
+    use_test_support()
+    from wmm_test_support.lockstep_probe import LockstepProbe, SensorSet
+    from wmm_sim.process_graph import RosGraph
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     graph = RosGraph(Path(log_dir) / executor_name)
@@ -165,7 +168,7 @@ def main(argv=None) -> int:
     ap.add_argument('--quick', action='store_true', help='fewer repetitions')
     ap.add_argument('--no-graph', action='store_true', help='skip the process round trip')
     a = ap.parse_args(argv)
-    from wmm_control.testing.isolation import apply_local_dds_env
+    from wmm_sim.dds_isolation import apply_local_dds_env
     apply_local_dds_env()
     n_batches, per_batch, n_glue, n_rt = (20, 200, 500, 100) if a.quick else (50, 1000, 3000, 500)
     res = {'controller_step_us': bench_maths(n_batches, per_batch)}

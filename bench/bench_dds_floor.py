@@ -195,7 +195,7 @@ def run_sim(pattern: str, steps: int, warmup: int, qos: str = 'reliable', pids=(
     for k in range(warmup):          # proves every link before timing (discovery is asymmetric)
         step(k)
     round_trips.clear()
-    from bench_graph import cpu_seconds
+    from bench_common import cpu_seconds
     procs = [os.getpid(), *pids]
 
     def cpu():
@@ -262,7 +262,7 @@ def main(argv=None) -> int:
     if not a.out:
         ap.error('--out is required')
     if 'ROS_DOMAIN_ID' not in os.environ or os.environ.get('WMM_IN_LOCALNET') is None:
-        from wmm_control.testing.isolation import apply_local_dds_env
+        from wmm_sim.dds_isolation import apply_local_dds_env
         apply_local_dds_env()
     out = {}
     if a.compare_loops:

@@ -26,6 +26,8 @@ import sys
 import tempfile
 import time
 
+from bench_common import use_test_support
+
 
 def stats(values):
     values = sorted(values)
@@ -74,11 +76,13 @@ def bench_decoder(reps: int, n_frames: int) -> dict:
 
 
 def bench_driver_latency(n_samples: int, rate_hz: float = 500.0) -> dict:
-    from wmm_control.testing.isolation import apply_local_dds_env
+    from wmm_sim.dds_isolation import apply_local_dds_env
     apply_local_dds_env()
     import rclpy
     from wmm_control import topics
-    from wmm_control.testing.graph import GraphProbe, RosGraph, wait_until
+    use_test_support()
+    from wmm_test_support.graph_probe import GraphProbe, wait_until
+    from wmm_sim.process_graph import RosGraph
     from wmm_sim import emulators as E
     from wmm_msgs.msg import TouchSensorRaw, WheelTorqueCommand
 

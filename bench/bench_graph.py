@@ -23,20 +23,11 @@ import tempfile
 import time
 from pathlib import Path
 
-CLK = os.sysconf('SC_CLK_TCK')
-
-
-def cpu_seconds(pid: int):
-    try:
-        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / CLK     # utime + stime
-    except (OSError, IndexError, ValueError):
-        return None
-
+from bench_common import cpu_seconds
 
 def run_graph(opts, tmp: Path, timeout_s: float) -> dict:
     """Start the graph, wait for the sim to finish; the sim's stats + CPU % of every process."""
-    from wmm_control.testing.graph import RosGraph
+    from wmm_sim.process_graph import RosGraph
     from wmm_sim.graph import sim_graph
     specs = sim_graph(opts)
     graph = RosGraph(tmp / 'logs')
@@ -85,7 +76,7 @@ def main(argv=None) -> int:
     ap.add_argument('--rates', default='100,200,500', help='real-time control rates [Hz], comma-separated')
     a = ap.parse_args(argv)
 
-    from wmm_control.testing.isolation import apply_local_dds_env
+    from wmm_sim.dds_isolation import apply_local_dds_env
     from wmm_sim.graph import SimOptions
     domain = apply_local_dds_env()
     rt_duration = 3.0 if a.quick else a.rt_duration

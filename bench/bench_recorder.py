@@ -94,8 +94,8 @@ def main(argv=None) -> int:
     if args.publisher_report:
         return publisher(args.rate, duration, args.publisher_report)
 
-    from wmm_control.testing.graph import executable_path
-    from wmm_control.testing.isolation import apply_local_dds_env
+    from wmm_sim.process_graph import executable_path
+    from wmm_sim.dds_isolation import apply_local_dds_env
     domain = apply_local_dds_env()
     from wmm_sim.bag import BagReader
     with tempfile.TemporaryDirectory(prefix='wmm-bench-rec-') as tmp:

@@ -42,3 +42,40 @@ def test_clean_plain_colcon_build(tmp_path):
             'assert m.__file__.startswith(sys.argv[1]), m.__file__; print(m.TrackingError().valid)')
     r = subprocess.run([sys.executable, '-c', code, str(site)], env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == 'False', r.stderr
+    # the robot's build ships only what runs on the robot and in the simulation (issue 12): no
+    # module called `testing`, none of the test-only modules, nothing that imports the test support
+    shipped = [p for pkg in PACKAGES[1:] for p in (install / pkg / 'lib').glob(f'python3*/site-packages/{pkg}/**/*.py')]
+    assert len(shipped) > 20, shipped
+    assert_ships_no_test_code(shipped)
+
+
+TEST_ONLY_MODULES = {'pytest_plugin', 'fake_launch', 'lockstep_probe', 'graph_probe', 'conftest'}
+
+
+def assert_ships_no_test_code(files) -> None:
+    """No module of ``files`` is named testing/test_*/a test-only module or imports test tooling."""
+    import ast
+    bad = []
+    for f in files:
+        parts = set(Path(f).with_suffix('').parts)
+        if 'testing' in parts or 'test' in parts or parts & TEST_ONLY_MODULES or Path(f).stem.startswith('test_'):
+            bad.append(f'{f}: test-only module')
+            continue
+        for node in ast.walk(ast.parse(Path(f).read_text(), str(f))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            for n in names:
+                if n.split('.')[0] in ('pytest', 'wmm_test_support') or '.testing' in n:
+                    bad.append(f'{f}: imports {n}')
+    assert not bad, 'shipped with the robot packages:\n' + '\n'.join(bad)
+
+
+def test_source_packages_hold_no_test_code():
+    """The same rule on the packages' sources (what --symlink-install and find_packages() ship), fast."""
+    from setuptools import find_packages
+    files = []
+    for pkg in PACKAGES[1:]:
+        for sub in find_packages(where=str(ROOT / pkg), exclude=['test', 'test.*']):
+            files += sorted((ROOT / pkg / sub.replace('.', '/')).glob('*.py'))
+    assert len(files) > 20
+    assert_ships_no_test_code(files)

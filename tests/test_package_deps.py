@@ -43,7 +43,7 @@ def test_every_import_is_a_declared_dependency(pkg):
             if name in sys.stdlib_module_names or name in PIP_ONLY or name == pkg:
                 continue
             key = PYTHON_KEYS.get(name, name)
-            declared = run | (test if 'testing' in f.parts else set())
+            declared = run      # test-only code lives in test_support/, outside the packages
             if key not in declared and not (name in OWN and name in run):
                 missing.add(f'{key} (imported by {f.relative_to(ROOT)})')
     assert not missing, f'{pkg}/package.xml lacks: ' + '; '.join(sorted(missing))

@@ -2,7 +2,7 @@
 that use them can fail), and evaluate() starts what the opaque functions return."""
 import pytest
 
-from wmm_control.testing import fake_launch as FL
+from wmm_test_support import fake_launch as FL
 
 pytestmark = pytest.mark.skipif(FL.have_launch(), reason='real launch installed: the stand-ins are not used')
 

@@ -1,7 +1,7 @@
 """The domain claim and the clean-up of stale Fast DDS shared-memory ports of a claimed domain."""
 from pathlib import Path
 
-from wmm_control.testing import isolation as I
+from wmm_sim import dds_isolation as I
 
 
 def test_only_the_claimed_domains_port_files_are_removed(tmp_path: Path):

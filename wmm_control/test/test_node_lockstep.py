@@ -13,9 +13,10 @@ import pytest
 from wmm_control import params, topics
 from wmm_control.estimation import PlatformMotionEstimator
 from wmm_control.manipulator_controller import ManipulatorController
-from wmm_control.nodes.lockstep_probe import NS, LockstepProbe, SensorSet
+from wmm_test_support.lockstep_probe import NS, LockstepProbe, SensorSet
 from wmm_control.sliding_mode import PlatformController
-from wmm_control.testing.graph import RosGraph, executable_path
+from wmm_sim.process_graph import RosGraph, executable_path
+from wmm_test_support.graph_probe import GraphProbe, call_idempotent
 
 pytestmark = pytest.mark.graph
 
@@ -139,13 +140,11 @@ def test_outputs_equal_the_pure_maths_step_by_step(loop):
 
 
 def test_fig8_wiring_each_output_feeds_the_other_controller(loop):
-    node = loop.probe.node
-    pubs = {i.node_name for i in node.get_publishers_info_by_topic(MOTION)}
-    subs = {i.node_name for i in node.get_subscriptions_info_by_topic(MOTION)}
-    assert PLAT in pubs and MANIP in subs
-    pubs = {i.node_name for i in node.get_publishers_info_by_topic(ARM)}
-    subs = {i.node_name for i in node.get_subscriptions_info_by_topic(ARM)}
-    assert MANIP in pubs and PLAT in subs
+    # the wiring by node name: endpoint info names a node only once its participant's node names
+    # are discovered (before that: _NODE_NAME_UNKNOWN_), so wait for exactly these names
+    probe = GraphProbe(loop.probe.node, loop.probe.executor)
+    probe.wait_for_endpoints(MOTION, publishers={PLAT}, subscribers={MANIP}, graph=loop.graph)
+    probe.wait_for_endpoints(ARM, publishers={MANIP}, subscribers={PLAT}, graph=loop.graph)
     # values: each node's command at t_k is the maths fed with the OTHER node's output stamped t_{k-1}
     t0 = new_run_start()
     ref = Reference(loop.profile)
@@ -283,11 +282,10 @@ def test_estop_latches_until_reset(loop):
         loop.status(name, lambda st: 'e-stop reset' in st.message, since)
     # a second call is harmless and says so
     client = loop.probe.node.create_client(Trigger, topics.estop_reset_service(MANIP))
-    try:
-        loop.probe.spin_until(lambda: client.service_is_ready(), 15.0, 'the e-stop reset service')
-        future = client.call_async(Trigger.Request())
-        loop.probe.spin_until(future.done, 15.0, 'the e-stop reset response')
-        assert future.result().success and future.result().message == 'e-stop was not latched'
+    try:   # a reset is idempotent: re-sent until its response arrives (a response lost to discovery)
+        result = call_idempotent(client, Trigger.Request(), 15.0, loop.probe.spin_once, 'the e-stop reset',
+                                 loop.graph.report)
+        assert result.success and result.message == 'e-stop was not latched'
     finally:
         loop.probe.node.destroy_client(client)
     for t, s in runs[6:10]:

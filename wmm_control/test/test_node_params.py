@@ -8,7 +8,7 @@ import pytest
 
 from wmm_control import params, topics
 from wmm_control.manipulator_controller import ManipulatorController
-from wmm_control.nodes.lockstep_probe import NS, LockstepProbe, SensorSet
+from wmm_test_support.lockstep_probe import NS, LockstepProbe, SensorSet
 from wmm_control.nodes.specs import config_path, controller_specs
 
 pytestmark = pytest.mark.graph
@@ -20,7 +20,7 @@ ERROR = b'\x02'
 
 
 def _call(probe, srv_type, name, request, timeout=15.0):
-    from wmm_control.testing.graph import call_idempotent
+    from wmm_test_support.graph_probe import call_idempotent
     client = probe.node.create_client(srv_type, name)
     try:       # parameter services only: idempotent, so a response lost to discovery is asked again
         return call_idempotent(client, request, timeout, lambda dt: probe.spin_once(dt), name)
@@ -214,7 +214,7 @@ def test_timer_mode_stops_without_inputs_and_runs_with_fresh_ones(ros_graph, pro
 
 
 def test_launch_file_starts_both_controllers_of_their_specs():
-    from wmm_control.testing.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     path = PKG_DIR / 'launch' / 'controllers.launch.py'
     mod = load_launch_file(path)        # no launch import at module level: this works without launch
     assert {a[0] for a in mod.ARGUMENTS} >= {'profile', 'trigger', 'use_sim_time'}

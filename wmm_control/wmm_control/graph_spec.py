@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 
 @dataclass(frozen=True)
@@ -24,8 +24,33 @@ class NodeSpec:
     required: bool = True                # the graph is broken if this node dies
 
     def ros_arguments(self) -> List[str]:
-        from wmm_control.testing.graph import ros_args
         return ros_args(self.name, self.parameters, self.params_files, self.remaps)
+
+
+def ros_args(name: Optional[str] = None, params: Optional[Dict[str, object]] = None,
+             params_files: Sequence[str] = (), remaps: Optional[Dict[str, str]] = None,
+             log_level: Optional[str] = None) -> List[str]:
+    """``--ros-args`` for a node: ``-r __node:=``, ``-p k:=v``, ``--params-file``, ``-r from:=to``."""
+    args: List[str] = ['--ros-args']
+    if name:
+        args += ['-r', f'__node:={name}']
+    for f in params_files:
+        args += ['--params-file', str(f)]
+    for key, value in (params or {}).items():
+        args += ['-p', f'{key}:={_param_literal(value)}']
+    for src, dst in (remaps or {}).items():
+        args += ['-r', f'{src}:={dst}']
+    if log_level:
+        args += ['--log-level', log_level]
+    return args
+
+
+def _param_literal(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_param_literal(v) for v in value) + ']'
+    return str(value)
 
 
 def launch_description(arguments: Sequence[Tuple[str, str, str]], specs_from: Callable[[Dict[str, str]], Sequence[NodeSpec]],

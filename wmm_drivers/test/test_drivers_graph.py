@@ -8,8 +8,8 @@ import math
 import pytest
 
 from wmm_control import topics
-from wmm_control.testing.graph import DiagnosticsWatch as Diag
-from wmm_control.testing.graph import wait_until
+from wmm_test_support.graph_probe import DiagnosticsWatch as Diag
+from wmm_test_support.graph_probe import wait_until
 
 pytestmark = pytest.mark.graph
 

@@ -6,7 +6,8 @@ import pytest
 import yaml
 
 from wmm_control import topics
-from wmm_control.testing.graph import executable_path, wait_until
+from wmm_sim.process_graph import executable_path
+from wmm_test_support.graph_probe import wait_until
 from wmm_drivers import robot_graph
 
 PKG = Path(__file__).resolve().parents[1]
@@ -14,7 +15,7 @@ LAUNCH = PKG / 'launch' / 'robot.launch.py'
 
 
 def test_launch_file_starts_the_robot_graph_of_its_specs():
-    from wmm_control.testing.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH)
     assert {a[0] for a in mod.ARGUMENTS} == {'profile', 'robot_config', 'autostart', 'control_rate_hz'}
     assert_launch_file_starts(mod, (

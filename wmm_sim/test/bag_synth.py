@@ -72,7 +72,10 @@ def _publish(args) -> int:
 
     def wait_matched(ps):
         end = time.monotonic() + 30
-        while any(p.get_subscription_count() < args.subscribers for p in ps) and time.monotonic() < end:
+        while any(p.get_subscription_count() < args.subscribers for p in ps):
+            if time.monotonic() > end:
+                short = sorted(p.topic_name for p in ps if p.get_subscription_count() < args.subscribers)
+                sys.exit(f'bag_synth: fewer than {args.subscribers} subscriber(s) after 30 s on {short}')
             rclpy.spin_once(node, timeout_sec=0.02)
 
     def batch(ps, n):

@@ -19,8 +19,8 @@ from typing import Dict, Iterable, List, Sequence
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from wmm_control import params, topics
-from wmm_control.nodes.lockstep_probe import NS, LockstepProbe, SensorSet
-from wmm_control.testing.graph import RosGraph
+from wmm_test_support.lockstep_probe import NS, LockstepProbe, SensorSet
+from wmm_sim.process_graph import RosGraph
 
 ARM, TAU, MOTION, PERR = (topics.ARM_JOINT_VELOCITY_CMD, topics.BASE_WHEEL_TORQUE_CMD,
                           topics.PLATFORM_MOTION, topics.PLATFORM_ERROR)
@@ -226,7 +226,7 @@ class Rig:
 
     def call(self, srv_type, name, request, timeout=15.0):
         """An idempotent service call (parameters, e-stop reset): re-sent if the response is lost."""
-        from wmm_control.testing.graph import call_idempotent
+        from wmm_test_support.graph_probe import call_idempotent
         client = self.node.create_client(srv_type, name)
         try:
             return call_idempotent(client, request, timeout, lambda dt: self.probe.spin_once(dt), name,
@@ -250,7 +250,7 @@ class Rig:
         """Reset the e-stop as the operator does (``ros2 run wmm_control estop_reset``: each controller's
         own ~/estop_reset, once); both must report the reset in their diagnostics. Returns the tool's output."""
         import subprocess
-        from wmm_control.testing.graph import executable_path
+        from wmm_sim.process_graph import executable_path
         since = self.mark()
         res = subprocess.run([str(executable_path('wmm_control', 'estop_reset')), *nodes, '--timeout', '30'],
                              capture_output=True, text=True, timeout=120)
@@ -291,5 +291,5 @@ def one_error_line(proc, exe: str, *words: str, timeout: float = 60.0) -> str:
 
 
 def wait_for(pred, timeout: float, spin, what: str, report=None) -> None:
-    from wmm_control.testing.graph import wait_until
+    from wmm_test_support.graph_probe import wait_until
     wait_until(pred, timeout, spin, what, on_timeout=report)

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from wmm_control import topics as T
-from wmm_control.testing.graph import executable_path, wait_until
+from wmm_sim.process_graph import executable_path
+from wmm_test_support.graph_probe import wait_until
 
 sys.path.insert(0, str(Path(__file__).parent))
 import bag_synth  # noqa: E402

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from wmm_control.testing.graph import wait_until
+from wmm_test_support.graph_probe import wait_until
 from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
 from wmm_drivers.serial_link import BoardLink, LinkError

@@ -12,7 +12,7 @@ if _mod is not None and getattr(_mod, '__file__', None) is None:
 importlib.import_module('wmm_sim')
 
 from wmm_control import topics  # noqa: E402
-from wmm_control.testing.graph import wait_until  # noqa: E402
+from wmm_test_support.graph_probe import wait_until  # noqa: E402
 
 pytestmark = pytest.mark.graph
 

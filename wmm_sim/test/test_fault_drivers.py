@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import fault_helpers as F  # noqa: E402
 
 from wmm_control import topics  # noqa: E402
-from wmm_control.testing.graph import DiagnosticsWatch as Diag  # noqa: E402
-from wmm_control.testing.graph import wait_until  # noqa: E402
+from wmm_test_support.graph_probe import DiagnosticsWatch as Diag  # noqa: E402
+from wmm_test_support.graph_probe import wait_until  # noqa: E402
 from wmm_sim import emulators as E  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]

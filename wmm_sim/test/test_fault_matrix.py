@@ -22,7 +22,7 @@ import fault_helpers as F  # noqa: E402
 from fault_helpers import ARM, ERROR, MANIP, NS, PLAT, TAU, WARN  # noqa: E402
 
 from wmm_control import topics  # noqa: E402
-from wmm_control.nodes.lockstep_probe import SensorSet  # noqa: E402
+from wmm_test_support.lockstep_probe import SensorSet  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 ZERO_50 = 'zero within 50 ms (stamps)'

@@ -77,7 +77,7 @@ def test_recorder_topic_list_matches_the_graph_table():
 
 
 def test_launch_file_starts_the_graph_make_sim_starts():
-    from wmm_control.testing.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH_FILE)
     values = {name: default for name, default, _ in mod.ARGUMENTS}
     assert G.sim_graph(mod.options_from(values)) == G.sim_graph(G.SimOptions())
@@ -110,7 +110,7 @@ def in_process():
 def _check_subscribers_column(ros_node, ros_graph, node_names):
     """The topic table's subscribers column (wmm_control.topics) is what the live graph subscribes."""
     import re
-    from wmm_control.testing.graph import wait_until
+    from wmm_test_support.graph_probe import wait_until
     names = set(node_names) - {topics.RECORDER}          # the recorder takes everything (not listed)
     checked = [t for t in topics.TOPICS if t.name != topics.CLOCK]   # /clock: every use_sim_time node
     expected = {(t.name, n) for t in checked for n in names
@@ -137,7 +137,7 @@ def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_proc
              for s in specs}
     ros_node.wait_for_topics(G.graph_topics(specs), timeout=60, graph=ros_graph)
     sim = procs[topics.SIM]
-    from wmm_control.testing.graph import wait_until
+    from wmm_test_support.graph_probe import wait_until
     _check_subscribers_column(ros_node, ros_graph, {s.name for s in specs})
     wait_until(lambda: not sim.alive(), 180, ros_node.spin, 'the sim to finish the weld',
                on_timeout=ros_graph.report)

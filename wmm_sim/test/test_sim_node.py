@@ -74,7 +74,7 @@ def _start_sim(ros_graph, tmp_path, **extra):
 
 
 def _wait_stamp(fake, t_ns, graph, timeout=30.0):
-    from wmm_control.testing.graph import wait_until
+    from wmm_test_support.graph_probe import wait_until
     wait_until(lambda: t_ns in fake.stamps(), timeout, fake.probe.spin, f'sensor set stamped {t_ns / NS:.3f} s',
                on_timeout=graph.report)
 
@@ -187,7 +187,7 @@ def test_real_time_and_hil_start_only_once_the_graph_is_up(ros_graph, ros_node, 
 
     def waiting():
         return [st for d in diags for st in d.status if st.name == topics.SIM and want in st.message]
-    from wmm_control.testing.graph import wait_until
+    from wmm_test_support.graph_probe import wait_until
     wait_until(lambda: bool(waiting()), 20, ros_node.spin, f'a diagnostic naming {want!r}',
                on_timeout=ros_graph.report)
     ros_node.spin_for(1.0)                  # well past startup_settle_s: still nothing may start

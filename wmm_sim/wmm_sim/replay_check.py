@@ -205,7 +205,7 @@ def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: floa
     """Start the controllers, replay every step, return the replayed signals (signal -> t_k -> value)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from wmm_control.testing.graph import RosGraph
+    from wmm_sim.process_graph import RosGraph
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix='wmm-replay-'))
     log_dir.mkdir(parents=True, exist_ok=True)
     files = _write_params(log_dir, inp.parameters)
@@ -308,7 +308,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'replay_check: {len(inp.steps)} steps of {reader.path}; controllers with {inp.parameter_source}',
               flush=True)
         # a private domain: replayed sensor data must never reach a live graph (robot or other runs)
-        from wmm_control.testing.isolation import apply_local_dds_env
+        from wmm_sim.dds_isolation import apply_local_dds_env
         domain = apply_local_dds_env()
         print(f'replay_check: private ROS_DOMAIN_ID {domain}', flush=True)
         t_start = time.monotonic()

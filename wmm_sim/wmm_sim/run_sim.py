@@ -232,8 +232,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     matched and run t_0 by then; a lockstep stall longer than ``stall_abort_s`` breaks the run."""
     if startup_timeout_s is None:
         startup_timeout_s = float(os.environ.get('WMM_SIM_STARTUP_TIMEOUT_S', 120))
-    from wmm_control.testing.graph import RosGraph
-    from wmm_control.testing.isolation import apply_local_dds_env
+    from wmm_sim.process_graph import RosGraph
+    from wmm_sim.dds_isolation import apply_local_dds_env
     from wmm_sim.graph import SimOptions, check_graph, sim_graph
     from wmm_sim.sim_core import load_series
 

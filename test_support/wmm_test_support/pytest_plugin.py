@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import pytest
 
-from wmm_control.testing.graph import GraphProbe, RosGraph
-from wmm_control.testing.isolation import apply_local_dds_env, remove_zombie_shm_segments
+from wmm_test_support.graph_probe import GraphProbe
+from wmm_sim.process_graph import RosGraph
+from wmm_sim.dds_isolation import apply_local_dds_env, remove_zombie_shm_segments
 
 DOMAIN_ID = apply_local_dds_env()
 

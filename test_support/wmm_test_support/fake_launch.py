@@ -196,7 +196,7 @@ def assert_launch_file_starts(mod, cases) -> None:
     nodes (with the stand-ins here: package, executable, name, parameters, remappings, arguments, and
     every executable installed; with the real packages: as many nodes)."""
     import pytest
-    from wmm_control.testing.graph import executable_path
+    from wmm_sim.process_graph import executable_path
     if not have_launch():
         with pytest.raises(RuntimeError, match='launch_ros'):
             mod.generate_launch_description()

@@ -1,161 +1,16 @@
-"""Process-level graph harness: start installed node executables as OS processes and watch them.
+"""Graph-test helpers: wait for what a test reads from the ROS graph, with a deadline and a message
+naming what never came (no fixed sleeps), and collect messages and diagnostics in a probe node.
 
-Each node runs as its own process from ``<prefix>/lib/<pkg>/<exe>`` (what ``ros2 run`` starts), with
-``--ros-args`` parameters and remaps, its stdout/stderr captured to a log file for the failure report.
-Discovery is awaited through the rclpy graph API of a probe node in the test process; there are no
-fixed sleeps. :meth:`RosGraph.stop_all` always ends every process (SIGINT, then SIGKILL).
+Discovery on loopback takes seconds, and graph introspection lags behind it: endpoint info can name a
+node ``_NODE_NAME_UNKNOWN_`` until that participant's node names have been discovered, a service can be
+"ready" before its response writer matched. Tests read the graph only through these waits.
 """
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Callable, Dict, Iterable, List, Optional, Sequence
+from typing import Callable, Dict, Iterable, List, Optional, Set, Tuple
 
-
-def executable_path(package: str, executable: str) -> Path:
-    """Path of an installed executable, as ``ros2 run`` resolves it."""
-    from ament_index_python.packages import get_package_prefix
-    path = Path(get_package_prefix(package)) / 'lib' / package / executable
-    if not path.is_file():
-        raise FileNotFoundError(f'{package}/{executable} is not installed at {path} (run make setup)')
-    return path
-
-
-def ros_args(name: Optional[str] = None, params: Optional[Dict[str, object]] = None,
-             params_files: Sequence[str] = (), remaps: Optional[Dict[str, str]] = None,
-             log_level: Optional[str] = None) -> List[str]:
-    """``--ros-args`` for a node: ``-r __node:=``, ``-p k:=v``, ``--params-file``, ``-r from:=to``."""
-    args: List[str] = ['--ros-args']
-    if name:
-        args += ['-r', f'__node:={name}']
-    for f in params_files:
-        args += ['--params-file', str(f)]
-    for key, value in (params or {}).items():
-        args += ['-p', f'{key}:={_param_literal(value)}']
-    for src, dst in (remaps or {}).items():
-        args += ['-r', f'{src}:={dst}']
-    if log_level:
-        args += ['--log-level', log_level]
-    return args
-
-
-def _param_literal(value: object) -> str:
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (list, tuple)):
-        return '[' + ','.join(_param_literal(v) for v in value) + ']'
-    return str(value)
-
-
-@dataclass
-class NodeProcess:
-    """One started node process and its captured log."""
-
-    label: str
-    argv: List[str]
-    log_path: Path
-    popen: subprocess.Popen
-    _log_file: object = field(repr=False, default=None)
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def log(self) -> str:
-        try:
-            return self.log_path.read_text(errors='replace')
-        except OSError:
-            return ''
-
-    def signal(self, sig: int) -> None:
-        if self.alive():
-            os.killpg(self.popen.pid, sig)
-
-    def stop(self, timeout: float = 5.0) -> Optional[int]:
-        """SIGINT (rclpy shuts down cleanly), then SIGKILL after ``timeout``. Returns the exit code."""
-        if self.alive():
-            try:
-                os.killpg(self.popen.pid, signal.SIGINT)
-                self.popen.wait(timeout=timeout)
-            except (subprocess.TimeoutExpired, ProcessLookupError):
-                try:
-                    os.killpg(self.popen.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                self.popen.wait(timeout=timeout)
-        if self._log_file is not None:
-            self._log_file.close()
-            self._log_file = None
-        return self.popen.returncode
-
-
-class RosGraph:
-    """A set of node processes started for one test; use as a context manager or via the fixture."""
-
-    def __init__(self, log_dir: Path, env: Optional[Dict[str, str]] = None):
-        self.log_dir = Path(log_dir)
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        self.env = dict(os.environ if env is None else env)
-        self.processes: List[NodeProcess] = []
-
-    def start(self, package: str, executable: str, name: Optional[str] = None,
-              params: Optional[Dict[str, object]] = None, params_files: Sequence[str] = (),
-              remaps: Optional[Dict[str, str]] = None, extra_args: Sequence[str] = (),
-              env: Optional[Dict[str, str]] = None, label: Optional[str] = None) -> NodeProcess:
-        """Start ``package/executable`` as a process with ``--ros-args``; returns at once."""
-        argv = [str(executable_path(package, executable)), *extra_args,
-                *ros_args(name, params, params_files, remaps)]
-        return self.start_command(argv, label or name or executable, env=env)
-
-    def start_command(self, argv: Sequence[str], label: str,
-                      env: Optional[Dict[str, str]] = None) -> NodeProcess:
-        """Start any command (e.g. ``python -m ...``) under the same supervision."""
-        log_path = self.log_dir / f'{label}-{len(self.processes)}.log'
-        log_file = open(log_path, 'wb')
-        proc_env = dict(self.env)
-        proc_env.update(env or {})
-        popen = subprocess.Popen(list(argv), stdout=log_file, stderr=subprocess.STDOUT, env=proc_env,
-                                 stdin=subprocess.DEVNULL, start_new_session=True)
-        proc = NodeProcess(label, list(argv), log_path, popen, log_file)
-        self.processes.append(proc)
-        return proc
-
-    def dead(self) -> List[NodeProcess]:
-        return [p for p in self.processes if not p.alive()]
-
-    def assert_alive(self) -> None:
-        dead = self.dead()
-        if dead:
-            raise AssertionError('process(es) died: ' + ', '.join(
-                f'{p.label} (exit {p.popen.returncode})' for p in dead) + '\n' + self.report())
-
-    def report(self, tail_lines: int = 60) -> str:
-        """The tail of every process's log, for a failure message."""
-        parts = []
-        for p in self.processes:
-            lines = p.log().splitlines()[-tail_lines:]
-            state = 'running' if p.alive() else f'exit {p.popen.returncode}'
-            parts.append(f'----- {p.label} (pid {p.pid}, {state}) -----\n' + '\n'.join(lines))
-        return '\n'.join(parts)
-
-    def stop_all(self, timeout: float = 5.0) -> Dict[str, Optional[int]]:
-        codes = {}
-        for p in reversed(self.processes):
-            codes[p.label] = p.stop(timeout)
-        return codes
-
-    def __enter__(self) -> 'RosGraph':
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop_all()
+from wmm_sim.process_graph import RosGraph
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, spin: Optional[Callable[[float], None]] = None,
@@ -251,6 +106,31 @@ class GraphProbe:
         names = set(names)
         wait_until(lambda: names <= set(self.node.get_node_names()), timeout, self.spin,
                    f'nodes {sorted(names)}', on_timeout=(graph.report if graph else None))
+
+    def endpoint_nodes(self, topic: str) -> Tuple[Set[str], Set[str]]:
+        """(publisher node names, subscriber node names) of ``topic`` as this probe sees them now.
+
+        A participant whose node names are not discovered yet shows as ``_NODE_NAME_UNKNOWN_``: read
+        these only through :meth:`wait_for_endpoints`."""
+        pubs = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
+        subs = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+        return pubs, subs
+
+    def wait_for_endpoints(self, topic: str, publishers: Iterable[str] = (), subscribers: Iterable[str] = (),
+                           timeout: float = 20.0, graph: Optional[RosGraph] = None) -> Tuple[Set[str], Set[str]]:
+        """Wait until each node of ``publishers`` publishes and each of ``subscribers`` subscribes
+        ``topic`` by name; returns :meth:`endpoint_nodes` as read when they all were there."""
+        want_pubs, want_subs = set(publishers), set(subscribers)
+        seen = [(set(), set())]
+
+        def ok():
+            seen[0] = self.endpoint_nodes(topic)
+            return want_pubs <= seen[0][0] and want_subs <= seen[0][1]
+        wait_until(ok, timeout, self.spin,
+                   f'{topic}: publishers {sorted(want_pubs)}, subscribers {sorted(want_subs)} by node name',
+                   on_timeout=lambda: (f'last read: publishers {sorted(seen[0][0])}, subscribers '
+                                       f'{sorted(seen[0][1])}\n' + (graph.report() if graph else '')))
+        return seen[0]
 
     def collect(self, topic: str, msg_type, qos=10) -> list:
         """Subscribe and append every message on ``topic`` to the returned (live) list."""

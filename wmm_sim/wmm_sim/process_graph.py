@@ -1,0 +1,134 @@
+"""The process runner of ``make sim`` and ``make replay``: start installed node executables as OS
+processes and supervise them.
+
+Each node runs as its own process from ``<prefix>/lib/<pkg>/<exe>`` (what ``ros2 run`` starts), with
+``--ros-args`` parameters and remaps (:func:`wmm_control.graph_spec.ros_args`), its stdout/stderr
+captured to a log file for the failure report. :meth:`RosGraph.stop_all` always ends every process
+(SIGINT, then SIGKILL). The tests' graph fixtures use the same runner (test_support/wmm_test_support).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+from wmm_control.graph_spec import ros_args
+
+
+def executable_path(package: str, executable: str) -> Path:
+    """Path of an installed executable, as ``ros2 run`` resolves it."""
+    from ament_index_python.packages import get_package_prefix
+    path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not path.is_file():
+        raise FileNotFoundError(f'{package}/{executable} is not installed at {path} (run make setup)')
+    return path
+
+
+@dataclass
+class NodeProcess:
+    """One started node process and its captured log."""
+
+    label: str
+    argv: List[str]
+    log_path: Path
+    popen: subprocess.Popen
+    _log_file: object = field(repr=False, default=None)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def log(self) -> str:
+        try:
+            return self.log_path.read_text(errors='replace')
+        except OSError:
+            return ''
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            os.killpg(self.popen.pid, sig)
+
+    def stop(self, timeout: float = 5.0) -> Optional[int]:
+        """SIGINT (rclpy shuts down cleanly), then SIGKILL after ``timeout``. Returns the exit code."""
+        if self.alive():
+            try:
+                os.killpg(self.popen.pid, signal.SIGINT)
+                self.popen.wait(timeout=timeout)
+            except (subprocess.TimeoutExpired, ProcessLookupError):
+                try:
+                    os.killpg(self.popen.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.popen.wait(timeout=timeout)
+        if self._log_file is not None:
+            self._log_file.close()
+            self._log_file = None
+        return self.popen.returncode
+
+
+class RosGraph:
+    """A set of node processes started for one test; use as a context manager or via the fixture."""
+
+    def __init__(self, log_dir: Path, env: Optional[Dict[str, str]] = None):
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = dict(os.environ if env is None else env)
+        self.processes: List[NodeProcess] = []
+
+    def start(self, package: str, executable: str, name: Optional[str] = None,
+              params: Optional[Dict[str, object]] = None, params_files: Sequence[str] = (),
+              remaps: Optional[Dict[str, str]] = None, extra_args: Sequence[str] = (),
+              env: Optional[Dict[str, str]] = None, label: Optional[str] = None) -> NodeProcess:
+        """Start ``package/executable`` as a process with ``--ros-args``; returns at once."""
+        argv = [str(executable_path(package, executable)), *extra_args,
+                *ros_args(name, params, params_files, remaps)]
+        return self.start_command(argv, label or name or executable, env=env)
+
+    def start_command(self, argv: Sequence[str], label: str,
+                      env: Optional[Dict[str, str]] = None) -> NodeProcess:
+        """Start any command (e.g. ``python -m ...``) under the same supervision."""
+        log_path = self.log_dir / f'{label}-{len(self.processes)}.log'
+        log_file = open(log_path, 'wb')
+        proc_env = dict(self.env)
+        proc_env.update(env or {})
+        popen = subprocess.Popen(list(argv), stdout=log_file, stderr=subprocess.STDOUT, env=proc_env,
+                                 stdin=subprocess.DEVNULL, start_new_session=True)
+        proc = NodeProcess(label, list(argv), log_path, popen, log_file)
+        self.processes.append(proc)
+        return proc
+
+    def dead(self) -> List[NodeProcess]:
+        return [p for p in self.processes if not p.alive()]
+
+    def assert_alive(self) -> None:
+        dead = self.dead()
+        if dead:
+            raise AssertionError('process(es) died: ' + ', '.join(
+                f'{p.label} (exit {p.popen.returncode})' for p in dead) + '\n' + self.report())
+
+    def report(self, tail_lines: int = 60) -> str:
+        """The tail of every process's log, for a failure message."""
+        parts = []
+        for p in self.processes:
+            lines = p.log().splitlines()[-tail_lines:]
+            state = 'running' if p.alive() else f'exit {p.popen.returncode}'
+            parts.append(f'----- {p.label} (pid {p.pid}, {state}) -----\n' + '\n'.join(lines))
+        return '\n'.join(parts)
+
+    def stop_all(self, timeout: float = 5.0) -> Dict[str, Optional[int]]:
+        codes = {}
+        for p in reversed(self.processes):
+            codes[p.label] = p.stop(timeout)
+        return codes
+
+    def __enter__(self) -> 'RosGraph':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()
