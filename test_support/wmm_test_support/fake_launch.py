@@ -100,7 +100,7 @@ class Node:
                 raise TypeError(f'node {name}: a remapping is a (from, to) pair of str, not {r!r}')
         if output not in ('log', 'screen', 'both', 'own_log'):
             raise ValueError(f'node {name}: output={output!r}')
-        self.package, self.executable, self.name = package, executable, name
+        self.package, self.executable, self.name, self.namespace = package, executable, name, namespace
         self.parameters, self.remappings = list(parameters or []), list(remappings or [])
         self.arguments = list(arguments or [])
 
@@ -181,13 +181,14 @@ def load_launch_file(path):
 
 def spec_summary(spec) -> tuple:
     """What a launch_ros Node built from a wmm_control.graph_spec.NodeSpec must carry."""
-    return (spec.package, spec.executable, spec.name, [*spec.params_files, dict(spec.parameters)],
-            list(spec.remaps.items()), list(spec.arguments))
+    return (spec.package, spec.executable, spec.name, spec.namespace or None,
+            [*spec.params_files, dict(spec.parameters)], list(spec.remaps.items()), list(spec.arguments))
 
 
 def node_summary(node: Node) -> tuple:
     """The same fields of a stand-in Node, to compare with :func:`spec_summary`."""
-    return (node.package, node.executable, node.name, node.parameters, node.remappings, node.arguments)
+    return (node.package, node.executable, node.name, node.namespace, node.parameters, node.remappings,
+            node.arguments)
 
 
 def assert_launch_file_starts(mod, cases) -> None:

@@ -13,15 +13,17 @@ ARGUMENTS = (
     ('trigger', 'timer', "timer (robot, real time) | synced (lockstep with the simulation)"),
     ('use_sim_time', 'false', 'use /clock'),
     ('control_rate_hz', '100.0', 'control rate in timer mode [Hz], 50..1000'),
+    ('namespace', '', "the robot's namespace (empty: root)"),
 )
 
 
 def specs_from(value: dict):
     """The two controllers' NodeSpecs for the launch arguments' values."""
+    from wmm_control.graph_spec import in_namespace
     from wmm_control.nodes.specs import controller_specs
-    return controller_specs(profile=value['profile'], trigger=value['trigger'],
-                            use_sim_time=value['use_sim_time'].lower() in ('true', '1', 'yes'),
-                            control_rate_hz=float(value['control_rate_hz']))
+    return in_namespace(controller_specs(profile=value['profile'], trigger=value['trigger'],
+                                         use_sim_time=value['use_sim_time'].lower() in ('true', '1', 'yes'),
+                                         control_rate_hz=float(value['control_rate_hz'])), value['namespace'])
 
 
 def generate_launch_description():

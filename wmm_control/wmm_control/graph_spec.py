@@ -22,18 +22,30 @@ class NodeSpec:
     remaps: Dict[str, str] = field(default_factory=dict)
     arguments: Tuple[str, ...] = ()      # plain CLI arguments before --ros-args
     required: bool = True                # the graph is broken if this node dies
+    namespace: str = ''                  # the robot's namespace ('' = root: the README's names)
 
     def ros_arguments(self) -> List[str]:
-        return ros_args(self.name, self.parameters, self.params_files, self.remaps)
+        return ros_args(self.name, self.parameters, self.params_files, self.remaps, namespace=self.namespace)
+
+
+def in_namespace(specs: Sequence[NodeSpec], namespace: str, remaps: Optional[Dict[str, str]] = None) -> List[NodeSpec]:
+    """``specs`` moved into the robot namespace ``namespace`` (validated; '' keeps them), plus ``remaps``."""
+    from dataclasses import replace
+    from wmm_control.topics import normalize_namespace
+    ns = normalize_namespace(namespace)
+    return [replace(s, namespace=ns, remaps={**s.remaps, **(remaps or {})}) for s in specs]
 
 
 def ros_args(name: Optional[str] = None, params: Optional[Dict[str, object]] = None,
              params_files: Sequence[str] = (), remaps: Optional[Dict[str, str]] = None,
-             log_level: Optional[str] = None) -> List[str]:
-    """``--ros-args`` for a node: ``-r __node:=``, ``-p k:=v``, ``--params-file``, ``-r from:=to``."""
+             log_level: Optional[str] = None, namespace: str = '') -> List[str]:
+    """``--ros-args`` for a node: ``-r __node:=``, ``-r __ns:=``, ``-p k:=v``, ``--params-file``,
+    ``-r from:=to``."""
     args: List[str] = ['--ros-args']
     if name:
         args += ['-r', f'__node:={name}']
+    if namespace:
+        args += ['-r', f'__ns:={namespace}']
     for f in params_files:
         args += ['--params-file', str(f)]
     for key, value in (params or {}).items():
@@ -80,5 +92,5 @@ def to_launch_node(spec: NodeSpec, extra_parameters: Sequence[dict] = ()):
     from launch_ros.actions import Node
     params: list = [*spec.params_files, dict(spec.parameters), *extra_parameters]
     return Node(package=spec.package, executable=spec.executable, name=spec.name,
-                parameters=params, remappings=list(spec.remaps.items()),
+                namespace=spec.namespace or None, parameters=params, remappings=list(spec.remaps.items()),
                 arguments=list(spec.arguments), output='screen', emulate_tty=True)

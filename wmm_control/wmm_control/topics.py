@@ -14,6 +14,7 @@ table all read this module (ROS-free: types are strings like ``wmm_msgs/msg/Trac
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass
 from typing import Tuple
 
@@ -28,11 +29,60 @@ BASE_WHEEL_TORQUE_CMD = '/wmm/base/wheel_torque_cmd'
 PLATFORM_MOTION = '/wmm/platform/motion'
 PLATFORM_ERROR = '/wmm/platform_error'
 ESTOP = '/wmm/estop'
+SHOP_ESTOP = '/shop/estop'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 SIM_GROUND_TRUTH = '/wmm/sim/ground_truth'
 SIM_TRUE_TRACKING_ERROR = '/wmm/sim/tracking_error'
 SIM_MARKERS = '/wmm/sim/markers'
+
+# --- namespaces (several robots in one ROS domain, each under its own namespace) -----------------
+# The names above are the names in the root namespace (a robot started without a namespace), as in the
+# README. Nodes create their endpoints with local(name): relative for the robot's own topics, so a
+# node started in namespace /NAME uses /NAME/wmm/...; absolute for the topics every robot shares.
+# /clock is global on one simulated robot per domain; a namespaced simulation remaps it into the
+# robot's namespace (sim_clock_remap), so two simulated robots can step their own clocks in one domain.
+GLOBAL_TOPICS = frozenset({DIAGNOSTICS, CLOCK, SHOP_ESTOP})
+
+
+def local(name: str) -> str:
+    """The name a node of a robot's graph uses for topic ``name`` (see GLOBAL_TOPICS)."""
+    return name if name in GLOBAL_TOPICS or not name.startswith('/') else name[1:]
+
+
+_NS_PART = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+def normalize_namespace(namespace: str) -> str:
+    """'' for the root namespace, else '/a/b' (no trailing slash); ValueError for an invalid name."""
+    ns = (namespace or '').strip()
+    if ns in ('', '/'):
+        return ''
+    ns = '/' + ns.strip('/')
+    for part in ns[1:].split('/'):
+        if not _NS_PART.fullmatch(part):
+            raise ValueError(f'invalid namespace {namespace!r}: each part must be [A-Za-z_][A-Za-z0-9_]*')
+    return ns
+
+
+def resolve(name: str, namespace: str = '') -> str:
+    """The absolute name of topic ``name`` for the robot in ``namespace`` (what `ros2 topic list` shows)."""
+    ns = normalize_namespace(namespace)
+    return name if name in GLOBAL_TOPICS or not ns else ns + name
+
+
+def diagnostic_name(node) -> str:
+    """A node's name in /diagnostics statuses (shared by every robot): the node name in the root
+    namespace (as the README shows), '<ns>/<node>' in a robot namespace."""
+    ns = node.get_namespace()
+    return node.get_name() if ns in ('', '/') else ns.strip('/') + '/' + node.get_name()
+
+
+def sim_clock_remap(namespace: str) -> dict:
+    """Remaps of a simulated robot's nodes: /clock into the robot's namespace when it has one."""
+    ns = normalize_namespace(namespace)
+    return {CLOCK: ns + CLOCK} if ns else {}
+
 
 # node names (the executables are named the same)
 MANIPULATOR_CONTROLLER = 'manipulator_controller'
@@ -51,9 +101,9 @@ ESTOP_RESET = '~/estop_reset'
 ESTOP_RESET_NODES = (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER)
 
 
-def estop_reset_service(node_name: str) -> str:
+def estop_reset_service(node_name: str, namespace: str = '') -> str:
     """The absolute name of ``node_name``'s e-stop reset service (std_srvs/srv/Trigger)."""
-    return '/' + node_name.strip('/') + ESTOP_RESET[1:]
+    return normalize_namespace(namespace) + '/' + node_name.strip('/') + ESTOP_RESET[1:]
 
 
 # joint names in sensor_msgs/JointState, in this order (th1, th2, th3)
@@ -120,6 +170,10 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
           'on event', '-', 'true latches zero commands until reset: ros2 run wmm_control estop_reset '
           '(calls each controller\'s ~/estop_reset service)'),
+    Topic(SHOP_ESTOP, 'std_msgs/msg/Bool', 'shop safety PLC / operator station',
+          (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER), 'on event', '-',
+          'shop-wide e-stop (global: every robot of the domain, whatever its namespace); true latches like '
+          'the robot\'s own e-stop'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',
@@ -143,11 +197,13 @@ def message_class(type_name: str):
 
 def topic_table_markdown() -> str:
     """The README's topic table, generated from :data:`TOPICS` (a test keeps the README in sync)."""
-    rows = ['| topic | type | publisher | subscribers | rate | units | what |',
-            '|---|---|---|---|---|---|---|']
+    rows = ['| topic | scope | type | publisher | subscribers | rate | units | what |',
+            '|---|---|---|---|---|---|---|---|']
     for t in TOPICS:
         subs = ', '.join(t.subscribers)
-        rows.append(f'| `{t.name}` | `{t.type}` | {t.publisher} | {subs} | {t.rate} | {t.units} | '
+        scope = ('global (sim with a namespace: /NAME/clock)' if t.name == CLOCK
+                 else 'global' if t.name in GLOBAL_TOPICS else 'robot')
+        rows.append(f'| `{t.name}` | {scope} | `{t.type}` | {t.publisher} | {subs} | {t.rate} | {t.units} | '
                     f'{t.description} |')
     return '\n'.join(rows)
 

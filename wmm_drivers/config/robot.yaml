@@ -3,7 +3,9 @@
 # calibration of each sensor (defaults = the nominal design values of wmm_drivers.conversions).
 # The base driver's wheel_radius / half_track are set by robot_graph.py from the control profile's
 # geometry (r, b) so odometry and controllers share one geometry.
-touch_sensor_driver:
+# Keys are '/**/<node>': rcl matches a plain '<node>' key only in the root namespace, and the robot may
+# run under a namespace (robot.launch.py namespace:=NAME).
+/**/touch_sensor_driver:
   ros__parameters:
     port: /dev/wmm_touch
     baud: 115200
@@ -13,14 +15,14 @@ touch_sensor_driver:
     calibration:
       roller_radius: 0.01545   # [m] Table 2: r_r = -e1/sin(e3) = 4 mm / sin(15 deg)
       adc_max: 4095
-joint_sensor_driver:
+/**/joint_sensor_driver:
   ros__parameters:
     port: /dev/wmm_arm_joints
     baud: 115200
     autostart: true
     stale_timeout_s: 0.05
     rate_window_s: 0.05
-base_driver:
+/**/base_driver:
   ros__parameters:
     port: /dev/wmm_base
     baud: 115200
@@ -31,7 +33,7 @@ base_driver:
     speed_window_s: 0.05
     calibration:
       ticks_per_rev: 4096
-arm_driver:
+/**/arm_driver:
   ros__parameters:
     port: /dev/wmm_arm_motors
     baud: 115200
@@ -39,12 +41,12 @@ arm_driver:
     stale_timeout_s: 0.1       # motor status streams at 50 Hz
     command_timeout_s: 0.1
     max_joint_rate: 1.5        # [rad/s] refuse anything above (controller limit: 1.0 rad/s)
-manipulator_controller:
+/**/manipulator_controller:
   ros__parameters:
     trigger: timer
     control_rate_hz: 100.0
     input_timeout_s: 0.1
-platform_controller:
+/**/platform_controller:
   ros__parameters:
     trigger: timer
     control_rate_hz: 100.0

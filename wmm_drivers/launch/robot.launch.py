@@ -16,6 +16,8 @@ ARGUMENTS = (
     ('autostart', '', 'true: drivers configure+activate by themselves; false: use the lifecycle services; '
                       'empty: as the robot config says (robot.yaml: true)'),
     ('control_rate_hz', '100.0', 'controller rate [Hz], 50..1000'),
+    ('namespace', '', "the robot's namespace: every node, topic, service and parameter under /NAME "
+                      '(empty: the root namespace, the names of the README)'),
 )
 
 
@@ -25,7 +27,7 @@ def specs_from(value: dict):
     return robot_specs(profile=value['profile'], robot_config=value['robot_config'] or None,
                        autostart=(value['autostart'].lower() in ('true', '1', 'yes')
                                   if value['autostart'].strip() else None),
-                       control_rate_hz=float(value['control_rate_hz']))
+                       control_rate_hz=float(value['control_rate_hz']), namespace=value['namespace'])
 
 
 def generate_launch_description():

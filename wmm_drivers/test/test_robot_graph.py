@@ -17,7 +17,7 @@ LAUNCH = PKG / 'launch' / 'robot.launch.py'
 def test_launch_file_starts_the_robot_graph_of_its_specs():
     from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH)
-    assert {a[0] for a in mod.ARGUMENTS} == {'profile', 'robot_config', 'autostart', 'control_rate_hz'}
+    assert {a[0] for a in mod.ARGUMENTS} == {'profile', 'robot_config', 'autostart', 'control_rate_hz', 'namespace'}
     assert_launch_file_starts(mod, (
         ({}, robot_graph.robot_specs(control_rate_hz=100.0)),
         ({'profile': 'paper', 'autostart': 'false', 'control_rate_hz': '200'},
@@ -84,6 +84,6 @@ def test_every_robot_yaml_parameter_is_declared_by_its_node(ros_graph, ros_node,
         client = ros_node.node.create_client(ListParameters, f'/{s.name}/list_parameters')
         wait_until(client.service_is_ready, 20, ros_node.spin, f'{s.name} parameters service')
         declared = set(_call(ros_node, client, ListParameters.Request(), ros_graph).result.names)
-        wanted = {k for k, _ in _flatten(cfg[s.name]['ros__parameters'])}
+        wanted = {k for k, _ in _flatten(robot_graph.config_entry(cfg, s.name))}
         assert wanted <= declared, f'{s.name}: robot.yaml sets undeclared {sorted(wanted - declared)}'
     ros_graph.assert_alive()

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import List, Optional
 
 from wmm_control import topics
-from wmm_control.graph_spec import NodeSpec
+from wmm_control.graph_spec import NodeSpec, in_namespace
 
 PACKAGE = 'wmm_drivers'
 DRIVERS = (topics.TOUCH_SENSOR_DRIVER, topics.JOINT_SENSOR_DRIVER, topics.BASE_DRIVER, topics.ARM_DRIVER)
@@ -43,9 +43,16 @@ def driver_specs(robot_config: Optional[str] = None, profile: str = 'production'
     return specs
 
 
+def config_entry(config: dict, node_name: str) -> dict:
+    """The ``ros__parameters`` entry of ``node_name`` in a loaded robot.yaml (key ``/**/<node>``)."""
+    return config['/**/' + node_name]['ros__parameters']
+
+
 def robot_specs(profile: str = 'production', robot_config: Optional[str] = None,
-                autostart: Optional[bool] = None, control_rate_hz: Optional[float] = None) -> List[NodeSpec]:
-    """Drivers + controllers for the robot PC (trigger: timer, wall clock)."""
+                autostart: Optional[bool] = None, control_rate_hz: Optional[float] = None,
+                namespace: str = '') -> List[NodeSpec]:
+    """Drivers + controllers for the robot PC (trigger: timer, wall clock), in the robot's
+    ``namespace`` ('' = root)."""
     from wmm_control.nodes.specs import controller_specs
     cfg = str(robot_config or config_path())
     controllers = [NodeSpec(s.package, s.executable, s.name, parameters=s.parameters,
@@ -53,4 +60,4 @@ def robot_specs(profile: str = 'production', robot_config: Optional[str] = None,
                             required=s.required)
                    for s in controller_specs(profile=profile, trigger='timer', use_sim_time=False,
                                              control_rate_hz=control_rate_hz)]
-    return driver_specs(cfg, profile, autostart) + controllers
+    return in_namespace(driver_specs(cfg, profile, autostart) + controllers, namespace)

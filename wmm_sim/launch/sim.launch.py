@@ -26,6 +26,7 @@ ARGUMENTS = (
     ('hil_dir', '/tmp/wmm-hil', 'directory of the emulated boards\' pty symlinks'),
     ('bag', '', 'record a rosbag2 MCAP bag into this (new) directory; empty: no recorder'),
     ('exit_on_done', 'true', 'the sim exits at the end of the weld (false: stays up)'),
+    ('namespace', '', "the simulated robot's namespace (empty: root); with one, /clock is /NAME/clock"),
 )
 
 
@@ -42,7 +43,7 @@ def options_from(values: dict):
                           disturbance=values['disturbance'], seed=int(values['seed']),
                           realtime=_true(values['realtime']), hil=_true(values['hil']),
                           hil_dir=values['hil_dir'], bag_dir=values['bag'] or None,
-                          exit_on_done=_true(values['exit_on_done']))
+                          exit_on_done=_true(values['exit_on_done']), namespace=values['namespace'])
     except ValueError as exc:
         raise ValueError(f'sim.launch.py: bad argument: {exc}') from None
 

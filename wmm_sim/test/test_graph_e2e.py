@@ -34,7 +34,7 @@ def test_every_contract_topic_has_its_publisher(opts):
     specs = G.sim_graph(opts)
     assert G.check_graph(specs) == []
     published = G.graph_topics(specs)
-    expected = {t.name for t in topics.TOPICS if t.name != topics.ESTOP}
+    expected = {t.name for t in topics.TOPICS if t.name not in (topics.ESTOP, topics.SHOP_ESTOP)}
     assert set(published) == expected
     names = [s.name for s in specs]
     assert names[:3] == [topics.SIM, topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER]
@@ -73,7 +73,9 @@ def test_sim_waits_for_every_subscriber_of_its_topics():
 
 def test_recorder_topic_list_matches_the_graph_table():
     from wmm_sim.nodes.recorder import DEFAULT_TOPICS
-    assert tuple(DEFAULT_TOPICS) == G.RECORDED_TOPICS
+    # relative: a recorder in a robot's namespace records that robot's topics
+    assert tuple(DEFAULT_TOPICS) == tuple(topics.local(t) for t in G.RECORDED_TOPICS)
+    assert all(not t.startswith('/') for t in DEFAULT_TOPICS if t not in topics.GLOBAL_TOPICS)
 
 
 def test_launch_file_starts_the_graph_make_sim_starts():

@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T
-from wmm_control.graph_spec import NodeSpec
+from wmm_control.graph_spec import NodeSpec, in_namespace
 from wmm_sim.scenario import Scenario
 
 PACKAGE = 'wmm_sim'
@@ -42,16 +42,16 @@ PUBLISHES: Dict[str, Tuple[str, ...]] = {
 }
 # executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
 SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
-    T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP),
+    T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP, T.SHOP_ESTOP),
     T.PLATFORM_CONTROLLER: (T.JOINT_STATES, T.WHEEL_ENCODERS, T.TRACKING_ERROR, T.ARM_JOINT_VELOCITY_CMD,
-                            T.ESTOP),
+                            T.ESTOP, T.SHOP_ESTOP),
     'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),
     'sim_hil': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),   # latency statistics only
     T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
     T.ARM_DRIVER: (T.ARM_JOINT_VELOCITY_CMD,),
 }
 SERIES_SUBSCRIPTIONS = (T.PLATFORM_ERROR, T.PLATFORM_MOTION)   # the sim's, when it records the series
-# the recorder's default topic list (wmm_sim.nodes.recorder.DEFAULT_TOPICS; a test keeps them equal)
+# what the recorder records by default (wmm_sim.nodes.recorder.DEFAULT_TOPICS derives from it, relative)
 RECORDED_TOPICS = tuple(dict.fromkeys([t.name for t in T.TOPICS if t.name.startswith('/wmm/')]
                                       + [T.DIAGNOSTICS, T.CLOCK]))
 
@@ -78,6 +78,7 @@ class SimOptions:
     executor: str = 'single'             # rclpy executor of the sim node (events | single)
     controller_executor: Optional[str] = None   # of the controllers (None: their default)
     exit_on_done: bool = True
+    namespace: str = ''                  # the simulated robot's namespace ('' = root)
 
     @property
     def mode(self) -> str:
@@ -188,7 +189,8 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
     expect_pubs = [f'{t}={pubs[t]}' for t in wanted_pubs if pubs.get(t)]
     sim_params.update(expect_subscribers=expect_subs, expect_publishers=expect_pubs)
     graph[0] = replace(sim, parameters=sim_params)
-    return graph
+    # several simulated robots in one domain: each graph under its namespace, with its own clock
+    return in_namespace(graph, o.namespace, T.sim_clock_remap(o.namespace))
 
 
 def graph_topics(graph: Sequence[NodeSpec]) -> Dict[str, str]:
@@ -215,7 +217,7 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
         for t in publications(s):
             published.setdefault(t, []).append(s.name)
     for topic in T.TOPICS:
-        if topic.name == T.ESTOP:
+        if topic.name in (T.ESTOP, T.SHOP_ESTOP):     # the operator's / the shop's, not the graph's
             continue
         who = published.get(topic.name, [])
         if not who:
@@ -227,7 +229,7 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
                 problems.append(f'{topic.name} is published by {who[0]}, contract says {topic.publisher}')
     for s in graph:
         for t in subscriptions(s, graph):
-            if t in T.TOPIC_BY_NAME and t != T.ESTOP and t not in published:
+            if t in T.TOPIC_BY_NAME and t not in (T.ESTOP, T.SHOP_ESTOP) and t not in published:
                 problems.append(f'{s.name} subscribes to {t}, which nothing in the graph publishes')
     return problems
 

@@ -84,11 +84,20 @@ class RosGraph:
     def start(self, package: str, executable: str, name: Optional[str] = None,
               params: Optional[Dict[str, object]] = None, params_files: Sequence[str] = (),
               remaps: Optional[Dict[str, str]] = None, extra_args: Sequence[str] = (),
-              env: Optional[Dict[str, str]] = None, label: Optional[str] = None) -> NodeProcess:
+              env: Optional[Dict[str, str]] = None, label: Optional[str] = None,
+              namespace: str = '') -> NodeProcess:
         """Start ``package/executable`` as a process with ``--ros-args``; returns at once."""
         argv = [str(executable_path(package, executable)), *extra_args,
-                *ros_args(name, params, params_files, remaps)]
+                *ros_args(name, params, params_files, remaps, namespace=namespace)]
         return self.start_command(argv, label or name or executable, env=env)
+
+    def start_spec(self, spec, label: Optional[str] = None, **overrides) -> NodeProcess:
+        """Start a :class:`~wmm_control.graph_spec.NodeSpec` (``overrides``: start()'s keywords)."""
+        kw = dict(name=spec.name, params=spec.parameters, params_files=spec.params_files, remaps=spec.remaps,
+                  extra_args=spec.arguments, namespace=spec.namespace,
+                  label=label or (spec.namespace.strip('/').replace('/', '.') + '.' if spec.namespace else '') + spec.name)
+        kw.update(overrides)
+        return self.start(spec.package, spec.executable, **kw)
 
     def start_command(self, argv: Sequence[str], label: str,
                       env: Optional[Dict[str, str]] = None) -> NodeProcess:

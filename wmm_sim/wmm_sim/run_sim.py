@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--hil', action='store_true', help='drivers against emulated boards on ptys (real time)')
     p.add_argument('--out', default='runs', metavar='DIR', help='output directory (default runs)')
     p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
+    p.add_argument('--namespace', default='', metavar='NAME',
+                   help="the simulated robot's namespace: every name of its graph under /NAME (default: root)")
     return p
 
 
@@ -110,6 +112,11 @@ def parse_args(argv: Sequence[str]):
     if not (math.isfinite(a.rate) and CONTROL_RATE_RANGE[0] <= a.rate <= CONTROL_RATE_RANGE[1]):
         raise UsageError(f'--rate {a.rate:g} is not valid; valid values: Hz in '
                          f'[{CONTROL_RATE_RANGE[0]:g}, {CONTROL_RATE_RANGE[1]:g}]')
+    from wmm_control.topics import normalize_namespace
+    try:
+        a.namespace = normalize_namespace(a.namespace)
+    except ValueError as exc:
+        raise UsageError(f'--namespace: {exc}') from None
     if a.sweep and (a.realtime or a.hil):
         raise UsageError('--sweep runs in-process and cannot be combined with --realtime or --hil')
     try:
@@ -191,15 +198,15 @@ def report(series, scenario, run_dir: Path, wall_time_s: float, extra: Optional[
 class _Progress:
     """Reads the sim's /diagnostics (1 Hz) in this process: sim time, RTF, e1..e3, its state."""
 
-    def __init__(self, node):
+    def __init__(self, node, namespace: str = ''):
         from diagnostic_msgs.msg import DiagnosticArray
         from wmm_control import topics
         self.latest: Dict[str, str] = {}
         self.message = ''
         self.level = None
         self.others: Dict[str, tuple] = {}
-        self._sim = topics.SIM
-        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._on, 50)
+        self._sim = (namespace.strip('/') + '/' if namespace else '') + topics.SIM    # topics.diagnostic_name
+        node.create_subscription(DiagnosticArray, topics.local(topics.DIAGNOSTICS), self._on, 50)
 
     def _on(self, msg) -> None:
         for st in msg.status:
@@ -241,17 +248,19 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     opts = SimOptions(seam=a.seam, duration_s=a.duration, profile=a.profile, ic=a.ic, control_rate_hz=a.rate,
                       sensors=a.sensors, disturbance=a.disturbance, realtime=a.realtime, hil=a.hil,
                       bag_dir=str(run_dir / 'bag'), series_path=str(run_dir / 'series.npz'),
-                      stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'))
+                      stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'),
+                      namespace=a.namespace)
     specs = sim_graph(opts)
     problems = check_graph(specs)
     if problems:
         out('run_sim: the sim graph is inconsistent: ' + '; '.join(problems))
         return EXIT_BROKEN
-    out(f'run_sim: {a.scenario.name}, {opts.mode}, ROS_DOMAIN_ID {domain}, output {run_dir}')
+    where = f', namespace {a.namespace}' if a.namespace else ''
+    out(f'run_sim: {a.scenario.name}, {opts.mode}{where}, ROS_DOMAIN_ID {domain}, output {run_dir}')
     import rclpy
     rclpy.init()
     node = rclpy.create_node('wmm_run_sim')
-    progress = _Progress(node)
+    progress = _Progress(node, a.namespace)
     graph = RosGraph(run_dir / 'logs')
     procs = {}
     code = EXIT_OK
@@ -265,9 +274,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     try:
         try:
             for s in specs:
-                procs[s.name] = (s, graph.start(s.package, s.executable, name=s.name, params=s.parameters,
-                                                params_files=s.params_files, remaps=s.remaps,
-                                                extra_args=s.arguments, label=s.name))
+                procs[s.name] = (s, graph.start_spec(s, label=s.name))
         except (FileNotFoundError, LookupError) as exc:    # not built / package not found
             out(f'run_sim: cannot start the graph: {exc}')
             return EXIT_BROKEN

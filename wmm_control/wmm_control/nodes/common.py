@@ -192,12 +192,14 @@ class ControllerNode(Node):
         self.build(self.profile)
         qos = topics.QOS_DEPTH
         for i, (topic, cls) in enumerate(self.SENSORS):
-            self.create_subscription(cls, topic, self._sensor_callback(i), qos)
+            self.create_subscription(cls, topics.local(topic), self._sensor_callback(i), qos)
         fb_topic, fb_cls = self.FEEDBACK
-        self.create_subscription(fb_cls, fb_topic, self._on_feedback, qos)
-        self.create_subscription(Bool, topics.ESTOP, self._on_estop, qos)
+        self.create_subscription(fb_cls, topics.local(fb_topic), self._on_feedback, qos)
+        # the robot's own e-stop and the shop-wide one (global): either latches
+        self.create_subscription(Bool, topics.local(topics.ESTOP), self._on_estop, qos)
+        self.create_subscription(Bool, topics.local(topics.SHOP_ESTOP), self._on_estop, qos)
         self.create_service(Trigger, topics.ESTOP_RESET, self._on_estop_reset)
-        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), qos)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._supervisor_ticks = 0
         self._last_step_wall: Optional[float] = None
@@ -314,7 +316,7 @@ class ControllerNode(Node):
         """A refused run-time change: the old values stay; the refusal is logged and sent as a WARN
         diagnostic once (the node's state is unchanged, so the next status report restores it)."""
         self.get_logger().warning(f'parameter change refused: {reason}')
-        st = DiagnosticStatus(level=WARN, name=self.get_name(), message=f'parameter change refused: {reason}',
+        st = DiagnosticStatus(level=WARN, name=topics.diagnostic_name(self), message=f'parameter change refused: {reason}',
                               hardware_id='wmm')
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -626,7 +628,7 @@ class ControllerNode(Node):
     def _publish_status(self) -> None:
         self._diag_dirty = False
         self._last_diag = time.monotonic()
-        st = DiagnosticStatus(level=self._level if self._level is not None else WARN, name=self.get_name(),
+        st = DiagnosticStatus(level=self._level if self._level is not None else WARN, name=topics.diagnostic_name(self),
                               message=self._message, hardware_id='wmm')
         values = [('level', _LEVEL_NAME.get(st.level, '?')), ('profile', self.profile_name),
                   ('trigger', self.trigger), ('estop_latched', str(self._estop)),

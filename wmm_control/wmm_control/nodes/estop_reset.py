@@ -3,7 +3,8 @@
 Each controller serves its own ``~/estop_reset`` (std_srvs/srv/Trigger). This tool waits for every
 named node's service (default: both controllers), calls each once and prints one line per node, so one
 command resets the whole robot and says which node did or did not answer. Relative node names follow
-this tool's namespace (``--ros-args -r __ns:=/robot1``).
+this tool's namespace: ``--namespace robot1`` (or ``--ros-args -r __ns:=/robot1``) resets the robot
+started with ``namespace:=robot1``.
 
 Exit status: 0 every node answered with success; 1 a node did not answer within ``--timeout`` or
 refused; 2 bad usage; 130 interrupted.
@@ -31,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='controllers to reset (default: %(default)s)')
     p.add_argument('--timeout', type=float, default=10.0, metavar='S',
                    help='seconds to wait for each service and its answer (default 10)')
+    p.add_argument('--namespace', default=None, metavar='NAME',
+                   help="the robot's namespace (default: this tool's, i.e. the root or --ros-args -r __ns:=)")
     return p
 
 
@@ -65,10 +68,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if not opts.timeout > 0:
         print('estop_reset: error: --timeout must be > 0', file=sys.stderr)
         return EXIT_USAGE
+    ns = None
+    if opts.namespace is not None:
+        try:
+            ns = topics.normalize_namespace(opts.namespace) or '/'
+        except ValueError as exc:
+            print(f'estop_reset: error: --namespace: {exc}', file=sys.stderr)
+            return EXIT_USAGE
     node = None
     try:
         rclpy.init(args=argv)
-        node = rclpy.create_node('estop_reset')
+        node = rclpy.create_node('estop_reset', **({'namespace': ns} if ns else {}))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         results = reset(node, opts.nodes, opts.timeout, executor)

@@ -66,7 +66,7 @@ class ManipulatorControllerNode(ControllerNode):
         self._cmd = JointVelocityCommand()
         self._last = None
         super().__init__(self.NODE_NAME, **kwargs)
-        self._pub = self.create_publisher(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, topics.QOS_DEPTH)
+        self._pub = self.create_publisher(JointVelocityCommand, topics.local(topics.ARM_JOINT_VELOCITY_CMD), topics.QOS_DEPTH)
 
     def build(self, profile) -> None:
         self.controller = ManipulatorController(profile)

@@ -56,9 +56,9 @@ class PlatformControllerNode(ControllerNode):
         self.v_p = self.w_p = 0.0
         super().__init__(self.NODE_NAME, **kwargs)
         q = topics.QOS_DEPTH
-        self._tau_pub = self.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, q)
-        self._motion_pub = self.create_publisher(TwistStamped, topics.PLATFORM_MOTION, q)
-        self._err_pub = self.create_publisher(PlatformError, topics.PLATFORM_ERROR, q)
+        self._tau_pub = self.create_publisher(WheelTorqueCommand, topics.local(topics.BASE_WHEEL_TORQUE_CMD), q)
+        self._motion_pub = self.create_publisher(TwistStamped, topics.local(topics.PLATFORM_MOTION), q)
+        self._err_pub = self.create_publisher(PlatformError, topics.local(topics.PLATFORM_ERROR), q)
 
     def build(self, profile) -> None:
         self.controller = PlatformController(profile)

@@ -26,7 +26,7 @@ class ArmDriver(BoardDriver):
 
     def create_interfaces(self):
         self.cmd = MotorCommandForwarder(self, self._send_cmd, 3, 'max_joint_rate')
-        self.create_subscription(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, self._on_cmd,
+        self.create_subscription(JointVelocityCommand, topics.local(topics.ARM_JOINT_VELOCITY_CMD), self._on_cmd,
                                  topics.QOS_DEPTH)
 
     def _send_cmd(self, seq, vals):

@@ -40,10 +40,10 @@ class BaseDriver(BoardDriver):
         self.published = 0
 
     def create_interfaces(self):
-        self.enc_pub = self.create_publisher(WheelEncoders, topics.WHEEL_ENCODERS, topics.QOS_DEPTH)
-        self.odom_pub = self.create_publisher(Odometry, topics.ODOM, topics.QOS_DEPTH)
+        self.enc_pub = self.create_publisher(WheelEncoders, topics.local(topics.WHEEL_ENCODERS), topics.QOS_DEPTH)
+        self.odom_pub = self.create_publisher(Odometry, topics.local(topics.ODOM), topics.QOS_DEPTH)
         self.cmd = MotorCommandForwarder(self, self._send_cmd, 2, 'max_wheel_torque')
-        self.create_subscription(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, self._on_cmd, topics.QOS_DEPTH)
+        self.create_subscription(WheelTorqueCommand, topics.local(topics.BASE_WHEEL_TORQUE_CMD), self._on_cmd, topics.QOS_DEPTH)
 
     def _send_cmd(self, seq, vals):
         return self.link is not None and self.link.send(P.WheelTorqueCmd(seq, vals[0], vals[1]))

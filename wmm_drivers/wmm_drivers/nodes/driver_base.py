@@ -85,7 +85,7 @@ class BoardDriver(LifecycleNode):
         self.sample_delay_s = float('nan')      # receive time - stamp of the latest sample
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), topics.QOS_DEPTH)
         self.create_interfaces()
         # steady clock: with use_sim_time the sim's /clock starts only once the drivers stream, so
         # timers on the node's clock would never start them (and diagnostics must report a stalled clock)
@@ -368,7 +368,7 @@ class BoardDriver(LifecycleNode):
                 values.append(('firmware', f'{h.fw_major}.{h.fw_minor}.{h.fw_patch}'))
         values += [(f'board_error_{k}', str(v)) for k, v in sorted(self.board_errors.items())]
         values += self.driver_values()
-        st = DiagnosticStatus(level=level, name=f'{self.get_name()}: {P.BOARD_NAMES[self.BOARD]}',
+        st = DiagnosticStatus(level=level, name=f'{topics.diagnostic_name(self)}: {P.BOARD_NAMES[self.BOARD]}',
                               message=message, hardware_id=str(self.p('port')),
                               values=[KeyValue(key=k, value=v) for k, v in values])
         arr = DiagnosticArray()

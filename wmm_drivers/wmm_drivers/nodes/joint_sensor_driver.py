@@ -35,7 +35,7 @@ class JointSensorDriver(BoardDriver):
         self.last_reason = ''
 
     def create_interfaces(self):
-        self.pub = self.create_publisher(JointState, topics.JOINT_STATES, topics.QOS_DEPTH)
+        self.pub = self.create_publisher(JointState, topics.local(topics.JOINT_STATES), topics.QOS_DEPTH)
 
     def configure_driver(self):
         self.cal = C.JointSensorCalibration(

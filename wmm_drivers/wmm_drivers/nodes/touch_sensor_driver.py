@@ -42,8 +42,8 @@ class TouchSensorDriver(BoardDriver):
         self.last_reason = ''
 
     def create_interfaces(self):
-        self.raw_pub = self.create_publisher(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, topics.QOS_DEPTH)
-        self.err_pub = self.create_publisher(TrackingError, topics.TRACKING_ERROR, topics.QOS_DEPTH)
+        self.raw_pub = self.create_publisher(TouchSensorRaw, topics.local(topics.TOUCH_SENSOR_RAW), topics.QOS_DEPTH)
+        self.err_pub = self.create_publisher(TrackingError, topics.local(topics.TRACKING_ERROR), topics.QOS_DEPTH)
 
     def configure_driver(self):
         kw = {}

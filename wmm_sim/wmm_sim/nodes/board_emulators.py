@@ -92,7 +92,7 @@ class BoardEmulatorsNode(Node):
             for name, path in emu.paths().items():
                 self.get_logger().info(f'{name} board emulated on {path}')
         self.add_on_set_parameters_callback(self._on_params)
-        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), topics.QOS_DEPTH)
         self.create_timer(1.0, self._diagnostics)
 
     def _on_params(self, params):

@@ -37,9 +37,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from wmm_control import topics as T
 from wmm_sim.bag import BagWriteError, BagWriter, DefinitionError, qos_profile_dict
 from wmm_sim.bag.definitions import full_message_definition, type_hash
+from wmm_sim.graph import RECORDED_TOPICS
 
-DEFAULT_TOPICS = tuple(dict.fromkeys([t.name for t in T.TOPICS if t.name.startswith('/wmm/')]
-                                     + [T.DIAGNOSTICS, T.CLOCK]))
+# the robot's topics relative (they follow the recorder's namespace, like the graph it records), the
+# global ones absolute; the bag stores the resolved names (what `ros2 topic list` shows)
+DEFAULT_TOPICS = tuple(T.local(t) for t in RECORDED_TOPICS)
 
 
 def default_bag_name(now: Optional[datetime] = None) -> str:
@@ -98,7 +100,7 @@ class Recorder(Node):
         self._started = time.monotonic()
         self._capture = {n.lstrip('/'): None for n in p('capture_parameters_of') if n}
         from diagnostic_msgs.msg import DiagnosticArray
-        self._diag_pub = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_DEPTH)
+        self._diag_pub = self.create_publisher(DiagnosticArray, T.local(T.DIAGNOSTICS), T.QOS_DEPTH)
         self.create_timer(p('discovery_period_s'), self._discover)
         self.create_timer(p('flush_period_s'), self._flush)
         self.create_timer(p('report_period_s'), self._report)
@@ -119,7 +121,7 @@ class Recorder(Node):
         S, SA = ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_STRING_ARRAY
         D, I = ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER  # noqa: E741
         d('output', '', 'bag directory to create (must not exist); empty: rosbag2_<date-time> here', S)
-        d('topics', list(DEFAULT_TOPICS), 'topics to record (recorded when their first publisher appears)', SA)
+        d('topics', list(DEFAULT_TOPICS), 'topics to record (recorded when their first publisher appears; relative names follow the recorder\'s namespace)', SA)
         d('custom_data', [''], 'key=value pairs stored in metadata.yaml custom_data', SA)
         d('discovery_period_s', 0.25, 'graph polling period for new publishers [s]', D, 0.01, 10.0)
         d('flush_period_s', 1.0, 'period of chunk flush + metadata.yaml rewrite (crash safety) [s]', D, 0.05, 60.0)
@@ -143,7 +145,7 @@ class Recorder(Node):
             if topic in self._subs or topic in self._problems:
                 continue
             try:
-                infos = self.get_publishers_info_by_topic(topic)
+                infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))   # + remaps
             except Exception as exc:  # noqa: BLE001 - graph query failing is not fatal
                 self.get_logger().warn(f'graph query for {topic} failed: {exc}')
                 continue
@@ -171,7 +173,8 @@ class Recorder(Node):
             digest = digest or type_hash(type_name)
         except DefinitionError:
             digest = ''
-        self.writer.add_topic(topic, type_name, offered, type_description_hash=digest, definition=definition)
+        bag_topic = self.resolve_topic_name(topic)    # relative names: under the recorder's namespace
+        self.writer.add_topic(bag_topic, type_name, offered, type_description_hash=digest, definition=definition)
         self._received[topic] = 0
 
         def store(data, info):
@@ -184,7 +187,7 @@ class Recorder(Node):
                 t = self.get_clock().now().nanoseconds
             src = info.get('source_timestamp') if info else None
             try:
-                self.writer.write(topic, t, data, publish_time_ns=int(src) if src else t)
+                self.writer.write(bag_topic, t, data, publish_time_ns=int(src) if src else t)
             except (OSError, BagWriteError) as exc:  # disk full, bag removed: say so, stop writing
                 self._fail(exc)
 
@@ -282,7 +285,7 @@ class Recorder(Node):
             level, message = DiagnosticStatus.ERROR, self._write_error
         if self._problems:
             message += '; not recordable: ' + ', '.join(sorted(self._problems))
-        st = DiagnosticStatus(level=level, name=self.get_name(), message=message, hardware_id='wmm')
+        st = DiagnosticStatus(level=level, name=T.diagnostic_name(self), message=message, hardware_id='wmm')
         st.values = ([KeyValue(key=t, value=str(n)) for t, n in sorted(self._received.items())]
                      + [KeyValue(key=t, value='no publisher yet') for t in waiting]
                      + [KeyValue(key=t, value=why) for t, why in sorted(self._problems.items())])

@@ -149,7 +149,8 @@ class SimNode(Node):
         self.boards = self._start_boards(p('hil_dir')) if self.hil else None
 
         q = topics.QOS_DEPTH
-        pub = self.create_publisher
+        def pub(cls, topic, depth):   # robot topics follow the node's namespace (topics.local)
+            return self.create_publisher(cls, topics.local(topic), depth)
         self._clock_pub = pub(ClockMsg, topics.CLOCK, q)
         self._raw_pub = pub(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, q)
         self._err_pub = pub(TrackingError, topics.TRACKING_ERROR, q)
@@ -163,7 +164,8 @@ class SimNode(Node):
         self._publishers_all = [self._clock_pub, self._raw_pub, self._err_pub, self._js_pub, self._enc_pub,
                                 self._odom_pub, self._truth_pub, self._true_err_pub, self._marker_pub,
                                 self._diag_pub]
-        sub = self.create_subscription
+        def sub(cls, topic, callback, depth):
+            return self.create_subscription(cls, topics.local(topic), callback, depth)
         self._step_subs = [sub(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, self._on_arm, q),
                            sub(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, self._on_base, q)]
         # controller internals for the series only (never gate the lockstep)
@@ -345,11 +347,11 @@ class SimNode(Node):
     def _missing(self) -> List[str]:
         out = []
         for topic, n in self.expect_subs.items():
-            have = self.count_subscribers(topic)
+            have = self.count_subscribers(self.resolve_topic_name(topics.local(topic)))   # + remaps (/clock)
             if have < n:
                 out.append(f'{topic}: {have}/{n} subscribers')
         for topic, n in self.expect_pubs.items():
-            have = self.count_publishers(topic)
+            have = self.count_publishers(self.resolve_topic_name(topics.local(topic)))
             if have < n:
                 out.append(f'{topic}: {have}/{n} publishers')
         return out
@@ -717,7 +719,7 @@ class SimNode(Node):
         if last is not None:       # the true E_T (the progress line of make sim)
             vals += [('e1_mm', f'{last.true_e[0] * 1e3:.4f}'), ('e2_mm', f'{last.true_e[1] * 1e3:.4f}'),
                      ('e3_deg', f'{math.degrees(last.true_e[2]):.4f}'), ('in_contact', str(last.in_contact))]
-        st = DiagnosticStatus(level=self._level, name=self.get_name(), message=self._message, hardware_id='wmm_sim',
+        st = DiagnosticStatus(level=self._level, name=topics.diagnostic_name(self), message=self._message, hardware_id='wmm_sim',
                               values=[KeyValue(key=k, value=v) for k, v in vals])
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = to_time(core.t_ns if not core.done else
