@@ -123,3 +123,80 @@ def test_joint_rate_estimator_on_quantised_ramp():
     q = cal.gain[0]                          # one count over the window bounds the slope error
     for got, want in zip(out, rate):
         assert abs(got - want) < 2 * q / 0.05
+
+
+# ------------------------------------------------------------------------------------------ weld board
+WCAL = C.WeldCalibration()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0.0, 500.0), st.floats(0.0, 80.0))
+def test_weld_read_back_round_trip_within_one_count(current, voltage):
+    ci, vi = C.adc_from_weld(current, voltage, WCAL)
+    r = C.weld_reading_from_sample(0x03, 0x01, ci, vi, WCAL.adc_max, 0, WCAL)
+    assert r.valid and r.gas_on and r.arc_on and r.arc_established and not r.gas_flow
+    assert r.current == pytest.approx(current, abs=WCAL.current_gain / 2 + 1e-9)
+    assert r.voltage == pytest.approx(voltage, abs=WCAL.voltage_gain / 2 + 1e-9)
+
+
+def test_weld_read_back_out_of_range_is_invalid_with_zeros_and_flags_are_decoded():
+    r = C.weld_reading_from_sample(0, 0, 100, 100, 1023, 0x04 | 0x01, WCAL)
+    assert not r.valid and (r.current, r.voltage) == (0.0, 0.0) and 'full scale' in r.reason
+    assert r.board_fault and r.watchdog and not (r.gas_on or r.arc_on)
+    r = C.weld_reading_from_sample(0, 0, 5000, 0, WCAL.adc_max, 0, WCAL)
+    assert not r.valid and 'out of range' in r.reason
+    assert C.adc_from_weld(1e6, -5.0, WCAL) == (WCAL.adc_max, 0)       # clamped like an ADC
+
+
+@pytest.mark.parametrize('field, value', [('current_gain', 0.0), ('voltage_gain', float('nan')),
+                                          ('current_offset', float('inf')), ('adc_max', 0)])
+def test_invalid_weld_calibration_names_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        C.WeldCalibration(**{field: value})
+
+
+def test_weld_gate_follows_commands_and_drops_both_on_stale():
+    g = C.WeldCommandGate(timeout_s=0.5)
+    assert g.outputs(0.0) == (False, False, 'no weld command yet')
+    g.command(True, False, 1.0)
+    assert g.outputs(1.1) == (True, False, '')
+    g.command(True, True, 1.2)
+    assert g.outputs(1.3) == (True, True, '')
+    out = g.outputs(1.71)                                    # 0.51 s without a command
+    assert (out.gas_on, out.arc_on) == (False, False) and 'no weld command' in out.reason
+    assert g.stale_events == 1
+    g.command(True, True, 2.0)                               # the stream resumes with the arc on: no re-strike
+    out = g.outputs(2.0)
+    assert (out.gas_on, out.arc_on) == (False, False) and 're-arms' in out.reason
+    g.command(True, False, 2.1)                              # re-armed by arc_on = false
+    assert g.outputs(2.1) == (True, False, '')
+    g.command(True, True, 2.2)
+    assert g.outputs(2.2) == (True, True, '')
+
+
+def test_weld_gate_estop_drops_both_and_needs_a_re_arm():
+    g = C.WeldCommandGate(timeout_s=0.5)
+    g.command(True, False, 0.0)
+    g.command(True, True, 0.1)
+    g.set_estop(True)
+    assert g.outputs(0.1) == (False, False, 'e-stop active')
+    g.command(True, False, 0.2)                              # no re-arm while the e-stop is active
+    assert g.outputs(0.2) == (False, False, 'e-stop active')
+    g.set_estop(False)
+    g.command(True, True, 0.3)
+    out = g.outputs(0.3)
+    assert (out.gas_on, out.arc_on) == (False, False) and 'e-stop' in out.reason
+    g.command(False, False, 0.4)
+    assert g.outputs(0.4) == (False, False, '')
+    g.command(True, True, 0.5)
+    assert g.outputs(0.5) == (True, True, '')
+
+
+def test_weld_gate_first_command_with_the_arc_on_does_not_strike():
+    g = C.WeldCommandGate(timeout_s=0.5)
+    g.command(True, True, 0.0)
+    out = g.outputs(0.0)
+    assert (out.gas_on, out.arc_on) == (False, False) and 'started with arc_on = true' in out.reason
+    g.latch('deactivated')
+    g.command(False, False, 0.1)
+    assert g.outputs(0.1) == (False, False, '')

@@ -19,6 +19,9 @@ SAMPLES = [
     P.ArmMotorStatus(1, 2, (0.125, 0.0, -2.0), 7, P.FLAG_SATURATED),
     P.BaseSample(3, 4, -2 ** 31, 2 ** 31 - 1, 0.5, -0.75, 0),
     P.WheelTorqueCmd(9, -1.5, 2.25),
+    P.WeldSample(0xFFFFFFFE, 12345, P.WELD_GAS | P.WELD_ARC, P.WELD_ARC_ESTABLISHED | P.WELD_GAS_FLOW,
+                 1440, 1200, 4095, 77, P.FLAG_FAULT),
+    P.WeldOutputCmd(11, P.WELD_GAS),
 ]
 
 
@@ -126,3 +129,39 @@ def test_mutated_frames_counted_and_garbage_recovered(indices, data):
     assert dec.frames_ok + dec.rejected_total == len(chunks)
     # a mutated frame may rarely stay valid (e.g. insert into a float); it must still be a real message
     assert all(isinstance(m, P.Message) for m in out)
+
+
+# ------------------------------------------------------------------------------------------ weld board
+def _frame(body):
+    return P.cobs_encode(body + struct.pack('<H', P.crc16(body))) + b'\x00'
+
+
+def test_weld_board_kind_and_its_sample_and_command_types():
+    assert P.BoardKind.WELD == 5 and 'weld' in P.BOARD_NAMES[P.BoardKind.WELD]
+    assert P.SAMPLE_TYPE[P.BoardKind.WELD] is P.WeldSample
+    assert P.COMMAND_TYPE[P.BoardKind.WELD] is P.WeldOutputCmd
+    # the wire budget of doc/protocol.md: type + payload + CRC, COBS + delimiter
+    assert len(P.encode(P.WeldSample(1, 2, 3, 1, 4095, 4095, 4095, 9, 0))) == 1 + 21 + 2 + 2
+    assert P.WELD_OUTPUT_MASK == P.WELD_GAS | P.WELD_ARC == 0x03
+
+
+def test_weld_frames_of_the_wrong_length_or_crc_are_rejected_and_the_stream_recovers():
+    good = P.WeldOutputCmd(5, P.WELD_GAS | P.WELD_ARC)
+    sample = P.WeldSample(1, 2, P.WELD_GAS, 0, 0, 2400, 4095, 4, 0)
+    short_cmd = _frame(bytes([P.WeldOutputCmd.TYPE]) + struct.pack('<I', 5))              # outputs missing
+    long_sample = _frame(bytes([P.WeldSample.TYPE]) + sample.pack() + b'\x01')
+    raw = P.cobs_decode(P.encode(good)[:-1])
+    bad_crc = P.cobs_encode(raw[:-2] + struct.pack('<H', P.crc16(raw[:-2]) ^ 0x8000)) + b'\x00'
+    dec = P.FrameDecoder()
+    out = dec.feed(short_cmd + long_sample + bad_crc + P.encode(good) + P.encode(sample))
+    assert out == [good, sample]
+    assert dec.rejected == {'length': 2, 'crc': 1}
+
+
+def test_weld_frames_cut_anywhere_still_decode_once_whole():
+    stream = P.encode(P.WeldOutputCmd(1, 0)) + P.encode(P.WeldSample(2, 3, 0, 0, 0, 0, 4095, 1, P.FLAG_WATCHDOG))
+    for cut in range(1, len(stream)):
+        dec = P.FrameDecoder()
+        assert dec.feed(stream[:cut]) + dec.feed(stream[cut:]) == [P.WeldOutputCmd(1, 0),
+                                                                  P.WeldSample(2, 3, 0, 0, 0, 0, 4095, 1, 1)]
+        assert dec.rejected_total == 0

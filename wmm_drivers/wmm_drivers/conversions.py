@@ -494,3 +494,139 @@ class DeviceClockMapper:
             t = floor
         self._last_s, self._last_r, self._last_t = device_s, host_s, t
         return t, reset
+
+
+# ------------------------------------------------------------------------------------------------
+# Weld board (power source I/O): read-back counts -> amperes / volts; the host's weld output policy
+# ------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class WeldCalibration:
+    """Read-back of the weld board: current shunt amplifier and arc-voltage divider, both linear on a
+    12-bit ADC (value = offset + gain * count). Defaults: 0.125 A/count (512 A full scale), 0.02 V/count
+    (81.9 V full scale, above the power source's open-circuit voltage)."""
+
+    current_gain: float = 0.125      # [A/count]
+    current_offset: float = 0.0      # [A] at count 0
+    voltage_gain: float = 0.02       # [V/count]
+    voltage_offset: float = 0.0      # [V] at count 0
+    adc_max: int = 4095
+
+    def __post_init__(self):
+        for name in ('current_gain', 'voltage_gain'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f'{name} must be a positive finite number, got {v!r}')
+        for name in ('current_offset', 'voltage_offset'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f'{name} must be a finite number, got {v!r}')
+        if not isinstance(self.adc_max, int) or not 1 <= self.adc_max <= 65535:
+            raise ValueError(f'adc_max must be an integer in 1..65535, got {self.adc_max!r}')
+
+
+class WeldReading(NamedTuple):
+    """One weld-board sample in SI units (what ``/wmm/weld/state`` carries)."""
+
+    gas_on: bool               # gas valve open (relay state reported by the board)
+    arc_on: bool               # arc contactor closed
+    arc_established: bool      # the power source's "arc established" input
+    gas_flow: bool             # the gas flow switch
+    current: float             # [A] (0 when not valid)
+    voltage: float             # [V] (0 when not valid)
+    valid: bool                # false: the read-back is out of range (current/voltage set to 0)
+    board_fault: bool          # the board latched a fault (arc lost with the contactor closed)
+    watchdog: bool             # the board's watchdog dropped arc and gas (no command in time)
+    reason: str = ''           # why not valid
+
+
+def weld_reading_from_sample(outputs: int, inputs: int, current_adc: int, voltage_adc: int, adc_max: int,
+                             flags: int, cal: WeldCalibration) -> WeldReading:
+    """A ``protocol.WeldSample``'s fields -> :class:`WeldReading` (the weld driver and the sim use this)."""
+    reason = ''
+    if adc_max != cal.adc_max:
+        reason = f'board ADC full scale {adc_max} != calibration.adc_max {cal.adc_max}'
+    elif not (0 <= current_adc <= cal.adc_max and 0 <= voltage_adc <= cal.adc_max):
+        reason = f'read-back count out of range (current {current_adc}, voltage {voltage_adc})'
+    current = cal.current_offset + cal.current_gain * current_adc
+    voltage = cal.voltage_offset + cal.voltage_gain * voltage_adc
+    if not (math.isfinite(current) and math.isfinite(voltage)):
+        reason = reason or 'read-back not finite'
+    valid = not reason
+    return WeldReading(bool(outputs & 0x01), bool(outputs & 0x02), bool(inputs & 0x01), bool(inputs & 0x02),
+                       current if valid else 0.0, voltage if valid else 0.0, valid,
+                       bool(flags & 0x04), bool(flags & 0x01), reason)
+
+
+def adc_from_weld(current: float, voltage: float, cal: WeldCalibration) -> Tuple[int, int]:
+    """Inverse of the read-back calibration (the emulator and the sim): counts, rounded and clamped."""
+    def count(value, offset, gain):
+        return int(min(max(round((value - offset) / gain), 0), cal.adc_max))
+    return (count(current, cal.current_offset, cal.current_gain),
+            count(voltage, cal.voltage_offset, cal.voltage_gain))
+
+
+class WeldOutputs(NamedTuple):
+    gas_on: bool
+    arc_on: bool
+    reason: str                # '' when the outputs follow the command; else why they are held off
+
+
+class WeldCommandGate:
+    """The host's weld output policy, ROS-free: what the gas valve and arc contactor should be given the
+    commands seen so far. Used by ``weld_driver`` (on the wall clock) and by the sim (the same rules).
+
+    - no command yet, or none for ``timeout_s`` (stale) -> both off;
+    - e-stop active -> both off;
+    - after any of these ("latched": the weld was interrupted) the outputs stay off until a command with
+      ``arc_on = false`` arrives (re-arm), so a stream that resumes with ``arc_on = true`` -- a
+      supervisor restarted mid-weld, an e-stop released -- never re-strikes the arc by itself;
+    - :meth:`latch` forces the same from outside (deactivate, port lost).
+    """
+
+    def __init__(self, timeout_s: float = 0.5):
+        self.timeout_s = float(timeout_s)
+        self._gas = self._arc = False
+        self._last: Optional[float] = None
+        self._estop = False
+        self.latched = 'no command yet'
+        self.commands = 0
+        self.stale_events = 0
+
+    def command(self, gas_on: bool, arc_on: bool, now: float) -> None:
+        self.commands += 1
+        self._gas, self._arc = bool(gas_on), bool(arc_on)
+        self._last = now
+        if self.latched and not self._arc and not self._estop:
+            self.latched = ''            # re-armed: outputs follow the commands again
+
+    def set_estop(self, active: bool) -> None:
+        self._estop = bool(active)
+        if self._estop:
+            self.latched = 'e-stop'
+
+    @property
+    def estop(self) -> bool:
+        return self._estop
+
+    def latch(self, reason: str) -> None:
+        self.latched = reason
+
+    def age(self, now: float) -> Optional[float]:
+        return None if self._last is None else now - self._last
+
+    def outputs(self, now: float) -> WeldOutputs:
+        if self._estop:
+            return WeldOutputs(False, False, 'e-stop active')
+        stale = self._last is not None and now - self._last > self.timeout_s
+        if stale and self.latched != 'stale':
+            self.latched = 'stale'
+            self.stale_events += 1
+        if not self.latched:
+            return WeldOutputs(self._gas, self._arc, '')
+        if self._last is None:
+            return WeldOutputs(False, False, 'no weld command yet')
+        cause = {'stale': f'no weld command for more than {self.timeout_s:g} s',
+                 'no command yet': 'the weld commands started with arc_on = true'}.get(self.latched, self.latched)
+        if stale:
+            return WeldOutputs(False, False, cause)
+        return WeldOutputs(False, False, f'{cause}: off until a command with arc_on = false re-arms')

@@ -30,10 +30,12 @@ class BoardKind(IntEnum):
     ARM_JOINTS = 2     # arm board, interface 0: three absolute joint encoders
     ARM_MOTORS = 3     # arm board, interface 1: three joint velocity servos
     BASE = 4           # base board: two wheel encoders + two wheel motor drivers
+    WELD = 5           # weld I/O board beside the power source: gas valve, arc contactor, read-back
 
 
 BOARD_NAMES = {BoardKind.TOUCH: 'touch-sensor board', BoardKind.ARM_JOINTS: 'arm board (joint sensors)',
-               BoardKind.ARM_MOTORS: 'arm board (joint motors)', BoardKind.BASE: 'base board'}
+               BoardKind.ARM_MOTORS: 'arm board (joint motors)', BoardKind.BASE: 'base board',
+               BoardKind.WELD: 'weld board (power source I/O)'}
 
 
 class ErrorCode(IntEnum):
@@ -45,12 +47,20 @@ class ErrorCode(IntEnum):
     BAD_VALUE = 4        # command with NaN/inf: ignored, outputs zero (detail: field index)
     SENSOR_FAULT = 5     # ADC/encoder read failure (detail: channel)
     OVERCURRENT = 6      # motor driver fault (detail: channel)
+    ARC_LOST = 7         # weld board: the arc went out with the contactor closed (detail: ms it burned)
 
 
 # status flag bits of the sample/status messages
 FLAG_WATCHDOG = 0x01      # motor outputs are zero because no valid command arrived in time
 FLAG_SATURATED = 0x02     # a command was clipped to the board's limit
 FLAG_FAULT = 0x04         # a hardware fault is latched (see ErrorReport)
+
+# weld board: WeldOutputCmd.outputs / WeldSample.outputs (what the relays do) and WeldSample.inputs
+WELD_GAS = 0x01           # outputs: gas valve open
+WELD_ARC = 0x02           # outputs: arc contactor closed (the power source's trigger)
+WELD_OUTPUT_MASK = WELD_GAS | WELD_ARC
+WELD_ARC_ESTABLISHED = 0x01   # inputs: the power source's "arc established" (current flowing) signal
+WELD_GAS_FLOW = 0x02          # inputs: the gas flow switch sees flow
 
 
 @dataclass(frozen=True)
@@ -223,18 +233,46 @@ class WheelTorqueCmd(Message):
     left_torque: float
 
 
+@dataclass(frozen=True)
+class WeldSample(Message):
+    """Weld board -> host at 100 Hz: relay states, power-source inputs and the current/voltage ADC counts."""
+
+    TYPE: ClassVar[int] = 0x40
+    FORMAT: ClassVar[str] = '<IIBBHHHIB'
+    sequence: int
+    device_time_us: int
+    outputs: int               # WELD_GAS | WELD_ARC as the relays are now (zero on watchdog)
+    inputs: int                # WELD_ARC_ESTABLISHED | WELD_GAS_FLOW
+    current_adc: int           # weld current shunt amplifier, 0..adc_max
+    voltage_adc: int           # arc voltage divider, 0..adc_max
+    adc_max: int
+    last_cmd_sequence: int
+    flags: int                 # FLAG_WATCHDOG | FLAG_FAULT (FAULT: the arc was lost, latched until arc off)
+
+
+@dataclass(frozen=True)
+class WeldOutputCmd(Message):
+    """Host -> weld board: gas valve and arc contactor (``outputs`` = WELD_GAS | WELD_ARC); feeds the watchdog."""
+
+    TYPE: ClassVar[int] = 0x41
+    FORMAT: ClassVar[str] = '<IB'
+    sequence: int
+    outputs: int
+
+
 _tuple_field(JointSample, 'counts', 3)
 _tuple_field(JointVelocityCmd, 'velocity', 3)
 _tuple_field(ArmMotorStatus, 'applied', 3)
 
 MESSAGE_TYPES: Dict[int, Type[Message]] = {cls.TYPE: cls for cls in (
     HelloRequest, Hello, StreamControl, Heartbeat, ErrorReport, TouchSample, JointSample,
-    JointVelocityCmd, ArmMotorStatus, BaseSample, WheelTorqueCmd)}
+    JointVelocityCmd, ArmMotorStatus, BaseSample, WheelTorqueCmd, WeldSample, WeldOutputCmd)}
 
 # what each board interface streams when enabled, and which commands it accepts
 SAMPLE_TYPE = {BoardKind.TOUCH: TouchSample, BoardKind.ARM_JOINTS: JointSample,
-               BoardKind.ARM_MOTORS: ArmMotorStatus, BoardKind.BASE: BaseSample}
-COMMAND_TYPE = {BoardKind.ARM_MOTORS: JointVelocityCmd, BoardKind.BASE: WheelTorqueCmd}
+               BoardKind.ARM_MOTORS: ArmMotorStatus, BoardKind.BASE: BaseSample, BoardKind.WELD: WeldSample}
+COMMAND_TYPE = {BoardKind.ARM_MOTORS: JointVelocityCmd, BoardKind.BASE: WheelTorqueCmd,
+                BoardKind.WELD: WeldOutputCmd}
 
 
 # ------------------------------------------------------------------------------------------------
