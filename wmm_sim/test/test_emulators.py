@@ -267,3 +267,128 @@ def test_boards_sample_the_moving_plant_at_their_own_instants():
     finally:
         arm.stop()
         base.stop()
+
+
+# ------------------------------------------------------------------------------------------ weld board
+@pytest.fixture
+def weld(tmp_path):
+    from wmm_sim.power_source import PowerSourceConfig
+    emu = E.WeldBoardEmulator(str(tmp_path / 'w'), watchdog_s=0.15,
+                              power=PowerSourceConfig(ignition_delay_s=0.05, current_a=150.0, voltage_v=21.0,
+                                                      open_circuit_voltage_v=50.0)).start()
+    yield emu
+    emu.stop()
+
+
+def _weld_host(hosts, tmp_path):
+    h = hosts(str(tmp_path / 'w'), P.BoardKind.WELD)
+    hello = h.link.connect()
+    h.link.start()
+    h.link.set_streaming(True)
+    return h, hello
+
+
+def _readings(h):
+    cal = C.WeldCalibration()
+    return [C.weld_reading_from_sample(m.outputs, m.inputs, m.current_adc, m.voltage_adc, m.adc_max, m.flags, cal)
+            for m in h.of(P.WeldSample)]
+
+
+def _hold(h, outputs, pred, what, seq=[0]):
+    """Keep commanding ``outputs`` (as the driver's refresh does) until ``pred()``."""
+    def ok():
+        seq[0] += 1
+        h.link.send(P.WeldOutputCmd(seq[0], outputs))
+        return pred()
+    wait_until(ok, 10, None, what)
+
+
+def test_weld_board_ignites_after_the_delay_and_reads_back_current_and_voltage(hosts, weld, tmp_path):
+    h, hello = _weld_host(hosts, tmp_path)
+    assert hello.board == P.BoardKind.WELD and hello.watchdog_ms == 150
+    assert weld.outputs() == (False, False)                        # relays open at power-up
+    _hold(h, P.WELD_GAS, lambda: any(r.gas_flow for r in _readings(h)), 'gas flow')
+    assert not any(r.arc_on for r in _readings(h))
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: any(r.arc_established for r in _readings(h)), 'arc established')
+    rs = _readings(h)
+    striking = [r for r in rs if r.arc_on and not r.arc_established]
+    burning = [r for r in rs if r.arc_established]
+    assert striking, 'the arc is established only after the ignition delay'
+    assert all(r.current == 0.0 and r.voltage == pytest.approx(50.0, abs=0.02) for r in striking)  # open circuit
+    assert burning[-1].current == pytest.approx(150.0, abs=0.07) and burning[-1].voltage == pytest.approx(21.0, abs=0.01)
+    assert all(r.valid and not r.board_fault for r in rs)
+    assert h.of(P.WeldSample)[-1].last_cmd_sequence > 0
+
+
+def test_weld_board_watchdog_drops_arc_and_gas_when_the_host_goes_silent(hosts, weld, tmp_path):
+    h, _ = _weld_host(hosts, tmp_path)
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: weld.state().arc_established, 'arc burning')
+    trips = weld.watchdog_trips
+    # the host stops commanding (heartbeats alone do not feed the watchdog)
+    h.link.send(P.Heartbeat(1, 0))
+    wait_until(lambda: weld.outputs() == (False, False), 5, None, 'both relays open by the board itself')
+    assert weld.watchdog_trips == trips + 1
+    st = weld.state()
+    assert not st.arc_on and not st.gas_on and st.current == 0.0
+    h.wait(lambda: any(m.code == P.ErrorCode.WATCHDOG for m in h.of(P.ErrorReport)), 'watchdog report')
+    h.wait(lambda: _readings(h)[-1].watchdog and not _readings(h)[-1].arc_on and not _readings(h)[-1].gas_on,
+           'a sample with flags.WATCHDOG and both outputs off')
+
+
+def test_weld_board_no_ignition_fault(hosts, weld, tmp_path):
+    h, _ = _weld_host(hosts, tmp_path)
+    weld.inject('no_ignition', count=1)
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: len([r for r in _readings(h) if r.arc_on]) > 30,
+          'contactor closed for many samples')      # 30 samples at 100 Hz >> the 50 ms ignition delay
+    on = [r for r in _readings(h) if r.arc_on]
+    assert not any(r.arc_established for r in on) and all(r.current == 0.0 for r in on)
+    assert not any(r.board_fault for r in on)        # never burned: nothing lost
+    _hold(h, P.WELD_GAS, lambda: not weld.outputs()[1], 'contactor open')
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: weld.state().arc_established, 'the next strike ignites')
+
+
+def test_weld_board_arc_drop_fault_reports_arc_lost_and_does_not_restrike(hosts, weld, tmp_path):
+    h, _ = _weld_host(hosts, tmp_path)
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: weld.state().arc_established, 'arc burning')
+    weld.inject('arc_drop')
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: any(m.code == P.ErrorCode.ARC_LOST for m in h.of(P.ErrorReport)),
+          'ARC_LOST report')
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: _readings(h)[-1].board_fault, 'flags.FAULT')
+    last = _readings(h)[-1]
+    assert last.arc_on and not last.arc_established and last.current == 0.0
+    assert len([m for m in h.of(P.ErrorReport) if m.code == P.ErrorCode.ARC_LOST]) == 1
+    _hold(h, P.WELD_GAS, lambda: not _readings(h)[-1].board_fault, 'fault clears with the contactor open')
+
+
+def test_weld_board_vanishes_with_its_relays_open_and_comes_back_off(hosts, weld, tmp_path):
+    h, _ = _weld_host(hosts, tmp_path)
+    _hold(h, P.WELD_GAS | P.WELD_ARC, lambda: weld.state().arc_established, 'arc burning')
+    weld.inject('vanish', duration=0.8)
+    assert weld.outputs() == (False, False) and not weld.state().arc_on     # at once, with the port
+    assert not os.path.exists(str(tmp_path / 'w'))
+    h.wait(lambda: h.lost, 'host saw the loss')
+    h.wait(lambda: h.link.reconnects == 1 and h.link.connected, 'host reconnected')
+    n = len(h.of(P.WeldSample))
+    h.wait(lambda: len(h.of(P.WeldSample)) > n + 3, 'stream after reconnect')
+    assert weld.outputs() == (False, False)                 # nothing commanded since
+
+
+def test_weld_board_refuses_unknown_output_bits(hosts, weld, tmp_path):
+    h, _ = _weld_host(hosts, tmp_path)
+    _hold(h, P.WELD_GAS, lambda: weld.outputs() == (True, False), 'gas on')
+    h.link.send(P.WeldOutputCmd(99, P.WELD_GAS | P.WELD_ARC | 0x80))
+    h.wait(lambda: any(m.code == P.ErrorCode.BAD_VALUE for m in h.of(P.ErrorReport)), 'BAD_VALUE')
+    assert weld.outputs() == (False, False) and weld.bad_values == 1
+    n = len(h.of(P.WeldSample))
+    h.wait(lambda: len(h.of(P.WeldSample)) > n + 2, 'samples after the refusal')
+    last = h.of(P.WeldSample)[-1]
+    assert last.outputs == 0 and last.last_cmd_sequence != 99      # refused: not applied, not counted
+
+
+def test_weld_faults_are_weld_board_only():
+    with E.TouchBoardEmulator(None) as touch:
+        with pytest.raises(ValueError, match='unknown fault'):
+            touch.inject('no_ignition')
+    with E.WeldBoardEmulator(None) as weld:
+        with pytest.raises(ValueError, match='unknown fault'):
+            weld.inject('meteor')

@@ -13,7 +13,9 @@ Device-model API (what the physics sim calls, from any thread)::
     arm.last_command()  -> (th1', th2', th3') applied [rad/s]; zeros while the watchdog is tripped
     base = BaseBoardEmulator(link_path=...); base.set_sensor_state(right_angle=..., left_angle=...)
     base.last_command() -> (tau_rw, tau_lw) applied [N m]
+    weld = WeldBoardEmulator(link_path=...); weld.outputs() -> (gas_on, arc_on); weld.state() (power source)
     emu.inject('garbage' | 'bad_crc' | 'truncated', count=1); emu.inject('stall' | 'vanish', duration=s)
+    weld.inject('no_ignition', count=n); weld.inject('arc_drop', duration=s)   (wmm_sim.power_source)
     emu.stop()
 
 Sampling a moving plant: a physics sim updates the state once per physics/control step, but a real
@@ -43,8 +45,10 @@ from typing import Callable, Deque, Dict, List, Optional, Tuple
 
 from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
+from wmm_sim import power_source as PS
 
-FAULTS = ('garbage', 'bad_crc', 'truncated', 'stall', 'vanish')
+FAULTS = ('garbage', 'bad_crc', 'truncated', 'stall', 'vanish')      # every board
+WELD_FAULTS = PS.FAULTS                                              # the weld board's power source too
 MAX_EXTRAPOLATION_S = 0.05     # first-order hold of a fed state: never further ahead than this [s]
 
 
@@ -156,6 +160,8 @@ class EmulatedPort:
 class BoardEmulator:
     """Common loop: ports, hello, streaming, heartbeat, faults, motor watchdog. Subclass per board."""
 
+    FAULTS: Tuple[str, ...] = FAULTS
+
     def __init__(self, ports: Dict[P.BoardKind, Optional[str]], *, rate_hz: float = 100.0,
                  baud: int = 115200, watchdog_s: float = 0.2, serial_number: int = 1,
                  clock: Callable[[], float] = time.monotonic, seed: Optional[int] = None):
@@ -177,6 +183,7 @@ class BoardEmulator:
         self.watchdog_trips = 0
         self.commands_received = 0
         self.samples_sent = 0
+        self._reports: List[P.Message] = []    # queued by the device model, sent on the command ports
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
 
@@ -213,8 +220,8 @@ class BoardEmulator:
                interface: Optional[P.BoardKind] = None) -> None:
         """Queue a fault: 'garbage', 'bad_crc', 'truncated' (``count`` frames, next samples),
         'stall' (no samples for ``duration`` s), 'vanish' (ports closed for ``duration`` s)."""
-        if fault not in FAULTS:
-            raise ValueError(f'unknown fault {fault!r}; known: {", ".join(FAULTS)}')
+        if fault not in self.FAULTS:
+            raise ValueError(f'unknown fault {fault!r}; known: {", ".join(self.FAULTS)}')
         if not (math.isfinite(duration) and duration >= 0) or int(count) < 1:
             raise ValueError('count must be >= 1 and duration >= 0')
         iface = interface if interface is not None else next(iter(self.ports))
@@ -227,6 +234,8 @@ class BoardEmulator:
                 for port in self.ports.values():
                     port.close()
                 self._apply_zero()
+            elif fault not in FAULTS:
+                self._inject_model(fault, int(count), duration)
             else:
                 self._faults.extend([(fault, iface)] * int(count))
 
@@ -266,6 +275,9 @@ class BoardEmulator:
 
     def _step_model(self, dt: float) -> None:
         pass
+
+    def _inject_model(self, fault: str, count: int, duration: float) -> None:
+        """A device-model fault of the subclass's FAULTS."""
 
     # -- loop ----------------------------------------------------------------------------------
     def _device_time_us(self) -> int:
@@ -332,6 +344,12 @@ class BoardEmulator:
                 now = self.clock()
                 self._step_model(now - last_step)
                 last_step = now
+                if self._reports:
+                    for msg in self._reports:
+                        for kind, port in self.ports.items():
+                            if kind in P.COMMAND_TYPE and port.is_open:
+                                self._send(port, msg)
+                    self._reports.clear()
                 # firmware rule: no valid command within the watchdog timeout -> outputs zero
                 if (not self._watchdog_tripped and self._last_cmd_time is not None
                         and now - self._last_cmd_time > self.watchdog_s):
@@ -551,3 +569,83 @@ class BaseBoardEmulator(BoardEmulator):
         wrap = lambda x: ((x + 2 ** 31) % 2 ** 32) - 2 ** 31   # the board's i32 counter wraps
         flags = self._flags() | (P.FLAG_SATURATED if self._saturated else 0)
         return P.BaseSample(seq, time_us, wrap(r), wrap(l), self._torque[0], self._torque[1], flags)
+
+
+class WeldBoardEmulator(BoardEmulator):
+    """Weld board beside the power source: gas valve and arc contactor relays, the power source's "arc
+    established" and the gas flow switch as inputs, current and voltage read-back (12-bit ADC). The
+    power source is :class:`wmm_sim.power_source.PowerSource` on this emulator's clock. Firmware rules
+    (doc/protocol.md rule 5): the watchdog opens both relays by itself; a command with unknown bits is
+    refused (BAD_VALUE, relays open, watchdog not fed); the arc going out with the contactor closed
+    sends one ErrorReport(ARC_LOST) and sets flags.FAULT until the contactor opens."""
+
+    FAULTS = FAULTS + WELD_FAULTS
+
+    def __init__(self, link_path: Optional[str] = None, cal: Optional[C.WeldCalibration] = None,
+                 power: Optional[PS.PowerSourceConfig] = None, **kw):
+        super().__init__({P.BoardKind.WELD: link_path}, **kw)
+        self.cal = cal or C.WeldCalibration()
+        self.power = PS.PowerSource(power)
+        self._outputs = 0
+        self._last_cmd_seq = 0
+        self._lost_reported = False
+        self.bad_values = 0
+
+    def outputs(self) -> Tuple[bool, bool]:
+        """(gas valve open, arc contactor closed) now."""
+        with self._lock:
+            return bool(self._outputs & P.WELD_GAS), bool(self._outputs & P.WELD_ARC)
+
+    def state(self) -> PS.PowerSourceState:
+        """The power source now (what its inputs and read-backs show)."""
+        with self._lock:
+            return self.power.state(self.clock())
+
+    def _set(self, outputs: int) -> None:
+        self._outputs = outputs & P.WELD_OUTPUT_MASK
+        self.power.set_outputs(bool(self._outputs & P.WELD_GAS), bool(self._outputs & P.WELD_ARC), self.clock())
+        if not self._outputs & P.WELD_ARC:
+            self._lost_reported = False
+
+    def _handle(self, kind, port, msg):
+        if isinstance(msg, P.WeldOutputCmd) and msg.outputs & ~P.WELD_OUTPUT_MASK:
+            self.bad_values += 1
+            self._set(0)                       # refused: both relays open, the watchdog is not fed
+            self._send(port, P.ErrorReport(int(P.ErrorCode.BAD_VALUE), msg.outputs))
+            return
+        super()._handle(kind, port, msg)
+
+    def _apply_command(self, msg):
+        self._set(msg.outputs)
+        self._last_cmd_seq = msg.sequence
+
+    def _apply_zero(self):
+        self._set(0)
+
+    def _inject_model(self, fault, count, duration):
+        self.power.inject(fault, self.clock(), count=count, after=duration)
+
+    def _step_model(self, dt):
+        st = self.power.state(self.clock())
+        if st.arc_lost and not self._lost_reported:
+            self._lost_reported = True
+            self._reports.append(P.ErrorReport(int(P.ErrorCode.ARC_LOST), int(st.burned_s * 1000) & 0xFFFFFFFF))
+
+    def _make_sample(self, kind, seq, time_us):
+        st = self.power.state(self.clock())
+        ci, vi = C.adc_from_weld(st.current, st.voltage, self.cal)
+        return P.WeldSample(seq, time_us, self._outputs, weld_inputs(st), ci, vi, self.cal.adc_max,
+                            self._last_cmd_seq & 0xFFFFFFFF, weld_flags(st, self._watchdog_tripped))
+
+
+def weld_inputs(st: PS.PowerSourceState) -> int:
+    """The weld board's input bits for a power-source state (the emulator and the sim)."""
+    return (P.WELD_ARC_ESTABLISHED if st.arc_established else 0) | (P.WELD_GAS_FLOW if st.gas_flow else 0)
+
+
+def weld_flags(st: PS.PowerSourceState, watchdog: bool) -> int:
+    return (P.FLAG_WATCHDOG if watchdog else 0) | (P.FLAG_FAULT if st.arc_lost else 0)
+
+
+def weld_outputs_bits(st: PS.PowerSourceState) -> int:
+    return (P.WELD_GAS if st.gas_on else 0) | (P.WELD_ARC if st.arc_on else 0)

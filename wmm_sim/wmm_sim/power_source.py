@@ -1,0 +1,133 @@
+"""The welding power source as the weld board sees it (ROS-free; the weld board emulator and the sim use it).
+
+Inputs: the gas valve and the arc contactor (the weld board's two relays), each set at a time t on
+the model's clock (the emulator's steady clock, the sim's sim time). Outputs at any t, evaluated
+from the switching instants (O(1), no stepping, so a sim that samples it rarely pays nothing):
+
+- the contactor closes at t_c -> the arc is established at t_c + ``ignition_delay_s`` (wire touch-off
+  and the power source's start-up); until then 0 A at the open-circuit voltage;
+- while established: ``current_a`` at ``voltage_v`` (the schedule's operating point);
+- the gas flow switch sees flow ``gas_flow_delay_s`` after the valve opens, none as soon as it closes;
+- the contactor opens -> the arc goes out at once (0 A, 0 V).
+
+Faults (``inject``): ``'no_ignition'`` -- the next ``count`` strikes never establish an arc (the
+contactor is closed, 0 A at open-circuit voltage, no "arc established"); ``'arc_drop'`` -- the burning
+arc goes out now, or, if none burns, the next arc goes out ``after`` s after it is established; the arc
+then stays out (``arc_lost``) until the contactor is opened: a power source does not re-strike by itself.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Optional
+
+FAULTS = ('no_ignition', 'arc_drop')
+
+
+@dataclass(frozen=True)
+class PowerSourceConfig:
+    ignition_delay_s: float = 0.12          # contactor closed -> arc established [s]
+    current_a: float = 160.0                # weld current while the arc burns [A]
+    voltage_v: float = 22.0                 # arc voltage while the arc burns [V]
+    open_circuit_voltage_v: float = 55.0    # contactor closed, no arc [V]
+    gas_flow_delay_s: float = 0.05          # valve open -> flow switch on [s]
+
+    def __post_init__(self):
+        for name in ('ignition_delay_s', 'gas_flow_delay_s', 'current_a', 'voltage_v', 'open_circuit_voltage_v'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f'{name} must be a finite number >= 0, got {v!r}')
+
+
+class PowerSourceState(NamedTuple):
+    gas_on: bool               # valve open
+    gas_flow: bool             # flow switch
+    arc_on: bool               # contactor closed
+    arc_established: bool      # the power source's "arc established" signal
+    current: float             # [A]
+    voltage: float             # [V]
+    arc_lost: bool             # the arc went out with the contactor closed (latched until it opens)
+    burned_s: float            # how long the current (or lost) arc burned [s]
+
+
+class PowerSource:
+    """See the module docstring. Not thread-safe (the emulator calls it under its lock)."""
+
+    def __init__(self, config: Optional[PowerSourceConfig] = None):
+        self.config = config or PowerSourceConfig()
+        self._gas_since: Optional[float] = None
+        self._arc_since: Optional[float] = None
+        self._fails = False                    # the current strike never ignites
+        self._drop_at: Optional[float] = None  # the current arc goes out at this time
+        self._pending_no_ignition = 0
+        self._pending_drop_after: Optional[float] = None
+        self.strikes = 0
+        self.ignition_failures = 0
+        self.arc_drops = 0
+
+    # ---------------------------------------------------------------- inputs
+    def set_outputs(self, gas_on: bool, arc_on: bool, t: float) -> None:
+        """The relays as the board drives them from time ``t`` (repeating a state changes nothing)."""
+        if gas_on and self._gas_since is None:
+            self._gas_since = t
+        elif not gas_on:
+            self._gas_since = None
+        if arc_on and self._arc_since is None:
+            self._arc_since = t
+            self.strikes += 1
+            self._fails = self._pending_no_ignition > 0
+            if self._fails:
+                self._pending_no_ignition -= 1
+                self.ignition_failures += 1
+            self._drop_at = None
+            if self._pending_drop_after is not None and not self._fails:
+                self._drop_at = t + self.config.ignition_delay_s + self._pending_drop_after
+                self._pending_drop_after = None
+                self.arc_drops += 1
+        elif not arc_on:
+            self._arc_since = None
+            self._fails = False
+            self._drop_at = None
+
+    def inject(self, fault: str, t: float, count: int = 1, after: float = 0.0) -> None:
+        if fault not in FAULTS:
+            raise ValueError(f'unknown power-source fault {fault!r}; known: {", ".join(FAULTS)}')
+        if int(count) < 1 or not (math.isfinite(after) and after >= 0):
+            raise ValueError('count must be >= 1 and after >= 0')
+        if fault == 'no_ignition':
+            self._pending_no_ignition += int(count)
+            return
+        est = self._established_at()
+        if est is not None and self._drop_at is None:
+            self._drop_at = t if t >= est else est + after    # burning: out now; still igniting: after
+            self.arc_drops += 1
+        else:
+            self._pending_drop_after = float(after)
+
+    # ---------------------------------------------------------------- outputs
+    def _established_at(self) -> Optional[float]:
+        if self._arc_since is None or self._fails:
+            return None
+        return self._arc_since + self.config.ignition_delay_s
+
+    def state(self, t: float) -> PowerSourceState:
+        c = self.config
+        gas_on = self._gas_since is not None
+        gas_flow = gas_on and t >= self._gas_since + c.gas_flow_delay_s
+        arc_on = self._arc_since is not None
+        est = self._established_at()
+        lost = est is not None and self._drop_at is not None and t >= self._drop_at
+        established = est is not None and t >= est and not lost
+        if established:
+            current, voltage = c.current_a, c.voltage_v
+        elif arc_on:
+            current, voltage = 0.0, c.open_circuit_voltage_v
+        else:
+            current, voltage = 0.0, 0.0
+        burned = 0.0
+        if est is not None and t >= est:
+            burned = (min(t, self._drop_at) if self._drop_at is not None else t) - est
+        return PowerSourceState(gas_on, gas_flow, arc_on, established, current, voltage, lost, max(0.0, burned))
+
+
+__all__ = ['PowerSource', 'PowerSourceConfig', 'PowerSourceState', 'FAULTS']
