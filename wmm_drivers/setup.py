@@ -29,6 +29,7 @@ setup(
             'joint_sensor_driver = wmm_drivers.nodes.joint_sensor_driver:main',
             'base_driver = wmm_drivers.nodes.base_driver:main',
             'arm_driver = wmm_drivers.nodes.arm_driver:main',
+            'weld_driver = wmm_drivers.nodes.weld_driver:main',
         ],
     },
 )

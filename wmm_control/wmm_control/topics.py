@@ -28,6 +28,8 @@ BASE_WHEEL_TORQUE_CMD = '/wmm/base/wheel_torque_cmd'
 PLATFORM_MOTION = '/wmm/platform/motion'
 PLATFORM_ERROR = '/wmm/platform_error'
 ESTOP = '/wmm/estop'
+WELD_COMMAND = '/wmm/weld/command'
+WELD_STATE = '/wmm/weld/state'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 SIM_GROUND_TRUTH = '/wmm/sim/ground_truth'
@@ -42,6 +44,8 @@ TOUCH_SENSOR_DRIVER = 'touch_sensor_driver'
 JOINT_SENSOR_DRIVER = 'joint_sensor_driver'
 BASE_DRIVER = 'base_driver'
 ARM_DRIVER = 'arm_driver'
+WELD_DRIVER = 'weld_driver'
+WELD_SUPERVISOR = 'weld_supervisor'
 RECORDER = 'wmm_recorder'
 
 # services: each controller serves its own e-stop reset (node-private, like ~/set_parameters). One
@@ -117,9 +121,18 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError', PLATFORM_CONTROLLER, (SIM + ' (series)',),
           'control rate, while subscribed',
           'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
-    Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
+    Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC',
+          (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER, f'{WELD_DRIVER} (robot) / {SIM} (sim)'),
           'on event', '-', 'true latches zero commands until reset: ros2 run wmm_control estop_reset '
-          '(calls each controller\'s ~/estop_reset service)'),
+          '(calls each controller\'s ~/estop_reset service); the weld driver (sim: the sim) drops arc and gas'),
+    Topic(WELD_COMMAND, 'wmm_msgs/msg/WeldCommand', WELD_SUPERVISOR, (f'{WELD_DRIVER} (robot) / {SIM} (sim)',),
+          'a stream, >= 10 Hz (control rate)', '-',
+          'Gas valve and arc contactor wanted; the weld driver drops both after command_timeout_s without one '
+          'or on e-stop, and keeps them off until a command with arc_on = false re-arms it'),
+    Topic(WELD_STATE, 'wmm_msgs/msg/WeldState', f'{WELD_DRIVER} (robot) / {SIM} (sim)', (WELD_SUPERVISOR,),
+          'board rate, 100 Hz (sim: control rate, while subscribed)', 'A, V',
+          'The power source as the weld board reads it: relays, arc established, gas flow, current, voltage, '
+          'board fault / watchdog, whether the driver holds the outputs off and why'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',

@@ -1,4 +1,4 @@
-# WMM robot PC: the four board drivers and the controllers' robot-side settings.
+# WMM robot PC: the five board drivers and the controllers' robot-side settings.
 # Ports are udev symlinks (doc/protocol.md, "Ports"); calibration values come from the bench
 # calibration of each sensor (defaults = the nominal design values of wmm_drivers.conversions).
 # The base driver's wheel_radius / half_track are set by robot_graph.py from the control profile's
@@ -39,6 +39,18 @@ arm_driver:
     stale_timeout_s: 0.1       # motor status streams at 50 Hz
     command_timeout_s: 0.1
     max_joint_rate: 1.5        # [rad/s] refuse anything above (controller limit: 1.0 rad/s)
+weld_driver:
+  ros__parameters:
+    port: /dev/wmm_weld
+    baud: 115200
+    autostart: true
+    stale_timeout_s: 0.05
+    command_timeout_s: 0.5     # the weld supervisor streams WeldCommand at >= 10 Hz; silent longer -> arc + gas off
+    refresh_period_s: 0.05     # re-send the outputs at 20 Hz: the board's watchdog (200 ms) trips only if we are gone
+    calibration:
+      current_gain: 0.125      # [A/count] shunt amplifier, 512 A full scale
+      voltage_gain: 0.02       # [V/count] divider, 81.9 V full scale
+      adc_max: 4095
 manipulator_controller:
   ros__parameters:
     trigger: timer

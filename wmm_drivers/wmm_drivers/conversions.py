@@ -608,6 +608,11 @@ class WeldCommandGate:
     def estop(self) -> bool:
         return self._estop
 
+    @property
+    def last_command(self) -> Tuple[bool, bool]:
+        """(gas_on, arc_on) of the latest command (False, False before any)."""
+        return self._gas, self._arc
+
     def latch(self, reason: str) -> None:
         self.latched = reason
 

@@ -1,4 +1,4 @@
-"""The robot graph as NodeSpecs: four board drivers + both controllers (ROS-free).
+"""The robot graph as NodeSpecs: five board drivers (touch, joints, base, arm, weld) + both controllers (ROS-free).
 
 ``launch/robot.launch.py`` turns :func:`robot_specs` into launch_ros Node actions; tests check the
 list against the topic contract. Parameters: each driver gets ``config/robot.yaml``; the controllers
@@ -15,7 +15,8 @@ from wmm_control import topics
 from wmm_control.graph_spec import NodeSpec
 
 PACKAGE = 'wmm_drivers'
-DRIVERS = (topics.TOUCH_SENSOR_DRIVER, topics.JOINT_SENSOR_DRIVER, topics.BASE_DRIVER, topics.ARM_DRIVER)
+DRIVERS = (topics.TOUCH_SENSOR_DRIVER, topics.JOINT_SENSOR_DRIVER, topics.BASE_DRIVER, topics.ARM_DRIVER,
+           topics.WELD_DRIVER)
 
 
 def config_path(name: str = 'robot.yaml') -> Path:
@@ -29,7 +30,7 @@ def config_path(name: str = 'robot.yaml') -> Path:
 
 def driver_specs(robot_config: Optional[str] = None, profile: str = 'production',
                  autostart: Optional[bool] = None) -> List[NodeSpec]:
-    """NodeSpecs of the four drivers (``autostart`` None: as robot.yaml says)."""
+    """NodeSpecs of the five drivers (``autostart`` None: as robot.yaml says)."""
     from wmm_control.params import load_profile
     geometry = load_profile(profile).geometry
     cfg = str(robot_config or config_path())

@@ -40,6 +40,9 @@ class BoardDriver(LifecycleNode):
     BOARD: P.BoardKind = P.BoardKind.TOUCH
     DEFAULT_PORT = '/dev/ttyACM0'
     NODE_NAME = 'board_driver'
+    # how a board with outputs (protocol.COMMAND_TYPE) says they are off (log / diagnostic)
+    OUTPUTS_OFF = 'motors zero'
+    OUTPUTS_OFF_STATUS = 'motors commanded to zero'
 
     def __init__(self, node_name: Optional[str] = None, **kwargs):
         super().__init__(node_name or self.NODE_NAME, **kwargs)
@@ -268,7 +271,7 @@ class BoardDriver(LifecycleNode):
 
     def _on_lost(self, reason: str) -> None:
         self._lost_total += 1
-        motors = 'motors zero, ' if self.BOARD in P.COMMAND_TYPE else ''
+        motors = f'{self.OUTPUTS_OFF}, ' if self.BOARD in P.COMMAND_TYPE else ''
         self.get_logger().error(f'{P.BOARD_NAMES[self.BOARD]} on {self.p("port")} lost ({reason}); '
                                 f'{motors}reconnecting')
         self.on_link_lost()
@@ -300,7 +303,7 @@ class BoardDriver(LifecycleNode):
         if not self.active:
             return OK, f'inactive: {P.BOARD_NAMES[self.BOARD]} connected, not streaming'
         if self.link.lost_reason or not self.link.connected:
-            motors = 'motors commanded to zero, ' if self.BOARD in P.COMMAND_TYPE else ''
+            motors = f'{self.OUTPUTS_OFF_STATUS}, ' if self.BOARD in P.COMMAND_TYPE else ''
             last = self.link.last_reconnect_error
             return ERROR, (f'port {self.link.port} lost ({self.link.lost_reason or "closed"}): {motors}'
                            f'reconnecting with backoff' + (f' (last attempt: {last.rstrip(".")})' if last else ''))
