@@ -17,10 +17,10 @@ from wmm_control.testing.graph import wait_until  # noqa: E402
 pytestmark = pytest.mark.graph
 
 
-def _set(probe, graph, name, value):
+def _set(probe, graph, name, value, node='board_emulators'):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    client = probe.node.create_client(SetParameters, '/board_emulators/set_parameters')
+    client = probe.node.create_client(SetParameters, f'/{node}/set_parameters')
     wait_until(client.service_is_ready, 20, probe.spin, 'set_parameters', on_timeout=graph.report)
     if isinstance(value, str):
         pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
@@ -34,7 +34,7 @@ def _set(probe, graph, name, value):
             return fut.result().results[0]
         except TimeoutError:
             client.remove_pending_request(fut)
-    raise TimeoutError('no reply from /board_emulators/set_parameters\n' + graph.report())
+    raise TimeoutError(f'no reply from /{node}/set_parameters\n' + graph.report())
 
 
 def test_node_serves_boards_and_injects_faults(ros_graph, ros_node, tmp_path):
@@ -68,4 +68,44 @@ def test_node_serves_boards_and_injects_faults(ros_graph, ros_node, tmp_path):
     wait_until(lambda: crc_rejections() >= 5, 20, ros_node.spin, 'CRC errors in the driver diagnostics',
                on_timeout=ros_graph.report)
     assert all(m.valid and math.isfinite(m.e3) for m in errs)
+    ros_graph.assert_alive()
+
+
+def test_node_hosts_only_the_weld_board_for_the_weld_driver_and_injects_its_faults(ros_graph, ros_node, tmp_path):
+    """What make sim --hil runs (wmm_sim.graph): board_emulators with boards=[weld] and the real
+    weld_driver on its pty; the power-source faults by parameter, seen on /wmm/weld/state."""
+    from wmm_msgs.msg import WeldCommand, WeldState
+    path = str(tmp_path / 'weld')
+    ros_graph.start('wmm_sim', 'board_emulators', name='board_emulators',
+                    params={'boards': ['weld'], 'weld_path': path, 'touch_path': str(tmp_path / 'touch'),
+                            'weld_ignition_delay_s': 0.05})
+    wait_until(lambda: os.path.islink(path), 20, ros_node.spin, 'weld pty symlink', on_timeout=ros_graph.report)
+    assert not os.path.exists(str(tmp_path / 'touch'))          # not in boards: not emulated
+    states = ros_node.collect(topics.WELD_STATE, WeldState)
+    pub = ros_node.node.create_publisher(WeldCommand, topics.WELD_COMMAND, topics.QOS_DEPTH)
+    ros_graph.start('wmm_drivers', 'weld_driver', name=topics.WELD_DRIVER,
+                    params={'port': path, 'autostart': True, 'diagnostics_period_s': 0.2})
+    ros_node.wait_for_messages(topics.WELD_STATE, 3, graph=ros_graph)
+
+    def stream(gas, arc, pred, what):
+        def ok():
+            m = WeldCommand()
+            m.gas_on, m.arc_on = gas, arc
+            pub.publish(m)
+            return pred()
+        wait_until(ok, 15, ros_node.spin, what, on_timeout=ros_graph.report)
+
+    refused = _set(ros_node, ros_graph, 'inject', 'touch:no_ignition')
+    assert not refused.successful                                 # a weld fault, not a touch one
+    assert _set(ros_node, ros_graph, 'inject', 'weld:no_ignition').successful
+    stream(True, False, lambda: states[-1].gas_on, 'gas on')
+    stream(True, True, lambda: sum(1 for m in states if m.arc_on) > 30, 'contactor closed for 30 samples')
+    assert not any(m.arc_established for m in states)             # the strike failed
+    stream(True, False, lambda: not states[-1].arc_on, 'contactor open')
+    stream(True, True, lambda: states[-1].arc_established, 'the next strike ignites')
+    assert states[-1].current > 100.0
+    assert _set(ros_node, ros_graph, 'inject', 'weld:arc_drop').successful
+    stream(True, True, lambda: states[-1].board_fault and not states[-1].arc_established, 'arc lost, board fault')
+    assert _set(ros_node, ros_graph, 'inject', 'weld:vanish:1.0').successful
+    stream(True, True, lambda: 'port lost' in states[-1].reason, 'reconnected, held off until re-armed')
     ros_graph.assert_alive()

@@ -34,7 +34,7 @@ def test_every_contract_topic_has_its_publisher(opts):
     specs = G.sim_graph(opts)
     assert G.check_graph(specs) == []
     published = G.graph_topics(specs)
-    expected = {t.name for t in topics.TOPICS if t.name != topics.ESTOP}
+    expected = {t.name for t in topics.TOPICS if t.name not in G.EXTERNAL_INPUTS}
     assert set(published) == expected
     names = [s.name for s in specs]
     assert names[:3] == [topics.SIM, topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER]
@@ -46,7 +46,9 @@ def test_every_contract_topic_has_its_publisher(opts):
     if opts.hil:
         drivers = {s.name: s for s in specs if s.package == 'wmm_drivers'}
         assert set(drivers) == {topics.TOUCH_SENSOR_DRIVER, topics.JOINT_SENSOR_DRIVER, topics.BASE_DRIVER,
-                                topics.ARM_DRIVER}
+                                topics.ARM_DRIVER, topics.WELD_DRIVER}
+        (emu,) = [s for s in specs if s.executable == 'board_emulators']     # hosts the weld board only
+        assert emu.parameters == {'boards': ['weld'], 'weld_path': G.hil_paths(opts.hil_dir)['weld']}
         assert {d.parameters['port'] for d in drivers.values()} == set(G.hil_paths(opts.hil_dir).values())
         r_r = drivers[topics.TOUCH_SENSOR_DRIVER].parameters['calibration.roller_radius']
         assert r_r == pytest.approx({'table2': 0.015455, 'text': 0.023182}[opts.ic], abs=1e-5)

@@ -90,3 +90,29 @@ def test_bad_config_names_the_field(kw):
 def test_unknown_fault_is_refused():
     with pytest.raises(ValueError, match='unknown power-source fault'):
         PowerSource().inject('meltdown', 0.0)
+
+
+def test_the_sims_weld_board_obeys_the_gate_and_reads_through_the_drivers_conversion():
+    from wmm_drivers import conversions as C
+    from wmm_sim.power_source import parse_fault
+    from wmm_sim.sim_core import WeldIO
+    io = WeldIO(CFG, timeout_s=0.5)
+    r = io.sample(wall=0.0, t=0.0)
+    assert not (r.gas_on or r.arc_on) and r.valid and not io.blocked
+    io.command(True, False, wall=0.0, t=1.0)
+    io.command(True, True, wall=0.1, t=1.1)
+    r = io.sample(wall=0.2, t=1.25)
+    assert r.arc_established and r.current == pytest.approx(150.0, abs=C.WeldCalibration().current_gain)
+    assert r.voltage == pytest.approx(21.0, abs=C.WeldCalibration().voltage_gain)
+    r = io.sample(wall=0.7, t=1.3)                          # 0.6 s (wall) without a command: stale
+    assert not (r.gas_on or r.arc_on or r.arc_established) and io.blocked and 'no weld command' in io.reason
+    io.command(True, False, wall=0.8, t=1.4)                # re-arm
+    io.command(True, True, wall=0.9, t=1.5)
+    io.estop(True, wall=0.95, t=1.55)
+    r = io.sample(wall=0.95, t=1.7)
+    assert not r.arc_on and not r.gas_on and io.blocked and io.reason == 'e-stop active'
+    assert parse_fault('no_ignition:2') == ('no_ignition', 2, 0.0)
+    assert parse_fault('arc_drop:1.5') == ('arc_drop', 1, 1.5)
+    for bad in ('meteor', 'arc_drop:x', 'arc_drop:-1', 'no_ignition:1:2'):
+        with pytest.raises(ValueError):
+            parse_fault(bad)

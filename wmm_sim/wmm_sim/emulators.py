@@ -634,18 +634,7 @@ class WeldBoardEmulator(BoardEmulator):
     def _make_sample(self, kind, seq, time_us):
         st = self.power.state(self.clock())
         ci, vi = C.adc_from_weld(st.current, st.voltage, self.cal)
-        return P.WeldSample(seq, time_us, self._outputs, weld_inputs(st), ci, vi, self.cal.adc_max,
-                            self._last_cmd_seq & 0xFFFFFFFF, weld_flags(st, self._watchdog_tripped))
+        _, inputs, flags = PS.board_bits(st, self._watchdog_tripped)
+        return P.WeldSample(seq, time_us, self._outputs, inputs, ci, vi, self.cal.adc_max,
+                            self._last_cmd_seq & 0xFFFFFFFF, flags)
 
-
-def weld_inputs(st: PS.PowerSourceState) -> int:
-    """The weld board's input bits for a power-source state (the emulator and the sim)."""
-    return (P.WELD_ARC_ESTABLISHED if st.arc_established else 0) | (P.WELD_GAS_FLOW if st.gas_flow else 0)
-
-
-def weld_flags(st: PS.PowerSourceState, watchdog: bool) -> int:
-    return (P.FLAG_WATCHDOG if watchdog else 0) | (P.FLAG_FAULT if st.arc_lost else 0)
-
-
-def weld_outputs_bits(st: PS.PowerSourceState) -> int:
-    return (P.WELD_GAS if st.gas_on else 0) | (P.WELD_ARC if st.arc_on else 0)

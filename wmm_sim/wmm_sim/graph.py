@@ -9,7 +9,11 @@ same list into launch_ros actions. Nodes:
 - ``recorder`` (wmm_sim, node ``wmm_recorder``) when a bag directory is given;
 - ``--hil``: the sim drives the board emulators on pseudo-terminals (``wmm_sim.emulators``, embedded:
   they need the plant's state every period) and the four drivers of ``wmm_drivers`` talk to them and
-  publish the sensor topics instead of the sim; always real time.
+  publish the sensor topics instead of the sim; the weld board (it needs no plant state) is emulated
+  by the ``board_emulators`` node and the real ``weld_driver`` publishes the weld state; always real time.
+
+The weld supervisor (``/wmm/weld/command``'s publisher) is not part of these graphs yet: the command
+topic is an external input like the operator's e-stop (:data:`EXTERNAL_INPUTS`).
 
 The publish/subscribe tables below (:data:`PUBLISHES`, :func:`subscriptions`) are what the sim waits
 for before t_0 (so no message of the run is lost to discovery) and what the graph tests check against
@@ -27,10 +31,14 @@ from wmm_sim.scenario import Scenario
 PACKAGE = 'wmm_sim'
 SIM_SENSOR_TOPICS = (T.TOUCH_SENSOR_RAW, T.TRACKING_ERROR, T.JOINT_STATES, T.WHEEL_ENCODERS, T.ODOM)
 SIM_ONLY_TOPICS = (T.CLOCK, T.SIM_GROUND_TRUTH, T.SIM_TRUE_TRACKING_ERROR, T.SIM_MARKERS)
+# contract topics whose publisher may be outside the graph (the operator's e-stop; the weld command
+# until the weld supervisor joins the graph): not having one is not a problem of the graph
+EXTERNAL_INPUTS = (T.ESTOP, T.WELD_COMMAND)
+BOARD_EMULATORS = 'board_emulators'
 
 # executable -> topics it publishes (every node also publishes /diagnostics)
 PUBLISHES: Dict[str, Tuple[str, ...]] = {
-    'sim': SIM_SENSOR_TOPICS + SIM_ONLY_TOPICS + (T.DIAGNOSTICS,),
+    'sim': SIM_SENSOR_TOPICS + SIM_ONLY_TOPICS + (T.WELD_STATE, T.DIAGNOSTICS),
     'sim_hil': SIM_ONLY_TOPICS + (T.DIAGNOSTICS,),
     T.MANIPULATOR_CONTROLLER: (T.ARM_JOINT_VELOCITY_CMD, T.DIAGNOSTICS),
     T.PLATFORM_CONTROLLER: (T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION, T.PLATFORM_ERROR, T.DIAGNOSTICS),
@@ -39,16 +47,19 @@ PUBLISHES: Dict[str, Tuple[str, ...]] = {
     T.JOINT_SENSOR_DRIVER: (T.JOINT_STATES, T.DIAGNOSTICS),
     T.BASE_DRIVER: (T.WHEEL_ENCODERS, T.ODOM, T.DIAGNOSTICS),
     T.ARM_DRIVER: (T.DIAGNOSTICS,),
+    T.WELD_DRIVER: (T.WELD_STATE, T.DIAGNOSTICS),
+    BOARD_EMULATORS: (T.DIAGNOSTICS,),
 }
 # executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
 SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
     T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP),
     T.PLATFORM_CONTROLLER: (T.JOINT_STATES, T.WHEEL_ENCODERS, T.TRACKING_ERROR, T.ARM_JOINT_VELOCITY_CMD,
                             T.ESTOP),
-    'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),
+    'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.WELD_COMMAND, T.ESTOP),   # weld: not in the step
     'sim_hil': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),   # latency statistics only
     T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
     T.ARM_DRIVER: (T.ARM_JOINT_VELOCITY_CMD,),
+    T.WELD_DRIVER: (T.WELD_COMMAND, T.ESTOP),
 }
 SERIES_SUBSCRIPTIONS = (T.PLATFORM_ERROR, T.PLATFORM_MOTION)   # the sim's, when it records the series
 # the recorder's default topic list (wmm_sim.nodes.recorder.DEFAULT_TOPICS; a test keeps them equal)
@@ -92,7 +103,7 @@ class SimOptions:
 def hil_paths(hil_dir: str) -> Dict[str, str]:
     """Pty symlink of each emulated board interface (the drivers' ``port`` parameters)."""
     return {'touch': f'{hil_dir}/touch', 'arm_joints': f'{hil_dir}/arm_joints',
-            'arm_motors': f'{hil_dir}/arm_motors', 'base': f'{hil_dir}/base'}
+            'arm_motors': f'{hil_dir}/arm_motors', 'base': f'{hil_dir}/base', 'weld': f'{hil_dir}/weld'}
 
 
 def _role(spec: NodeSpec) -> str:
@@ -146,7 +157,7 @@ def _driver_specs(o: SimOptions) -> List[NodeSpec]:
     from wmm_drivers.robot_graph import driver_specs
     ports = hil_paths(o.hil_dir)
     port_of = {T.TOUCH_SENSOR_DRIVER: ports['touch'], T.JOINT_SENSOR_DRIVER: ports['arm_joints'],
-               T.BASE_DRIVER: ports['base'], T.ARM_DRIVER: ports['arm_motors']}
+               T.BASE_DRIVER: ports['base'], T.ARM_DRIVER: ports['arm_motors'], T.WELD_DRIVER: ports['weld']}
     from wmm_sim.scenario import Scenario
     from wmm_sim.sensors import touch_calibration
     # the touch driver is calibrated for the scenario's roller radius (Eq. 48), as the sim's sensor is
@@ -173,6 +184,9 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
     graph: List[NodeSpec] = [sim, *_controller_specs(o)]
     if o.hil:
         graph += _driver_specs(o)
+        # the weld board needs no plant state: the standalone emulator node hosts it (only it)
+        graph.append(NodeSpec(PACKAGE, 'board_emulators', BOARD_EMULATORS,
+                              parameters={'boards': ['weld'], 'weld_path': hil_paths(o.hil_dir)['weld']}))
     if o.bag_dir:
         graph.append(NodeSpec(PACKAGE, 'recorder', T.RECORDER, parameters={'output': str(o.bag_dir)},
                               required=False))
@@ -215,9 +229,9 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
         for t in publications(s):
             published.setdefault(t, []).append(s.name)
     for topic in T.TOPICS:
-        if topic.name == T.ESTOP:
-            continue
         who = published.get(topic.name, [])
+        if not who and topic.name in EXTERNAL_INPUTS:
+            continue
         if not who:
             problems.append(f'{topic.name} has no publisher in the graph (contract: {topic.publisher})')
         elif topic.name != T.DIAGNOSTICS:
@@ -227,10 +241,10 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
                 problems.append(f'{topic.name} is published by {who[0]}, contract says {topic.publisher}')
     for s in graph:
         for t in subscriptions(s, graph):
-            if t in T.TOPIC_BY_NAME and t != T.ESTOP and t not in published:
+            if t in T.TOPIC_BY_NAME and t not in EXTERNAL_INPUTS and t not in published:
                 problems.append(f'{s.name} subscribes to {t}, which nothing in the graph publishes')
     return problems
 
 
 __all__ = ['SimOptions', 'sim_graph', 'graph_topics', 'check_graph', 'publications', 'subscriptions',
-           'hil_paths', 'PUBLISHES', 'SUBSCRIBES']
+           'hil_paths', 'PUBLISHES', 'SUBSCRIBES', 'EXTERNAL_INPUTS']

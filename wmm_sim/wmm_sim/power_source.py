@@ -130,4 +130,30 @@ class PowerSource:
         return PowerSourceState(gas_on, gas_flow, arc_on, established, current, voltage, lost, max(0.0, burned))
 
 
-__all__ = ['PowerSource', 'PowerSourceConfig', 'PowerSourceState', 'FAULTS']
+def board_bits(st: PowerSourceState, watchdog: bool = False):
+    """(outputs, inputs, flags) bits of a ``protocol.WeldSample`` for a power-source state (the weld
+    board emulator and the sim build their samples with this)."""
+    from wmm_drivers import protocol as P
+    outputs = (P.WELD_GAS if st.gas_on else 0) | (P.WELD_ARC if st.arc_on else 0)
+    inputs = (P.WELD_ARC_ESTABLISHED if st.arc_established else 0) | (P.WELD_GAS_FLOW if st.gas_flow else 0)
+    flags = (P.FLAG_WATCHDOG if watchdog else 0) | (P.FLAG_FAULT if st.arc_lost else 0)
+    return outputs, inputs, flags
+
+
+def parse_fault(text: str):
+    """'no_ignition[:count]' | 'arc_drop[:after_s]' -> (fault, count, after); ValueError with the reason."""
+    parts = text.strip().split(':')
+    if len(parts) not in (1, 2) or parts[0] not in FAULTS:
+        raise ValueError(f"weld fault must be 'no_ignition[:count]' or 'arc_drop[:after_s]', got {text!r}")
+    try:
+        value = float(parts[1]) if len(parts) == 2 else None
+    except ValueError:
+        raise ValueError(f'weld fault amount must be a number, got {parts[1]!r}') from None
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise ValueError(f'weld fault amount must be >= 0, got {value!r}')
+    if parts[0] == 'no_ignition':
+        return 'no_ignition', max(1, int(value or 1)), 0.0
+    return 'arc_drop', 1, value or 0.0
+
+
+__all__ = ['PowerSource', 'PowerSourceConfig', 'PowerSourceState', 'FAULTS', 'board_bits', 'parse_fault']

@@ -29,6 +29,7 @@ from wmm_control.errors import platform_error
 from wmm_drivers import conversions as conv
 
 from .closed_loop import build_plant, build_sensors
+from .power_source import PowerSource, PowerSourceConfig, board_bits
 from .scenario import Scenario
 from .seams import make_seam
 from .sensors import SensorFrame
@@ -219,6 +220,52 @@ class SimCore:
         return out
 
 
+class WeldIO:
+    """The weld board of the non-HIL sim, ROS-free: the weld driver's policy and conversions around the
+    power-source model, so the sim publishes what weld_driver would from the same power source.
+
+    ``/wmm/weld/command`` and ``/wmm/estop`` go through ``conversions.WeldCommandGate`` (as in the
+    driver: its staleness on the caller's ``wall`` clock); the gated relays drive
+    :class:`~wmm_sim.power_source.PowerSource` on sim time; :meth:`sample` reads the model as the board
+    would (ADC counts, input/flag bits) and converts it with ``conversions.weld_reading_from_sample``.
+    Everything is evaluated lazily from switching instants: a step that publishes nothing costs nothing.
+    """
+
+    def __init__(self, config: Optional[PowerSourceConfig] = None, cal: Optional[conv.WeldCalibration] = None,
+                 timeout_s: float = 0.5):
+        self.power = PowerSource(config)
+        self.cal = cal or conv.WeldCalibration()
+        self.gate = conv.WeldCommandGate(timeout_s)
+        self.reason = 'no weld command yet'
+
+    def _drive(self, wall: float, t: float) -> None:
+        out = self.gate.outputs(wall)
+        self.reason = out.reason
+        self.power.set_outputs(out.gas_on, out.arc_on, t)
+
+    def command(self, gas_on: bool, arc_on: bool, wall: float, t: float) -> None:
+        self.gate.command(gas_on, arc_on, wall)
+        self._drive(wall, t)
+
+    def estop(self, active: bool, wall: float, t: float) -> None:
+        self.gate.set_estop(active)
+        self._drive(wall, t)
+
+    def inject(self, fault: str, t: float, count: int = 1, after: float = 0.0) -> None:
+        self.power.inject(fault, t, count=count, after=after)
+
+    def sample(self, wall: float, t: float) -> conv.WeldReading:
+        self._drive(wall, t)
+        st = self.power.state(t)
+        outputs, inputs, flags = board_bits(st)
+        ci, vi = conv.adc_from_weld(st.current, st.voltage, self.cal)
+        return conv.weld_reading_from_sample(outputs, inputs, ci, vi, self.cal.adc_max, flags, self.cal)
+
+    @property
+    def blocked(self) -> bool:
+        return bool(self.reason) and self.reason != 'no weld command yet' or self.gate.estop
+
+
 def command_from_messages(arm, base) -> Command:
     """:class:`Command` from a ``JointVelocityCommand`` and a ``WheelTorqueCommand`` (duck-typed:
     ROS-free tests pass simple objects)."""
@@ -245,5 +292,5 @@ def load_series(path) -> Dict[str, np.ndarray]:
     return out
 
 
-__all__ = ['SimCore', 'Sample', 'Command', 'command_from_messages', 'stamp_ns', 'save_series', 'load_series',
+__all__ = ['SimCore', 'Sample', 'Command', 'WeldIO', 'command_from_messages', 'stamp_ns', 'save_series', 'load_series',
            'NS']

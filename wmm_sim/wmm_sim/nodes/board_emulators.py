@@ -1,15 +1,18 @@
 """board_emulators: the WMM boards on pseudo-terminals, for the drivers to talk to (``make sim --hil``).
 
-Starts the touch-sensor, arm (two interfaces) and base board emulators of ``wmm_sim.emulators``, each
-advertised through a symlink path (parameters ``*_path``; '' disables a board), and publishes their
-state on /diagnostics. Standalone device models: the arm integrates its applied joint rates, the base
+Starts the touch-sensor, arm (two interfaces), base and weld board emulators of ``wmm_sim.emulators``,
+each advertised through a symlink path (parameters ``*_path``; '' disables a board; ``boards`` lists
+the ones to run, e.g. ``['weld']`` for ``make sim --hil``), and publishes their state on /diagnostics.
+The weld board's power source is ``wmm_sim.power_source`` (parameters ``weld_*``). Standalone device models: the arm integrates its applied joint rates, the base
 turns its wheels at ``base_wheel_speed``; the touch sensor reads ``touch_e2``/``touch_e3`` in contact.
 A physics sim that wants to drive the boards embeds the emulators (Python API) instead.
 
 Fault injection on command (no ros2 CLI needed: any parameter client works)::
 
-    inject := '<board>:<fault>[:<count or seconds>]'   board: touch|arm_joints|arm_motors|base
-    faults: garbage, bad_crc, truncated (count), stall, vanish (seconds)
+    inject := '<board>:<fault>[:<count or seconds>]'   board: touch|arm_joints|arm_motors|base|weld
+    faults: garbage, bad_crc, truncated (count), stall, vanish (seconds);
+    weld only: no_ignition (count: the next strikes fail), arc_drop (seconds: the burning arc goes out now,
+    or the next one that long after it is established)
 """
 from __future__ import annotations
 
@@ -26,7 +29,7 @@ from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
 from wmm_sim import emulators as E
 
-BOARDS = ('touch', 'arm_joints', 'arm_motors', 'base')
+BOARDS = ('touch', 'arm_joints', 'arm_motors', 'base', 'weld')
 
 
 def parse_fault(text: str):
@@ -37,10 +40,14 @@ def parse_fault(text: str):
     board, fault = parts[0], parts[1]
     if board not in BOARDS:
         raise ValueError(f'unknown board {board!r}; boards: {", ".join(BOARDS)}')
-    if fault not in E.FAULTS:
-        raise ValueError(f'unknown fault {fault!r}; faults: {", ".join(E.FAULTS)}')
-    value = float(parts[2]) if len(parts) == 3 else 1.0
-    if not (math.isfinite(value) and value > 0):
+    known = E.WeldBoardEmulator.FAULTS if board == 'weld' else E.FAULTS
+    if fault not in known:
+        raise ValueError(f'unknown fault {fault!r} for the {board} board; faults: {", ".join(known)}')
+    try:
+        value = float(parts[2]) if len(parts) == 3 else (0.0 if fault == 'arc_drop' else 1.0)
+    except ValueError:
+        raise ValueError(f'fault amount must be a number, got {parts[2]!r}') from None
+    if not (math.isfinite(value) and (value > 0 or (fault == 'arc_drop' and value == 0))):
         raise ValueError(f'fault amount must be > 0, got {value!r}')
     return board, fault, value
 
@@ -56,6 +63,10 @@ class BoardEmulatorsNode(Node):
         self.declare_parameter('arm_joints_path', '/tmp/wmm/arm_joints', ParameterDescriptor(description='symlink of the arm joint-encoder interface'))
         self.declare_parameter('arm_motors_path', '/tmp/wmm/arm_motors', ParameterDescriptor(description='symlink of the arm motor interface'))
         self.declare_parameter('base_path', '/tmp/wmm/base', ParameterDescriptor(description='symlink of the base board'))
+        self.declare_parameter('weld_path', '/tmp/wmm/weld', ParameterDescriptor(description='symlink of the weld board'))
+        from rcl_interfaces.msg import ParameterType
+        self.declare_parameter('boards', list(BOARDS), ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, description='boards to emulate: ' + ', '.join(BOARDS)))
         self.declare_parameter('baud', 115200, ParameterDescriptor(description='baud rate the boards expect'))
         dbl('rate_hz', 100.0, 'sample rate of every board [Hz]', 1.0, 2000.0)
         dbl('watchdog_s', 0.2, 'motor watchdog timeout [s]', 0.01, 10.0)
@@ -64,29 +75,46 @@ class BoardEmulatorsNode(Node):
         dbl('touch_e3', 0.0, 'standalone touch sensor: heading error e3 [rad]', -0.8, 0.8)
         dbl('adc_noise_counts', 0.0, 'Gaussian ADC noise [counts]', 0.0, 100.0)
         dbl('base_wheel_speed', 0.3, 'standalone base: both wheels turn at this speed [rad/s]', -20.0, 20.0)
+        from wmm_sim.power_source import PowerSourceConfig
+        ps = PowerSourceConfig()
+        dbl('weld_ignition_delay_s', ps.ignition_delay_s, 'power source: contactor closed -> arc established [s]',
+            0.0, 5.0)
+        dbl('weld_current_a', ps.current_a, 'power source: weld current while the arc burns [A]', 0.0, 500.0)
+        dbl('weld_voltage_v', ps.voltage_v, 'power source: arc voltage while the arc burns [V]', 0.0, 80.0)
         self.declare_parameter('inject', '', ParameterDescriptor(
             description="fault '<board>:<fault>[:<count|seconds>]', e.g. 'base:vanish:2.0'"))
 
         g = lambda n: self.get_parameter(n).value
+        wanted = [str(b) for b in g('boards')]
+        unknown = [b for b in wanted if b not in BOARDS]
+        if unknown:
+            raise ValueError(f'boards {unknown} unknown; boards: {", ".join(BOARDS)}')
+        on = lambda board: board in wanted and bool(g(f'{board}_path'))
         common = dict(rate_hz=g('rate_hz'), baud=g('baud'), watchdog_s=g('watchdog_s'))
         self.emulators: Dict[str, E.BoardEmulator] = {}
         self.ifaces: Dict[str, P.BoardKind] = {}
-        if g('touch_path'):
+        if on('touch'):
             cal = C.TouchSensorCalibration(roller_radius=g('roller_radius'))
             touch = E.TouchBoardEmulator(g('touch_path'), cal=cal, noise_counts=g('adc_noise_counts'), **common)
             touch.set_tracking_error(g('touch_e2'), g('touch_e3'))
             self.emulators['touch'] = touch
             self.ifaces['touch'] = P.BoardKind.TOUCH
-        if g('arm_joints_path') or g('arm_motors_path'):
-            arm = E.ArmBoardEmulator(g('arm_joints_path') or None, g('arm_motors_path') or None,
+        if on('arm_joints') or on('arm_motors'):
+            arm = E.ArmBoardEmulator(g('arm_joints_path') if on('arm_joints') else None,
+                                     g('arm_motors_path') if on('arm_motors') else None,
                                      integrate=True, **common)
             self.emulators['arm_joints'] = self.emulators['arm_motors'] = arm
             self.ifaces['arm_joints'], self.ifaces['arm_motors'] = P.BoardKind.ARM_JOINTS, P.BoardKind.ARM_MOTORS
-        if g('base_path'):
+        if on('base'):
             base = E.BaseBoardEmulator(g('base_path'), integrate=True, **common)
             base.set_sensor_state(right_speed=g('base_wheel_speed'), left_speed=g('base_wheel_speed'))
             self.emulators['base'] = base
             self.ifaces['base'] = P.BoardKind.BASE
+        if on('weld'):
+            power = PowerSourceConfig(ignition_delay_s=g('weld_ignition_delay_s'), current_a=g('weld_current_a'),
+                                      voltage_v=g('weld_voltage_v'))
+            self.emulators['weld'] = E.WeldBoardEmulator(g('weld_path'), power=power, **common)
+            self.ifaces['weld'] = P.BoardKind.WELD
         for emu in set(self.emulators.values()):
             emu.start()
             for name, path in emu.paths().items():
@@ -124,6 +152,10 @@ class BoardEmulatorsNode(Node):
                       'frames_rejected': str(sum(emu.rejected().values()))}
             if hasattr(emu, 'last_command'):
                 values['applied'] = ' '.join(f'{v:.4f}' for v in emu.last_command())
+            if isinstance(emu, E.WeldBoardEmulator):
+                st = emu.state()
+                values.update(gas_on=str(st.gas_on), arc_on=str(st.arc_on), arc_established=str(st.arc_established),
+                              current_a=f'{st.current:.1f}', voltage_v=f'{st.voltage:.2f}', arc_lost=str(st.arc_lost))
             level = DiagnosticStatus.WARN if emu.vanished else DiagnosticStatus.OK
             arr.status.append(DiagnosticStatus(level=level, name=f'board_emulators: {board}',
                                                message='vanished (fault)' if emu.vanished else 'up',
@@ -139,7 +171,13 @@ class BoardEmulatorsNode(Node):
 def main(args=None):
     from rclpy.executors import ExternalShutdownException
     rclpy.init(args=args)
-    node = BoardEmulatorsNode()
+    try:
+        node = BoardEmulatorsNode()
+    except ValueError as exc:
+        import sys
+        print(f'board_emulators: {exc}', file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        raise SystemExit(2)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -7,6 +7,14 @@ readings), plus simulation-only ground truth (``SIM_GROUND_TRUTH``, ``SIM_TRUE_T
 ``SIM_MARKERS`` at 2 Hz sim time), ``CLOCK`` and ``DIAGNOSTICS``; it subscribes to the two commands
 ``ARM_JOINT_VELOCITY_CMD`` and ``BASE_WHEEL_TORQUE_CMD``.
 
+The welding power source (not HIL): ``WELD_COMMAND`` and ``ESTOP`` drive
+:class:`wmm_sim.sim_core.WeldIO` (the weld driver's gate and conversions around the power-source
+model of ``wmm_sim.power_source``), and ``WELD_STATE`` is published stamped t_k while subscribed. Both
+are outside the lockstep step: their callbacks run on the executor between steps, the step waits for
+neither, and a step with no weld-state subscriber builds nothing. Fault injection at run time:
+parameter ``weld_inject`` = ``'no_ignition[:count]'`` | ``'arc_drop[:after_s]'``. With ``hil`` the
+weld board is emulated by the ``board_emulators`` node and the real ``weld_driver`` does all this.
+
 Modes (parameter ``mode``):
 - ``lockstep`` (default; doc/ARCHITECTURE.md "Lockstep protocol"): publish /clock = t_k and the sensor
   set stamped t_k, wait for BOTH commands stamped t_k, integrate one control period, repeat. Event
@@ -51,15 +59,16 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
-from wmm_msgs.msg import (JointVelocityCommand, PlatformError, TouchSensorRaw, TrackingError, WheelEncoders,
-                          WheelTorqueCommand)
+from std_msgs.msg import Bool
+from wmm_msgs.msg import (JointVelocityCommand, PlatformError, TouchSensorRaw, TrackingError, WeldCommand, WeldState,
+                          WheelEncoders, WheelTorqueCommand)
 from geometry_msgs.msg import TwistStamped
 
 from wmm_control import topics
 from wmm_control.nodes.common import shutdown_in_progress
 from wmm_control.nodes.direct_wait import DirectWait
 from wmm_control.nodes.listeners import listened
-from wmm_sim.sim_core import NS, Command, SimCore, command_from_messages, save_series
+from wmm_sim.sim_core import NS, Command, SimCore, WeldIO, command_from_messages, save_series
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 MODES = ('lockstep', 'realtime')
@@ -171,6 +180,17 @@ class SimNode(Node):
             self._step_subs += [sub(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100),
                                 sub(TwistStamped, topics.PLATFORM_MOTION, self._on_platform_motion, 100)]
         self._step_wait = None
+        # the weld board (not part of the lockstep step: executor callbacks, published while subscribed)
+        self.weld: Optional[WeldIO] = None
+        self._weld_pub = None
+        if not self.hil:
+            self.weld = WeldIO(timeout_s=float(p('weld_command_timeout_s')))
+            self._weld_pub = pub(WeldState, topics.WELD_STATE, q)
+            self._publishers_all.append(self._weld_pub)
+            sub(WeldCommand, topics.WELD_COMMAND, self._on_weld_command, q)
+            sub(Bool, topics.ESTOP, self._on_estop, q)
+            self._m_weld = WeldState()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._init_messages()
 
         # run state
@@ -253,6 +273,26 @@ class SimNode(Node):
         d('series_path', '', "write the run's series (.npz) here at the end ('' = do not record)")
         d('stats_path', '', "write the run statistics (JSON) here at the end ('' = none)")
         d('exit_on_done', True, 'exit (code 0) when the weld duration is reached; false: stay up idle')
+        d('weld_command_timeout_s', 0.5, 'no /wmm/weld/command for this long (wall) -> arc and gas off, as the '
+          "weld driver's command_timeout_s [s]", (0.02, 10.0))
+        d('weld_inject', '', "power-source fault now: 'no_ignition[:count]' (the next strikes fail) | "
+          "'arc_drop[:after_s]' (the burning arc goes out, or the next one after_s after ignition)", read_only=False)
+
+    def _on_set_parameters(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        from wmm_sim.power_source import parse_fault
+        for prm in params:
+            if prm.name == 'weld_inject' and prm.value:
+                if self.weld is None:
+                    return SetParametersResult(successful=False, reason='hil: inject weld faults into the '
+                                               "board_emulators node ('weld:no_ignition')")
+                try:
+                    fault, count, after = parse_fault(prm.value)
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                self.weld.inject(fault, self.core.t_ns / NS, count=count, after=after)
+                self.get_logger().warn(f'power-source fault injected: {prm.value}')
+        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ hil
     def _start_boards(self, hil_dir: str) -> dict:
@@ -467,6 +507,8 @@ class SimNode(Node):
             self._true_err_pub.publish(te)
         if s.k % self.marker_every == 0 and listened(self._marker_pub):
             self._publish_markers(s, stamp)
+        if self._weld_pub is not None and listened(self._weld_pub):
+            self._publish_weld(s, stamp)
 
     def _publish_markers(self, s, stamp) -> None:
         seam, ref, robot, torch = self._m_markers.markers
@@ -554,6 +596,26 @@ class SimNode(Node):
             self._stalled = False
             self._set_status(OK, 'lockstep: running (stall over)')
         self._advance(command_from_messages(self._arm, self._base))
+
+    def _on_weld_command(self, m: WeldCommand) -> None:
+        self.weld.command(bool(m.gas_on), bool(m.arc_on), time.monotonic(), self.core.t_ns / NS)
+
+    def _on_estop(self, m: Bool) -> None:
+        self.weld.estop(bool(m.data), time.monotonic(), self.core.t_ns / NS)
+
+    def _publish_weld(self, s, stamp) -> None:
+        """WeldState of t_k: the power source read as the weld board would, converted as weld_driver does."""
+        r = self.weld.sample(time.monotonic(), s.t_ns / NS)
+        m = self._m_weld
+        m.header.stamp = stamp
+        m.sequence = s.k & 0xFFFFFFFF
+        m.device_time_us = (s.t_ns // 1000) & 0xFFFFFFFF
+        m.gas_on, m.arc_on, m.arc_established, m.gas_flow = r.gas_on, r.arc_on, r.arc_established, r.gas_flow
+        m.current, m.voltage = float(r.current), float(r.voltage)
+        m.valid, m.board_fault, m.watchdog = r.valid, r.board_fault, r.watchdog
+        m.command_blocked = self.weld.blocked
+        m.reason = self.weld.reason if m.command_blocked else r.reason
+        self._weld_pub.publish(m)
 
     def _on_platform_error(self, m: PlatformError) -> None:
         st = m.header.stamp
