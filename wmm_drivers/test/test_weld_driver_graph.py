@@ -4,7 +4,8 @@ The emulator runs as a thread in the test process (its device model says what th
 what the power source reads); the driver is its own process. Every "off" here is read on the board
 (its relays), and where it matters the zero is proven to come from the right layer: the driver's
 gate (stale command, e-stop, deactivate: the board's watchdog is made too long to be the cause) or
-the board itself (driver killed).
+the board itself (driver killed: a fault row in wmm_sim/test/test_fault_drivers.py, with the power
+source's faults and the vanished port, which use the :class:`Rig` of this file).
 """
 import signal
 
@@ -145,34 +146,6 @@ def test_deactivate_drops_arc_and_gas_and_activate_needs_a_re_arm(ros_graph, ros
     transition(Transition.TRANSITION_ACTIVATE)
     rig.stream_until(True, True, lambda: 're-arm' in rig.states[-1].reason if rig.states else False,
                      'blocked after activate until re-armed')
-    assert rig.emu.outputs() == (False, False)
-    rig.strike()
-    ros_graph.assert_alive()
-
-
-def test_a_killed_driver_is_caught_by_the_board_watchdog(ros_graph, ros_node, emulators, tmp_path):
-    rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=0.2, command_timeout_s=5.0)
-    rig.strike()
-    trips = rig.emu.watchdog_trips
-    rig.proc.signal(signal.SIGKILL)                    # the host goes silent mid-weld
-    wait_until(lambda: rig.emu.outputs() == (False, False), 10, ros_node.spin, "the board's watchdog opens both relays")
-    assert rig.emu.watchdog_trips == trips + 1
-    assert not rig.emu.state().arc_on and not rig.emu.state().gas_on
-
-
-def test_weld_board_port_vanishes_arc_and_gas_off_error_and_reconnect(ros_graph, ros_node, emulators, tmp_path):
-    rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=0.3, command_timeout_s=5.0)
-    rig.strike()
-    since = len(rig.diag.statuses)
-    rig.emu.inject('vanish', duration=1.5)
-    assert rig.emu.outputs() == (False, False)
-    st = rig.diag.wait(lambda s: s.level == ERR and 'lost' in s.message, 'ERROR naming the lost port', ros_graph,
-                       since=since)
-    assert 'arc and gas commanded off' in st.message
-    wait_until(lambda: not rig.emu.vanished, 10, ros_node.spin, 'port back')
-    # the stream resumes with the arc on: the driver does not re-strike by itself
-    rig.stream_until(True, True, lambda: 'port lost' in rig.states[-1].reason if rig.states else False,
-                     'blocked after the reconnect')
     assert rig.emu.outputs() == (False, False)
     rig.strike()
     ros_graph.assert_alive()

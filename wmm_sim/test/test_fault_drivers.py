@@ -4,7 +4,8 @@ The emulators run as threads in this process (their device-model API injects the
 what the motors were given); each driver is its own process. The drivers run on the wall clock (the
 robot has no sim time), so the 'zero' check here is on the board: the command the motors hold right
 after the fault, no wall-clock timing assertion. Rows: serial port vanishes and returns, garbage and
-corrupted frames, commands beyond the limits (clamped or refused), touch sensor lost contact.
+corrupted frames, commands beyond the limits (clamped or refused), touch sensor lost contact; the weld
+board: the arc fails to ignite, the arc drops mid-weld, its port vanishes, its driver is killed.
 """
 from __future__ import annotations
 
@@ -172,3 +173,83 @@ def test_touch_driver_lost_contact(ros_graph, ros_node, emulators, tmp_path):
     emu.set_tracking_error(0.006, math.radians(-15.0), contact=True)
     wait_until(lambda: errs[-1].valid, 10, ros_node.spin, 'valid again', on_timeout=ros_graph.report)
     F.check_processes(ros_graph)
+
+
+# --------------------------------------------------------------------------------------- weld board
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / 'wmm_drivers' / 'test'))
+from test_weld_driver_graph import Rig  # noqa: E402
+
+
+@pytest.mark.fault_matrix(fault='weld board: the arc fails to ignite (power source fault)',
+                          checked='contactor closed, no "arc established", 0 A at open-circuit voltage on '
+                                  '/wmm/weld/state for 30+ samples (>> ignition delay): the supervisor sees it; '
+                                  f'the next strike ignites; {INV}')
+def test_weld_arc_fails_to_ignite(ros_graph, ros_node, emulators, tmp_path):
+    rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=0.3, command_timeout_s=5.0)
+    rig.emu.inject('no_ignition', count=1)
+    rig.stream_until(True, False, lambda: rig.emu.outputs() == (True, False), 'gas on')
+    n = len(rig.states)
+    rig.stream_until(True, True, lambda: sum(1 for m in rig.states[n:] if m.arc_on) > 30, 'contactor closed')
+    on = [m for m in rig.states[n:] if m.arc_on]
+    assert not any(m.arc_established for m in on) and all(m.current == 0.0 and m.voltage > 50.0 for m in on)
+    rig.stream_until(True, False, lambda: not rig.states[-1].arc_on, 'contactor open')
+    rig.strike()
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.fault_matrix(fault='weld board: the arc drops mid-weld (power source fault)',
+                          checked='board: ErrorReport(ARC_LOST) + flags.FAULT, no re-strike by itself; '
+                                  '/wmm/weld/state board_fault with arc_established false and 0 A; ERROR '
+                                  f'"arc lost" on /diagnostics; clears when the contactor opens; {INV}')
+def test_weld_arc_drops_mid_weld(ros_graph, ros_node, emulators, tmp_path):
+    rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=0.3, command_timeout_s=5.0)
+    rig.strike()
+    since = len(rig.diag.statuses)
+    rig.emu.inject('arc_drop')
+    rig.stream_until(True, True, lambda: rig.states[-1].board_fault, 'board fault on the weld state')
+    s = rig.states[-1]
+    assert s.arc_on and not s.arc_established and s.current == 0.0
+    rig.diag.wait(lambda st: st.level == F.ERROR and 'arc lost' in st.message, 'ERROR arc lost', ros_graph,
+                  since=since)
+    st = rig.diag.wait(lambda st: int(Diag.value(st, 'board_error_ARC_LOST') or 0) == 1, 'ARC_LOST counted', ros_graph)
+    assert int(Diag.value(st, 'arc_lost_events')) == 1
+    rig.stream_until(True, True, lambda: True, 'keep asking for the arc')
+    assert not rig.emu.state().arc_established                       # no re-strike by itself
+    rig.stream_until(True, False, lambda: not rig.states[-1].board_fault, 'fault clears with the contactor open')
+    rig.strike()
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.fault_matrix(fault='weld board port vanishes mid-weld',
+                          checked='relays open at once (board); ERROR "port lost ... arc and gas commanded off"; '
+                                  'reconnects by itself; held off (no re-strike) until a command with '
+                                  f'arc_on = false; {INV}')
+def test_weld_board_port_vanishes_mid_weld(ros_graph, ros_node, emulators, tmp_path):
+    rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=0.3, command_timeout_s=5.0)
+    rig.strike()
+    since = len(rig.diag.statuses)
+    rig.emu.inject('vanish', duration=1.5)
+    assert rig.emu.outputs() == (False, False)
+    st = rig.diag.wait(lambda s: s.level == F.ERROR and 'lost' in s.message, 'ERROR naming the lost port', ros_graph,
+                       since=since)
+    assert 'arc and gas commanded off' in st.message
+    wait_until(lambda: not rig.emu.vanished, 10, ros_node.spin, 'port back')
+    rig.stream_until(True, True, lambda: bool(rig.states) and 'port lost' in rig.states[-1].reason,
+                     'blocked after the reconnect')
+    assert rig.emu.outputs() == (False, False)
+    rig.strike()
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.fault_matrix(fault='weld driver killed mid-weld (SIGKILL)',
+                          checked="the weld board's own watchdog opens both relays (arc and gas off), one trip; "
+                                  'nothing else needed from the host')
+def test_weld_driver_killed_mid_weld(ros_graph, ros_node, emulators, tmp_path):
+    import signal
+    rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=0.2, command_timeout_s=5.0)
+    rig.strike()
+    trips = rig.emu.watchdog_trips
+    rig.proc.signal(signal.SIGKILL)
+    wait_until(lambda: rig.emu.outputs() == (False, False), 10, ros_node.spin, "the board's watchdog opens both relays")
+    assert rig.emu.watchdog_trips == trips + 1
+    assert not rig.emu.state().arc_on and not rig.emu.state().gas_on
