@@ -20,8 +20,10 @@ pytestmark = pytest.mark.graph
 
 def test_sim_weld_board_strikes_obeys_estop_and_stale_and_takes_faults(ros_graph, ros_node, tmp_path):
     from std_msgs.msg import Bool
+    from diagnostic_msgs.msg import DiagnosticArray
     from wmm_msgs.msg import WeldCommand, WeldState
     states = ros_node.collect(topics.WELD_STATE, WeldState)
+    diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
     pub = ros_node.node.create_publisher(WeldCommand, topics.WELD_COMMAND, topics.QOS_DEPTH)
     estop = ros_node.node.create_publisher(Bool, topics.ESTOP, topics.QOS_DEPTH)
     ros_graph.start('wmm_sim', 'sim', name=topics.SIM, params=dict(
@@ -74,4 +76,12 @@ def test_sim_weld_board_strikes_obeys_estop_and_stale_and_takes_faults(ros_graph
     assert _set(ros_node, ros_graph, 'weld_inject', 'arc_drop', node=topics.SIM).successful
     stream(True, True, lambda s: s.board_fault and s.arc_on and not s.arc_established and s.current == 0.0,
            'arc lost with the contactor closed')
+
+    def sim_says_lost():
+        for arr in reversed(diags):
+            for st in arr.status:
+                if st.name == topics.SIM:
+                    return {kv.key: kv.value for kv in st.values}.get('weld_arc_lost') == 'True'
+        return False
+    stream(True, True, lambda s: sim_says_lost(), 'the arc loss in the sim diagnostics')
     ros_graph.assert_alive()

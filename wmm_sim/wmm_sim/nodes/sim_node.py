@@ -779,6 +779,11 @@ class SimNode(Node):
         if last is not None:       # the true E_T (the progress line of make sim)
             vals += [('e1_mm', f'{last.true_e[0] * 1e3:.4f}'), ('e2_mm', f'{last.true_e[1] * 1e3:.4f}'),
                      ('e3_deg', f'{math.degrees(last.true_e[2]):.4f}'), ('in_contact', str(last.in_contact))]
+        if self.weld is not None:   # the simulated weld board (1 Hz: what the power source does now)
+            ps = self.weld.power.state(core.t_ns / NS)
+            vals += [('weld_gas_on', str(ps.gas_on)), ('weld_arc_on', str(ps.arc_on)),
+                     ('weld_arc_established', str(ps.arc_established)), ('weld_arc_lost', str(ps.arc_lost)),
+                     ('weld_held_off', self.weld.reason or '-')]
         st = DiagnosticStatus(level=self._level, name=self.get_name(), message=self._message, hardware_id='wmm_sim',
                               values=[KeyValue(key=k, value=v) for k, v in vals])
         arr = DiagnosticArray(status=[st])
