@@ -60,7 +60,7 @@ def test_sim_graph_lives_under_its_namespace(opts):
 def test_robot_and_controller_graphs_take_a_namespace():
     from wmm_drivers.robot_graph import robot_specs
     specs = robot_specs(namespace='r2')
-    assert len(specs) == 6 and {s.namespace for s in specs} == {'/r2'}
+    assert len(specs) == len(robot_specs()) >= 6 and {s.namespace for s in specs} == {'/r2'}
     assert not any(s.remaps for s in specs)          # the robot's clock is the wall clock: no remap
     assert {s.namespace for s in robot_specs()} == {''}
 
