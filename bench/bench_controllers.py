@@ -73,9 +73,8 @@ def bench_maths(n_batches, per_batch):
 def bench_glue(n_steps):
     """Both nodes in this process; call their subscription callbacks directly for each stamp."""
     import rclpy
-    from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import JointState
-    from wmm_msgs.msg import JointVelocityCommand, TrackingError, WheelEncoders
+    from wmm_msgs.msg import JointVelocityCommand, PlatformMotion, TrackingError, WheelEncoders
 
     from wmm_control import topics
     from wmm_control.nodes.manipulator_controller import ManipulatorControllerNode
@@ -90,7 +89,7 @@ def bench_glue(n_steps):
         te = TrackingError(e1=0.004, e2=0.006, e3=-0.1, valid=True)
         js = JointState(name=list(topics.JOINT_NAMES), position=[0.78, 1.57, -0.78])
         enc = WheelEncoders(ticks_per_rev=4096)
-        fbm, fbj = TwistStamped(), JointVelocityCommand()
+        fbm, fbj = PlatformMotion(valid=True), JointVelocityCommand()
         tm, tp = [], []
         for k in range(n_steps):
             t = 1000 * NS + k * 10_000_000

@@ -45,11 +45,10 @@ def _qos(name: str):
 
 
 def _topics():
-    from geometry_msgs.msg import TwistStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
-    from wmm_msgs.msg import JointVelocityCommand, TrackingError, WheelEncoders, WheelTorqueCommand
+    from wmm_msgs.msg import JointVelocityCommand, PlatformMotion, TrackingError, WheelEncoders, WheelTorqueCommand
     from wmm_control import topics as T
     n = lambda t: PREFIX + t  # noqa: E731  (own names: never mixed up with a real graph)
     return {
@@ -58,14 +57,14 @@ def _topics():
                     (n(T.WHEEL_ENCODERS), WheelEncoders), (n(T.CLOCK), Clock)],
             # role -> (inputs that complete a stamp, other subscriptions, outputs in publish order)
             'manip': ([n(T.TRACKING_ERROR), n(T.JOINT_STATES)], [(n(T.CLOCK), Clock),
-                                                                 (n(T.PLATFORM_MOTION), TwistStamped)],
+                                                                 (n(T.PLATFORM_MOTION), PlatformMotion)],
                       [(n(T.ARM_JOINT_VELOCITY_CMD), JointVelocityCommand)]),
             'platform': ([n(T.TRACKING_ERROR), n(T.JOINT_STATES), n(T.WHEEL_ENCODERS)],
                          [(n(T.CLOCK), Clock), (n(T.ARM_JOINT_VELOCITY_CMD), JointVelocityCommand)],
-                         [(n(T.BASE_WHEEL_TORQUE_CMD), WheelTorqueCommand), (n(T.PLATFORM_MOTION), TwistStamped)]),
+                         [(n(T.BASE_WHEEL_TORQUE_CMD), WheelTorqueCommand), (n(T.PLATFORM_MOTION), PlatformMotion)]),
             'waits': [(n(T.ARM_JOINT_VELOCITY_CMD), JointVelocityCommand),
                       (n(T.BASE_WHEEL_TORQUE_CMD), WheelTorqueCommand)],
-            'extra': [(n(T.PLATFORM_MOTION), TwistStamped)],
+            'extra': [(n(T.PLATFORM_MOTION), PlatformMotion)],
         },
         'minimal': {
             'out': [(n('/ping'), Header)],

@@ -34,7 +34,7 @@ TOPIC_TYPES = {
     '/wmm/sim/ground_truth': 'nav_msgs/msg/Odometry',
     '/wmm/sim/tracking_error': 'wmm_msgs/msg/TrackingError',
     '/clock': 'rosgraph_msgs/msg/Clock',
-    '/wmm/platform/motion': 'geometry_msgs/msg/TwistStamped',
+    '/wmm/platform/motion': 'wmm_msgs/msg/PlatformMotion',
 }
 
 

@@ -13,6 +13,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WheelEncoders.msg"
   "msg/WheelTorqueCommand.msg"
   "msg/JointVelocityCommand.msg"
+  "msg/PlatformMotion.msg"
+  "msg/CycleCommand.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

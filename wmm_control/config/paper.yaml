@@ -43,3 +43,5 @@
     estimation:
       bandwidth: 4.0   # [rad/s]
       window_s: 0.2   # [s]
+    safety:
+      resume_ramp_s: 0.5   # [s]

@@ -6,10 +6,9 @@ import math
 import random
 
 import pytest
-from geometry_msgs.msg import TwistStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from wmm_msgs.msg import JointVelocityCommand, TrackingError, WheelEncoders
+from wmm_msgs.msg import JointVelocityCommand, PlatformMotion, TrackingError, WheelEncoders
 
 from wmm_control import params, topics
 from wmm_control.estimation import PlatformMotionEstimator
@@ -40,8 +39,8 @@ def _values(msg):
         return (msg.header.stamp.sec, msg.header.stamp.nanosec, tuple(msg.velocity), msg.safe_stop)
     if hasattr(msg, 'right_torque'):
         return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.right_torque, msg.left_torque, msg.safe_stop)
-    if hasattr(msg, 'twist'):
-        return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.twist.linear.x, msg.twist.angular.z)
+    if hasattr(msg, 'valid'):
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.v, msg.w, msg.valid, msg.safe_stop)
     return (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.e4, msg.s1, msg.s2)
 
 
@@ -70,8 +69,8 @@ def arm_feedback(k):
 
 
 def motion_feedback(k):
-    m = TwistStamped()
-    m.twist.linear.x, m.twist.angular.z = 0.0075 + 0.0001 * k, 0.002 * math.cos(k)
+    m = PlatformMotion(valid=True)
+    m.v, m.w = 0.0075 + 0.0001 * k, 0.002 * math.cos(k)
     return _stamped(m, 1000 * NS + k * DT)
 
 
@@ -154,11 +153,11 @@ def test_outputs_match_the_pure_maths(canonical):
         rates = tuple(arm_feedback(k - 1).velocity) if k else (0.0, 0.0, 0.0)
         p = pc.step(th, rates, v, w, dt)
         est.set_torque(p.tau_rw, p.tau_lw)
-        mot = motion_feedback(k - 1).twist if k else None
-        m = mc.step((te.e1, te.e2, te.e3), th, mot.linear.x if mot else 0.0, mot.angular.z if mot else 0.0, dt)
+        mot = motion_feedback(k - 1) if k else None
+        m = mc.step((te.e1, te.e2, te.e3), th, mot.v if mot else 0.0, mot.w if mot else 0.0, dt)
         sec, nsec = divmod(t, NS)
         assert plat['_tau_pub'][k] == (sec, nsec, p.tau_rw, p.tau_lw, False)
-        assert plat['_motion_pub'][k] == (sec, nsec, v, w)
+        assert plat['_motion_pub'][k] == (sec, nsec, v, w, True, False)
         assert manip['_pub'][k] == (sec, nsec, tuple(m.theta_dot), False)
 
 

@@ -47,6 +47,22 @@ class Loop:
     def status(self, node, pred, since):
         return self.probe.wait_status(node, pred, since=since, timeout=15.0, report=self.graph.report)
 
+    def reset(self, nodes=(MANIP, PLAT)):
+        """Each controller's ~/estop_reset (what `ros2 run wmm_control estop_reset` calls): the explicit
+        reset that clears a latched fault (issue 14, finding 2). Returns the responses' messages."""
+        from std_srvs.srv import Trigger
+        from wmm_control.testing.graph import call_idempotent
+        out = []
+        for n in nodes:
+            client = self.probe.node.create_client(Trigger, topics.estop_reset_service(n))
+            try:
+                res = call_idempotent(client, Trigger.Request(), 15.0, self.probe.spin_once, n, self.graph.report)
+                assert res.success, res.message
+                out.append(res.message)
+            finally:
+                self.probe.node.destroy_client(client)
+        return out
+
 
 @pytest.fixture(scope='module')
 def loop(rclpy_session, tmp_path_factory):
@@ -129,7 +145,7 @@ def test_outputs_equal_the_pure_maths_step_by_step(loop):
         assert (arm.saturated, arm.near_singular) == (m.saturated, m.near_singular)
         assert close((tau.right_torque, tau.left_torque), (p.tau_rw, p.tau_lw)), (t, tau, p)
         assert tau.saturated == p.saturated
-        assert close((mot.twist.linear.x, mot.twist.angular.z), (v, w))
+        assert close((mot.v, mot.w), (v, w)) and mot.valid and not mot.safe_stop
         assert close((perr.e4, perr.e5, perr.e6, perr.e4_dot, perr.e5_dot, perr.e6_dot, perr.s1, perr.s2,
                       perr.psi), (p.e4, p.e5, p.e6, p.e4_dot, p.e5_dot, p.e6_dot, p.s1, p.s2, p.psi))
         n_checked += 1
@@ -157,7 +173,7 @@ def test_fig8_wiring_each_output_feeds_the_other_controller(loop):
         out = loop.step(t, s)
         fb_m = fb_r = None
         if prev_out is not None:   # what the nodes really published one stamp before
-            fb_m = (prev_out[MOTION].twist.linear.x, prev_out[MOTION].twist.angular.z)
+            fb_m = (prev_out[MOTION].v, prev_out[MOTION].w)
             fb_r = tuple(prev_out[ARM].velocity)
         m, p, _ = ref.step(t, s, fb_m, fb_r)
         assert close(out[ARM].velocity, m.theta_dot) and close(
@@ -189,7 +205,7 @@ def test_each_stamp_is_computed_exactly_once(loop):
 
 def test_stale_input_gives_zero_command_error_and_recovers(loop):
     t0 = new_run_start()
-    runs = trajectory(20, t0)
+    runs = trajectory(22, t0)
     for t, s in runs[:4]:
         assert not loop.step(t, s)[TAU].safe_stop
     since = len(loop.probe.diagnostics)
@@ -202,9 +218,14 @@ def test_stale_input_gives_zero_command_error_and_recovers(loop):
     assert out[TAU].safe_stop and (out[TAU].right_torque, out[TAU].left_torque) == (0.0, 0.0)
     st = loop.status(PLAT, lambda st: st.level == b'\x02' and topics.WHEEL_ENCODERS in st.message, since)
     assert 'stale' in st.message
-    # good input again -> commands resume by themselves, diagnostics leave ERROR
+    # good input again -> the fault stays latched (issue 14, finding 2) ...
+    out = loop.step(*runs[12])
+    assert out[TAU].safe_stop and out[TAU].right_torque == 0.0
+    loop.status(PLAT, lambda st: 'latched' in st.message and topics.WHEEL_ENCODERS in st.message, since)
+    # ... until the explicit reset: commands resume (from rest), diagnostics leave ERROR
+    loop.reset()
     since = len(loop.probe.diagnostics)
-    for t, s in runs[12:16]:
+    for t, s in runs[13:19]:
         out = loop.step(t, s)
     assert not out[TAU].safe_stop and not out[ARM].safe_stop, loop.probe.latest_status(PLAT).message
     assert out[TAU].right_torque != 0.0
@@ -214,7 +235,7 @@ def test_stale_input_gives_zero_command_error_and_recovers(loop):
 @pytest.mark.parametrize('bad', ['nan_error', 'inf_joint', 'out_of_range_error', 'zero_ticks_per_rev'])
 def test_bad_values_give_zero_command_error_and_recover(loop, bad):
     t0 = new_run_start()
-    runs = trajectory(8, t0)
+    runs = trajectory(10, t0)
     for t, s in runs[:3]:
         loop.step(t, s)
     t, s = runs[3]
@@ -236,14 +257,17 @@ def test_bad_values_give_zero_command_error_and_recover(loop, bad):
     topic = topics.WHEEL_ENCODERS if bad == 'zero_ticks_per_rev' else (
         topics.JOINT_STATES if bad == 'inf_joint' else topics.TRACKING_ERROR)
     loop.status(PLAT, lambda st: st.level == b'\x02' and topic in st.message, since)
-    for t, s in runs[4:8]:
+    out = loop.step(*runs[4])                  # latched (finding 2) ...
+    assert out[TAU].safe_stop
+    loop.reset()                               # ... until the reset
+    for t, s in runs[5:10]:
         out = loop.step(t, s)
     assert not out[TAU].safe_stop and not out[ARM].safe_stop
 
 
 def test_tracking_error_invalid_zeroes_the_arm_command(loop):
     t0 = new_run_start()
-    runs = trajectory(6, t0)
+    runs = trajectory(8, t0)
     for t, s in runs[:2]:
         assert not loop.step(t, s)[ARM].safe_stop
     t, s = runs[2]
@@ -253,7 +277,9 @@ def test_tracking_error_invalid_zeroes_the_arm_command(loop):
     assert out[TAU].safe_stop
     st = loop.status(MANIP, lambda st: st.level == b'\x02', since)
     assert 'valid = false' in st.message
-    for t, s in runs[3:6]:
+    assert loop.step(*runs[3])[ARM].safe_stop          # contact again: latched until the reset
+    loop.reset()
+    for t, s in runs[4:8]:
         out = loop.step(t, s)
     assert not out[ARM].safe_stop and any(v != 0.0 for v in out[ARM].velocity)
 
@@ -308,7 +334,7 @@ def test_estop_reset_names_a_node_that_does_not_answer():
 def test_a_stalled_lockstep_step_is_answered_safely_after_a_wall_clock_wait(loop):
     """The sim waits for our answer but one sensor never comes: no deadlock, a safe answer + ERROR."""
     t0 = new_run_start()
-    runs = trajectory(6, t0)
+    runs = trajectory(9, t0)
     for t, s in runs[:2]:
         loop.step(t, s)
     t, s = runs[2]
@@ -318,6 +344,7 @@ def test_a_stalled_lockstep_step_is_answered_safely_after_a_wall_clock_wait(loop
     assert out[TAU].safe_stop and not out[ARM].safe_stop     # the arm does not need the encoders
     st = loop.status(PLAT, lambda st: st.level == b'\x02' and topics.WHEEL_ENCODERS in st.message, since)
     assert 'wall' in st.message
-    for t, s in runs[3:6]:
+    loop.reset()                               # a fault latches (issue 14, finding 2)
+    for t, s in runs[3:9]:
         out = loop.step(t, s)
     assert not out[TAU].safe_stop and not out[ARM].safe_stop

@@ -135,7 +135,15 @@ class Estimation:
                          '(error <= 1 count / window)', 's', 1e-3, 5.0)
 
 
-_GROUPS = ('geometry', 'inertia', 'manipulator', 'platform', 'limits', 'estimation')
+@dataclass(frozen=True)
+class Safety:
+    """Machine-state safety of both controllers (doc/ARCHITECTURE.md, "Safety contract")."""
+
+    resume_ramp_s: float = _f(0.5, 'time of the jerk-bounded ramp (wmm_control.resume) from rest to the '
+                              'control law\'s command after a safe stop is cleared', 's', 0.01, 30.0)
+
+
+_GROUPS = ('geometry', 'inertia', 'manipulator', 'platform', 'limits', 'estimation', 'safety')
 _V_R_META = {'description': 'reference welding speed along the seam', 'unit': 'm/s',
              'min': 0.0, 'max': 0.1}
 
@@ -152,6 +160,7 @@ class ControlProfile:
     platform: PlatformGains = field(default_factory=PlatformGains)
     limits: Limits = field(default_factory=Limits)
     estimation: Estimation = field(default_factory=Estimation)
+    safety: Safety = field(default_factory=Safety)
 
 
 @dataclass(frozen=True)

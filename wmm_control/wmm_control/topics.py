@@ -28,6 +28,7 @@ BASE_WHEEL_TORQUE_CMD = '/wmm/base/wheel_torque_cmd'
 PLATFORM_MOTION = '/wmm/platform/motion'
 PLATFORM_ERROR = '/wmm/platform_error'
 ESTOP = '/wmm/estop'
+CYCLE = '/wmm/cycle'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 SIM_GROUND_TRUTH = '/wmm/sim/ground_truth'
@@ -43,13 +44,15 @@ JOINT_SENSOR_DRIVER = 'joint_sensor_driver'
 BASE_DRIVER = 'base_driver'
 ARM_DRIVER = 'arm_driver'
 RECORDER = 'wmm_recorder'
+WELD_SUPERVISOR = 'weld_supervisor'
 
-# services: each controller serves its own e-stop reset (node-private, like ~/set_parameters). One
-# shared name served by both would let a fresh client (ros2 service call) reach whichever server it
-# discovered first and leave the other latched; `ros2 run wmm_control estop_reset` calls them all.
+# services: each controller serves its own reset (node-private, like ~/set_parameters). One shared
+# name served by both would let a fresh client (ros2 service call) reach whichever server it discovered
+# first and leave the other latched; `ros2 run wmm_control estop_reset` calls them all. The service
+# clears the e-stop latch AND any latched fault (doc/ARCHITECTURE.md, "Safety contract"); it refuses
+# (success = false, reason in the message) while the e-stop is still pressed.
 ESTOP_RESET = '~/estop_reset'
 ESTOP_RESET_NODES = (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER)
-
 
 def estop_reset_service(node_name: str) -> str:
     """The absolute name of ``node_name``'s e-stop reset service (std_srvs/srv/Trigger)."""
@@ -66,6 +69,10 @@ TORCH_FRAME = 'torch'
 
 # QoS depth for every data topic: reliable, keep-last, volatile (what ros2 bag records as 'offered').
 QOS_DEPTH = 10
+# /wmm/estop is also read with a reliable, transient-local, keep-last-1 subscription (besides the
+# volatile one every publisher matches): a controller started after the press gets the latched state
+# from a transient-local publisher (the recommended e-stop source QoS).
+ESTOP_LATCHED_DEPTH = 1
 
 
 @dataclass(frozen=True)
@@ -110,16 +117,22 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(BASE_WHEEL_TORQUE_CMD, 'wmm_msgs/msg/WheelTorqueCommand', PLATFORM_CONTROLLER,
           ('base_driver (robot) / wmm_sim (sim)',), 'control rate', 'N m',
           'Wheel torques tau = [tau_rw, tau_lw] (Eq. 13 with the sliding-mode u_mb of Eq. 39/46)'),
-    Topic(PLATFORM_MOTION, 'geometry_msgs/msg/TwistStamped', PLATFORM_CONTROLLER,
+    Topic(PLATFORM_MOTION, 'wmm_msgs/msg/PlatformMotion', PLATFORM_CONTROLLER,
           (MANIPULATOR_CONTROLLER, SIM + ' (series)'),
           'control rate', 'm/s, rad/s',
-          'Platform motion estimate v_P (linear.x), w_P (angular.z): feedback into the manipulator controller'),
+          'Platform motion estimate v_P, w_P with valid (fresh encoders) and safe_stop (platform fault): '
+          'feedback into the manipulator controller, which stops while it is invalid or safe_stop'),
     Topic(PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError', PLATFORM_CONTROLLER, (SIM + ' (series)',),
           'control rate, while subscribed',
           'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
     Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
-          'on event', '-', 'true latches zero commands until reset: ros2 run wmm_control estop_reset '
-          '(calls each controller\'s ~/estop_reset service)'),
+          'on event (heartbeat: periodic)', '-',
+          'true latches zero commands until reset: ros2 run wmm_control estop_reset (calls each '
+          'controller\'s ~/estop_reset service; refused while pressed). Publish transient-local so '
+          'late joiners get the state; require_estop_heartbeat: silence = pressed'),
+    Topic(CYCLE, 'wmm_msgs/msg/CycleCommand', WELD_SUPERVISOR, (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
+          'control rate', 'm/s', 'Weld-cycle gating: enable, cycle_id (a new one re-arms a latched '
+          'controller), ramped v_r; read only with require_cycle = true'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',

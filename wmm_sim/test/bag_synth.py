@@ -144,7 +144,7 @@ def bag_from_series(series, path, t0_ns: int = 0, profile: str = 'production'):
              T.WHEEL_ENCODERS: 'wmm_msgs/msg/WheelEncoders', T.SIM_GROUND_TRUTH: 'nav_msgs/msg/Odometry',
              T.ARM_JOINT_VELOCITY_CMD: 'wmm_msgs/msg/JointVelocityCommand',
              T.BASE_WHEEL_TORQUE_CMD: 'wmm_msgs/msg/WheelTorqueCommand',
-             T.PLATFORM_MOTION: 'geometry_msgs/msg/TwistStamped', T.PLATFORM_ERROR: 'wmm_msgs/msg/PlatformError'}
+             T.PLATFORM_MOTION: 'wmm_msgs/msg/PlatformMotion', T.PLATFORM_ERROR: 'wmm_msgs/msg/PlatformError'}
     s = series
     with BagWriter(path, custom_data={'wmm.profile': profile}) as w:
         for topic, ty in types.items():
@@ -176,7 +176,8 @@ def bag_from_series(series, path, t0_ns: int = 0, profile: str = 'production'):
             tq = msgs[T.BASE_WHEEL_TORQUE_CMD]
             tq.right_torque, tq.left_torque = float(s['tau_rw'][k]), float(s['tau_lw'][k])
             pm = msgs[T.PLATFORM_MOTION]
-            pm.twist.linear.x, pm.twist.angular.z = float(s['v_P_est'][k]), float(s['w_P_est'][k])
+            pm.v, pm.w = float(s['v_P_est'][k]), float(s['w_P_est'][k])
+            pm.valid = True
             pe = msgs[T.PLATFORM_ERROR]
             for key in ('e4', 'e5', 'e6', 'e4_dot', 'e5_dot', 'e6_dot', 's1', 's2', 'psi'):
                 setattr(pe, key, float(s[key][k]))

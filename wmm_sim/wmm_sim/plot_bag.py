@@ -47,7 +47,7 @@ _EXTRACT: Dict[str, List[Tuple[str, Callable]]] = {
     + [('arm_saturated', lambda m: float(m.saturated)), ('near_singular', lambda m: float(m.near_singular))],
     T.PLATFORM_ERROR: [(k, (lambda k: lambda m: getattr(m, k))(k))
                        for k in ('e4', 'e5', 'e6', 'e4_dot', 'e5_dot', 'e6_dot', 's1', 's2', 'psi')],
-    T.PLATFORM_MOTION: [('v_P_est', lambda m: m.twist.linear.x), ('w_P_est', lambda m: m.twist.angular.z)],
+    T.PLATFORM_MOTION: [('v_P_est', lambda m: m.v), ('w_P_est', lambda m: m.w)],
     T.WHEEL_ENCODERS: [('w_rw', lambda m: m.right_speed), ('w_lw', lambda m: m.left_speed)],
     T.BASE_WHEEL_TORQUE_CMD: [('tau_rw', lambda m: m.right_torque), ('tau_lw', lambda m: m.left_torque),
                               ('wheel_saturated', lambda m: float(m.saturated))],

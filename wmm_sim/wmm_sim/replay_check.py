@@ -36,8 +36,8 @@ SIGNALS = {
     'tau_rw': (T.BASE_WHEEL_TORQUE_CMD, lambda m: m.right_torque, 'N m'),
     'tau_lw': (T.BASE_WHEEL_TORQUE_CMD, lambda m: m.left_torque, 'N m'),
     'base_safe_stop': (T.BASE_WHEEL_TORQUE_CMD, lambda m: float(m.safe_stop), '-'),
-    'v_P': (T.PLATFORM_MOTION, lambda m: m.twist.linear.x, 'm/s'),
-    'w_P': (T.PLATFORM_MOTION, lambda m: m.twist.angular.z, 'rad/s'),
+    'v_P': (T.PLATFORM_MOTION, lambda m: m.v, 'm/s'),
+    'w_P': (T.PLATFORM_MOTION, lambda m: m.w, 'rad/s'),
 }
 # parameters that the replay sets itself
 _REPLAY_OWNED = ('trigger', 'use_sim_time')

@@ -9,8 +9,12 @@ No control maths lives here (that is ``wmm_control.manipulator_controller``, ``s
   through ``params.profile_from_parameters`` and either refused with a reason or rebuild the maths;
 - triggering: ``synced`` (lockstep, doc/ARCHITECTURE.md: compute once per sensor stamp t_k when every
   sensor is stamped t_k and the other controller's feedback is stamped t_{k-1}) or ``timer``;
-- safety: stale/missing inputs, e-stop latch + reset service; the subclass validates message contents
-  and publishes zero commands with ``safe_stop`` on any fault;
+- safety (doc/ARCHITECTURE.md, "Safety contract"): stale/missing inputs, the other controller's
+  ``safe_stop`` (followed, not latched), e-stop latch (also from a transient-local publisher to a late
+  joiner; optional heartbeat), the fault latch (after the first good step of a run, any own fault keeps
+  the commands at zero until ``~/estop_reset`` or a new ``CycleCommand.cycle_id``), the resume ramp
+  (``wmm_control.resume``), the weld-cycle gate (``require_cycle``); the subclass validates message
+  contents and publishes zero commands with ``safe_stop`` on any fault;
 - ``/diagnostics`` at 1 Hz (steady clock, so a stalled sim clock still reports) and on state change.
 
 Subclasses set ``SENSORS`` / ``FEEDBACK`` and implement :meth:`build`, :meth:`control_step`,
@@ -33,18 +37,24 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, \
     ParameterException
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
+from wmm_msgs.msg import CycleCommand
 
 from wmm_control import params as wparams
 from wmm_control import topics
 from wmm_control.nodes.specs import EXECUTORS, TRIGGERS
+from wmm_control.resume import ResumeRamp
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 _LEVEL_NAME = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 NS = 1_000_000_000
 JOINT_LIST = list(topics.JOINT_NAMES)
 ESTOP_FAULT = 'e-stop latched (reset: ros2 run wmm_control estop_reset)'
+RESET_HINT = 'reset: ros2 run wmm_control estop_reset'
+HEARTBEAT_RANGE = (0.01, 60.0)
+DEFAULT_HEARTBEAT_S = 0.5
 
 # Node-level parameters: name -> (default, description, (min, max) or choices)
 RATE_RANGE = (50.0, 1000.0)
@@ -169,6 +179,17 @@ class ControllerNode(Node):
         self._declare_all(executor_default)
         self._n = len(self.SENSORS)
         self._estop = False
+        self._estop_pressed = False              # the newest /wmm/estop said true
+        self._estop_heard: Optional[float] = None   # steady time of the newest /wmm/estop message
+        self._estop_since = time.monotonic()
+        self._latched: Optional[str] = None      # the fault that latched the commands at zero
+        self._armed = False                      # a good step happened in this run: faults latch
+        self._follow: Optional[str] = None       # this step stops only because the other controller does
+        self._own_fault: Optional[str] = None    # this step's own fault as known before control_step
+        self._cycle: Dict[int, object] = {}      # synced: CycleCommand by stamp
+        self._latest_cycle = None
+        self._cycle_id: Optional[int] = None     # cycle_id of the newest enabled cycle we ran
+        self._idle = False
         self._level: Optional[bytes] = None
         self._message = ''
         self._faulted = True          # so the first good step counts as a recovery (resets nothing)
@@ -190,12 +211,21 @@ class ControllerNode(Node):
         self._control_timer = None
 
         self.build(self.profile)
+        self.ramp = ResumeRamp(self.profile.safety.resume_ramp_s)
         qos = topics.QOS_DEPTH
         for i, (topic, cls) in enumerate(self.SENSORS):
             self.create_subscription(cls, topic, self._sensor_callback(i), qos)
         fb_topic, fb_cls = self.FEEDBACK
         self.create_subscription(fb_cls, fb_topic, self._on_feedback, qos)
         self.create_subscription(Bool, topics.ESTOP, self._on_estop, qos)
+        # a second, transient-local subscription: a transient-local e-stop publisher (recommended) hands a
+        # controller started after the press the latched state. The volatile one above matches every
+        # publisher (a transient-local reader does not match a volatile writer).
+        latched_qos = QoSProfile(depth=topics.ESTOP_LATCHED_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Bool, topics.ESTOP, self._on_estop, latched_qos)
+        self.create_subscription(CycleCommand, topics.CYCLE, self._on_cycle, qos)
         self.create_service(Trigger, topics.ESTOP_RESET, self._on_estop_reset)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -245,6 +275,16 @@ class ControllerNode(Node):
             self.input_timeout_s = self._declare_node_param(
                 'input_timeout_s', DEFAULT_TIMEOUT_S, 'an input older than this is stale -> safe stop',
                 's', TIMEOUT_RANGE)
+            self.require_cycle = self._declare_node_param(
+                'require_cycle', False, 'true: move only while /wmm/cycle (CycleCommand) enables it, with its '
+                'v_r (robot, weld-cycle sim); false: the reference moves from t_0 at v_R', '', None,
+                read_only=True)
+            self.require_estop_heartbeat = self._declare_node_param(
+                'require_estop_heartbeat', False, 'true: /wmm/estop must be published at least every '
+                'estop_heartbeat_timeout_s (silence = pressed, latched)', '', None, read_only=True)
+            self.estop_heartbeat_timeout_s = self._declare_node_param(
+                'estop_heartbeat_timeout_s', DEFAULT_HEARTBEAT_S, 'silence on /wmm/estop longer than this is '
+                'a pressed e-stop (with require_estop_heartbeat)', 's', HEARTBEAT_RANGE, read_only=True)
             self.executor_name = self._declare_node_param(
                 'executor', executor_default, 'rclpy executor: ' + ' | '.join(EXECUTORS) + ' (read at start)',
                 '', None, read_only=True)
@@ -287,6 +327,7 @@ class ControllerNode(Node):
             self._flat = flat
             self.profile = profile
             self.build(profile)
+            self.ramp = ResumeRamp(profile.safety.resume_ramp_s)
             self.get_logger().info('parameters changed: controller rebuilt')
         if node_changes:
             self.input_timeout_s = node_changes.get('input_timeout_s', self.input_timeout_s)
@@ -356,6 +397,17 @@ class ControllerNode(Node):
     def status_values(self) -> List[Tuple[str, str]]:
         return []
 
+    def feedback_stop(self, fb) -> Optional[str]:
+        """Why the other controller's output ``fb`` says it is stopped (its ``safe_stop``), else None.
+
+        This controller then stops too (zero command, safe_stop) but does not latch: it follows the
+        other one, which holds the latch of its own fault."""
+        return None
+
+    def idle_step(self, stamp, msgs) -> None:
+        """Publish a zero command without safe_stop (weld cycle disabled: 'idle', not a fault)."""
+        raise NotImplementedError
+
     # ------------------------------------------------------------------ inputs
     def _sensor_callback(self, i: int) -> Callable:
         def callback(msg):
@@ -400,6 +452,33 @@ class ControllerNode(Node):
             p.resent = True
         p.msgs[i] = msg
         self._drain()
+
+    def _on_cycle(self, msg) -> None:
+        if self._control_timer is not None:
+            self._latest_cycle = msg
+            return
+        st = msg.header.stamp
+        self._cycle[st.sec * NS + st.nanosec] = msg
+        if len(self._cycle) > 64:
+            del self._cycle[min(self._cycle)]
+
+    def _cycle_for(self, t: int):
+        """The CycleCommand that governs the step at ``t`` (None: disabled) and why it is disabled."""
+        if self._control_timer is None:             # lockstep: the one stamped t_{k-1}, like feedback
+            prev = self._prev
+            c = None if prev is None else self._cycle.get(prev)
+            for k in [k for k in self._cycle if k < (prev if prev is not None else t)]:
+                del self._cycle[k]
+            if c is None:
+                return None, ('no ' + topics.CYCLE + (' yet' if prev is None else f' stamped {prev / NS:.3f} s'))
+            return c, None
+        c = self._latest_cycle
+        if c is None:
+            return None, f'no {topics.CYCLE}'
+        age = t - stamp_ns(c.header.stamp)
+        if age > self.input_timeout_s * NS:
+            return None, f'stale {topics.CYCLE} (age {age / NS:.3f} s)'
+        return c, None
 
     def _on_feedback(self, msg) -> None:
         if self._control_timer is not None:
@@ -455,11 +534,13 @@ class ControllerNode(Node):
             return False                   # nothing later yet: what is missing may be in flight
         timeout = int(self.input_timeout_s * NS)
         faults = []
+        lost = 0      # faults that are one message lost in transport while its input is alive
         for j in range(self._n):
             if p.msgs[j] is None:
                 last = self._last_sensor[j]
                 if last is not None and last > t:
                     faults.append(f'lost {self.SENSORS[j][0]} stamped {t / NS:.3f} s')
+                    lost += 1
                     continue
                 age = newest - (last if last is not None else self._epoch)
                 if age <= timeout and force_fault is None:
@@ -470,6 +551,7 @@ class ControllerNode(Node):
             last = self._last_fb
             if last is not None and last > prev:
                 faults.append(f'feedback {self.FEEDBACK[0]} stamped {prev / NS:.3f} s lost')
+                lost += 1
             elif fb_lost:
                 faults.append(f'feedback {self.FEEDBACK[0]} stamped {prev / NS:.3f} s lost (the sensor set '
                               f'was re-sent, nothing newer came)')
@@ -480,14 +562,15 @@ class ControllerNode(Node):
                 faults.append(f'stale feedback {self.FEEDBACK[0]} (none stamped {prev / NS:.3f} s)')
         if force_fault:
             faults.append(force_fault)
-        self._synced_step(t, p, fb, '; '.join(faults) if faults else None)
+        self._synced_step(t, p, fb, '; '.join(faults) if faults else None,
+                          transient=bool(faults) and lost == len(faults))
         return True
 
-    def _synced_step(self, t: int, p: _Pending, fb, fault: Optional[str]) -> None:
+    def _synced_step(self, t: int, p: _Pending, fb, fault: Optional[str], transient: bool = False) -> None:
         prev = self._prev
         dt = (t - prev) / NS if prev is not None else 1.0 / self.control_rate_hz
         stamp = next(m for m in p.msgs if m is not None).header.stamp
-        self._step(t, stamp, p.msgs, fb, dt, fault)
+        self._step(t, stamp, p.msgs, fb, dt, fault, transient)
         self._prev = t
         del self._pending[t]
         if len(self._fb) > 1:
@@ -517,11 +600,49 @@ class ControllerNode(Node):
         self._last_tick_ns = now
         self._step(now, now_t.to_msg(), self._latest, fb, dt, '; '.join(faults) if faults else None)
 
-    def _step(self, t: int, stamp, msgs, fb, dt: float, fault: Optional[str]) -> None:
+    def _estop_silent(self) -> Optional[str]:
+        """With require_estop_heartbeat: the silence on /wmm/estop that counts as a pressed e-stop."""
+        if not self.require_estop_heartbeat:
+            return None
+        heard = self._estop_heard if self._estop_heard is not None else self._estop_since
+        silent = time.monotonic() - heard
+        if silent > self.estop_heartbeat_timeout_s:
+            return (f'no e-stop heartbeat on {topics.ESTOP} for {silent:.3f} s (wall; '
+                    f'estop_heartbeat_timeout_s = {self.estop_heartbeat_timeout_s:g} s): counts as pressed')
+        return None
+
+    def _step(self, t: int, stamp, msgs, fb, dt: float, fault: Optional[str], transient: bool = False) -> None:
+        """One control step. ``transient``: ``fault`` is only messages of this stamp lost in transport
+        while their inputs are alive (lockstep): a safe stop for this stamp that does not latch."""
+        silent = self._estop_silent()
+        if silent and not self._estop:
+            self._estop = True
+            self.get_logger().error(silent)
         if self._estop:
-            fault = ESTOP_FAULT if fault is None else f'{ESTOP_FAULT}; {fault}'
+            reason = ESTOP_FAULT if not silent else f'{ESTOP_FAULT}: {silent}'
+            fault = reason if fault is None else f'{reason}; {fault}'
+        cycle = None
+        if self.require_cycle and fault is None:
+            cycle, why = self._cycle_for(t)
+            if cycle is not None and not cycle.enable:
+                why = f'{topics.CYCLE} enable = false (phase {cycle.phase!r})'
+            if cycle is not None and cycle.enable and self._latched is not None and (
+                    self._cycle_id is None or cycle.cycle_id != self._cycle_id):
+                self.get_logger().info(f'new cycle_id {cycle.cycle_id}: fault latch cleared ({self._latched})')
+                self._latched = None                 # a new weld goal re-arms (shared design)
+            if why is not None:
+                self._idle_step(t, stamp, msgs, why)
+                return
+            self._cycle_id = cycle.cycle_id
+        if fault is None and self._latched is not None:
+            fault = f'latched: {self._latched} ({RESET_HINT})'
+        self._own_fault = fault
+        follow = self.feedback_stop(fb) if (fault is None and fb is not None) else None
+        self._follow = follow
+        self._idle = False
+        self.cycle = cycle
         try:
-            level, message = self.control_step(stamp, msgs, fb, dt, fault)
+            level, message = self.control_step(stamp, msgs, fb, dt, fault if fault is not None else follow)
         except Exception as exc:  # a bug or an unforeseen input must stop the robot, not the node
             level, message = ERROR, f'internal error in control step: {exc!r}'
             try:
@@ -533,18 +654,53 @@ class ControllerNode(Node):
         self._last_step_wall = time.monotonic()
         if level == ERROR:
             self.safe_steps += 1
+            if self._armed:
+                self.ramp.stop()           # whatever restarts the motion starts from rest
+                if self._latched is None and not (follow is not None and message == follow) and not (
+                        transient and message == fault):
+                    # an own fault after the run started: stays at zero until an explicit reset / new cycle
+                    self._latched = message
+                    self.get_logger().error(f'fault latched: {message} ({RESET_HINT})')
             if not self._faulted:
                 self._faulted = True
                 self.reset_maths()         # resume from a fresh controller state, not a stale one
         else:
             self._faulted = False
+            self._armed = True
         if level != self._level or (message != self._message and _kind(message) != _kind(self._message)):
             self._set_status(level, message)
         else:
             self._message = message        # same state, new numbers: goes out with the 1 Hz status
 
+    def _idle_step(self, t: int, stamp, msgs, why: str) -> None:
+        """Weld cycle disabled (require_cycle): zero command without safe_stop, status 'idle' (OK)."""
+        self.idle_step(stamp, msgs)
+        self.steps += 1
+        self.last_stamp_ns = t
+        self._last_step_wall = time.monotonic()
+        self._follow = None
+        self.ramp.stop()              # enabling starts from rest, like a resume
+        if not self._idle:
+            self._idle = True
+            self.reset_maths()
+        message = f'idle: {why}' + (f' (latched: {self._latched})' if self._latched else '')
+        if self._level != OK or _kind(message) != _kind(self._message):
+            self._set_status(OK, message)
+        else:
+            self._message = message
+
     def _restart(self, t: Optional[int] = None) -> None:
-        """Forget every stamp (new run from stamp ``t``, or a mode change) and reset the maths."""
+        """Forget every stamp (new run from stamp ``t``, or a mode change) and reset the maths.
+
+        A new run (the sensor stamps went back: a new simulation run) also clears the fault latch and
+        the resume ramp: the run starts like a fresh start (the e-stop latch stays)."""
+        self._latched = None
+        self._armed = False
+        self._cycle.clear()
+        self._latest_cycle = None
+        self._cycle_id = None
+        if hasattr(self, 'ramp'):
+            self.ramp.reset()
         self._pending.clear()
         self._prev = None
         self._epoch = None
@@ -565,6 +721,8 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ e-stop
     def _on_estop(self, msg: Bool) -> None:
+        self._estop_heard = time.monotonic()
+        self._estop_pressed = bool(msg.data)
         if msg.data and not self._estop:
             self._estop = True
             self.get_logger().error('e-stop: zero commands until ' + self.resolve_service_name(topics.ESTOP_RESET)
@@ -572,12 +730,26 @@ class ControllerNode(Node):
             self._set_status(ERROR, ESTOP_FAULT)
 
     def _on_estop_reset(self, request, response):
-        response.success = True
-        response.message = 'e-stop cleared' if self._estop else 'e-stop was not latched'
+        """Clear the e-stop latch and the fault latch (refused while the e-stop is pressed)."""
+        silent = self._estop_silent()
+        if self._estop_pressed or silent:
+            response.success = False
+            response.message = ('refused: the e-stop is still pressed (newest ' + topics.ESTOP + ' = true); '
+                                'release it first') if self._estop_pressed else f'refused: {silent}'
+            self.get_logger().warning('reset ' + response.message)
+            return response
+        cleared = []
         if self._estop:
+            cleared.append('e-stop cleared')
+        if self._latched is not None:
+            cleared.append(f'fault latch cleared ({self._latched})')
+        response.success = True
+        response.message = '; '.join(cleared) if cleared else 'e-stop was not latched'
+        if cleared:
             self._estop = False
-            self.get_logger().info('e-stop reset')
-            self._set_status(WARN, 'e-stop reset, waiting for the next step')
+            self._latched = None
+            self.get_logger().info('reset: ' + response.message)
+            self._set_status(WARN, 'e-stop reset: latch cleared, resuming from rest at the next step')
         return response
 
     # ------------------------------------------------------------------ diagnostics
@@ -630,6 +802,8 @@ class ControllerNode(Node):
                               message=self._message, hardware_id='wmm')
         values = [('level', _LEVEL_NAME.get(st.level, '?')), ('profile', self.profile_name),
                   ('trigger', self.trigger), ('estop_latched', str(self._estop)),
+                  ('estop_pressed', str(self._estop_pressed)), ('fault_latched', str(self._latched is not None)),
+                  ('following', str(self._follow is not None)), ('idle', str(self._idle)),
                   ('steps', str(self.steps)), ('safe_stop_steps', str(self.safe_steps)),
                   ('last_stamp_s', 'none' if self.last_stamp_ns is None else f'{self.last_stamp_ns / NS:.6f}')]
         values += self.status_values()

@@ -11,10 +11,11 @@ from dataclasses import dataclass
 from typing import Dict, Iterable, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
-from wmm_msgs.msg import JointVelocityCommand, PlatformError, TrackingError, WheelEncoders, WheelTorqueCommand
+from wmm_msgs.msg import CycleCommand, JointVelocityCommand, PlatformError, PlatformMotion, TrackingError, \
+    WheelEncoders, WheelTorqueCommand
 
 from wmm_control import topics
 
@@ -22,7 +23,7 @@ NS = 1_000_000_000
 OUTPUTS = {
     topics.ARM_JOINT_VELOCITY_CMD: JointVelocityCommand,
     topics.BASE_WHEEL_TORQUE_CMD: WheelTorqueCommand,
-    topics.PLATFORM_MOTION: TwistStamped,
+    topics.PLATFORM_MOTION: PlatformMotion,
     topics.PLATFORM_ERROR: PlatformError,
 }
 COMMANDS = (topics.ARM_JOINT_VELOCITY_CMD, topics.BASE_WHEEL_TORQUE_CMD, topics.PLATFORM_MOTION)
@@ -54,6 +55,11 @@ class LockstepProbe:
         self.pub_joints = node.create_publisher(JointState, topics.JOINT_STATES, q)
         self.pub_enc = node.create_publisher(WheelEncoders, topics.WHEEL_ENCODERS, q)
         self.pub_estop = node.create_publisher(Bool, topics.ESTOP, q)
+        # the e-stop source QoS doc/ARCHITECTURE.md recommends: a late-joining controller gets the state
+        self.pub_estop_latched = node.create_publisher(Bool, topics.ESTOP, QoSProfile(
+            depth=topics.ESTOP_LATCHED_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.pub_cycle = node.create_publisher(CycleCommand, topics.CYCLE, q)
         self.by_stamp: Dict[str, Dict[int, object]] = {t: {} for t in OUTPUTS}
         self.counts: Dict[str, Dict[int, int]] = {t: {} for t in OUTPUTS}   # messages per stamp
         self.diagnostics: list = []
@@ -151,8 +157,15 @@ class LockstepProbe:
             m.right_speed, m.left_speed = s.wheel_speed
             self.pub_enc.publish(m)
 
-    def estop(self, on: bool = True) -> None:
-        self.pub_estop.publish(Bool(data=on))
+    def estop(self, on: bool = True, latched: bool = False) -> None:
+        """Publish /wmm/estop (``latched``: from the transient-local publisher, kept for late joiners)."""
+        (self.pub_estop_latched if latched else self.pub_estop).publish(Bool(data=on))
+
+    def cycle(self, t_ns: int, enable: bool, cycle_id: int = 1, v_r: float = 0.0075, phase: str = 'weld') -> None:
+        """Publish a CycleCommand stamped ``t_ns`` (the controllers use it at the next stamp)."""
+        m = CycleCommand(enable=enable, cycle_id=cycle_id, v_r=v_r, phase=phase)
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns, NS)
+        self.pub_cycle.publish(m)
 
     # ------------------------------------------------------------------ collecting
     def has(self, t_ns: int, outputs: Iterable[str] = COMMANDS) -> bool:

@@ -2,21 +2,21 @@
 
 Thin glue over :class:`wmm_control.manipulator_controller.ManipulatorController` (Fig. 8, upper
 block): inputs TRACKING_ERROR and JOINT_STATES (sensors), PLATFORM_MOTION (feedback from the
-platform controller, stamped t_{k-1} in lockstep); output ARM_JOINT_VELOCITY_CMD, which is also the
-joint-rate feedback of the platform controller. Triggering, parameters, safety: nodes/common.py.
+platform controller, stamped t_{k-1} in lockstep: wmm_msgs/PlatformMotion; ``valid = false`` or
+``safe_stop`` stops the arm within one period, issue 14); output ARM_JOINT_VELOCITY_CMD, which is also
+the joint-rate feedback of the platform controller. Triggering, parameters, safety: nodes/common.py.
 """
 from __future__ import annotations
 
 import math
 import sys
 
-from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import JointState
-from wmm_msgs.msg import JointVelocityCommand, TrackingError
+from wmm_msgs.msg import JointVelocityCommand, PlatformMotion, TrackingError
 
 from wmm_control import topics
 from wmm_control.manipulator_controller import ManipulatorController
-from wmm_control.nodes.common import ERROR, OK, WARN, ControllerNode, finite, joint_positions, run
+from wmm_control.nodes.common import ERROR, NS, OK, WARN, ControllerNode, finite, joint_positions, run
 
 # Plausibility bounds of the inputs (beyond them the value is a fault, not a tracking error).
 MAX_E12 = 0.2            # [m]  |e1|, |e2|: the touch sensor's reach is a few cm
@@ -59,7 +59,7 @@ class ManipulatorControllerNode(ControllerNode):
 
     NODE_NAME = topics.MANIPULATOR_CONTROLLER
     SENSORS = ((topics.TRACKING_ERROR, TrackingError), (topics.JOINT_STATES, JointState))
-    FEEDBACK = (topics.PLATFORM_MOTION, TwistStamped)
+    FEEDBACK = (topics.PLATFORM_MOTION, PlatformMotion)
 
     def __init__(self, **kwargs):
         self._joint_index: dict = {}
@@ -74,12 +74,22 @@ class ManipulatorControllerNode(ControllerNode):
     def reset_maths(self) -> None:
         self.controller.reset()
 
+    def feedback_stop(self, fb):
+        if fb.safe_stop or not fb.valid:
+            st = fb.header.stamp
+            what = 'safe_stop (the platform is in safe stop)' if fb.safe_stop else \
+                'valid = false (stale or faulted platform motion estimate)'
+            return (f'following {topics.PLATFORM_CONTROLLER}: {topics.PLATFORM_MOTION} stamped '
+                    f'{st.sec + st.nanosec / NS:.3f} s has {what}: zero joint rates')
+        return None
+
     def control_step(self, stamp, msgs, fb, dt, fault):
         if fault is None:
             fault = self._compute(msgs, fb, dt)
             if fault is None:
                 c = self._last
-                self._publish(stamp, c.theta_dot, bool(c.saturated), bool(c.near_singular), False)
+                rates = self.ramp.apply(c.theta_dot, dt)   # = theta_dot except while resuming from a stop
+                self._publish(stamp, rates, bool(c.saturated), bool(c.near_singular), False)
                 if c.saturated or c.near_singular:
                     return WARN, 'saturated' if c.saturated else 'near singular: damped least squares'
                 return OK, 'running'
@@ -97,7 +107,7 @@ class ManipulatorControllerNode(ControllerNode):
         if fb is None:                 # first step: no feedback yet, the platform is at rest
             v_p = w_p = 0.0
         else:
-            v_p, w_p = fb.twist.linear.x, fb.twist.angular.z
+            v_p, w_p = fb.v, fb.w
             if f := check_motion(v_p, w_p):
                 return f
         try:
@@ -115,6 +125,9 @@ class ManipulatorControllerNode(ControllerNode):
 
     def publish_safe(self, stamp) -> None:
         self._publish(stamp, (0.0, 0.0, 0.0), False, False, True)
+
+    def idle_step(self, stamp, msgs) -> None:
+        self._publish(stamp, (0.0, 0.0, 0.0), False, False, False)
 
     def _publish(self, stamp, rates, saturated, near_singular, safe_stop):
         m = self._cmd

@@ -4,16 +4,18 @@ Thin glue over :class:`wmm_control.estimation.PlatformMotionEstimator` (v_P, w_P
 encoders) and :class:`wmm_control.sliding_mode.PlatformController` (Fig. 8, lower block). Inputs:
 JOINT_STATES, WHEEL_ENCODERS, TRACKING_ERROR (sensors; the tracking error is only checked: an invalid
 touch sensor stops the platform too), ARM_JOINT_VELOCITY_CMD (the manipulator's Theta', feedback
-stamped t_{k-1} in lockstep). Outputs: BASE_WHEEL_TORQUE_CMD, PLATFORM_MOTION (feedback into the
-manipulator controller, published every step, also in safe stop), PLATFORM_ERROR.
+stamped t_{k-1} in lockstep; its ``safe_stop`` stops the platform within one period, issue 14).
+Outputs: BASE_WHEEL_TORQUE_CMD, PLATFORM_MOTION (wmm_msgs/PlatformMotion, feedback into the
+manipulator controller, published every step, also in safe stop, with ``valid`` = the estimate comes
+from a fresh, sane encoder reading and ``safe_stop`` = this controller's own fault), PLATFORM_ERROR.
 """
 from __future__ import annotations
 
 import sys
 
-from geometry_msgs.msg import TwistStamped
 from sensor_msgs.msg import JointState
-from wmm_msgs.msg import JointVelocityCommand, PlatformError, TrackingError, WheelEncoders, WheelTorqueCommand
+from wmm_msgs.msg import JointVelocityCommand, PlatformError, PlatformMotion, TrackingError, WheelEncoders, \
+    WheelTorqueCommand
 
 from wmm_control import topics
 from wmm_control.estimation import PlatformMotionEstimator
@@ -48,7 +50,7 @@ class PlatformControllerNode(ControllerNode):
     def __init__(self, **kwargs):
         self._joint_index: dict = {}
         self._tau = WheelTorqueCommand()
-        self._motion = TwistStamped()
+        self._motion = PlatformMotion()
         self._motion.header.frame_id = topics.PLATFORM_FRAME
         self._err = PlatformError()
         self._last = None
@@ -57,7 +59,7 @@ class PlatformControllerNode(ControllerNode):
         super().__init__(self.NODE_NAME, **kwargs)
         q = topics.QOS_DEPTH
         self._tau_pub = self.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, q)
-        self._motion_pub = self.create_publisher(TwistStamped, topics.PLATFORM_MOTION, q)
+        self._motion_pub = self.create_publisher(PlatformMotion, topics.PLATFORM_MOTION, q)
         self._err_pub = self.create_publisher(PlatformError, topics.PLATFORM_ERROR, q)
 
     def build(self, profile) -> None:
@@ -94,26 +96,42 @@ class PlatformControllerNode(ControllerNode):
             self.v_p, self.w_p = v, w
         return None
 
+    def feedback_stop(self, fb):
+        if fb.safe_stop:
+            st = fb.header.stamp
+            return (f'following {topics.MANIPULATOR_CONTROLLER}: {topics.ARM_JOINT_VELOCITY_CMD} stamped '
+                    f'{st.sec + st.nanosec / NS:.3f} s has safe_stop (the arm is in safe stop): zero torques')
+        return None
+
+    def _fresh(self, enc, stamp) -> bool:
+        """The encoder reading is the one of this step (synced) or younger than input_timeout_s (timer)."""
+        return enc is not None and stamp_ns(stamp) - stamp_ns(enc.header.stamp) <= self.input_timeout_s * NS
+
     def control_step(self, stamp, msgs, fb, dt, fault):
         js, enc, te = msgs
         enc_fault = self._estimate(enc)
         if enc_fault:
             self.v_p = self.w_p = 0.0   # unknown motion: report rest (the torques are zero too)
+        following = fault is not None and fault is self._follow
         # torque first: it is what the plant (the sim's lockstep) waits for; the motion feedback is
         # needed by the manipulator controller only at the next stamp
         if fault is None:
             fault = enc_fault or self._compute(js, te, fb, dt)
         if fault is None:
             c = self._last
-            self._publish_torque(stamp, c.tau_rw, c.tau_lw, bool(c.saturated), False)
-            self.estimator.set_torque(c.tau_rw, c.tau_lw)   # held until the next sample
+            s = self.ramp.scale(dt)                         # 1 except while resuming from a stop
+            tau_r, tau_l = s * c.tau_rw, s * c.tau_lw
+            self._publish_torque(stamp, tau_r, tau_l, bool(c.saturated), False)
+            self.estimator.set_torque(tau_r, tau_l)         # held until the next sample
         else:
             self._publish_torque(stamp, 0.0, 0.0, False, True)
             self.estimator.set_torque(0.0, 0.0)
         m = self._motion
         m.header.stamp = stamp
-        m.twist.linear.x = self.v_p
-        m.twist.angular.z = self.w_p
+        m.v = self.v_p
+        m.w = self.w_p
+        m.valid = enc_fault is None and self._fresh(enc, stamp)
+        m.safe_stop = fault is not None and not following   # its own fault, not the arm's it follows
         self._motion_pub.publish(m)
         if fault is not None:
             return ERROR, fault
@@ -160,6 +178,23 @@ class PlatformControllerNode(ControllerNode):
     def publish_safe(self, stamp) -> None:
         self._publish_torque(stamp, 0.0, 0.0, False, True)
         self.estimator.set_torque(0.0, 0.0)
+        m = self._motion
+        m.header.stamp = stamp
+        m.valid = False
+        m.safe_stop = True
+        self._motion_pub.publish(m)
+
+    def idle_step(self, stamp, msgs) -> None:
+        enc = msgs[1]
+        enc_fault = self._estimate(enc)          # the estimate follows the wheels while idle, too
+        self._publish_torque(stamp, 0.0, 0.0, False, False)
+        self.estimator.set_torque(0.0, 0.0)
+        m = self._motion
+        m.header.stamp = stamp
+        m.v, m.w = self.v_p, self.w_p
+        m.valid = enc_fault is None and self._fresh(enc, stamp)
+        m.safe_stop = False
+        self._motion_pub.publish(m)
 
     def _publish_torque(self, stamp, right, left, saturated, safe_stop):
         m = self._tau

@@ -51,9 +51,8 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
-from wmm_msgs.msg import (JointVelocityCommand, PlatformError, TouchSensorRaw, TrackingError, WheelEncoders,
+from wmm_msgs.msg import (JointVelocityCommand, PlatformError, PlatformMotion, TouchSensorRaw, TrackingError, WheelEncoders,
                           WheelTorqueCommand)
-from geometry_msgs.msg import TwistStamped
 
 from wmm_control import topics
 from wmm_control.nodes.common import shutdown_in_progress
@@ -169,7 +168,7 @@ class SimNode(Node):
         # controller internals for the series only (never gate the lockstep)
         if self.series_path:
             self._step_subs += [sub(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100),
-                                sub(TwistStamped, topics.PLATFORM_MOTION, self._on_platform_motion, 100)]
+                                sub(PlatformMotion, topics.PLATFORM_MOTION, self._on_platform_motion, 100)]
         self._step_wait = None
         self._init_messages()
 
@@ -559,9 +558,9 @@ class SimNode(Node):
         st = m.header.stamp
         self.core.add_platform_error(st.sec * NS + st.nanosec, m.e4_dot, m.e5_dot, m.e6_dot, m.s1, m.s2, m.psi)
 
-    def _on_platform_motion(self, m: TwistStamped) -> None:
+    def _on_platform_motion(self, m: PlatformMotion) -> None:
         st = m.header.stamp
-        self.core.add_platform_motion(st.sec * NS + st.nanosec, m.twist.linear.x, m.twist.angular.z)
+        self.core.add_platform_motion(st.sec * NS + st.nanosec, m.v, m.w)
 
     # ------------------------------------------------------------------ real time
     def _held_command(self) -> Command:

@@ -1,0 +1,8 @@
+# Weld-cycle gating of the two controllers (doc/ARCHITECTURE.md, "Safety contract"): who may move the
+# robot, and when. Publisher: weld_supervisor; subscribers: both controllers (parameter require_cycle).
+std_msgs/Header header   # stamp t_k: computed from the sensor samples stamped t_k
+bool enable              # false: hold the arm still and the platform stopped (status 'idle', not a fault)
+uint32 cycle_id          # increments with every accepted weld goal; a NEW cycle_id re-arms a
+                         # controller latched by a fault (like an explicit reset)
+float64 v_r              # [m/s] reference speed along the seam at t_k (ramped by the supervisor)
+string phase             # weld-cycle phase name (diagnostics only)
