@@ -259,6 +259,16 @@ class Rig:
             self.status(n, lambda st: 'e-stop reset' in st.message, since, timeout=10.0)
         return res.stdout
 
+    def reset_latch(self, nodes=(MANIP, PLAT)) -> list:
+        """Each controller's ~/estop_reset once (it clears a latched fault too); the responses' messages."""
+        from std_srvs.srv import Trigger
+        out = []
+        for n in nodes:
+            res = self.call(Trigger, topics.estop_reset_service(n), Trigger.Request())
+            assert res.success, res.message
+            out.append(res.message)
+        return out
+
     # -- invariants ---------------------------------------------------------------------------------
     def check_invariants(self):
         """Survivors alive without a traceback; every bag so far readable with rosbags."""

@@ -38,8 +38,16 @@ def rig(rclpy_session, tmp_path_factory):
         r.close()
 
 
-def _recovers(rig, runs, nodes=(MANIP, PLAT), since=None):
-    """Good input again: live commands from both controllers and their diagnostics leave ERROR."""
+def _recovers(rig, runs, nodes=(MANIP, PLAT), since=None, reset=True):
+    """Good input again: the fault stays latched (issue 14, finding 2: zero commands with safe_stop at
+    the first good stamp); after the explicit reset (each controller's ~/estop_reset, as the operator's
+    `ros2 run wmm_control estop_reset`) live commands from both controllers, diagnostics leave ERROR."""
+    if reset:
+        first = rig.step(*runs[0])
+        assert first[ARM].safe_stop or first[TAU].safe_stop, 'resumed by itself without a reset'
+        assert F.is_zero(first[TAU]), first[TAU]
+        rig.reset_latch()
+        runs = runs[1:]
     since = rig.mark() if since is None else since
     out = rig.run_good(runs)
     assert F.is_live(out[ARM]) and F.is_live(out[TAU]), (out[ARM], out[TAU])
@@ -75,7 +83,7 @@ def test_sensor_topic_stops(rig):
 @pytest.mark.fault_matrix(fault='sensor publishes NaN/inf',
                           checked=f'{ZERO_50} (at the bad stamp); ERROR names topic; recovers; {INV}')
 def test_sensor_nan_inf(rig, what):
-    runs = F.trajectory(10, F.new_run_start())
+    runs = F.trajectory(12, F.new_run_start())
     rig.run_good(runs[:3])
     t, s = runs[3]
     bad, topic, zeroed = {
@@ -93,7 +101,7 @@ def test_sensor_nan_inf(rig, what):
         F.assert_zero_within_50ms(rig.probe.by_stamp[o], t, t, t)
     for node in ((MANIP, PLAT) if ARM in zeroed else (PLAT,)):
         rig.fault_named(node, since, topic)
-    _recovers(rig, runs[4:9])
+    _recovers(rig, runs[4:11])
     rig.check_invariants()
 
 
@@ -102,7 +110,7 @@ def test_sensor_nan_inf(rig, what):
 @pytest.mark.fault_matrix(fault='touch sensor out of range (lost contact with the seam)',
                           checked=f'{ZERO_50}; ERROR names /wmm/tracking_error; recovers on contact; {INV}')
 def test_touch_sensor_out_of_range(rig, what):
-    runs = F.trajectory(12, F.new_run_start())
+    runs = F.trajectory(14, F.new_run_start())
     rig.run_good(runs[:3])
     since = rig.mark()
     for t, s in runs[3:6]:                        # three stamps without contact
@@ -115,7 +123,7 @@ def test_touch_sensor_out_of_range(rig, what):
     st = rig.fault_named(MANIP, since, topics.TRACKING_ERROR)
     assert ('valid = false' in st.message) if what == 'lost_contact_valid_false' else ('out of range' in st.message)
     rig.fault_named(PLAT, since, topics.TRACKING_ERROR)
-    _recovers(rig, runs[6:11])
+    _recovers(rig, runs[6:13])
     rig.check_invariants()
 
 
@@ -137,7 +145,104 @@ def test_estop_latches_until_reset(rig):
     for o in (ARM, TAU):
         F.assert_zero_within_50ms(rig.probe.by_stamp[o], runs[3][0], runs[3][0], runs[7][0])
     print(rig.reset_estop(), end='')              # one command; both report 'e-stop reset'
-    _recovers(rig, runs[8:14])
+    _recovers(rig, runs[8:14], reset=False)    # the e-stop reset above cleared the latch
+    rig.check_invariants()
+
+
+# --------------------------------------------------------------------------------------- issue 14
+@pytest.mark.fault_matrix(fault='the arm alone in safe stop (e-stop reset on the platform only; issue 14 #1)',
+                          checked='platform zero torques with safe_stop within one period of the arm\'s '
+                                  'safe_stop, ERROR names manipulator_controller, for 1 s of stamps (no run-away); '
+                                  f'both live after the arm\'s reset; {INV}')
+def test_platform_obeys_the_arms_safe_stop(rig):
+    runs = F.trajectory(130, F.new_run_start())
+    rig.run_good(runs[:3])
+    since = rig.mark()
+    rig.probe.estop(True)
+    for node in (MANIP, PLAT):
+        rig.fault_named(node, since, 'e-stop')
+    rig.probe.estop(False)
+    rig.run_good(runs[3:5])
+    since = rig.mark()
+    rig.reset_latch(nodes=(PLAT,))                 # the arm stays latched: a fault the arm alone holds
+    for t, s in runs[5:105]:
+        out = rig.step(t, s)
+        assert F.is_zero(out[ARM]) and F.is_zero(out[TAU]), (t, out[ARM], out[TAU])
+    rig.fault_named(PLAT, since, 'following', MANIP, 'safe_stop')
+    assert rig.reset_latch(nodes=(MANIP,)) == ['e-stop cleared']
+    _recovers(rig, runs[105:115], reset=False)
+    rig.check_invariants()
+
+
+@pytest.mark.fault_matrix(fault='encoders stale: platform motion feedback invalid (issue 14 #3)',
+                          checked='/wmm/platform/motion valid = false + safe_stop (never a re-stamped '
+                                  'estimate); arm zero within one period, ERROR names platform_controller; '
+                                  f'recovers after reset; {INV}')
+def test_platform_motion_invalid_stops_the_arm(rig):
+    runs = F.trajectory(30, F.new_run_start())
+    rig.run_good(runs[:4])
+    since = rig.mark()
+    for t, s in runs[4:14]:
+        rig.probe.publish(t, s, skip=(topics.WHEEL_ENCODERS,))
+    rig.wait(runs[12][0], (ARM, TAU, MOTION))
+    bad = [t for t, _ in runs[4:13] if not rig.probe.by_stamp[MOTION][t].valid]
+    assert bad, 'the motion estimate stayed valid with stale encoders'
+    for t in bad:
+        m = rig.probe.by_stamp[MOTION][t]
+        assert m.safe_stop and not m.valid
+        nxt = t + F.DT_NS                          # the arm's answer one period later
+        if nxt in rig.probe.by_stamp[ARM]:
+            assert F.is_zero(rig.probe.by_stamp[ARM][nxt]), nxt
+    rig.fault_named(MANIP, since, 'following', topics.PLATFORM_CONTROLLER)
+    rig.wait(runs[13][0], (ARM, TAU))
+    _recovers(rig, runs[14:24])
+    rig.check_invariants()
+
+
+@pytest.mark.fault_matrix(fault='a fault clears by itself (touch sensor contact back; issue 14 #2)',
+                          checked='stays latched at zero until the reset; the resume starts from rest '
+                                  f'(first command 0, no step), live after the ramp; {INV}')
+def test_no_resume_by_itself_and_no_kick(rig):
+    runs = F.trajectory(80, F.new_run_start())
+    rig.run_good(runs[:3])
+    t, s = runs[3]
+    rig.step(t, SensorSet(e=(0.0, 0.0, 0.0), valid=False, theta=s.theta, ticks=s.ticks))
+    for t, s in runs[4:20]:                        # contact back for 160 ms: nothing moves
+        out = rig.step(t, s)
+        assert F.is_zero(out[ARM]) and F.is_zero(out[TAU]), t
+    rig.reset_latch()
+    arm = [rig.step(t, s)[ARM] for t, s in runs[20:75]]
+    first = next(i for i, m in enumerate(arm) if not m.safe_stop)
+    assert list(arm[first].velocity) == [0.0, 0.0, 0.0]
+    mags = [max(abs(v) for v in m.velocity) for m in arm[first:]]
+    assert max(b - a for a, b in zip(mags, mags[1:])) < 0.25 * max(mags), mags
+    assert F.is_live(arm[-1])
+    rig.check_invariants()
+
+
+@pytest.mark.fault_matrix(fault='e-stop reset while still pressed (issue 14 #4)',
+                          checked='refused with the reason in the Trigger response; still zero; '
+                                  f'accepted after release; {INV}')
+def test_reset_refused_while_estop_pressed(rig):
+    from std_srvs.srv import Trigger
+    runs = F.trajectory(20, F.new_run_start())
+    rig.run_good(runs[:3])
+    since = rig.mark()
+    rig.probe.estop(True)
+    for node in (MANIP, PLAT):
+        rig.fault_named(node, since, 'e-stop')
+    for n in (MANIP, PLAT):
+        res = rig.call(Trigger, topics.estop_reset_service(n), Trigger.Request())
+        assert not res.success and 'pressed' in res.message, res.message
+    out = rig.step(*runs[3])
+    assert F.is_zero(out[ARM]) and F.is_zero(out[TAU])
+    since = rig.mark()
+    rig.probe.estop(False)
+    for n in (MANIP, PLAT):                        # the release has arrived (1 Hz status says so)
+        rig.status(n, lambda st: any(kv.key == 'estop_pressed' and kv.value == 'False' for kv in st.values),
+                   since)
+    print(rig.reset_estop(), end='')
+    _recovers(rig, runs[4:12], reset=False)
     rig.check_invariants()
 
 
@@ -260,7 +365,7 @@ def test_controller_killed_and_restarted(rig):
     # prove nothing: wait for the new process's first diagnostic, then re-send each first set
     rig.status(PLAT, lambda st: True, since, timeout=30.0)
     rig.rejoin()
-    _recovers(rig, F.trajectory(6, F.new_run_start()))
+    _recovers(rig, F.trajectory(6, F.new_run_start()), reset=False)   # a new run starts unlatched
     rig.check_invariants()
 
 

@@ -42,14 +42,17 @@ PUBLISHES: Dict[str, Tuple[str, ...]] = {
 }
 # executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
 SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
-    T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP),
+    T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP, T.CYCLE),
     T.PLATFORM_CONTROLLER: (T.JOINT_STATES, T.WHEEL_ENCODERS, T.TRACKING_ERROR, T.ARM_JOINT_VELOCITY_CMD,
-                            T.ESTOP),
+                            T.ESTOP, T.CYCLE),
     'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),
     'sim_hil': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),   # latency statistics only
     T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
     T.ARM_DRIVER: (T.ARM_JOINT_VELOCITY_CMD,),
 }
+# inputs a graph may run without: the operator's e-stop, the weld supervisor's cycle gate (read only
+# with require_cycle; the controllers always subscribe it)
+OPTIONAL_INPUTS = (T.ESTOP, T.CYCLE)
 SERIES_SUBSCRIPTIONS = (T.PLATFORM_ERROR, T.PLATFORM_MOTION)   # the sim's, when it records the series
 # the recorder's default topic list (wmm_sim.nodes.recorder.DEFAULT_TOPICS; a test keeps them equal)
 RECORDED_TOPICS = tuple(dict.fromkeys([t.name for t in T.TOPICS if t.name.startswith('/wmm/')]
@@ -215,7 +218,7 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
         for t in publications(s):
             published.setdefault(t, []).append(s.name)
     for topic in T.TOPICS:
-        if topic.name == T.ESTOP:
+        if topic.name in OPTIONAL_INPUTS:
             continue
         who = published.get(topic.name, [])
         if not who:
@@ -227,7 +230,7 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
                 problems.append(f'{topic.name} is published by {who[0]}, contract says {topic.publisher}')
     for s in graph:
         for t in subscriptions(s, graph):
-            if t in T.TOPIC_BY_NAME and t != T.ESTOP and t not in published:
+            if t in T.TOPIC_BY_NAME and t not in OPTIONAL_INPUTS and t not in published:
                 problems.append(f'{s.name} subscribes to {t}, which nothing in the graph publishes')
     return problems
 
