@@ -43,5 +43,13 @@
     estimation:
       bandwidth: 30.0   # [rad/s]
       window_s: 0.2   # [s]
+      max_wheel_speed: 40.0   # [rad/s]
     safety:
       resume_ramp_s: 0.5   # [s]
+      joint_limit_margin: 0.05   # [rad]
+      joint_1_min: -2.356194490192345   # [rad]
+      joint_1_max: 3.9269908169872414   # [rad]
+      joint_2_min: -1.5707963267948966   # [rad]
+      joint_2_max: 4.71238898038469   # [rad]
+      joint_3_min: -3.9269908169872414   # [rad]
+      joint_3_max: 2.356194490192345   # [rad]

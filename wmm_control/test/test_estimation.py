@@ -170,3 +170,42 @@ def test_malformed_sample_is_a_clear_value_error():
         est.update('12', 0, TPR, 0.0)
     with pytest.raises(ValueError, match='must be numbers'):
         est.update(0, 0, None, 0.0)
+
+
+@pytest.mark.parametrize('bandwidth', [30.0, 0.0])
+@pytest.mark.parametrize('gap_s', [0.01, 0.3])
+def test_counter_reset_restarts_the_estimator_instead_of_trusting_the_jump(bandwidth, gap_s):
+    """Issue 14, finding 8: a board reset / reconnect makes the accumulated counts jump (to 0 here).
+    The old estimator saw v_P = -27 m/s (10 ms gap) or -7.9 m/s (300 ms) and decayed through the
+    plausible range for many steps. Now the jump is refused (EncoderJump, a ValueError: the platform
+    node's fault) and the estimator restarts from rest at the new count: no implausible speed after."""
+    from wmm_control.estimation import EncoderJump
+    prof = load_profile('production')
+    est = PlatformMotionEstimator(prof.geometry, window_s=0.2, bandwidth=bandwidth, inertia=prof.inertia)
+    tpr, dt, g = 4096, 0.01, prof.geometry
+    ticks_per_m = tpr / (2 * math.pi * g.r)
+    t = 0.0
+    for k in range(300):                       # 3 s at 7.5 mm/s
+        t = k * dt
+        n = round(0.0075 * t * ticks_per_m) + 500_000
+        est.update(n, n, tpr, t)
+    t_reset = t + gap_s
+    with pytest.raises(EncoderJump, match='jump'):
+        est.update(0, 0, tpr, t_reset)
+    vs = []
+    for k in range(1, 200):
+        tk = t_reset + k * dt
+        n = round(0.0075 * (tk - t_reset) * ticks_per_m)
+        vs.append(est.update(n, n, tpr, tk)[0])
+    assert max(abs(v) for v in vs) < 0.05, max(abs(v) for v in vs)   # never beyond the welding range
+    assert abs(vs[-1] - 0.0075) < 0.003                                # and back on the true speed
+
+
+def test_fast_but_plausible_motion_is_not_a_jump():
+    prof = load_profile('production')
+    est = PlatformMotionEstimator.from_profile(prof)
+    tpr, dt = 4096, 0.001
+    w = prof.estimation.max_wheel_speed * 0.9          # rad/s, just under the plausibility bound
+    for k in range(200):
+        n = round(w * k * dt / (2 * math.pi) * tpr)
+        est.update(n, n, tpr, k * dt)

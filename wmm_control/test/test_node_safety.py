@@ -294,3 +294,70 @@ def test_without_require_cycle_the_cycle_topic_is_ignored(manip):
     for k in range(3):
         manip_step(cb, k, motion(k - 1) if k else None)
     assert caps['_pub'].msgs[-1][3] is False and any(v != 0.0 for v in caps['_pub'].msgs[-1][2])
+
+
+# ------------------------------------------------------------------ finding 8: counter reset
+def test_encoder_counter_reset_is_a_fault_not_a_run_at_the_rate_limit(platform):
+    """Finding 8: after a tick jump the old estimator reported tens of m/s, then the arm was driven at
+    its rate limit while it decayed. Now: a latched fault, motion invalid, and after the reset the
+    estimate restarts at rest from the new counts (small, valid)."""
+    node, caps, cb = platform
+    for k in range(5):
+        platform_step(cb, k, arm_cmd(k - 1) if k else None)
+    t, te, js, enc = sensors(5)
+    enc.right_ticks, enc.left_ticks = enc.right_ticks - 1_000_000, enc.left_ticks - 1_000_000
+    cb[topics.ARM_JOINT_VELOCITY_CMD](arm_cmd(4))
+    for topic, msg in ((topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc), (topics.TRACKING_ERROR, te)):
+        cb[topic](msg)
+    mot, tau = caps['_motion_pub'].msgs, caps['_tau_pub'].msgs
+    assert tau[5][2:] == (0.0, 0.0, True) and mot[5][4:] == (False, True)
+    assert 'jump' in node._message and 'estimator restarted' in node._message
+    assert abs(mot[5][2]) < 0.05                      # never a run-away estimate passed on
+    assert reset(node).success
+    for k in range(6, 12):                            # counts continue from the reset value
+        t, te, js, enc = sensors(k)
+        enc.right_ticks -= 1_000_000
+        enc.left_ticks -= 1_000_000
+        cb[topics.ARM_JOINT_VELOCITY_CMD](arm_cmd(k - 1))
+        for topic, msg in ((topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc), (topics.TRACKING_ERROR, te)):
+            cb[topic](msg)
+    assert all(abs(m[2]) < 0.05 and m[4] for m in mot[6:12]), mot[6:12]
+
+
+# ------------------------------------------------------------------ finding 9: joint soft limits
+def test_manipulator_does_not_command_a_joint_past_its_soft_limit(manip):
+    """Finding 9: the controllers knew no joint limits (only |th| <= 2 pi)."""
+    node, caps, cb = manip
+    p = params.load_profile('production').safety
+    hi2 = p.joint_2_max - p.joint_limit_margin
+    node.controller.step = _fixed_step(node.controller.step, (0.0, 0.8, -0.8))   # the law pushes joint_2 up
+    t, te, js, _ = sensors(0)
+    js.position = [js.position[0], hi2 + 0.001, js.position[2]]
+    cb[topics.TRACKING_ERROR](te)
+    cb[topics.JOINT_STATES](js)
+    out = caps['_pub'].msgs
+    assert out[0][2][1] == 0.0 and out[0][2][2] == -0.8 and out[0][3] is False, out[0]
+    assert 'soft limit' in node._message and 'joint_2' in node._message
+    node.controller.step = _fixed_step(node.controller.step, (0.0, -0.8, 0.0))  # away from it: free
+    manip_step_theta(cb, 1, motion(0), (js.position[0], hi2 + 0.001, js.position[2]))
+    assert out[1][2][1] == -0.8
+
+
+def _fixed_step(step, rates):
+    inner = getattr(step, '__wrapped__', step)
+
+    def fixed(*a, **kw):
+        c = inner(*a, **kw)
+        c.theta_dot = tuple(rates)
+        c.saturated = c.near_singular = False
+        return c
+    fixed.__wrapped__ = inner
+    return fixed
+
+
+def manip_step_theta(cb, k, fb, theta):
+    t, te, js, enc = sensors(k)
+    js.position = list(theta)
+    cb[topics.PLATFORM_MOTION](fb)
+    cb[topics.TRACKING_ERROR](te)
+    cb[topics.JOINT_STATES](js)

@@ -16,6 +16,11 @@ it). Two remedies, both rate independent:
   without lag; the bias state absorbs disturbances f (Eq. 11-12) and model errors with zero steady
   error for a constant f. The count quantisation (a sawtooth at the tick rate) is far above the
   bandwidth and is filtered out.
+
+Counter resets: a board reset or reconnect makes the accumulated counts jump (issue 14, finding 8).
+A change of the counts implying a wheel speed above ``max_wheel_speed`` (plus one count per sample of
+quantisation) is not trusted: :meth:`PlatformMotionEstimator.update` restarts the estimator at the new
+counts (at rest) and raises :class:`EncoderJump`, which the platform node treats as a fault.
 """
 from __future__ import annotations
 
@@ -28,6 +33,10 @@ from .platform_model import wheel_accelerations
 TWO_PI = 2.0 * pi
 
 
+class EncoderJump(ValueError):
+    """The counts jumped implausibly (counter reset): the estimator has restarted at the new counts."""
+
+
 class PlatformMotionEstimator:
     """(v_P, w_P) from accumulated encoder counts. Call ``update`` once per sample.
 
@@ -38,7 +47,7 @@ class PlatformMotionEstimator:
     MAX_GAP_S = 0.5      # a longer gap between samples restarts the observer
 
     def __init__(self, g: Geometry, window_s: float = 0.2, bandwidth: float = 4.0,
-                 inertia: Inertia | None = None):
+                 inertia: Inertia | None = None, max_wheel_speed: float = 40.0):
         if not (window_s > 0.0 and isfinite(window_s)):
             raise ValueError(f'window_s must be > 0, got {window_s!r}')
         if not (bandwidth >= 0.0 and isfinite(bandwidth)):
@@ -47,6 +56,9 @@ class PlatformMotionEstimator:
         self.inertia = inertia
         self.window_s = float(window_s)
         self.bandwidth = float(bandwidth)
+        if not max_wheel_speed > 0.0:
+            raise ValueError(f'max_wheel_speed must be > 0, got {max_wheel_speed!r}')
+        self.max_wheel_speed = float(max_wheel_speed)
         self.reset()
 
     @classmethod
@@ -55,11 +67,12 @@ class PlatformMotionEstimator:
         (feed it the commanded torques with ``set_torque`` after every control step)."""
         est = profile.estimation
         return cls(profile.geometry, window_s=est.window_s, bandwidth=est.bandwidth,
-                   inertia=profile.inertia)
+                   inertia=profile.inertia, max_wheel_speed=est.max_wheel_speed)
 
     def reset(self) -> None:
         self._buf = deque()                 # window mode: (t, right_rad, left_rad)
         self._t = None
+        self._last = None                   # (right_rad, left_rad) of the previous sample
         self._x = None                      # observer: [[angle, speed, bias] right, ... left]
         self._tau = (0.0, 0.0)
         self.v = 0.0
@@ -101,6 +114,17 @@ class PlatformMotionEstimator:
                 raise ValueError(f'encoder time went backwards: {t} < {self._t}')
             if t == self._t:
                 return self.v, self.w
+            h = t - self._t
+            bound = self.max_wheel_speed * h + 2.0 * k        # + quantisation: a count each side
+            dr, dl = ar - self._last[0], al - self._last[1]
+            if abs(dr) > bound or abs(dl) > bound:
+                self.reset()                                  # restart from rest at the new counts
+                self._first(ar, al, t)
+                raise EncoderJump(
+                    f'encoder counts jump by ({round(dr / k)}, {round(dl / k)}) in {h:.3f} s (implies '
+                    f'{max(abs(dr), abs(dl)) / h:.3g} rad/s > max_wheel_speed {self.max_wheel_speed:g}): '
+                    'counter reset? estimator restarted')
+        self._last = (ar, al)
         if self.bandwidth > 0.0:
             wr, wl = self._observe(ar, al, t)
         else:
@@ -110,6 +134,15 @@ class PlatformMotionEstimator:
         self.v = 0.5 * g.r * (wr + wl)
         self.w = 0.5 * g.r * (wr - wl) / g.b
         return self.v, self.w
+
+    def _first(self, ar, al, t):
+        """Take the sample at t as the start of a fresh estimate (at rest)."""
+        self._last = (ar, al)
+        self._t = t
+        if self.bandwidth > 0.0:
+            self._x = [[ar, 0.0, 0.0], [al, 0.0, 0.0]]
+        else:
+            self._buf.append((t, ar, al))
 
     def _window(self, ar, al, t):
         buf = self._buf

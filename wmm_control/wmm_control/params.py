@@ -133,6 +133,9 @@ class Estimation:
                           '0 = plain differencing over window_s', 'rad/s', 0.0, 100.0)
     window_s: float = _f(0.2, 'encoder differencing window when bandwidth = 0 '
                          '(error <= 1 count / window)', 's', 1e-3, 5.0)
+    max_wheel_speed: float = _f(40.0, 'largest plausible wheel speed: a count change implying more '
+                                '(board reset, reconnect) is refused, restarts the estimator and stops '
+                                'the machine', 'rad/s', 0.1, 1000.0)
 
 
 @dataclass(frozen=True)
@@ -141,6 +144,18 @@ class Safety:
 
     resume_ramp_s: float = _f(0.5, 'time of the jerk-bounded ramp (wmm_control.resume) from rest to the '
                               'control law\'s command after a safe stop is cleared', 's', 0.01, 30.0)
+    joint_limit_margin: float = _f(0.05, 'soft limit = joint limit moved inward by this; toward a soft '
+                                   'limit the arm command is cut (wmm_control.joint_limits), away is free',
+                                   'rad', 0.0, 1.0)
+    joint_1_min: float = _f(-3 * math.pi / 4, 'lower limit of th1 (good posture pi/4)', 'rad',
+                            -2 * math.pi, 2 * math.pi)
+    joint_1_max: float = _f(5 * math.pi / 4, 'upper limit of th1', 'rad', -2 * math.pi, 2 * math.pi)
+    joint_2_min: float = _f(-math.pi / 2, 'lower limit of th2 (good posture pi/2)', 'rad',
+                            -2 * math.pi, 2 * math.pi)
+    joint_2_max: float = _f(3 * math.pi / 2, 'upper limit of th2', 'rad', -2 * math.pi, 2 * math.pi)
+    joint_3_min: float = _f(-5 * math.pi / 4, 'lower limit of th3 (good posture -pi/4)', 'rad',
+                            -2 * math.pi, 2 * math.pi)
+    joint_3_max: float = _f(3 * math.pi / 4, 'upper limit of th3', 'rad', -2 * math.pi, 2 * math.pi)
 
 
 _GROUPS = ('geometry', 'inertia', 'manipulator', 'platform', 'limits', 'estimation', 'safety')
@@ -245,6 +260,14 @@ def validate_profile(p: ControlProfile) -> None:
         raise ValueError(f'not a ControlProfile: {p!r}')
     for flat, value in profile_to_parameters(p).items():
         _check_value(flat, value)
+    sf = p.safety
+    for i in (1, 2, 3):
+        lo, hi = getattr(sf, f'joint_{i}_min'), getattr(sf, f'joint_{i}_max')
+        if not lo < hi:
+            raise ValueError(f'safety.joint_{i}_min = {lo:g} must be below safety.joint_{i}_max = {hi:g} rad')
+        if not lo + sf.joint_limit_margin < hi - sf.joint_limit_margin:
+            raise ValueError(f'safety.joint_limit_margin = {sf.joint_limit_margin:g} rad leaves no range '
+                             f'between the soft limits of joint_{i} ([{lo:g}, {hi:g}] rad)')
 
 
 def profile_from_parameters(flat: Mapping[str, float], base: ControlProfile) -> ControlProfile:

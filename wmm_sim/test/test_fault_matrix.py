@@ -19,7 +19,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 import fault_helpers as F  # noqa: E402
-from fault_helpers import ARM, ERROR, MANIP, NS, PLAT, TAU, WARN  # noqa: E402
+from fault_helpers import ARM, ERROR, MANIP, MOTION, NS, PLAT, TAU, WARN  # noqa: E402
 
 from wmm_control import topics  # noqa: E402
 from wmm_control.nodes.lockstep_probe import SensorSet  # noqa: E402
@@ -176,7 +176,7 @@ def test_platform_obeys_the_arms_safe_stop(rig):
 
 @pytest.mark.fault_matrix(fault='encoders stale: platform motion feedback invalid (issue 14 #3)',
                           checked='/wmm/platform/motion valid = false + safe_stop (never a re-stamped '
-                                  'estimate); arm zero within one period, ERROR names platform_controller; '
+                                  'estimate); arm zero within one period, ERROR names the motion feedback; '
                                   f'recovers after reset; {INV}')
 def test_platform_motion_invalid_stops_the_arm(rig):
     runs = F.trajectory(30, F.new_run_start())
@@ -193,7 +193,9 @@ def test_platform_motion_invalid_stops_the_arm(rig):
         nxt = t + F.DT_NS                          # the arm's answer one period later
         if nxt in rig.probe.by_stamp[ARM]:
             assert F.is_zero(rig.probe.by_stamp[ARM][nxt]), nxt
-    rig.fault_named(MANIP, since, 'following', topics.PLATFORM_CONTROLLER)
+    # in lockstep the platform answers a stale stamp only once it is given up on, so the arm sees its
+    # feedback missing first (own fault: 'stale feedback'), then the invalid/safe_stop motion
+    rig.fault_named(MANIP, since, topics.PLATFORM_MOTION)
     rig.wait(runs[13][0], (ARM, TAU))
     _recovers(rig, runs[14:24])
     rig.check_invariants()

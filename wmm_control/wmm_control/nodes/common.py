@@ -614,6 +614,7 @@ class ControllerNode(Node):
     def _step(self, t: int, stamp, msgs, fb, dt: float, fault: Optional[str], transient: bool = False) -> None:
         """One control step. ``transient``: ``fault`` is only messages of this stamp lost in transport
         while their inputs are alive (lockstep): a safe stop for this stamp that does not latch."""
+        pre = fault
         silent = self._estop_silent()
         if silent and not self._estop:
             self._estop = True
@@ -656,8 +657,10 @@ class ControllerNode(Node):
             self.safe_steps += 1
             if self._armed:
                 self.ramp.stop()           # whatever restarts the motion starts from rest
-                if self._latched is None and not (follow is not None and message == follow) and not (
-                        transient and message == fault):
+                # not latched here: following the other controller, a lost message of one stamp, the
+                # e-stop alone (it has its own latch; the same reset clears both)
+                if self._latched is None and message != follow and not (
+                        (transient or (self._estop and pre is None)) and message == fault):
                     # an own fault after the run started: stays at zero until an explicit reset / new cycle
                     self._latched = message
                     self.get_logger().error(f'fault latched: {message} ({RESET_HINT})')

@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from wmm_msgs.msg import JointVelocityCommand, PlatformMotion, TrackingError
 
 from wmm_control import topics
+from wmm_control.joint_limits import limit_rates, soft_limits
 from wmm_control.manipulator_controller import ManipulatorController
 from wmm_control.nodes.common import ERROR, NS, OK, WARN, ControllerNode, finite, joint_positions, run
 
@@ -70,6 +71,7 @@ class ManipulatorControllerNode(ControllerNode):
 
     def build(self, profile) -> None:
         self.controller = ManipulatorController(profile)
+        self._soft_lo, self._soft_hi = soft_limits(profile)
 
     def reset_maths(self) -> None:
         self.controller.reset()
@@ -89,7 +91,12 @@ class ManipulatorControllerNode(ControllerNode):
             if fault is None:
                 c = self._last
                 rates = self.ramp.apply(c.theta_dot, dt)   # = theta_dot except while resuming from a stop
+                rates, blocked = limit_rates(self._theta, rates, self._soft_lo, self._soft_hi, dt)
                 self._publish(stamp, rates, bool(c.saturated), bool(c.near_singular), False)
+                if blocked:
+                    return WARN, 'at a joint soft limit: motion toward it cut for ' + ', '.join(
+                        f'{topics.JOINT_NAMES[i]} (th = {self._theta[i]:.4g} rad, soft limit '
+                        f'[{self._soft_lo[i]:.4g}, {self._soft_hi[i]:.4g}])' for i in blocked)
                 if c.saturated or c.near_singular:
                     return WARN, 'saturated' if c.saturated else 'near singular: damped least squares'
                 return OK, 'running'
@@ -104,6 +111,7 @@ class ManipulatorControllerNode(ControllerNode):
         th, f = joint_positions(js, self._joint_index)
         if f or (f := check_joints(th)):
             return f
+        self._theta = th
         if fb is None:                 # first step: no feedback yet, the platform is at rest
             v_p = w_p = 0.0
         else:
