@@ -361,3 +361,57 @@ def manip_step_theta(cb, k, fb, theta):
     cb[topics.PLATFORM_MOTION](fb)
     cb[topics.TRACKING_ERROR](te)
     cb[topics.JOINT_STATES](js)
+
+
+def test_cycle_v_r_is_the_reference_speed_and_a_bad_one_is_a_fault(rclpy_session):
+    node, cap, cb = make_gated(ManipulatorControllerNode)
+    try:
+        manip_step(cb, 0)
+        m = cycle(0)
+        m.v_r = 0.02
+        cb[topics.CYCLE](m)
+        manip_step(cb, 1, motion(0))
+        assert node.controller.v_R == 0.02 and cap.msgs[1][3] is False
+        m = cycle(1)
+        m.v_r = 5.0
+        cb[topics.CYCLE](m)
+        manip_step(cb, 2, motion(1))
+        assert cap.msgs[2][3] is True and topics.CYCLE in node._message and 'v_R' in node._message
+    finally:
+        node.destroy_node()
+
+
+def test_reference_speed_setter_validates():
+    from wmm_control.manipulator_controller import ManipulatorController
+    mc = ManipulatorController(params.load_profile('production'))
+    mc.set_reference_speed(0.01)
+    assert mc.v_R == 0.01
+    for bad in (float('nan'), -0.1, 1.0):
+        with pytest.raises(ValueError):
+            mc.set_reference_speed(bad)
+
+
+def test_lockstep_waits_for_the_cycle_command_like_feedback_and_silence_while_enabled_is_a_fault(rclpy_session):
+    """Synced: the CycleCommand stamped t_{k-1} is awaited like the other controller's feedback (its
+    arrival after t_k's sensors must not turn the step into an idle one); once cycles have come, a
+    supervisor gone silent while enabling is a fault, not an idle."""
+    node, cap, cb = make_gated(ManipulatorControllerNode)
+    try:
+        out = cap.msgs
+        manip_step(cb, 0)
+        cb[topics.CYCLE](cycle(0))
+        manip_step(cb, 1, motion(0))
+        assert len(out) == 2 and out[1][3] is False
+        manip_step(cb, 2, motion(1))                 # sensors first ...
+        assert len(out) == 2                         # ... the step waits for the cycle of t_1
+        cb[topics.CYCLE](cycle(1))
+        assert len(out) == 3 and out[2][3] is False and not node._message.startswith('idle')
+        k = 3
+        while len(out) < 4:                          # the supervisor is silent: t_3 waits until the
+            assert k < 20                            # newest cycle is input_timeout_s of stamps old
+            manip_step(cb, k, motion(k - 1))
+            k += 1
+        assert k - 1 == 7                            # 50 ms of 10 ms stamps after the last cycle (t_1)
+        assert out[3][3] is True and topics.CYCLE in node._message and 'enabled' in node._message
+    finally:
+        node.destroy_node()

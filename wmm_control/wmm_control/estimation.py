@@ -18,8 +18,9 @@ it). Two remedies, both rate independent:
   bandwidth and is filtered out.
 
 Counter resets: a board reset or reconnect makes the accumulated counts jump (issue 14, finding 8).
-A change of the counts implying a wheel speed above ``max_wheel_speed`` (plus one count per sample of
-quantisation) is not trusted: :meth:`PlatformMotionEstimator.update` restarts the estimator at the new
+A change of the counts larger than ``max_wheel_speed`` allows over max(h, JUMP_WINDOW_S) (plus a
+count each side of quantisation; the floor on h keeps the stamp jitter of real boards, samples 1 ms
+apart with a few counts between them, from looking like a jump) is not trusted: :meth:`PlatformMotionEstimator.update` restarts the estimator at the new
 counts (at rest) and raises :class:`EncoderJump`, which the platform node treats as a fault.
 """
 from __future__ import annotations
@@ -45,6 +46,7 @@ class PlatformMotionEstimator:
     """
 
     MAX_GAP_S = 0.5      # a longer gap between samples restarts the observer
+    JUMP_WINDOW_S = 0.05  # the count-jump check allows max_wheel_speed over at least this long
 
     def __init__(self, g: Geometry, window_s: float = 0.2, bandwidth: float = 4.0,
                  inertia: Inertia | None = None, max_wheel_speed: float = 40.0):
@@ -115,15 +117,15 @@ class PlatformMotionEstimator:
             if t == self._t:
                 return self.v, self.w
             h = t - self._t
-            bound = self.max_wheel_speed * h + 2.0 * k        # + quantisation: a count each side
+            bound = self.max_wheel_speed * max(h, self.JUMP_WINDOW_S) + 2.0 * k   # + a count each side
             dr, dl = ar - self._last[0], al - self._last[1]
             if abs(dr) > bound or abs(dl) > bound:
                 self.reset()                                  # restart from rest at the new counts
                 self._first(ar, al, t)
                 raise EncoderJump(
-                    f'encoder counts jump by ({round(dr / k)}, {round(dl / k)}) in {h:.3f} s (implies '
-                    f'{max(abs(dr), abs(dl)) / h:.3g} rad/s > max_wheel_speed {self.max_wheel_speed:g}): '
-                    'counter reset? estimator restarted')
+                    f'encoder counts jump by ({round(dr / k)}, {round(dl / k)}) in {h:.3f} s (more than '
+                    f'max_wheel_speed {self.max_wheel_speed:g} rad/s allows over '
+                    f'{max(h, self.JUMP_WINDOW_S):.3f} s): counter reset? estimator restarted')
         self._last = (ar, al)
         if self.bandwidth > 0.0:
             wr, wl = self._observe(ar, al, t)

@@ -30,7 +30,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from math import cos, isfinite, sin
 
-from .params import ControlProfile, validate_profile
+from .params import PARAMETER_SPECS, ControlProfile, validate_profile
+
+_V_R_RANGE = (PARAMETER_SPECS['v_R'].min, PARAMETER_SPECS['v_R'].max)
 
 
 @dataclass(slots=True)
@@ -66,6 +68,19 @@ class ManipulatorController:
         self._lam2 = lim.dls_damping ** 2
         self._w_max = lim.max_seam_rate
         self.reset()
+
+    @property
+    def v_R(self) -> float:
+        """The reference speed along the seam used by :meth:`step` [m/s]."""
+        return self._v_R
+
+    def set_reference_speed(self, v_R: float) -> None:
+        """Use ``v_R`` [m/s] from now on (the weld cycle's ramped CycleCommand.v_r); ValueError if it is
+        not finite or outside the v_R parameter's range."""
+        lo, hi = _V_R_RANGE
+        if not (isinstance(v_R, (int, float)) and isfinite(v_R) and lo <= v_R <= hi):
+            raise ValueError(f'reference speed v_R = {v_R!r} outside [{lo:g}, {hi:g}] m/s')
+        self._v_R = float(v_R)
 
     def reset(self) -> None:
         """Forget the seam-rate estimate and the last command (e.g. after a safe stop)."""

@@ -84,8 +84,35 @@ def test_lost_contact_gives_safe_zero_commands_and_recovers():
     assert (row['th1_dot'], row['th2_dot'], row['th3_dot']) == (0.0, 0.0, 0.0)
     assert any('no contact' in f or 'stop' in f for f in loop.faults)
     loop.plant.set_state(PlantState(**{**loop.plant.state.__dict__, 'X': good.X, 'Y': good.Y}))
+    # contact again: each controller follows the other's safe stop of k-1 (as the nodes do), so they
+    # come back one after the other: first the arm (the platform's stop of k-1 was following), then
+    # the platform
     row = loop.step()
-    assert not row['safe_stop'] and row['e_valid']
+    assert row['e_valid'] and row['safe_stop'] and (row['tau_rw'], row['tau_lw']) == (0.0, 0.0)
+    row = loop.step()
+    assert (row['tau_rw'], row['tau_lw']) == (0.0, 0.0)
+    assert any(v != 0.0 for v in (row['th1_dot'], row['th2_dot'], row['th3_dot']))
+    row = loop.step()
+    assert not row['safe_stop'] and row['e_valid'] and row['tau_rw'] != 0.0
+
+
+def test_platform_stops_with_the_arm_frozen_off_its_posture():
+    """Issue 14, finding 1, the closed-loop run-away: the arm frozen 0.1 rad off its good posture (its
+    controller in safe stop). The platform ignored the arm's safe stop, the posture errors stayed
+    constant and the sliding mode kept accelerating (2.16 m/s, 4.8 rad/s after 10 s). Now the platform
+    follows the arm's safe stop: zero torques from the first step after it, the platform stays put."""
+    loop = ClosedLoop(Scenario(duration_s=10.0))
+    st = loop.plant.state
+    th = st.theta
+    loop.plant.set_state(PlantState(**{**st.__dict__, 'theta': (th[0] + 0.1, th[1], th[2])}))
+
+    def frozen(*a, **kw):
+        raise ValueError('arm controller in safe stop (test: frozen arm)')
+    loop.manipulator.step = frozen
+    s = loop.run()
+    assert all(s['safe_stop'])
+    assert all(s['tau_rw'][1:] == 0.0) and all(s['tau_lw'][1:] == 0.0)   # within one period
+    assert max(abs(s['v_P'])) < 0.01 and max(abs(s['w_P'])) < 0.1, (max(abs(s['v_P'])), max(abs(s['w_P'])))
 
 
 @pytest.mark.parametrize('kw', [dict(control_rate_hz=1000.0, duration_s=4.0),

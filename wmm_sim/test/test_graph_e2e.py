@@ -34,7 +34,7 @@ def test_every_contract_topic_has_its_publisher(opts):
     specs = G.sim_graph(opts)
     assert G.check_graph(specs) == []
     published = G.graph_topics(specs)
-    expected = {t.name for t in topics.TOPICS if t.name != topics.ESTOP}
+    expected = {t.name for t in topics.TOPICS if t.name not in G.OPTIONAL_INPUTS}
     assert set(published) == expected
     names = [s.name for s in specs]
     assert names[:3] == [topics.SIM, topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER]

@@ -12,7 +12,10 @@ Per control step k (t_k = k T, T = 1 / control_rate_hz) it does what the lockste
    k = 0) -> theta'_k;
 4. the plant integrates [t_k, t_k+1) with (tau_k, theta'_k) held.
 An invalid touch reading (no contact / out of range) or joint reading, or a controller refusing its
-input, gives the safe zero command of that controller (as the nodes do) and ``safe_stop``.
+input, gives the safe zero command of that controller (as the nodes do) and ``safe_stop``. As the
+nodes do (doc/ARCHITECTURE.md, "Safety contract"), each controller also stops while the other's output
+of t_{k-1} was a safe stop (the platform follows the arm; the arm follows the platform's own faults).
+The nodes' fault latch and resume ramp are not modelled: the loop resumes when the input is good.
 
 ``run(scenario) -> series`` (dict of numpy arrays, names and units in :mod:`wmm_sim.series`); the
 row at t_k holds the inputs the controllers saw at t_k, their outputs, and the true state at t_k
@@ -95,6 +98,8 @@ class ClosedLoop:
         # feedback held from the previous step (lockstep: each controller sees the other's t_{k-1})
         self._arm_cmd_prev: Optional[Tuple[float, float, float]] = None
         self._motion_prev: Optional[Tuple[float, float]] = None
+        self._arm_safe_prev = False           # the arm's command of t_{k-1} was a safe stop
+        self._platform_own_safe_prev = False  # the platform's t_{k-1} was a safe stop of its own
         self.faults: Dict[str, int] = {}
 
     @property
@@ -122,7 +127,10 @@ class ClosedLoop:
             self._fault(f'estimator: {exc}')
             v_est = w_est = 0.0
         pc = None
-        if frame.touch.valid and js.in_range:
+        following = self._arm_safe_prev
+        if following:
+            self._fault('platform controller: following the arm\'s safe_stop')
+        elif frame.touch.valid and js.in_range:
             td_fb = self._arm_cmd_prev or ZERO3
             try:
                 pc = self.platform.step(js.angles, td_fb, v_est, w_est, dt)
@@ -137,7 +145,9 @@ class ClosedLoop:
 
         # --- manipulator controller (platform feedback from t_{k-1}) ---
         mc = None
-        if frame.touch.valid and js.in_range:
+        if self._platform_own_safe_prev:
+            self._fault('manipulator controller: following the platform\'s safe_stop')
+        elif frame.touch.valid and js.in_range:
             v_fb, w_fb = self._motion_prev or (0.0, 0.0)
             try:
                 mc = self.manipulator.step(frame.touch.e, js.angles, v_fb, w_fb, dt)
@@ -149,6 +159,8 @@ class ClosedLoop:
         safe |= mc is None
         self._arm_cmd_prev = rates
         self._motion_prev = (v_est, w_est)
+        self._arm_safe_prev = mc is None
+        self._platform_own_safe_prev = pc is None and not following
 
         # --- record t_k ---
         pose = plant.platform_pose

@@ -189,7 +189,10 @@ class ControllerNode(Node):
         self._cycle: Dict[int, object] = {}      # synced: CycleCommand by stamp
         self._latest_cycle = None
         self._cycle_id: Optional[int] = None     # cycle_id of the newest enabled cycle we ran
+        self._last_cycle: Optional[int] = None   # synced: newest CycleCommand stamp received
+        self._cycle_enabled = False              # the last CycleCommand used enabled motion
         self._idle = False
+        self.cycle = None                        # the CycleCommand governing this step (require_cycle)
         self._level: Optional[bytes] = None
         self._message = ''
         self._faulted = True          # so the first good step counts as a recovery (resets nothing)
@@ -458,12 +461,30 @@ class ControllerNode(Node):
             self._latest_cycle = msg
             return
         st = msg.header.stamp
-        self._cycle[st.sec * NS + st.nanosec] = msg
+        s = st.sec * NS + st.nanosec
+        self._cycle[s] = msg
+        if self._last_cycle is None or s > self._last_cycle:
+            self._last_cycle = s
         if len(self._cycle) > 64:
             del self._cycle[min(self._cycle)]
+        if self._pending:
+            self._drain()
+
+    def _cycle_wait(self, prev: Optional[int], newest: int, force: bool) -> bool:
+        """Synced, require_cycle: wait for the CycleCommand stamped t_{k-1} as for feedback? (True:
+        wait.) Not when none ever came (no supervisor: disabled at once), when a newer one came (lost),
+        or when the newest is older than input_timeout_s of stamps (the supervisor went silent)."""
+        if not self.require_cycle or prev is None or prev in self._cycle or force:
+            return False
+        last = self._last_cycle
+        if last is None or last > prev:
+            return False
+        return newest - last <= int(self.input_timeout_s * NS)
 
     def _cycle_for(self, t: int):
-        """The CycleCommand that governs the step at ``t`` (None: disabled) and why it is disabled."""
+        """(CycleCommand governing the step at ``t`` or None, why it is disabled or None).
+
+        Missing/stale counts as disabled; the caller makes it a fault if the last one enabled motion."""
         if self._control_timer is None:             # lockstep: the one stamped t_{k-1}, like feedback
             prev = self._prev
             c = None if prev is None else self._cycle.get(prev)
@@ -516,10 +537,11 @@ class ControllerNode(Node):
         """
         prev = self._prev
         fb = None if prev is None else self._fb.get(prev)
-        if p.count == self._n and (prev is None or fb is not None) and force_fault is None:
+        newest = self._newest
+        cycle_wait = self._cycle_wait(prev, newest, force_fault is not None)
+        if p.count == self._n and (prev is None or fb is not None) and force_fault is None and not cycle_wait:
             self._synced_step(t, p, fb, None)
             return True
-        newest = self._newest
         # The feedback stamped t_{k-1} is given up on while t_k's sensors are complete (the sim sends
         # nothing later before our answer, so waiting would stall the lockstep forever) when either
         # - feedback newer than t_{k-1} arrived: the other node's writer is reliable and in order, so
@@ -532,6 +554,8 @@ class ControllerNode(Node):
                 and time.monotonic() - p.complete_at > self.input_timeout_s))
         if newest <= t and force_fault is None and not fb_lost:
             return False                   # nothing later yet: what is missing may be in flight
+        if cycle_wait and p.count == self._n and fb is not None:
+            return False                   # only the CycleCommand t_{k-1} is missing: still expected
         timeout = int(self.input_timeout_s * NS)
         faults = []
         lost = 0      # faults that are one message lost in transport while its input is alive
@@ -625,8 +649,14 @@ class ControllerNode(Node):
         cycle = None
         if self.require_cycle and fault is None:
             cycle, why = self._cycle_for(t)
-            if cycle is not None and not cycle.enable:
+            if cycle is None and self._cycle_enabled:
+                # the gate went silent while it enabled motion: a fault, not an idle
+                self._cycle_enabled = False
+                fault = f'{why} while the weld cycle was enabled (weld_supervisor gone?)'
+                why = None
+            elif cycle is not None and not cycle.enable:
                 why = f'{topics.CYCLE} enable = false (phase {cycle.phase!r})'
+            self._cycle_enabled = cycle is not None and bool(cycle.enable)
             if cycle is not None and cycle.enable and self._latched is not None and (
                     self._cycle_id is None or cycle.cycle_id != self._cycle_id):
                 self.get_logger().info(f'new cycle_id {cycle.cycle_id}: fault latch cleared ({self._latched})')
@@ -634,7 +664,8 @@ class ControllerNode(Node):
             if why is not None:
                 self._idle_step(t, stamp, msgs, why)
                 return
-            self._cycle_id = cycle.cycle_id
+            if cycle is not None:
+                self._cycle_id = cycle.cycle_id
         if fault is None and self._latched is not None:
             fault = f'latched: {self._latched} ({RESET_HINT})'
         self._own_fault = fault
@@ -702,6 +733,8 @@ class ControllerNode(Node):
         self._cycle.clear()
         self._latest_cycle = None
         self._cycle_id = None
+        self._last_cycle = None
+        self._cycle_enabled = False
         if hasattr(self, 'ramp'):
             self.ramp.reset()
         self._pending.clear()
@@ -770,6 +803,8 @@ class ControllerNode(Node):
                 missing = [self.SENSORS[j][0] for j in range(self._n) if p.msgs[j] is None]
                 if self._prev is not None and self._prev not in self._fb:
                     missing.append(f'feedback {self.FEEDBACK[0]}')
+                if self.require_cycle and self._prev is not None and self._prev not in self._cycle:
+                    missing.append(topics.CYCLE)
                 self._drain(force_fault=f'waited {waited:.1f} s (wall) for {", ".join(missing) or "inputs"} '
                                         f'stamped {t / NS:.3f} s')
         elif (self.steps > 0 and self._level != ERROR and self._last_step_wall is not None

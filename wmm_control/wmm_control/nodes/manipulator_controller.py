@@ -112,6 +112,12 @@ class ManipulatorControllerNode(ControllerNode):
         if f or (f := check_joints(th)):
             return f
         self._theta = th
+        cyc = self.cycle               # require_cycle: the weld cycle's (ramped) reference speed
+        if cyc is not None:
+            try:
+                self.controller.set_reference_speed(cyc.v_r)
+            except ValueError as exc:
+                return f'{topics.CYCLE}: {exc}'
         if fb is None:                 # first step: no feedback yet, the platform is at rest
             v_p = w_p = 0.0
         else:
