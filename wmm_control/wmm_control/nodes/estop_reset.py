@@ -1,6 +1,9 @@
-"""``ros2 run wmm_control estop_reset [NODE ...]``: clear the e-stop latch of the WMM controllers.
+"""``ros2 run wmm_control estop_reset [NODE ...]``: clear the e-stop latch and any latched fault of the
+WMM controllers (doc/ARCHITECTURE.md, "Safety contract"); motion then resumes from rest (ramp).
 
-Each controller serves its own ``~/estop_reset`` (std_srvs/srv/Trigger). This tool waits for every
+Each controller serves its own ``~/estop_reset`` (std_srvs/srv/Trigger); it refuses (success false,
+the reason in the message) while the e-stop is still pressed or, with ``require_estop_heartbeat``, the
+heartbeat is silent. This tool waits for every
 named node's service (default: both controllers), calls each once and prints one line per node, so one
 command resets the whole robot and says which node did or did not answer. Relative node names follow
 this tool's namespace (``--ros-args -r __ns:=/robot1``).
