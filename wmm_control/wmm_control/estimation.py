@@ -20,8 +20,9 @@ it). Two remedies, both rate independent:
 Counter resets: a board reset or reconnect makes the accumulated counts jump (issue 14, finding 8).
 A change of the counts larger than ``max_wheel_speed`` allows over max(h, JUMP_WINDOW_S) (plus a
 count each side of quantisation; the floor on h keeps the stamp jitter of real boards, samples 1 ms
-apart with a few counts between them, from looking like a jump) is not trusted: :meth:`PlatformMotionEstimator.update` restarts the estimator at the new
-counts (at rest) and raises :class:`EncoderJump`, which the platform node treats as a fault.
+apart with a few counts between them, from looking like a jump) is not trusted:
+:meth:`PlatformMotionEstimator.update` restarts the estimator at the new counts (at rest) and raises
+:class:`EncoderJump`, which the platform node treats as a fault.
 """
 from __future__ import annotations
 

@@ -5,7 +5,8 @@ The invariants every row checks (doc/SECURITY.md and the task's list):
 - motors zero within 50 ms of the fault being detectable, measured on the message stamps (the time
   base of the lockstep graph: sim time), not on the wall clock -- see :func:`zero_latency_ns`;
 - /diagnostics names the fault (ERROR/WARN and the fault in the message);
-- the graph recovers by itself (or after the e-stop reset) once the fault clears;
+- nothing resumes by itself (issue 14): once the fault clears the controllers stay at zero until the
+  explicit reset (each controller's ~/estop_reset, :meth:`Rig.reset_latch`), then they recover;
 - every bag written so far is readable: opened and every message deserialized with rosbags.
 """
 from __future__ import annotations

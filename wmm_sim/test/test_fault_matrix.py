@@ -58,7 +58,8 @@ def _recovers(rig, runs, nodes=(MANIP, PLAT), since=None, reset=True):
 
 # --------------------------------------------------------------------------------------- sensor stops
 @pytest.mark.fault_matrix(fault='sensor topic stops (/wmm/joint_states)',
-                          checked=f'{ZERO_50} after input_timeout_s; ERROR names topic; recovers; {INV}')
+                          checked=f'{ZERO_50} after input_timeout_s; ERROR names topic; latched until reset, '
+                                  f'then recovers; {INV}')
 def test_sensor_topic_stops(rig):
     runs = F.trajectory(24, F.new_run_start())
     rig.run_good(runs[:4])
@@ -81,7 +82,8 @@ def test_sensor_topic_stops(rig):
 # --------------------------------------------------------------------------------------- NaN / inf
 @pytest.mark.parametrize('what', ['nan_tracking_error', 'inf_joint_angle', 'nan_wheel_speed_ticks'])
 @pytest.mark.fault_matrix(fault='sensor publishes NaN/inf',
-                          checked=f'{ZERO_50} (at the bad stamp); ERROR names topic; recovers; {INV}')
+                          checked=f'{ZERO_50} (at the bad stamp); ERROR names topic; latched until reset, '
+                                  f'then recovers; {INV}')
 def test_sensor_nan_inf(rig, what):
     runs = F.trajectory(12, F.new_run_start())
     rig.run_good(runs[:3])
@@ -108,7 +110,8 @@ def test_sensor_nan_inf(rig, what):
 # --------------------------------------------------------------------------------------- touch sensor
 @pytest.mark.parametrize('what', ['lost_contact_valid_false', 'e_out_of_range'])
 @pytest.mark.fault_matrix(fault='touch sensor out of range (lost contact with the seam)',
-                          checked=f'{ZERO_50}; ERROR names /wmm/tracking_error; recovers on contact; {INV}')
+                          checked=f'{ZERO_50}; ERROR names /wmm/tracking_error; latched on contact until '
+                                  f'reset, then recovers; {INV}')
 def test_touch_sensor_out_of_range(rig, what):
     runs = F.trajectory(14, F.new_run_start())
     rig.run_good(runs[:3])

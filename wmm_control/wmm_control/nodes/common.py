@@ -185,7 +185,6 @@ class ControllerNode(Node):
         self._latched: Optional[str] = None      # the fault that latched the commands at zero
         self._armed = False                      # a good step happened in this run: faults latch
         self._follow: Optional[str] = None       # this step stops only because the other controller does
-        self._own_fault: Optional[str] = None    # this step's own fault as known before control_step
         self._cycle: Dict[int, object] = {}      # synced: CycleCommand by stamp
         self._latest_cycle = None
         self._cycle_id: Optional[int] = None     # cycle_id of the newest enabled cycle we ran
@@ -668,7 +667,6 @@ class ControllerNode(Node):
                 self._cycle_id = cycle.cycle_id
         if fault is None and self._latched is not None:
             fault = f'latched: {self._latched} ({RESET_HINT})'
-        self._own_fault = fault
         follow = self.feedback_stop(fb) if (fault is None and fb is not None) else None
         self._follow = follow
         self._idle = False
