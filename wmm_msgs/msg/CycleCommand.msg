@@ -1,5 +1,3 @@
-# Weld-cycle gating of the two controllers (doc/ARCHITECTURE.md, "Safety contract"): who may move the
-# robot, and when. Publisher: weld_supervisor; subscribers: both controllers (parameter require_cycle).
 std_msgs/Header header   # stamp t_k: computed from the sensor samples stamped t_k
 bool enable              # false: hold the arm still and the platform stopped (status 'idle', not a fault)
 uint32 cycle_id          # increments with every accepted weld goal; a NEW cycle_id re-arms a

@@ -251,6 +251,55 @@ def test_reset_refused_while_estop_pressed(rig):
     rig.check_invariants()
 
 
+@pytest.mark.fault_matrix(fault='wheel encoder counter reset (ticks jump to 0; issue 14 #8)',
+                          checked='platform zero at the jump stamp, ERROR names the jump, motion invalid (no '
+                                  'run-away estimate), arm zero one period later; latched; after reset the '
+                                  f'estimate is sane and both live; {INV}')
+def test_encoder_counter_reset(rig):
+    runs = F.trajectory(60, F.new_run_start())
+    rig.run_good(runs[:5])
+    offset = 10_000_000                           # the board's counter restarts: ticks drop by this
+    shifted = [(t, SensorSet(e=s.e, theta=s.theta, ticks=(s.ticks[0] - offset, s.ticks[1] - offset)))
+               for t, s in runs]
+    since = rig.mark()
+    t5 = runs[5][0]
+    out = rig.step(*shifted[5])
+    assert F.is_zero(out[TAU]) and not out[MOTION].valid and out[MOTION].safe_stop
+    assert abs(out[MOTION].v) < 0.05
+    rig.fault_named(PLAT, since, 'jump')
+    out = rig.step(*shifted[6])
+    assert F.is_zero(out[ARM]) and F.is_zero(out[TAU]), (t5, out[ARM])
+    _recovers(rig, shifted[7:20])
+    est = [rig.step(t, s)[MOTION] for t, s in shifted[20:40]]
+    assert all(m.valid and abs(m.v) < 0.05 for m in est), [(m.valid, m.v) for m in est]
+    rig.check_invariants()
+
+
+@pytest.mark.fault_matrix(fault='a joint at its soft limit (issue 14 #9)',
+                          checked='the arm command toward the limit is cut to what one period allows, '
+                                  f'WARN names the joint; limits restored: live again; {INV}')
+def test_joint_at_its_soft_limit(rig):
+    runs = F.trajectory(20, F.new_run_start())
+    out = rig.run_good(runs[:5])
+    assert abs(out[ARM].velocity[1]) > 1e-3      # the law moves joint_2 on this trajectory
+    t, s = runs[5]
+    th2 = s.theta[1]
+    names = ('safety.joint_2_min', 'safety.joint_2_max', 'safety.joint_limit_margin')
+    old = rig.get_params(MANIP, names)
+    m = old['safety.joint_limit_margin']
+    # a window of +-1e-6 rad around th2: one 10 ms period allows at most 1e-4 rad/s either way
+    res = rig.set_params(MANIP, {'safety.joint_2_min': th2 - m - 1e-6, 'safety.joint_2_max': th2 + m + 1e-6})
+    assert all(r.successful for r in res), res
+    since = rig.mark()
+    out = rig.step(t, s)
+    assert abs(out[ARM].velocity[1]) <= 1.01e-4 and not out[ARM].safe_stop, out[ARM]
+    rig.fault_named(MANIP, since, 'soft limit', 'joint_2', levels=(WARN,))
+    assert all(r.successful for r in rig.set_params(MANIP, {k: old[k] for k in names[:2]}))
+    out = rig.run_good(runs[6:12])
+    assert F.is_live(out[ARM]) and F.is_live(out[TAU])
+    rig.check_invariants()
+
+
 # --------------------------------------------------------------------------------------- parameters
 BAD_RUNTIME = [
     ('negative gain', MANIP, {'manipulator.k1': -1.0}, 'manipulator.k1'),
