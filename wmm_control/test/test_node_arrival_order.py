@@ -263,6 +263,10 @@ def test_both_feedbacks_lost_give_up_when_the_set_is_re_sent():
         cb[topics.TRACKING_ERROR](sensors(1)[1])
         out = caps['_pub'].msgs
         assert len(out) == 2 and out[1][-1] is True and 're-sent' in node._message
+        # a message lost in transport is not a fault that latches (issue 14): t_2 runs again
+        cb[topics.PLATFORM_MOTION](motion_feedback(1))
+        feed(cb, 2)
+        assert len(out) == 3 and out[2][-1] is False and node._latched is None
     finally:
         node.destroy_node()
 

@@ -578,6 +578,7 @@ class ControllerNode(Node):
             elif fb_lost:
                 faults.append(f'feedback {self.FEEDBACK[0]} stamped {prev / NS:.3f} s lost (the sensor set '
                               f'was re-sent, nothing newer came)')
+                lost += 1
             else:
                 age = newest - (last if last is not None else self._epoch)
                 if age <= timeout and force_fault is None:
