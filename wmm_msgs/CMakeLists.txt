@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/JointVelocityCommand.msg"
   "msg/WeldCommand.msg"
   "msg/WeldState.msg"
+  "msg/PlatformMotion.msg"
+  "msg/CycleCommand.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -5,7 +5,8 @@ The invariants every row checks (doc/SECURITY.md and the task's list):
 - motors zero within 50 ms of the fault being detectable, measured on the message stamps (the time
   base of the lockstep graph: sim time), not on the wall clock -- see :func:`zero_latency_ns`;
 - /diagnostics names the fault (ERROR/WARN and the fault in the message);
-- the graph recovers by itself (or after the e-stop reset) once the fault clears;
+- nothing resumes by itself (issue 14): once the fault clears the controllers stay at zero until the
+  explicit reset (each controller's ~/estop_reset, :meth:`Rig.reset_latch`), then they recover;
 - every bag written so far is readable: opened and every message deserialized with rosbags.
 """
 from __future__ import annotations
@@ -258,6 +259,16 @@ class Rig:
         for n in nodes:
             self.status(n, lambda st: 'e-stop reset' in st.message, since, timeout=10.0)
         return res.stdout
+
+    def reset_latch(self, nodes=(MANIP, PLAT)) -> list:
+        """Each controller's ~/estop_reset once (it clears a latched fault too); the responses' messages."""
+        from std_srvs.srv import Trigger
+        out = []
+        for n in nodes:
+            res = self.call(Trigger, topics.estop_reset_service(n), Trigger.Request())
+            assert res.success, res.message
+            out.append(res.message)
+        return out
 
     # -- invariants ---------------------------------------------------------------------------------
     def check_invariants(self):

@@ -33,7 +33,7 @@ SIM_SENSOR_TOPICS = (T.TOUCH_SENSOR_RAW, T.TRACKING_ERROR, T.JOINT_STATES, T.WHE
 SIM_ONLY_TOPICS = (T.CLOCK, T.SIM_GROUND_TRUTH, T.SIM_TRUE_TRACKING_ERROR, T.SIM_MARKERS)
 # contract topics whose publisher may be outside the graph (the operator's e-stop; the weld command
 # until the weld supervisor joins the graph): not having one is not a problem of the graph
-EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP, T.WELD_COMMAND)   # published outside the graph (operator, shop, supervisor)
+EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP, T.WELD_COMMAND, T.CYCLE)   # published outside the graph (operator, shop, supervisor)
 BOARD_EMULATORS = 'board_emulators'
 
 # executable -> topics it publishes (every node also publishes /diagnostics)
@@ -52,9 +52,9 @@ PUBLISHES: Dict[str, Tuple[str, ...]] = {
 }
 # executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
 SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
-    T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP, T.SHOP_ESTOP),
+    T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP, T.SHOP_ESTOP, T.CYCLE),
     T.PLATFORM_CONTROLLER: (T.JOINT_STATES, T.WHEEL_ENCODERS, T.TRACKING_ERROR, T.ARM_JOINT_VELOCITY_CMD,
-                            T.ESTOP, T.SHOP_ESTOP),
+                            T.ESTOP, T.SHOP_ESTOP, T.CYCLE),
     'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.WELD_COMMAND, T.ESTOP, T.SHOP_ESTOP),   # weld: not in the step
     'sim_hil': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),   # latency statistics only
     T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
