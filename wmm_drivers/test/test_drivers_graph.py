@@ -21,6 +21,8 @@ from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 
 ERR, OK_ = DiagnosticStatus.ERROR, DiagnosticStatus.OK     # bytes in rclpy
 FAST = {'reconnect_backoff_min_s': 0.1, 'reconnect_backoff_max_s': 0.5, 'diagnostics_period_s': 0.2}
+# the emulated motor boards here keep long watchdogs (commands pause between steps): allow them
+LONG_WD = {'max_board_watchdog_ms': 10000}
 
 
 def msg_type(topic):
@@ -87,12 +89,14 @@ def test_port_vanishes_zero_motors_error_and_reconnect(ros_graph, ros_node, emul
     diag = Diag(ros_node, topics.BASE_DRIVER)
     pub = ros_node.node.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, topics.QOS_DEPTH)
     ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
-                    params={'port': emu.path, 'autostart': True, 'command_timeout_s': 5.0, **FAST})
+                    params={'port': emu.path, 'autostart': True, 'command_timeout_s': 5.0,
+                            'expected_publisher': ros_node.node.get_name(), **LONG_WD, **FAST})
     ros_node.wait_for_subscribers(topics.BASE_WHEEL_TORQUE_CMD, graph=ros_graph)
     ros_node.wait_for_messages(topics.ODOM, 5, graph=ros_graph)
 
     def command(tau=(0.4, -0.2)):
         m = WheelTorqueCommand()
+        m.header.stamp = ros_node.node.get_clock().now().to_msg()   # only fresh commands are forwarded
         m.right_torque, m.left_torque = tau
         pub.publish(m)
 
@@ -126,23 +130,28 @@ def test_command_stream_stops_board_outputs_zero(ros_graph, ros_node, emulators,
     # a long driver-side timeout: the zero must come from the board's own watchdog
     ros_graph.start('wmm_drivers', 'arm_driver', name=topics.ARM_DRIVER,
                     params={'port': emu.paths()['arm_motors'], 'autostart': True, 'command_timeout_s': 10.0,
-                            **FAST})
+                            'expected_publisher': ros_node.node.get_name(), **LONG_WD, **FAST})
     ros_node.wait_for_subscribers(topics.ARM_JOINT_VELOCITY_CMD, graph=ros_graph)
+
+    def stamped(m):
+        m.header.stamp = ros_node.node.get_clock().now().to_msg()   # only fresh commands are forwarded
+        return m
     cmd = JointVelocityCommand()
     cmd.velocity = [0.05, -0.1, 0.05]
 
     def ok():
-        pub.publish(cmd)
+        pub.publish(stamped(cmd))
         return emu.last_command() == pytest.approx((0.05, -0.1, 0.05), abs=1e-6)
     wait_until(ok, 15, ros_node.spin, 'joint rates at the board', on_timeout=ros_graph.report)
     trips = emu.watchdog_trips
     wait_until(lambda: emu.last_command() == (0.0, 0.0, 0.0), 5, ros_node.spin, 'watchdog zero')
     assert emu.watchdog_trips == trips + 1
     # a malformed (NaN) command is refused by the driver: zero goes out instead
-    wait_until(lambda: (pub.publish(cmd), emu.last_command() != (0.0, 0.0, 0.0))[1], 10, ros_node.spin, 'nonzero')
+    wait_until(lambda: (pub.publish(stamped(cmd)), emu.last_command() != (0.0, 0.0, 0.0))[1], 10, ros_node.spin,
+               'nonzero')
     bad = JointVelocityCommand()
     bad.velocity = [float('nan'), 0.0, 0.0]
-    wait_until(lambda: (pub.publish(bad), emu.last_command() == (0.0, 0.0, 0.0))[1], 10, ros_node.spin,
+    wait_until(lambda: (pub.publish(stamped(bad)), emu.last_command() == (0.0, 0.0, 0.0))[1], 10, ros_node.spin,
                'NaN -> zero')
     ros_graph.assert_alive()
 

@@ -73,3 +73,50 @@ def test_stop_wakes_the_reader_blocked_in_select(tmp_path):
     finally:
         link.close()
         emu.stop()
+
+
+def test_the_host_sends_the_1hz_heartbeat_protocol_md_specifies(tmp_path):
+    """protocol.md: Heartbeat 'both' directions at 1 Hz; the board counts the host's."""
+    from wmm_control.testing.graph import wait_until
+    from wmm_sim import emulators as E
+    emu = E.TouchBoardEmulator(str(tmp_path / 'touch')).start()
+    link = SL.BoardLink(emu.path, 115200, P.BoardKind.TOUCH)
+    try:
+        link.connect()
+        link.start()
+        wait_until(lambda: emu.host_heartbeats >= 2, 10.0, None, 'two heartbeats from the host')
+    finally:
+        link.close()
+        emu.stop()
+
+
+def test_stop_waits_for_a_reader_stuck_in_a_reconnect_handshake(tmp_path):
+    """The port vanished and came back as something that never answers the hello: the reader sits in
+    the reconnect handshake (hello_timeout 30 s). stop() must end that thread, not leave it behind
+    holding the (locked) port."""
+    from wmm_control.testing.graph import wait_until
+    from wmm_sim import emulators as E
+    emu = E.TouchBoardEmulator(str(tmp_path / 'touch')).start()
+    link = SL.BoardLink(emu.path, 115200, P.BoardKind.TOUCH, backoff_min=0.01, backoff_max=0.02)
+    silent = None
+    try:
+        link.connect()
+        link.hello_timeout = 30.0
+        link.start()
+        emu.stop()                                # port gone ...
+        silent = E.EmulatedPort(str(tmp_path / 'touch'), 115200)   # ... back, but nobody answers
+        wait_until(lambda: link.lost_reason != '', 10.0, None, 'the link to notice the lost port')
+        wait_until(lambda: os.read(silent.master, 4096) if _readable(silent.master) else False, 10.0, None,
+                   'the reader to be in the reconnect handshake (hello requests on the new port)')
+        thread = link._thread
+        link.stop()
+        assert not thread.is_alive()
+    finally:
+        link.close()
+        if silent is not None:
+            silent.close()
+
+
+def _readable(fd):
+    import select
+    return bool(select.select([fd], [], [], 0.05)[0])

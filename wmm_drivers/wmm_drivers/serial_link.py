@@ -8,6 +8,14 @@ kind; any failure raises :class:`LinkError` whose message is ONE sentence for th
 reopens the same path with exponential backoff, redoes the handshake, re-enables streaming and calls
 ``on_reconnect(hello)`` -- the node never restarts.
 
+While started the reader also sends the host's 1 Hz :class:`~wmm_drivers.protocol.Heartbeat`
+(protocol.md; liveness only, it does not feed the board's motor watchdog), and a ``Hello`` that
+arrives later (the answer to :meth:`resync`, which a driver sends when the stream of a board that reset
+without its port vanishing stopped) is checked like the first one. ``stop()`` waits for the reader it
+started: every blocking point of the reader (``select`` with the wake-up pipe, the 20 ms reads of a
+reconnect handshake, the backoff wait) gives way to it within one read timeout. Every timeout here is
+on ``time.monotonic`` (a wall-clock step moves none of them).
+
 I/O after the handshake goes straight to the file descriptor (pyserial opens it non-blocking and sets
 termios): the reader blocks in ``select`` on the port and a wake-up pipe (``stop()`` interrupts it at
 once, otherwise it wakes only when bytes arrive or every ``idle_timeout`` s) and takes everything
@@ -75,6 +83,8 @@ def write_all(fd: int, data: bytes, timeout: float) -> None:
 class BoardLink:
     """One serial port talking to one board interface (see protocol.BoardKind)."""
 
+    HEARTBEAT_PERIOD_S = 1.0
+
     def __init__(self, port: str, baud: int, board: P.BoardKind, *, hello_timeout: float = 1.0,
                  read_timeout: float = 0.02, write_timeout: float = 0.1, idle_timeout: float = 0.5,
                  backoff_min: float = 0.2, backoff_max: float = 2.0,
@@ -96,6 +106,10 @@ class BoardLink:
         self.lost_reason = ''              # '' while connected
         self.last_reconnect_error = ''     # why the latest reopen attempt failed
         self.streaming = False
+        self.heartbeats_sent = 0
+        self.resyncs = 0                   # hello + StreamControl re-sent to a silent board
+        self._t0 = clock()
+        self._next_heartbeat = 0.0
         self._ser = None
         self._lock = threading.Lock()      # serialises writes and port replacement
         self._thread: Optional[threading.Thread] = None
@@ -131,7 +145,7 @@ class BoardLink:
         self.lost_reason = ''
         return hello
 
-    def _handshake(self, ser) -> P.Hello:
+    def _handshake(self, ser, abort: Optional[threading.Event] = None) -> P.Hello:
         want = P.BOARD_NAMES[self.board]
         try:
             ser.reset_input_buffer()
@@ -139,20 +153,17 @@ class BoardLink:
             deadline = self.clock() + self.hello_timeout
             next_ask = 0.0
             while self.clock() < deadline:
+                if abort is not None and abort.is_set():
+                    raise LinkError(f'handshake on {self.port} abandoned: the link is stopping.')
                 if self.clock() >= next_ask:
                     # a leading delimiter flushes any half frame the board may hold
                     write_all(ser.fileno(), b'\x00' + P.encode(P.HelloRequest()), self.write_timeout)
                     next_ask = self.clock() + 0.2
                 for msg in decoder.feed(ser.read(256)):
                     if isinstance(msg, P.Hello):
-                        if msg.board != self.board:
-                            got = P.BOARD_NAMES.get(msg.board, f'unknown board id {msg.board}')
-                            raise LinkError(f'serial port {self.port} is the {got}, not the {want}: '
-                                            f'check the port parameter.')
-                        if msg.protocol_version != P.PROTOCOL_VERSION:
-                            raise LinkError(f'the {want} on {self.port} speaks protocol version '
-                                            f'{msg.protocol_version}, this driver needs '
-                                            f'{P.PROTOCOL_VERSION}: update its firmware.')
+                        problem = self.check_hello(msg)
+                        if problem:
+                            raise LinkError(problem)
                         return msg
         except LinkError:
             raise
@@ -162,6 +173,17 @@ class BoardLink:
         raise LinkError(f'no {want} answered on {self.port} at {self.baud} baud within '
                         f'{self.hello_timeout:.1f} s{garbled}: wrong port, wrong baud rate or board '
                         f'not powered.')
+
+    def check_hello(self, msg: P.Hello) -> str:
+        """'' if ``msg`` is the board this link is for, else the operator sentence."""
+        want = P.BOARD_NAMES[self.board]
+        if msg.board != self.board:
+            got = P.BOARD_NAMES.get(msg.board, f'unknown board id {msg.board}')
+            return f'serial port {self.port} is the {got}, not the {want}: check the port parameter.'
+        if msg.protocol_version != P.PROTOCOL_VERSION:
+            return (f'the {want} on {self.port} speaks protocol version {msg.protocol_version}, this driver '
+                    f'needs {P.PROTOCOL_VERSION}: update its firmware.')
+        return ''
 
     def close(self) -> None:
         self.stop()
@@ -192,6 +214,29 @@ class BoardLink:
         self.streaming = enable
         return self.send(P.StreamControl(1 if enable else 0))
 
+    def resync(self) -> bool:
+        """A board that reset with its port open is silent (firmware rule 3): ask who it is again and
+        re-enable its stream (a leading delimiter flushes any half frame it holds)."""
+        self.resyncs += 1
+        with self._lock:
+            ser = self._ser
+            if ser is None or self.lost_reason:
+                return False
+            try:
+                write_all(ser.fileno(), b'\x00' + P.encode(P.HelloRequest()), self.write_timeout)
+            except Exception as exc:
+                self._mark_lost(f'write failed: {exc}')
+                return False
+        return self.set_streaming(True) if self.streaming else True
+
+    def _heartbeat(self) -> None:
+        now = self.clock()
+        if now < self._next_heartbeat:
+            return
+        self._next_heartbeat = now + self.HEARTBEAT_PERIOD_S
+        if self.send(P.Heartbeat(int((now - self._t0) * 1000) & 0xFFFFFFFF, 0)):
+            self.heartbeats_sent += 1
+
     def _mark_lost(self, reason: str) -> None:
         if not self.lost_reason:
             self.lost_reason = reason or 'port lost'
@@ -206,6 +251,7 @@ class BoardLink:
                 pass
         except OSError:              # empty (EAGAIN)
             pass
+        self._next_heartbeat = 0.0
         self._thread = threading.Thread(target=self._run, name=f'link-{self.port}', daemon=True)
         self._thread.start()
 
@@ -217,12 +263,16 @@ class BoardLink:
             pass
         t = self._thread
         if t is not None and t is not threading.current_thread():
-            t.join(timeout=2.0)
+            # every wait of the reader gives way to _stop within one read timeout (module docstring):
+            # wait for it, so no thread is left holding (and later reopening) the locked port
+            t.join()
         self._thread = None
 
     def _read_available(self, fd: int) -> bytes:
-        """Block until bytes arrive (or stop() / idle_timeout), then return all of them (b'' if none)."""
-        ready = select.select([fd, self._wake_r], [], [], self.idle_timeout)[0]
+        """Block until bytes arrive (or stop() / idle_timeout / the next heartbeat is due), then return
+        all of them (b'' if none)."""
+        wait = max(0.0, min(self.idle_timeout, self._next_heartbeat - self.clock()))
+        ready = select.select([fd, self._wake_r], [], [], wait)[0]
         if fd not in ready:
             return b''
         try:
@@ -246,10 +296,17 @@ class BoardLink:
                     continue
                 if data:
                     for msg in self.decoder.feed(data):
+                        if isinstance(msg, P.Hello):       # the answer to resync(): still our board?
+                            problem = self.check_hello(msg)
+                            if problem:
+                                self._mark_lost(problem)
+                                break
+                            self.hello = msg
                         try:
                             self.on_message(msg)
                         except Exception:  # a callback bug must not kill the link
                             pass
+                self._heartbeat()
                 continue
             if not reported:
                 reported = True
@@ -268,7 +325,7 @@ class BoardLink:
             ser = None
             try:
                 ser = _open_serial(self.port, self.baud, self.read_timeout)
-                hello = self._handshake(ser)
+                hello = self._handshake(ser, abort=self._stop)
             except LinkError as exc:
                 self.last_reconnect_error = str(exc)
                 if ser is not None:
@@ -284,6 +341,7 @@ class BoardLink:
                 self.lost_reason = ''
             self.hello = hello
             self.reconnects += 1
+            self._next_heartbeat = 0.0
             reported = False
             if self.streaming:
                 self.send(P.StreamControl(1))

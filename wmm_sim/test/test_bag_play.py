@@ -90,6 +90,30 @@ def test_plan_keeps_a_message_older_than_the_window_instead_of_dropping_it():
     assert sorted(out) == sorted(times) and out.index(5 * ms, 6) > 1000   # played late, not lost
 
 
+MOTOR_COMMANDS = [T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD]
+
+
+def test_plan_never_plays_the_motor_command_topics_without_the_explicit_option(tmp_path):
+    """issue 14: playing a bag that holds the command topics (bags/sample does) on the robot PC drove the
+    motors. By default the player leaves them out; naming one, or remapping a topic onto one, needs
+    --play-commands."""
+    bag = bag_synth.write_synthetic_bag(tmp_path / 'cmds', 5, SENSORS + MOTOR_COMMANDS)
+    reader = BagReader(bag)
+    p = plan(reader)
+    assert not set(MOTOR_COMMANDS) & set(p.counts) and set(SENSORS) <= set(p.counts)
+    for topics, remaps in (([T.ARM_JOINT_VELOCITY_CMD], None),
+                           ([T.TRACKING_ERROR], {T.TRACKING_ERROR: T.BASE_WHEEL_TORQUE_CMD})):
+        with pytest.raises(BagError, match='--play-commands'):
+            plan(reader, topics, remaps=remaps)
+    assert set(MOTOR_COMMANDS) <= set(plan(reader, play_commands=True).counts)
+    assert plan(reader, [T.BASE_WHEEL_TORQUE_CMD], play_commands=True).counts[T.BASE_WHEEL_TORQUE_CMD] == 5
+
+
+def test_player_names_the_option_when_asked_for_a_command_topic():
+    bag = Path(__file__).resolve().parents[2] / 'bags' / 'sample'
+    _one_error_line(run_player(bag, '--topics', T.ARM_JOINT_VELOCITY_CMD), '--play-commands')
+
+
 def test_plan_rejects_missing_topic_and_bad_arguments(synth_bag):
     reader = BagReader(synth_bag)
     with pytest.raises(BagError, match='/wmm/odom'):

@@ -24,6 +24,8 @@ from wmm_sim import emulators as E  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 FAST = {'reconnect_backoff_min_s': 0.1, 'reconnect_backoff_max_s': 0.5, 'diagnostics_period_s': 0.2}
+# the emulated motor boards here keep long watchdogs (commands pause between steps): allow them
+LONG_WD = {'max_board_watchdog_ms': 10000}
 INV = 'driver alive, no traceback'
 
 
@@ -43,13 +45,18 @@ def test_serial_port_vanishes_and_returns(ros_graph, ros_node, emulators, tmp_pa
     diag = Diag(ros_node, topics.BASE_DRIVER)
     pub = ros_node.node.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, topics.QOS_DEPTH)
     ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
-                    params={'port': emu.path, 'autostart': True, 'command_timeout_s': 5.0, **FAST})
+                    params={'port': emu.path, 'autostart': True, 'command_timeout_s': 5.0,
+                            'expected_publisher': ros_node.node.get_name(), **LONG_WD, **FAST})
     ros_node.wait_for_subscribers(topics.BASE_WHEEL_TORQUE_CMD, graph=ros_graph)
-    cmd = WheelTorqueCommand()
-    cmd.right_torque, cmd.left_torque = 0.4, -0.2
+
+    def cmd():
+        m = WheelTorqueCommand()
+        m.header.stamp = _now(ros_node)           # the drivers forward only fresh commands (issue 14)
+        m.right_torque, m.left_torque = 0.4, -0.2
+        return m
 
     def drive_until(pred, what):
-        wait_until(lambda: (pub.publish(cmd), pred())[1], 15.0, ros_node.spin, what, on_timeout=ros_graph.report)
+        wait_until(lambda: (pub.publish(cmd()), pred())[1], 15.0, ros_node.spin, what, on_timeout=ros_graph.report)
 
     drive_until(lambda: emu.last_command() == pytest.approx((0.4, -0.2)), 'torques at the board')
     since = len(diag.statuses)
@@ -112,6 +119,7 @@ def test_command_beyond_limits_is_refused(ros_graph, ros_node, emulators, tmp_pa
 
         def make(vals):
             m = cls()
+            m.header.stamp = _now(ros_node)
             m.velocity = [float(v) for v in vals]
             return m
         good, over, nan = (0.05, -0.1, 0.05), (0.05, -2.5, 0.05), (math.nan, 0.0, 0.0)
@@ -122,13 +130,15 @@ def test_command_beyond_limits_is_refused(ros_graph, ros_node, emulators, tmp_pa
 
         def make(vals):
             m = cls()
+            m.header.stamp = _now(ros_node)
             m.right_torque, m.left_torque = (float(v) for v in vals)
             return m
         good, over, nan = (0.4, -0.2), (0.4, -50.0), (math.inf, 0.0)
     diag = Diag(ros_node, name)
     pub = ros_node.node.create_publisher(cls, topic, topics.QOS_DEPTH)
     ros_graph.start('wmm_drivers', exe, name=name,
-                    params={'port': port, 'autostart': True, 'command_timeout_s': 5.0, limit_param: limit, **FAST})
+                    params={'port': port, 'autostart': True, 'command_timeout_s': 5.0, limit_param: limit,
+                            'expected_publisher': ros_node.node.get_name(), **LONG_WD, **FAST})
     ros_node.wait_for_subscribers(topic, graph=ros_graph)
     zero = tuple(0.0 for _ in good)
 
@@ -171,4 +181,327 @@ def test_touch_driver_lost_contact(ros_graph, ros_node, emulators, tmp_path):
               ros_graph, since=since)
     emu.set_tracking_error(0.006, math.radians(-15.0), contact=True)
     wait_until(lambda: errs[-1].valid, 10, ros_node.spin, 'valid again', on_timeout=ros_graph.report)
+    F.check_processes(ros_graph)
+
+
+# =============================================================================== issue 14: drivers last line
+def _cmd_rig(board, emulators, tmp_path, **emu_kw):
+    """(emu, driver name, executable, port, topic, make(vals, stamp, safe_stop))."""
+    from wmm_msgs.msg import JointVelocityCommand, WheelTorqueCommand
+    if board == 'arm':
+        emu = emulators(E.ArmBoardEmulator, joints_path=str(tmp_path / 'arm_j'), motors_path=str(tmp_path / 'arm_m'),
+                        **{'watchdog_s': 0.2, **emu_kw})
+
+        def make(vals, stamp=None, safe_stop=False):
+            m = JointVelocityCommand()
+            m.velocity = [float(v) for v in vals]
+            if stamp is not None:
+                m.header.stamp = stamp
+            m.safe_stop = safe_stop
+            return m
+        return (emu, topics.ARM_DRIVER, 'arm_driver', emu.paths()['arm_motors'], topics.ARM_JOINT_VELOCITY_CMD,
+                JointVelocityCommand, make, (0.05, -0.1, 0.05))
+    emu = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'), **{'watchdog_s': 0.2, **emu_kw})
+
+    def make(vals, stamp=None, safe_stop=False):
+        m = WheelTorqueCommand()
+        m.right_torque, m.left_torque = (float(v) for v in vals)
+        if stamp is not None:
+            m.header.stamp = stamp
+        m.safe_stop = safe_stop
+        return m
+    return (emu, topics.BASE_DRIVER, 'base_driver', emu.path, topics.BASE_WHEEL_TORQUE_CMD, WheelTorqueCommand,
+            make, (0.4, -0.2))
+
+
+def _now(ros_node):
+    return ros_node.node.get_clock().now().to_msg()
+
+
+@pytest.mark.parametrize('board', ['arm', 'base'])
+@pytest.mark.fault_matrix(fault='stale, unstamped, safe_stop and second-publisher commands at a driver '
+                                '(issue 14 finding 5)',
+                          checked='forwarded only when stamped within command_timeout_s, not safe_stop, from the '
+                                  'expected node as the single publisher: else zero at the board, diagnostic names '
+                                  f'why (ERROR naming both nodes for a second publisher); {INV}')
+def test_driver_forwards_only_fresh_commands_from_its_single_expected_publisher(
+        ros_graph, ros_node, rclpy_session, emulators, tmp_path, board):
+    emu, name, exe, port, topic, cls, make, good = _cmd_rig(board, emulators, tmp_path, watchdog_s=0.2)
+    zero = tuple(0.0 for _ in good)
+    diag = Diag(ros_node, name)
+    pub = ros_node.node.create_publisher(cls, topic, topics.QOS_DEPTH)
+    ros_graph.start('wmm_drivers', exe, name=name,
+                    params={'port': port, 'autostart': True, 'command_timeout_s': 0.5,
+                            'expected_publisher': ros_node.node.get_name(), **LONG_WD, **FAST})
+    ros_node.wait_for_subscribers(topic, graph=ros_graph)
+
+    def send_until(msg_fn, want, what):
+        wait_until(lambda: (pub.publish(msg_fn()), emu.last_command() == pytest.approx(want, abs=1e-6))[1],
+                   15.0, ros_node.spin, what, on_timeout=ros_graph.report)
+
+    fresh = lambda: make(good, _now(ros_node))  # noqa: E731
+    send_until(fresh, good, 'a fresh command from the expected node at the board')
+    for what, bad, words in (('unstamped', lambda: make(good), ('stale',)),
+                             ('10 s old', lambda: make(good, _old(ros_node, 10.0)), ('stale',)),
+                             ('safe_stop', lambda: make(good, _now(ros_node), safe_stop=True), ('safe_stop',))):
+        since = len(diag.statuses)
+        send_until(bad, zero, f'zero at the board for a {what} command')
+        diag.wait(lambda s: s.level >= F.WARN and all(w in s.message for w in words),
+                  f'diagnostic naming the {what} command', ros_graph, since=since)
+        send_until(fresh, good, f'a fresh command forwarded again after the {what} one')
+    # a second publisher on the command topic (a second controller started by mistake, a bag player)
+    intruder = rclpy_session.create_node('intruder')
+    try:
+        ipub = intruder.create_publisher(cls, topic, topics.QOS_DEPTH)
+        since = len(diag.statuses)
+        send_until(lambda: (ipub.publish(make(good, _now(ros_node))), fresh())[1], zero,
+                   'zero at the board with two publishers')
+        st = diag.wait(lambda s: s.level == F.ERROR and 'intruder' in s.message, 'ERROR naming the second publisher',
+                       ros_graph, since=since)
+        assert ros_node.node.get_name() in st.message
+    finally:
+        intruder.destroy_node()
+    send_until(fresh, good, 'forwarded again once the expected node is the single publisher')
+    F.check_processes(ros_graph)
+
+
+def _old(ros_node, age_s):
+    from rclpy.duration import Duration
+    return (ros_node.node.get_clock().now() - Duration(seconds=age_s)).to_msg()
+
+
+@pytest.mark.fault_matrix(fault='bags/sample played into the robot graph with its command topics '
+                                '(player --play-commands; issue 14 finding 5)',
+                          checked='the default expected publishers (the controllers) are not the player: the arm '
+                                  'and wheel motors are never given anything but zero; ERROR names the player; '
+                                  f'{INV}')
+def test_bag_played_commands_never_reach_the_motors(ros_graph, ros_node, emulators, tmp_path):
+    from wmm_control.testing.graph import executable_path
+    arm = emulators(E.ArmBoardEmulator, joints_path=str(tmp_path / 'arm_j'), motors_path=str(tmp_path / 'arm_m'))
+    base = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'))
+    d_arm, d_base = Diag(ros_node, topics.ARM_DRIVER), Diag(ros_node, topics.BASE_DRIVER)
+    ros_graph.start('wmm_drivers', 'arm_driver', name=topics.ARM_DRIVER,
+                    params={'port': arm.paths()['arm_motors'], 'autostart': True, **FAST})
+    ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
+                    params={'port': base.path, 'autostart': True, **FAST})
+    ros_node.wait_for_subscribers(topics.ARM_JOINT_VELOCITY_CMD, graph=ros_graph)
+    ros_node.wait_for_subscribers(topics.BASE_WHEEL_TORQUE_CMD, graph=ros_graph)
+    wait_until(lambda: arm.streaming(E.P.BoardKind.ARM_MOTORS) and base.streaming(), 20, ros_node.spin,
+               'both drivers active', on_timeout=ros_graph.report)
+    bag = F.REPO / 'bags' / 'sample'
+    proc = ros_graph.start_command([str(executable_path('wmm_sim', 'player')), str(bag), '--play-commands',
+                                    '--topics', topics.ARM_JOINT_VELOCITY_CMD, topics.BASE_WHEEL_TORQUE_CMD,
+                                    '--clock', 'off', '--wait-subscribers', '1', '--duration', '3'], 'player')
+    d_arm.wait(lambda s: s.level == F.ERROR and 'wmm_player' in s.message, 'arm ERROR naming the player', ros_graph)
+    d_base.wait(lambda s: s.level == F.ERROR and 'wmm_player' in s.message, 'base ERROR naming the player', ros_graph)
+    wait_until(lambda: not proc.alive(), 60, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    assert proc.popen.returncode == 0, proc.log()
+    assert 'published' in proc.log()
+    assert arm.peak_applied == 0.0 and base.peak_applied == 0.0
+    F.check_processes(ros_graph, killed=[proc])          # the player ended by itself
+
+
+@pytest.mark.parametrize('board', ['arm', 'base'])
+@pytest.mark.fault_matrix(fault='e-stop pressed (/wmm/estop true) with a live command stream at a driver '
+                                '(issue 14 finding 4)',
+                          checked='the driver zeroes the board itself at the press, refuses commands while pressed '
+                                  f'(ERROR "e-stop"); forwards again after release; {INV}')
+def test_driver_zeroes_its_motors_on_the_estop(ros_graph, ros_node, emulators, tmp_path, board):
+    from std_msgs.msg import Bool
+    emu, name, exe, port, topic, cls, make, good = _cmd_rig(board, emulators, tmp_path, watchdog_s=5.0)
+    zero = tuple(0.0 for _ in good)
+    diag = Diag(ros_node, name)
+    pub = ros_node.node.create_publisher(cls, topic, topics.QOS_DEPTH)
+    estop = ros_node.node.create_publisher(Bool, topics.ESTOP, topics.QOS_DEPTH)
+    ros_graph.start('wmm_drivers', exe, name=name,
+                    params={'port': port, 'autostart': True, 'command_timeout_s': 5.0,
+                            'expected_publisher': ros_node.node.get_name(), **LONG_WD, **FAST})
+    ros_node.wait_for_subscribers(topic, graph=ros_graph)
+    ros_node.wait_for_subscribers(topics.ESTOP, graph=ros_graph)
+    wait_until(lambda: (pub.publish(make(good, _now(ros_node))), emu.last_command() == pytest.approx(good))[1],
+               15.0, ros_node.spin, 'command at the board', on_timeout=ros_graph.report)
+    since = len(diag.statuses)
+    estop.publish(Bool(data=True))                 # no further command: the driver must zero by itself
+    wait_until(lambda: emu.last_command() == zero, 10.0, ros_node.spin, 'zero at the board at the press',
+               on_timeout=ros_graph.report)
+    diag.wait(lambda s: s.level == F.ERROR and 'e-stop' in s.message, 'ERROR naming the e-stop', ros_graph,
+              since=since)
+    for _ in range(20):                            # commands while pressed: never forwarded
+        pub.publish(make(good, _now(ros_node)))
+        ros_node.spin_for(0.01)
+        assert emu.last_command() == zero
+    estop.publish(Bool(data=False))
+    wait_until(lambda: (pub.publish(make(good, _now(ros_node))), emu.last_command() == pytest.approx(good))[1],
+               15.0, ros_node.spin, 'forwarded after the release', on_timeout=ros_graph.report)
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.parametrize('watchdog_s,words', [(0.0, 'no motor watchdog'), (60.0, '60000 ms')])
+@pytest.mark.fault_matrix(fault='motor board announcing no watchdog (0 ms) or one above max_board_watchdog_ms '
+                                '(issue 14 finding 6)',
+                          checked='configure fails with one line naming the watchdog and the limit; the driver '
+                                  f'never streams or commands the board; {INV}')
+def test_motor_board_without_a_safe_watchdog_fails_configure(ros_graph, ros_node, emulators, tmp_path,
+                                                             watchdog_s, words):
+    emu = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'), watchdog_s=watchdog_s)
+    diag = Diag(ros_node, topics.BASE_DRIVER)
+    proc = ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
+                           params={'port': emu.path, 'autostart': True, 'max_board_watchdog_ms': 250, **FAST})
+    st = diag.wait(lambda s: s.level == F.ERROR and 'watchdog' in s.message, 'ERROR naming the watchdog', ros_graph)
+    assert words in st.message and 'max_board_watchdog_ms' in st.message
+    assert Diag.value(st, 'state') == 'unconfigured'
+    wait_until(lambda: 'configure failed' in proc.log(), 10, ros_node.spin, 'log line', on_timeout=ros_graph.report)
+    assert len([ln for ln in proc.log().splitlines() if 'configure failed' in ln]) == 1
+    assert not emu.streaming() and emu.commands_received == 0
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.parametrize('board', ['touch', 'joints', 'base'])
+@pytest.mark.fault_matrix(fault='board reports a hardware fault (FLAG_FAULT / OVERCURRENT / SENSOR_FAULT; '
+                                'issue 14 finding 6)',
+                          checked='ERROR diagnostic names it; touch: E_T valid=false; joints/base: no more samples '
+                                  '(the controllers go stale -> safe stop); base: motors zero, commands refused; '
+                                  f'{INV}')
+def test_board_fault_flags_raise_error_and_invalidate_samples(ros_graph, ros_node, emulators, tmp_path, board):
+    if board == 'touch':
+        emu = emulators(E.TouchBoardEmulator, link_path=str(tmp_path / 'touch'))
+        name, exe, port, topic, code = (topics.TOUCH_SENSOR_DRIVER, 'touch_sensor_driver', emu.path,
+                                        topics.TRACKING_ERROR, E.P.ErrorCode.SENSOR_FAULT)
+    elif board == 'joints':
+        emu = emulators(E.ArmBoardEmulator, joints_path=str(tmp_path / 'arm_j'), motors_path=str(tmp_path / 'arm_m'))
+        name, exe, port, topic, code = (topics.JOINT_SENSOR_DRIVER, 'joint_sensor_driver', emu.paths()['arm_joints'],
+                                        topics.JOINT_STATES, E.P.ErrorCode.SENSOR_FAULT)
+    else:
+        emu = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'), watchdog_s=5.0)
+        name, exe, port, topic, code = (topics.BASE_DRIVER, 'base_driver', emu.path, topics.WHEEL_ENCODERS,
+                                        E.P.ErrorCode.OVERCURRENT)
+    got = ros_node.collect(topic, _msg(topic))
+    diag = Diag(ros_node, name)
+    params = {'port': port, 'autostart': True, **FAST}
+    if board == 'base':
+        params.update(command_timeout_s=5.0, expected_publisher=ros_node.node.get_name(), **LONG_WD)
+    ros_graph.start('wmm_drivers', exe, name=name, params=params)
+    ros_node.wait_for_messages(topic, 5, graph=ros_graph)
+    if board == 'base':
+        from wmm_msgs.msg import WheelTorqueCommand
+        pub = ros_node.node.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, topics.QOS_DEPTH)
+
+        def cmd():
+            m = WheelTorqueCommand()
+            m.header.stamp = _now(ros_node)
+            m.right_torque, m.left_torque = 0.4, -0.2
+            return m
+        wait_until(lambda: (pub.publish(cmd()), emu.last_command() == pytest.approx((0.4, -0.2)))[1], 15.0,
+                   ros_node.spin, 'torques at the board', on_timeout=ros_graph.report)
+    since = len(diag.statuses)
+    emu.set_board_fault(code)
+    st = diag.wait(lambda s: s.level == F.ERROR and code.name in s.message, f'ERROR naming {code.name}', ros_graph,
+                   since=since)
+    n = len(got)
+    ros_node.spin_for(0.3)
+    if board == 'touch':
+        wait_until(lambda: len(got) > n + 3, 10, ros_node.spin, 'E_T keeps coming (invalid)')
+        assert not got[-1].valid and (got[-1].e1, got[-1].e2, got[-1].e3) == (0.0, 0.0, 0.0)
+    else:
+        n = len(got)
+        diag.wait(lambda s: True, 'one more report', ros_graph)
+        diag.wait(lambda s: True, 'one more report', ros_graph)
+        assert len(got) == n, 'samples of a faulted board published'
+    if board == 'base':
+        for _ in range(10):
+            pub.publish(cmd())
+            ros_node.spin_for(0.02)
+        assert emu.last_command() == (0.0, 0.0)
+        assert int(Diag.value(st, 'board_faults') or 0) >= 1
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.fault_matrix(fault='arm board applies a command this driver did not send (last_cmd_sequence '
+                                'mismatch: another host; issue 14 finding 6)',
+                          checked=f'ERROR "last_cmd_sequence" names it, zero sent to the board at once; {INV}')
+def test_foreign_command_sequence_at_the_arm_board(ros_graph, ros_node, emulators, tmp_path):
+    emu, name, exe, port, topic, cls, make, good = _cmd_rig('arm', emulators, tmp_path, watchdog_s=5.0)
+    diag = Diag(ros_node, name)
+    pub = ros_node.node.create_publisher(cls, topic, topics.QOS_DEPTH)
+    ros_graph.start('wmm_drivers', exe, name=name,
+                    params={'port': port, 'autostart': True, 'command_timeout_s': 5.0,
+                            'expected_publisher': ros_node.node.get_name(), **LONG_WD, **FAST})
+    ros_node.wait_for_subscribers(topic, graph=ros_graph)
+    wait_until(lambda: (pub.publish(make(good, _now(ros_node))), emu.last_command() == pytest.approx(good))[1],
+               15.0, ros_node.spin, 'command at the board', on_timeout=ros_graph.report)
+    # no command of ours in flight any more (else the next one simply overwrites the foreign one)
+    diag.wait(lambda s: Diag.value(s, 'last_command_age_s') not in (None, 'n/a')
+              and float(Diag.value(s, 'last_command_age_s')) > 0.3, 'our commands drained', ros_graph)
+    since = len(diag.statuses)
+    emu.apply_foreign_command(777777, (0.3, 0.3, 0.3))
+    wait_until(lambda: emu.last_command() == (0.0, 0.0, 0.0), 10.0, ros_node.spin, 'zero after the foreign command',
+               on_timeout=ros_graph.report)
+    diag.wait(lambda s: s.level == F.ERROR and 'last_cmd_sequence' in s.message, 'ERROR naming the mismatch',
+              ros_graph, since=since)
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.parametrize('board', ['arm', 'base'])
+@pytest.mark.fault_matrix(fault='ros2 param set on a driver\'s limits and timeouts (issue 14 finding 7)',
+                          checked='max_wheel_torque / max_joint_rate / command_timeout_s / expected_publisher / '
+                                  'max_board_watchdog_ms refused as read-only; values unchanged; '
+                                  f'a command over the old limit still refused; {INV}')
+def test_driver_limits_are_read_only_at_run_time(ros_graph, ros_node, emulators, tmp_path, board):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    emu, name, exe, port, topic, cls, make, good = _cmd_rig(board, emulators, tmp_path, watchdog_s=5.0)
+    limit = 'max_joint_rate' if board == 'arm' else 'max_wheel_torque'
+    ros_graph.start('wmm_drivers', exe, name=name,
+                    params={'port': port, 'autostart': True, 'expected_publisher': ros_node.node.get_name(),
+                            **LONG_WD, **FAST})
+    setp = ros_node.node.create_client(SetParameters, f'/{name}/set_parameters')
+    getp = ros_node.node.create_client(GetParameters, f'/{name}/get_parameters')
+    wait_until(lambda: setp.service_is_ready() and getp.service_is_ready(), 20, ros_node.spin, 'parameter services',
+               on_timeout=ros_graph.report)
+    iface = E.P.BoardKind.ARM_MOTORS if board == 'arm' else None
+    wait_until(lambda: emu.streaming(iface), 20, ros_node.spin, 'driver active', on_timeout=ros_graph.report)
+
+    def call(client, req):
+        fut = client.call_async(req)
+        wait_until(fut.done, 10, ros_node.spin, 'service reply')
+        return fut.result()
+    D = ParameterType.PARAMETER_DOUBLE
+    for pname, pv in ((limit, ParameterValue(type=D, double_value=20.0 if board == 'arm' else 100.0)),
+                      ('command_timeout_s', ParameterValue(type=D, double_value=10.0)),
+                      ('max_board_watchdog_ms', ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                               integer_value=60000)),
+                      ('expected_publisher', ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                            string_value='intruder'))):
+        before = call(getp, GetParameters.Request(names=[pname])).values[0]
+        res = call(setp, SetParameters.Request(parameters=[Parameter(name=pname, value=pv)])).results[0]
+        assert not res.successful and 'read-only' in res.reason, (pname, res.reason)
+        assert call(getp, GetParameters.Request(names=[pname])).values[0] == before
+    F.check_processes(ros_graph)
+
+
+@pytest.mark.fault_matrix(fault='base board resets with its port open (brown-out: silent, counters and clock '
+                                'from 0; issue 14 findings 8 and 10)',
+                          checked='the driver re-enables it by itself (new hello + StreamControl); published '
+                                  'ticks never jump (offset kept); the reset is counted in the diagnostics; '
+                                  f'{INV}')
+def test_base_board_reset_is_re_enabled_and_ticks_stay_continuous(ros_graph, ros_node, emulators, tmp_path):
+    emu = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'), integrate=True)
+    emu.set_sensor_state(right_angle=50.0, left_angle=40.0, right_speed=0.3, left_speed=0.3)
+    enc = ros_node.collect(topics.WHEEL_ENCODERS, _msg(topics.WHEEL_ENCODERS))
+    diag = Diag(ros_node, topics.BASE_DRIVER)
+    ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
+                    params={'port': emu.path, 'autostart': True, **FAST})
+    ros_node.wait_for_messages(topics.WHEEL_ENCODERS, 10, graph=ros_graph)
+    emu.inject('reset', duration=0.3)
+    wait_until(lambda: emu.resets >= 1 and not emu.rebooting, 10, ros_node.spin, 'the board back up')
+    n = len(enc)
+    wait_until(lambda: emu.streaming() and len(enc) > n + 20, 20, ros_node.spin,
+               'samples after the reset (stream re-enabled by the driver)', on_timeout=ros_graph.report)
+    diag.wait(lambda s: int(Diag.value(s, 'board_resets') or 0) >= 1, 'the reset in the diagnostics', ros_graph)
+    # 0.3 rad/s at 4096 ticks/rev: ~2 ticks per 10 ms; a restarted counter would jump by thousands
+    per_rev = enc[-1].ticks_per_rev
+    for a, b in zip(enc, enc[1:]):
+        for side in ('right_ticks', 'left_ticks'):
+            step = getattr(b, side) - getattr(a, side)
+            assert 0 <= step <= per_rev // 8, f'{side} jumped by {step} ticks'
     F.check_processes(ros_graph)

@@ -14,6 +14,10 @@ Device-model API (what the physics sim calls, from any thread)::
     base = BaseBoardEmulator(link_path=...); base.set_sensor_state(right_angle=..., left_angle=...)
     base.last_command() -> (tau_rw, tau_lw) applied [N m]
     emu.inject('garbage' | 'bad_crc' | 'truncated', count=1); emu.inject('stall' | 'vanish', duration=s)
+    emu.inject('reset', duration=s)     # the board reboots, the port stays: silent for s, then counters,
+                                        # device clock and sequence restart at 0 and it waits for a hello
+    emu.set_board_fault(P.ErrorCode.OVERCURRENT)   # FLAG_FAULT latched + one ErrorReport; clear_board_fault()
+    emu.peak_applied, emu.host_heartbeats          # largest |output| ever applied; heartbeats from the host
     emu.stop()
 
 Sampling a moving plant: a physics sim updates the state once per physics/control step, but a real
@@ -44,7 +48,7 @@ from typing import Callable, Deque, Dict, List, Optional, Tuple
 from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
 
-FAULTS = ('garbage', 'bad_crc', 'truncated', 'stall', 'vanish')
+FAULTS = ('garbage', 'bad_crc', 'truncated', 'stall', 'vanish', 'reset')
 MAX_EXTRAPOLATION_S = 0.05     # first-order hold of a fed state: never further ahead than this [s]
 
 
@@ -176,6 +180,11 @@ class BoardEmulator:
         self._watchdog_tripped = True          # outputs start at zero
         self.watchdog_trips = 0
         self.commands_received = 0
+        self.peak_applied = 0.0                 # largest |output| the motors were ever given
+        self.host_heartbeats = 0                # Heartbeat frames received from the host
+        self.resets = 0
+        self._rebooting_until: Optional[float] = None
+        self._fault_flags = 0                   # FLAG_FAULT while a hardware fault is latched
         self.samples_sent = 0
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
@@ -212,7 +221,10 @@ class BoardEmulator:
     def inject(self, fault: str, count: int = 1, duration: float = 1.0,
                interface: Optional[P.BoardKind] = None) -> None:
         """Queue a fault: 'garbage', 'bad_crc', 'truncated' (``count`` frames, next samples),
-        'stall' (no samples for ``duration`` s), 'vanish' (ports closed for ``duration`` s)."""
+        'stall' (no samples for ``duration`` s), 'vanish' (ports closed for ``duration`` s), 'reset'
+        (the board reboots with its port open: deaf and silent for ``duration`` s, then device clock,
+        sequence numbers and wheel counters restart at 0, outputs zero, and it streams only after a new
+        StreamControl(1), firmware rule 3)."""
         if fault not in FAULTS:
             raise ValueError(f'unknown fault {fault!r}; known: {", ".join(FAULTS)}')
         if not (math.isfinite(duration) and duration >= 0) or int(count) < 1:
@@ -227,8 +239,43 @@ class BoardEmulator:
                 for port in self.ports.values():
                     port.close()
                 self._apply_zero()
+            elif fault == 'reset':
+                self._rebooting_until = now + duration
+                self._reboot()
             else:
                 self._faults.extend([(fault, iface)] * int(count))
+
+    def _reboot(self) -> None:
+        """Power-up state: outputs zero, silent, clocks and counters from 0 (port kept open)."""
+        self.resets += 1
+        self._t0 = self.clock()
+        self._seq = {k: 0 for k in self._seq}
+        self._last_cmd_time = None
+        self._watchdog_tripped = True
+        self._fault_flags = 0
+        self._apply_zero()
+        self._reset_counters()
+        for port in self.ports.values():
+            port.streaming = False
+            port.decoder.reset()
+
+    def set_board_fault(self, code: P.ErrorCode = P.ErrorCode.OVERCURRENT, channel: int = 0) -> None:
+        """A hardware fault: FLAG_FAULT latched in every sample/heartbeat from now on, one
+        ErrorReport(code, channel) on every interface; motor outputs zero (the firmware's own reaction)."""
+        with self._lock:
+            self._fault_flags = P.FLAG_FAULT
+            self._apply_zero()
+            for port in self.ports.values():
+                if port.is_open:
+                    self._send(port, P.ErrorReport(int(code), int(channel)))
+
+    def clear_board_fault(self) -> None:
+        with self._lock:
+            self._fault_flags = 0
+
+    @property
+    def rebooting(self) -> bool:
+        return self._rebooting_until is not None
 
     @property
     def vanished(self) -> bool:
@@ -264,6 +311,12 @@ class BoardEmulator:
     def _apply_zero(self) -> None:
         pass
 
+    def _reset_counters(self) -> None:
+        """Board reset: the device's counters (wheel ticks) restart at 0."""
+
+    def _note_applied(self, values) -> None:
+        self.peak_applied = max([self.peak_applied] + [abs(float(v)) for v in values])
+
     def _step_model(self, dt: float) -> None:
         pass
 
@@ -291,12 +344,15 @@ class BoardEmulator:
         elif isinstance(msg, P.StreamControl):
             port.streaming = bool(msg.enable)
         elif isinstance(msg, P.Heartbeat):
-            pass
+            self.host_heartbeats += 1          # liveness only: it does not feed the motor watchdog
         elif kind in P.COMMAND_TYPE and isinstance(msg, P.COMMAND_TYPE[kind]):
             self.commands_received += 1
             self._last_cmd_time = self.clock()
             self._watchdog_tripped = False
-            self._apply_command(msg)
+            if self._fault_flags:
+                self._apply_zero()              # a latched hardware fault keeps the outputs at zero
+            else:
+                self._apply_command(msg)
         else:
             self._send(port, P.ErrorReport(int(P.ErrorCode.UNSUPPORTED), msg.TYPE))
 
@@ -312,6 +368,11 @@ class BoardEmulator:
                     for port in self.ports.values():
                         port.open()
                     self._vanished_until = None
+                if self._rebooting_until is not None and now >= self._rebooting_until:
+                    self._reboot()              # back up: clocks and counters from 0 again
+                    self.resets -= 1            # (one reset, counted when it began)
+                    self._rebooting_until = None
+                rebooting = self._rebooting_until is not None
                 fds = [p.master for p in self.ports.values() if p.is_open]
             timeout = max(0.0, min(next_sample - self.clock(), 0.05))
             try:
@@ -322,6 +383,9 @@ class BoardEmulator:
                 self._stop.wait(timeout)
             with self._lock:
                 for kind, port in self.ports.items():
+                    if port.is_open and port.master in ready and rebooting:
+                        port.read()             # a rebooting board hears nothing
+                        continue
                     if port.is_open and port.master in ready:
                         rejected_before = port.decoder.rejected_total
                         for msg in port.decoder.feed(port.read()):
@@ -342,17 +406,17 @@ class BoardEmulator:
                         if kind in P.COMMAND_TYPE and port.is_open:
                             ms = int((now - self._last_cmd_time) * 1000)
                             self._send(port, P.ErrorReport(int(P.ErrorCode.WATCHDOG), ms))
-                if now >= next_heartbeat:
+                if now >= next_heartbeat and not rebooting:
                     next_heartbeat = now + 1.0
                     for port in self.ports.values():
                         if port.is_open:
                             self._send(port, P.Heartbeat(int((now - self._t0) * 1000) & 0xFFFFFFFF,
-                                                         P.FLAG_WATCHDOG if self._watchdog_tripped else 0))
+                                                         self._flags()))
                 if now >= next_sample:
                     next_sample += period
                     if next_sample < now:
                         next_sample = now + period   # fell behind: do not burst
-                    if now >= self._stalled_until:
+                    if now >= self._stalled_until and not rebooting:
                         self._emit_samples()
 
     def _emit_samples(self) -> None:
@@ -371,7 +435,7 @@ class BoardEmulator:
             self.samples_sent += 1
 
     def _flags(self) -> int:
-        return P.FLAG_WATCHDOG if self._watchdog_tripped else 0
+        return (P.FLAG_WATCHDOG if self._watchdog_tripped else 0) | self._fault_flags
 
 
 class TouchBoardEmulator(BoardEmulator):
@@ -464,7 +528,20 @@ class ArmBoardEmulator(BoardEmulator):
         if self._saturated:
             v = [x * self.max_rate / peak for x in v]
         self._applied = v
+        self._note_applied(v)
         self._last_cmd_seq = msg.sequence
+
+    def apply_foreign_command(self, sequence: int, velocity: Tuple[float, float, float]) -> None:
+        """Another host (or a stray process) got a command through to the servos: applied as if
+        received (the driver sees it in ArmMotorStatus.last_cmd_sequence)."""
+        with self._lock:
+            self._last_cmd_time = self.clock()
+            self._watchdog_tripped = False
+            self._apply_command(P.JointVelocityCmd(int(sequence) & 0xFFFFFFFF, tuple(velocity)))
+
+    def _reset_counters(self):
+        self._last_cmd_seq = 0
+        self._status_count = 0
 
     def _apply_zero(self):
         self._applied = [0.0, 0.0, 0.0]
@@ -504,6 +581,7 @@ class BaseBoardEmulator(BoardEmulator):
         self._wheel_at: Optional[float] = None
         self._torque = [0.0, 0.0]
         self._saturated = False
+        self._tick_zero = (0, 0)       # counter value subtracted since the last board reset
 
     def set_sensor_state(self, right_angle: Optional[float] = None, left_angle: Optional[float] = None,
                          right_speed: Optional[float] = None, left_speed: Optional[float] = None,
@@ -531,16 +609,22 @@ class BaseBoardEmulator(BoardEmulator):
         wheel = self._wheel
         if self._wheel_at is not None and not self.integrate:
             wheel = first_order_hold(wheel, self._speed, self._wheel_at, self.clock())
-        return (C.angle_to_ticks(wheel[0], self.cal) * self.cal.right_sign,
-                C.angle_to_ticks(wheel[1], self.cal) * self.cal.left_sign)
+        return ((C.angle_to_ticks(wheel[0], self.cal) - self._tick_zero[0]) * self.cal.right_sign,
+                (C.angle_to_ticks(wheel[1], self.cal) - self._tick_zero[1]) * self.cal.left_sign)
 
     def _apply_command(self, msg):
         t = [msg.right_torque, msg.left_torque]
         self._saturated = any(abs(x) > self.max_torque for x in t)
         self._torque = [min(max(x, -self.max_torque), self.max_torque) for x in t]
+        self._note_applied(self._torque)
 
     def _apply_zero(self):
         self._torque = [0.0, 0.0]
+
+    def _reset_counters(self):
+        # the quadrature counters restart at 0 wherever the wheels stand
+        r, l = self.ticks()
+        self._tick_zero = (self._tick_zero[0] + r * self.cal.right_sign, self._tick_zero[1] + l * self.cal.left_sign)
 
     def _step_model(self, dt):
         if self.integrate and 0 < dt < 0.5:

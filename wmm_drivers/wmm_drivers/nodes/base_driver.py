@@ -2,7 +2,14 @@
 
 Ticks are unwrapped from the board's i32 counters, signed forward-positive, and integrated by
 conversions.OdometryIntegrator on the device clock. Torque commands go through
-MotorCommandForwarder (validation, zero on timeout/fault/deactivate/port loss).
+MotorCommandForwarder (stamp, safe_stop, single expected publisher, e-stop, limits; zero on
+timeout/fault/deactivate/port loss).
+
+The published ticks (``WheelEncoders.*_ticks``) never jump: when the stream restarts (board reset,
+reconnect, re-activation) the first new sample is given the last published count and the board's
+counter is followed from there (an offset), so the estimators see no step. Wheel motion while no
+sample came (the reset or the unplugged cable) is not counted -- the odometry loses that much, it never
+sees a spike; the reset is counted in the diagnostics (``board_resets``, ``device_clock_resets``).
 """
 from __future__ import annotations
 
@@ -32,7 +39,11 @@ class BaseDriver(BoardDriver):
         self._declare('calibration.right_sign', d.right_sign, '+1/-1: right wheel forward counts up', (-1, 1))
         self._declare('calibration.left_sign', d.left_sign, '+1/-1: left wheel forward counts up', (-1, 1))
         self._declare('speed_window_s', d.speed_window_s, 'window of the wheel speed estimate [s]', (0.001, 1.0))
-        self._declare('max_wheel_torque', 5.0, 'commands above this |tau| [N m] are refused', (0.0, 100.0))
+        self._declare('max_wheel_torque', 5.0, 'commands above this |tau| [N m] are refused (read-only)',
+                      (0.0, 100.0), read_only=True)
+        self._last_ticks = None             # last published (right, left): continuity across restarts
+        self._tick_offset = (0, 0)
+        self._rebase = False
         self.cal = d
         self.odom = C.OdometryIntegrator(d)
         self.unwrap_r, self.unwrap_l, self.unwrap_t = C.Unwrapper(32), C.Unwrapper(32), C.Unwrapper(32)
@@ -42,14 +53,15 @@ class BaseDriver(BoardDriver):
     def create_interfaces(self):
         self.enc_pub = self.create_publisher(WheelEncoders, topics.WHEEL_ENCODERS, topics.QOS_DEPTH)
         self.odom_pub = self.create_publisher(Odometry, topics.ODOM, topics.QOS_DEPTH)
-        self.cmd = MotorCommandForwarder(self, self._send_cmd, 2, 'max_wheel_torque')
+        self.cmd = MotorCommandForwarder(self, self._send_cmd, 2, 'max_wheel_torque', topics.BASE_WHEEL_TORQUE_CMD,
+                                         topics.PLATFORM_CONTROLLER)
         self.create_subscription(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, self._on_cmd, topics.QOS_DEPTH)
 
     def _send_cmd(self, seq, vals):
         return self.link is not None and self.link.send(P.WheelTorqueCmd(seq, vals[0], vals[1]))
 
     def _on_cmd(self, msg: WheelTorqueCommand):
-        self.cmd.forward([msg.right_torque, msg.left_torque])
+        self.cmd.forward([msg.right_torque, msg.left_torque], msg.header.stamp, msg.safe_stop)
 
     def send_zero(self):
         self.cmd.zero()
@@ -68,12 +80,16 @@ class BaseDriver(BoardDriver):
         pose = self.odom.pose
         self.odom = C.OdometryIntegrator(self.cal, pose)
         self.unwrap_r, self.unwrap_l, self.unwrap_t = C.Unwrapper(32), C.Unwrapper(32), C.Unwrapper(32)
-        self._tick_offset = None
+        self._rebase = self._last_ticks is not None
 
     def handle_sample(self, msg: P.BaseSample):
         self.board_flags = msg.flags
         r = self.unwrap_r.update(msg.right_ticks) * self.cal.right_sign
         l = self.unwrap_l.update(msg.left_ticks) * self.cal.left_sign
+        if self._rebase:                   # a restarted stream continues from the last published count
+            self._tick_offset = (self._last_ticks[0] - r, self._last_ticks[1] - l)
+            self._rebase = False
+        r, l = r + self._tick_offset[0], l + self._tick_offset[1]
         t = self.unwrap_t.update(msg.device_time_us) * 1e-6
         pose, tw = self.odom.update(r, l, t)
         if not all(math.isfinite(x) for x in (*pose, tw.v, tw.w)):
@@ -94,6 +110,7 @@ class BaseDriver(BoardDriver):
         od.pose.pose.orientation.z = math.sin(pose.phi / 2)
         od.pose.pose.orientation.w = math.cos(pose.phi / 2)
         od.twist.twist.linear.x, od.twist.twist.angular.z = tw.v, tw.w
+        self._last_ticks = (int(r), int(l))
         self.enc_pub.publish(enc)
         self.odom_pub.publish(od)
         self.published += 1

@@ -10,6 +10,21 @@ A vanished port is handled by :class:`~wmm_drivers.serial_link.BoardLink` (ERROR
 zero, reconnect with backoff); a stalled stream gives a 'stale' ERROR diagnostic. ``autostart``
 configures + activates at start (tests, sim); with it a failed configure is retried every
 ``reconnect_backoff_max_s`` so the start order of boards and drivers does not matter.
+
+Issue 14 (the drivers are the last line):
+- a motor board whose ``Hello`` announces no watchdog (0 ms) or one above ``max_board_watchdog_ms``
+  fails configure with one sentence (a board that would not stop by itself is never driven);
+- a board fault -- ``FLAG_FAULT`` in a sample or heartbeat, ``ErrorReport`` ``SENSOR_FAULT`` /
+  ``OVERCURRENT`` -- latches ``board_fault``: ERROR diagnostic naming it, motors zero and commands
+  refused, samples invalid (touch: ``TrackingError.valid`` false; joints and wheels: not published, so
+  the controllers' input timeouts stop the machine). It clears only with a new handshake: a board
+  reset, a reconnect, or cleanup + configure;
+- a board that resets with its port open (device clock restarts) is counted (``board_resets``); one
+  whose stream stops for ``stale_timeout_s`` is asked again (``Hello`` + ``StreamControl(1)``, with
+  backoff ``reconnect_backoff_min_s`` .. ``_max_s``) until it streams, so a board that rebooted silent
+  is re-enabled by itself;
+- every timeout of a driver runs on the monotonic clock (only a command's stamp is compared with the
+  ROS clock, which is the clock the stamp is on).
 """
 from __future__ import annotations
 
@@ -83,6 +98,12 @@ class BoardDriver(LifecycleNode):
         self._device_unwrap = C.Unwrapper(32)
         self.sample_stamp = None                # header stamp of the sample being handled
         self.sample_delay_s = float('nan')      # receive time - stamp of the latest sample
+        self.board_fault = ''                   # latched hardware fault reported by the board ('' none)
+        self.board_faults = 0
+        self.board_resets = 0
+        self.samples_dropped_fault = 0
+        self._resync_backoff = 0.0
+        self._next_resync = 0.0
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.QOS_DEPTH)
@@ -92,13 +113,15 @@ class BoardDriver(LifecycleNode):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(self.get_parameter('diagnostics_period_s').value,
                                              self.publish_diagnostics, clock=steady)
+        self._stream_timer = self.create_timer(0.05, self._watch_stream, clock=steady)
         self._autostart_timer = None
         if self.get_parameter('autostart').value:
             self._autostart_timer = self.create_timer(0.01, self._autostart, clock=steady)
 
     # -- parameters ------------------------------------------------------------------------------
-    def _declare(self, name, default, description, rng: Optional[Tuple[float, float]] = None):
-        desc = ParameterDescriptor(name=name, description=description)
+    def _declare(self, name, default, description, rng: Optional[Tuple[float, float]] = None,
+                 read_only: bool = False):
+        desc = ParameterDescriptor(name=name, description=description, read_only=read_only)
         if isinstance(default, bool):
             desc.type = ParameterType.PARAMETER_BOOL
         elif isinstance(default, int):
@@ -121,8 +144,11 @@ class BoardDriver(LifecycleNode):
         return self.get_parameter(name).value
 
     # read on every use; everything else (port, baud, calibration, ...) is read at configure
-    LIVE_PARAMETERS = frozenset({'stale_timeout_s', 'command_timeout_s', 'max_wheel_torque', 'max_joint_rate',
-                                 'autostart', 'use_sim_time'})
+    # (the limits and timeouts of the motor drivers are read_only descriptors: rclpy refuses them first)
+    LIVE_PARAMETERS = frozenset({'stale_timeout_s', 'autostart', 'use_sim_time'})
+    # touch: a faulted board's samples go out with valid=false; the others drop them (see docstring)
+    PUBLISH_WHILE_FAULTED = False
+    FAULT_CODES = (P.ErrorCode.SENSOR_FAULT, P.ErrorCode.OVERCURRENT)
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
@@ -175,6 +201,11 @@ class BoardDriver(LifecycleNode):
             hello = link.connect()
         except LinkError as exc:
             return self._fail_configure(str(exc))
+        problem = self.check_watchdog(hello, link.port)
+        if problem:
+            link.close()
+            return self._fail_configure(problem)
+        self.board_fault = ''
         self.link = link
         self.configure_error = ''
         self._logged_configure_error = ''
@@ -184,6 +215,50 @@ class BoardDriver(LifecycleNode):
             + (f', watchdog {hello.watchdog_ms} ms' if hello.watchdog_ms else ''))
         self.publish_diagnostics('inactive')
         return TransitionCallbackReturn.SUCCESS
+
+    def check_watchdog(self, hello: P.Hello, port: str) -> str:
+        """'' if a motor board's announced watchdog is there and short enough, else the sentence."""
+        if self.BOARD not in P.COMMAND_TYPE:
+            return ''
+        limit = self.p('max_board_watchdog_ms')
+        name = P.BOARD_NAMES[self.BOARD]
+        if hello.watchdog_ms == 0:
+            return (f'the {name} on {port} announces no motor watchdog (0 ms): refusing to drive motors that '
+                    f'would not stop by themselves (max_board_watchdog_ms = {limit}); fix its firmware.')
+        if hello.watchdog_ms > limit:
+            return (f'the {name} on {port} announces a motor watchdog of {hello.watchdog_ms} ms, above '
+                    f'max_board_watchdog_ms = {limit}: its motors would run that long after the host died; '
+                    f'fix its firmware.')
+        return ''
+
+    def _set_board_fault(self, why: str) -> None:
+        if self.board_fault:
+            return
+        self.board_fault = why
+        self.board_faults += 1
+        self.send_zero()
+        motors = 'motors zero, commands refused, ' if self.BOARD in P.COMMAND_TYPE else ''
+        self.get_logger().error(f'{P.BOARD_NAMES[self.BOARD]} reports a hardware fault ({why}): {motors}samples '
+                                f'invalid until the board is reset or the driver reconfigured')
+        self.publish_diagnostics()
+
+    def _watch_stream(self) -> None:
+        """Steady timer: a stream that stopped with the port still open (board reset) -> hello + stream on."""
+        link = self.link
+        if not self.active or link is None or not link.connected:
+            self._resync_backoff = 0.0
+            return
+        age = self.sample_age()
+        if age is None or age <= self.p('stale_timeout_s'):
+            self._resync_backoff = 0.0
+            return
+        now = time.monotonic()
+        if self._resync_backoff and now < self._next_resync:
+            return
+        self._resync_backoff = min(max(self._resync_backoff * 2.0, self.p('reconnect_backoff_min_s')),
+                                   self.p('reconnect_backoff_max_s'))
+        self._next_resync = now + self._resync_backoff
+        link.resync()
 
     def _reset_clock(self) -> None:
         self.clock_map.reset()
@@ -234,9 +309,16 @@ class BoardDriver(LifecycleNode):
         if isinstance(msg, P.ErrorReport):
             name = P.ErrorCode(msg.code).name if msg.code in P.ErrorCode._value2member_map_ else str(msg.code)
             self.board_errors[name] = self.board_errors.get(name, 0) + 1
+            if msg.code in self.FAULT_CODES:
+                self._set_board_fault(f'{name}, channel {msg.detail}')
+            return
+        if isinstance(msg, P.Heartbeat) and msg.flags & P.FLAG_FAULT:
+            self._set_board_fault('FLAG_FAULT in its heartbeat')
             return
         if not isinstance(msg, P.SAMPLE_TYPE[self.BOARD]) or not self.active:
             return
+        if getattr(msg, 'flags', 0) & P.FLAG_FAULT:
+            self._set_board_fault('FLAG_FAULT in its samples')
         received_ns = self.get_clock().now().nanoseconds
         seq = msg.sequence
         if self._last_seq is not None and seq != (self._last_seq + 1) & 0xFFFFFFFF:
@@ -250,6 +332,11 @@ class BoardDriver(LifecycleNode):
                                    f'reset?): clock mapping and stream state restarted')
             self._reset_clock()                         # the new clock starts near 0: unwrap it afresh
             t, _ = self.clock_map.update(self._device_unwrap.update(msg.device_time_us) * 1e-6, received_ns * 1e-9)
+            self.board_resets += 1
+            self._last_seq = None
+            if self.board_fault and not getattr(msg, 'flags', 0) & P.FLAG_FAULT:
+                self.get_logger().warn(f'board fault ({self.board_fault}) cleared by the board reset')
+                self.board_fault = ''
             self.reset_stream_state()
         stamp_ns = int(round(t * 1e9))
         self.sample_delay_s = (received_ns - stamp_ns) * 1e-9
@@ -257,6 +344,9 @@ class BoardDriver(LifecycleNode):
         with self._stat_lock:
             self._last_sample_wall = time.monotonic()
             self._samples_since_report += 1
+        if self.board_fault and not self.PUBLISH_WHILE_FAULTED:
+            self.samples_dropped_fault += 1
+            return
         try:
             self.handle_sample(msg)
         except Exception as exc:  # a bug in a conversion must not stop the stream; say it loudly
@@ -276,6 +366,10 @@ class BoardDriver(LifecycleNode):
 
     def _on_reconnect(self, hello: P.Hello) -> None:
         self.get_logger().info(f'{P.BOARD_NAMES[self.BOARD]} on {self.p("port")} reconnected')
+        self.board_fault = ''
+        problem = self.check_watchdog(hello, self.p('port'))
+        if problem:
+            self._set_board_fault(problem.rstrip('.'))
         self._last_seq = None
         with self._stat_lock:
             self._last_sample_wall = time.monotonic()   # the stale clock restarts with the stream
@@ -307,6 +401,11 @@ class BoardDriver(LifecycleNode):
         age = self.sample_age()
         if age is not None and age > self.p('stale_timeout_s'):
             return ERROR, f'stale: no sample from the {P.BOARD_NAMES[self.BOARD]} for {age:.2f} s'
+        if self.board_fault:
+            motors = 'motors zero, commands refused, ' if self.BOARD in P.COMMAND_TYPE else ''
+            what = 'published valid=false' if self.PUBLISH_WHILE_FAULTED else 'not published'
+            return ERROR, (f'board fault: {self.board_fault}: {motors}samples {what} (clears with a board '
+                           f'reset / reconnect or cleanup + configure)')
         err = self._last_handler_error
         if err is not None and time.monotonic() - err[0] < 1.0:
             return ERROR, f'samples dropped by a driver error: {err[1]}'
@@ -358,6 +457,11 @@ class BoardDriver(LifecycleNode):
             ('port_lost', str(self._lost_total)),
             ('sample_delay_ms', f'{self.sample_delay_s * 1e3:.3f}'),
             ('device_clock_resets', str(self.clock_map.resets)),
+            ('board_resets', str(self.board_resets)),
+            ('board_faults', str(self.board_faults)), ('board_fault', self.board_fault or 'none'),
+            ('samples_dropped_fault', str(self.samples_dropped_fault)),
+            ('heartbeats_sent', str(link.heartbeats_sent if link else 0)),
+            ('stream_resyncs', str(link.resyncs if link else 0)),
         ]
         if link is not None:
             d = link.decoder

@@ -29,6 +29,7 @@ _CAL_DOC = {
 
 class TouchSensorDriver(BoardDriver):
     BOARD = P.BoardKind.TOUCH
+    PUBLISH_WHILE_FAULTED = True       # a SENSOR_FAULT: E_T goes out as zeros with valid=false
     DEFAULT_PORT = '/dev/wmm_touch'
     NODE_NAME = topics.TOUCH_SENSOR_DRIVER
 
@@ -57,7 +58,9 @@ class TouchSensorDriver(BoardDriver):
     def handle_sample(self, msg: P.TouchSample):
         cal = self.cal
         reading = C.touch_sensor_from_adc(msg.adc_rotary_1, msg.adc_rotary_2, msg.adc_linear, cal)
-        if msg.adc_max != cal.adc_max:
+        if self.board_fault:
+            reading = reading._replace(in_range=False, reason=f'board fault: {self.board_fault}')
+        elif msg.adc_max != cal.adc_max:
             reading = reading._replace(in_range=False, reason=f'board ADC full scale {msg.adc_max} != '
                                        f'calibration.adc_max {cal.adc_max}')
         stamp = self.sample_stamp          # when the board took it (device clock)

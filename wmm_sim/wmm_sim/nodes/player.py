@@ -7,6 +7,11 @@ are published as they are (raw publishers), with the bag's timing scaled by ``--
 when it recorded ``/clock``, else generated from the bag time (``--clock auto``, the default).
 The bag is read as it plays (1 s of bag time in memory), so its size does not matter.
 
+The motor command topics (``/wmm/arm/joint_velocity_cmd``, ``/wmm/base/wheel_torque_cmd``) are never
+played unless ``--play-commands`` is given: by default they are left out of "all topics", and naming
+one with ``--topics`` (or remapping a topic onto one) without the option is an error. (The drivers
+refuse bag-played commands anyway: not from their expected publisher, and stale; issue 14.)
+
 Bad input (no such bag, corrupt, unknown message type, missing topic) -> one line
 ``player: error: ...`` on stderr and exit 2. A damaged bag (truncated / no summary) plays its healthy
 part, then reports the damage in one line and exits 3.
@@ -83,17 +88,26 @@ def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
     return out
 
 
+MOTOR_COMMAND_TOPICS = (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD)
+
+
 def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: float = 0.0,
          duration_s: Optional[float] = None, remaps: Optional[Dict[str, str]] = None,
-         clock: str = 'auto') -> PlayPlan:
+         clock: str = 'auto', play_commands: bool = False) -> PlayPlan:
     """Select and order the messages to play (ROS-free, so it is unit-testable)."""
     if start_s < 0 or (duration_s is not None and duration_s <= 0):
         raise BagError('--start must be >= 0 and --duration > 0')
+    remaps = remaps or {}
     if topics:
         reader.require_topics(topics)
         chosen = list(dict.fromkeys(topics))
     else:
-        chosen = sorted(reader.topics)
+        chosen = sorted(t for t in reader.topics
+                        if play_commands or remaps.get(t, t) not in MOTOR_COMMAND_TOPICS)
+    commands = [t for t in chosen if remaps.get(t, t) in MOTOR_COMMAND_TOPICS]
+    if commands and not play_commands:
+        raise BagError(f'{", ".join(remaps.get(t, t) for t in commands)} would reach the motors of a live robot: '
+                       f'add --play-commands to publish motor command topics')
     if reader.start_ns is None:
         raise BagError(f'bag {reader.path} has no messages' + (f' ({reader.damage})' if reader.damage else ''))
     clock_from_bag = clock in ('auto', 'bag') and T.CLOCK in reader.topics
@@ -103,7 +117,6 @@ def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: flo
         chosen.append(T.CLOCK)
     if clock in ('generate', 'off') and T.CLOCK in chosen and not topics:
         chosen.remove(T.CLOCK)  # replaced by generated clock (or none)
-    remaps = remaps or {}
     t0 = reader.start_ns + int(round(start_s * 1e9))
     t1 = None if duration_s is None else t0 + int(round(duration_s * 1e9))
     types = {remaps.get(t, t): reader.topics[t].type for t in chosen}
@@ -148,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help='before playing, wait until every played topic has N matched subscriptions')
     ap.add_argument('--wait-timeout', type=float, default=30.0, help='limit of --wait-subscribers [s]')
     ap.add_argument('--delay', type=float, default=0.0, help='sleep before playing [s]')
+    ap.add_argument('--play-commands', action='store_true',
+                    help='also publish the motor command topics (' + ', '.join(MOTOR_COMMAND_TOPICS) + '); '
+                    'left out otherwise, so a bag never drives a robot by accident')
     return ap
 
 
@@ -258,7 +274,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         _validate(opts)
         reader = BagReader(opts.bag)
-        the_plan = plan(reader, opts.topics, opts.start, opts.duration, parse_remaps(opts.remap), opts.clock)
+        the_plan = plan(reader, opts.topics, opts.start, opts.duration, parse_remaps(opts.remap), opts.clock,
+                        play_commands=opts.play_commands)
         rclpy.init(args=[argv[0]] + ros,  # our a:=b remaps are ours, not rcl's
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
         node = rclpy.create_node('wmm_player')
