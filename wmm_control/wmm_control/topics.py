@@ -117,9 +117,10 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError', PLATFORM_CONTROLLER, (SIM + ' (series)',),
           'control rate, while subscribed',
           'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
-    Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
+    Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC',
+          (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER, f'{ARM_DRIVER}, {BASE_DRIVER} (robot)'),
           'on event', '-', 'true latches zero commands until reset: ros2 run wmm_control estop_reset '
-          '(calls each controller\'s ~/estop_reset service)'),
+          '(calls each controller\'s ~/estop_reset service); the motor drivers zero their boards while it is true'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',

@@ -26,8 +26,11 @@ base_driver:
     baud: 115200
     autostart: true
     stale_timeout_s: 0.05
-    command_timeout_s: 0.1     # > 5 control periods at 100 Hz; the board's watchdog is 200 ms
+    # read-only at run time (ros2 param set is refused): the last line holds whatever a controller does
+    command_timeout_s: 0.1     # > 5 control periods at 100 Hz; also the largest |now - stamp| of a command
     max_wheel_torque: 2.0      # [N m] refuse anything above (controller limit: 1.5 N m)
+    expected_publisher: platform_controller   # the single node whose torques reach the motors
+    max_board_watchdog_ms: 250 # configure fails if the board's watchdog is missing or longer (board: 200 ms)
     speed_window_s: 0.05
     calibration:
       ticks_per_rev: 4096
@@ -37,8 +40,11 @@ arm_driver:
     baud: 115200
     autostart: true
     stale_timeout_s: 0.1       # motor status streams at 50 Hz
+    # read-only at run time (ros2 param set is refused)
     command_timeout_s: 0.1
     max_joint_rate: 1.5        # [rad/s] refuse anything above (controller limit: 1.0 rad/s)
+    expected_publisher: manipulator_controller
+    max_board_watchdog_ms: 250
 manipulator_controller:
   ros__parameters:
     trigger: timer

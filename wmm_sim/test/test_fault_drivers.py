@@ -34,13 +34,14 @@ def _msg(topic):
 
 
 # --------------------------------------------------------------------------------------- port vanishes
-@pytest.mark.fault_matrix(fault='serial port vanishes and returns (base board)',
+@pytest.mark.fault_matrix(fault='serial port vanishes and returns (base board, power-cycled: counters from 0)',
                           checked='board outputs zero at once; ERROR "port lost ... motors commanded to zero"; '
-                                  f'reconnects by itself, torques and encoders flow again; {INV}')
+                                  'reconnects by itself, torques and encoders flow again; published ticks never '
+                                  f'jump (issue 14 finding 8); {INV}')
 def test_serial_port_vanishes_and_returns(ros_graph, ros_node, emulators, tmp_path):
     from wmm_msgs.msg import WheelTorqueCommand
     emu = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'), watchdog_s=0.3, integrate=True)
-    emu.set_sensor_state(right_speed=0.3, left_speed=0.3)
+    emu.set_sensor_state(right_angle=50.0, left_angle=40.0, right_speed=0.3, left_speed=0.3)
     enc = ros_node.collect(topics.WHEEL_ENCODERS, _msg(topics.WHEEL_ENCODERS))
     diag = Diag(ros_node, topics.BASE_DRIVER)
     pub = ros_node.node.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, topics.QOS_DEPTH)
@@ -70,7 +71,18 @@ def test_serial_port_vanishes_and_returns(ros_graph, ros_node, emulators, tmp_pa
     diag.wait(lambda s: s.level == F.OK and int(Diag.value(s, 'reconnects')) >= 1, 'OK after reconnect', ros_graph)
     n = len(enc)
     wait_until(lambda: len(enc) > n + 5, 10, ros_node.spin, 'encoders after the reconnect')
+    _assert_ticks_continuous(enc)
     F.check_processes(ros_graph)
+
+
+def _assert_ticks_continuous(enc):
+    """Wheels at 0.3 rad/s and 4096 ticks/rev: ~2 ticks per 10 ms; a restarted counter would show as
+    a step of thousands (back to the board's new count)."""
+    per_rev = enc[-1].ticks_per_rev
+    for a, b in zip(enc, enc[1:]):
+        for side in ('right_ticks', 'left_ticks'):
+            step = getattr(b, side) - getattr(a, side)
+            assert 0 <= step <= per_rev // 8, f'{side} jumped by {step} ticks'
 
 
 # --------------------------------------------------------------------------------------- corrupted frames
@@ -492,16 +504,13 @@ def test_base_board_reset_is_re_enabled_and_ticks_stay_continuous(ros_graph, ros
     ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
                     params={'port': emu.path, 'autostart': True, **FAST})
     ros_node.wait_for_messages(topics.WHEEL_ENCODERS, 10, graph=ros_graph)
+    since = len(diag.statuses)
     emu.inject('reset', duration=0.3)
     wait_until(lambda: emu.resets >= 1 and not emu.rebooting, 10, ros_node.spin, 'the board back up')
     n = len(enc)
     wait_until(lambda: emu.streaming() and len(enc) > n + 20, 20, ros_node.spin,
                'samples after the reset (stream re-enabled by the driver)', on_timeout=ros_graph.report)
-    diag.wait(lambda s: int(Diag.value(s, 'board_resets') or 0) >= 1, 'the reset in the diagnostics', ros_graph)
-    # 0.3 rad/s at 4096 ticks/rev: ~2 ticks per 10 ms; a restarted counter would jump by thousands
-    per_rev = enc[-1].ticks_per_rev
-    for a, b in zip(enc, enc[1:]):
-        for side in ('right_ticks', 'left_ticks'):
-            step = getattr(b, side) - getattr(a, side)
-            assert 0 <= step <= per_rev // 8, f'{side} jumped by {step} ticks'
+    diag.wait(lambda s: s.level == F.WARN and 'board reset' in s.message and 'no jump' in s.message
+              and int(Diag.value(s, 'board_resets') or 0) >= 1, 'WARN announcing the reset', ros_graph, since=since)
+    _assert_ticks_continuous(enc)
     F.check_processes(ros_graph)

@@ -221,7 +221,8 @@ class BoardEmulator:
     def inject(self, fault: str, count: int = 1, duration: float = 1.0,
                interface: Optional[P.BoardKind] = None) -> None:
         """Queue a fault: 'garbage', 'bad_crc', 'truncated' (``count`` frames, next samples),
-        'stall' (no samples for ``duration`` s), 'vanish' (ports closed for ``duration`` s), 'reset'
+        'stall' (no samples for ``duration`` s), 'vanish' (ports closed for ``duration`` s; the board comes
+        back power-cycled, as after 'reset'), 'reset'
         (the board reboots with its port open: deaf and silent for ``duration`` s, then device clock,
         sequence numbers and wheel counters restart at 0, outputs zero, and it streams only after a new
         StreamControl(1), firmware rule 3)."""
@@ -368,6 +369,7 @@ class BoardEmulator:
                     for port in self.ports.values():
                         port.open()
                     self._vanished_until = None
+                    self._reboot()              # re-enumerated = power-cycled: counters, clock from 0
                 if self._rebooting_until is not None and now >= self._rebooting_until:
                     self._reboot()              # back up: clocks and counters from 0 again
                     self.resets -= 1            # (one reset, counted when it began)

@@ -29,6 +29,7 @@ class BaseDriver(BoardDriver):
     BOARD = P.BoardKind.BASE
     DEFAULT_PORT = '/dev/wmm_base'
     NODE_NAME = topics.BASE_DRIVER
+    RESET_NOTE = '; published wheel ticks continue from the last count (no jump)'
 
     def declare_driver_parameters(self):
         d = C.EncoderCalibration()

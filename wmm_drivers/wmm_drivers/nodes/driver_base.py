@@ -101,6 +101,7 @@ class BoardDriver(LifecycleNode):
         self.board_fault = ''                   # latched hardware fault reported by the board ('' none)
         self.board_faults = 0
         self.board_resets = 0
+        self._reset_wall: Optional[float] = None
         self.samples_dropped_fault = 0
         self._resync_backoff = 0.0
         self._next_resync = 0.0
@@ -149,6 +150,7 @@ class BoardDriver(LifecycleNode):
     # touch: a faulted board's samples go out with valid=false; the others drop them (see docstring)
     PUBLISH_WHILE_FAULTED = False
     FAULT_CODES = (P.ErrorCode.SENSOR_FAULT, P.ErrorCode.OVERCURRENT)
+    RESET_NOTE = ''
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
@@ -333,6 +335,7 @@ class BoardDriver(LifecycleNode):
             self._reset_clock()                         # the new clock starts near 0: unwrap it afresh
             t, _ = self.clock_map.update(self._device_unwrap.update(msg.device_time_us) * 1e-6, received_ns * 1e-9)
             self.board_resets += 1
+            self._reset_wall = time.monotonic()
             self._last_seq = None
             if self.board_fault and not getattr(msg, 'flags', 0) & P.FLAG_FAULT:
                 self.get_logger().warn(f'board fault ({self.board_fault}) cleared by the board reset')
@@ -410,6 +413,9 @@ class BoardDriver(LifecycleNode):
         if err is not None and time.monotonic() - err[0] < 1.0:
             return ERROR, f'samples dropped by a driver error: {err[1]}'
         level, message = self.driver_status()
+        if level != ERROR and self._reset_wall is not None and time.monotonic() - self._reset_wall < 2.0:
+            return WARN, (f'board reset seen (device clock restarted, {self.board_resets} so far): stream state '
+                          f'restarted' + self.RESET_NOTE + ('' if level == OK else f'; {message}'))
         if level == OK:
             # corrupted frames are dropped by the decoder (nothing of them is published); say so for a
             # second after the last one instead of only counting them in the values
