@@ -514,3 +514,30 @@ def test_base_board_reset_is_re_enabled_and_ticks_stay_continuous(ros_graph, ros
               and int(Diag.value(s, 'board_resets') or 0) >= 1, 'WARN announcing the reset', ros_graph, since=since)
     _assert_ticks_continuous(enc)
     F.check_processes(ros_graph)
+
+
+@pytest.mark.fault_matrix(fault='motor board comes back from a reconnect announcing a watchdog above '
+                                'max_board_watchdog_ms (firmware swapped; issue 14 finding 6)',
+                          checked='board fault latched: ERROR names the watchdog, commands refused, the board held '
+                                  f'at zero; {INV}')
+def test_reconnect_to_a_board_without_a_safe_watchdog_latches_a_fault(ros_graph, ros_node, emulators, tmp_path):
+    emu, name, exe, port, topic, cls, make, good = _cmd_rig('base', emulators, tmp_path, watchdog_s=0.2)
+    diag = Diag(ros_node, name)
+    pub = ros_node.node.create_publisher(cls, topic, topics.QOS_DEPTH)
+    ros_graph.start('wmm_drivers', exe, name=name,
+                    params={'port': port, 'autostart': True, 'command_timeout_s': 5.0,
+                            'expected_publisher': ros_node.node.get_name(), **FAST})
+    ros_node.wait_for_subscribers(topic, graph=ros_graph)
+    wait_until(lambda: (pub.publish(make(good, _now(ros_node))), emu.last_command() == pytest.approx(good))[1],
+               15.0, ros_node.spin, 'command at the board', on_timeout=ros_graph.report)
+    since = len(diag.statuses)
+    emu.watchdog_s = 60.0                       # the board that comes back announces 60 s
+    emu.inject('vanish', duration=0.5)
+    st = diag.wait(lambda s: s.level == F.ERROR and 'board fault' in s.message and '60000 ms' in s.message,
+                   'ERROR naming the watchdog after the reconnect', ros_graph, since=since)
+    assert int(Diag.value(st, 'reconnects')) >= 1
+    for _ in range(20):
+        pub.publish(make(good, _now(ros_node)))
+        ros_node.spin_for(0.02)
+    assert emu.last_command() == (0.0, 0.0) and emu.peak_applied == pytest.approx(max(map(abs, good)))
+    F.check_processes(ros_graph)

@@ -86,7 +86,9 @@ class MotorCommandForwarder:
     # -- the gate ------------------------------------------------------------------------------------
     def _publishers(self) -> List[str]:
         infos = self.node.get_publishers_info_by_topic(self.topic)
-        return sorted(full_node_name(i.node_namespace, i.node_name) for i in infos)
+        # a publisher whose node is not discovered yet is listed as _NODE_NAME_UNKNOWN_: refused too
+        return sorted(full_node_name(i.node_namespace, i.node_name) if '_UNKNOWN_' not in i.node_name
+                      else '(a node not yet discovered)' for i in infos)
 
     def _stamp_age_s(self, stamp) -> Optional[float]:
         """now - stamp on the driver's clock [s]; None for an unstamped command."""

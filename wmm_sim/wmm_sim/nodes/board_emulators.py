@@ -9,7 +9,8 @@ A physics sim that wants to drive the boards embeds the emulators (Python API) i
 Fault injection on command (no ros2 CLI needed: any parameter client works)::
 
     inject := '<board>:<fault>[:<count or seconds>]'   board: touch|arm_joints|arm_motors|base
-    faults: garbage, bad_crc, truncated (count), stall, vanish (seconds)
+    faults: garbage, bad_crc, truncated (count), stall, vanish, reset (seconds; vanish and reset power-cycle
+    the board: counters and device clock from 0, silent until the host asks again)
 """
 from __future__ import annotations
 
