@@ -541,3 +541,37 @@ def test_reconnect_to_a_board_without_a_safe_watchdog_latches_a_fault(ros_graph,
         ros_node.spin_for(0.02)
     assert emu.last_command() == (0.0, 0.0) and emu.peak_applied == pytest.approx(max(map(abs, good)))
     F.check_processes(ros_graph)
+
+
+@pytest.mark.fault_matrix(fault='a controller of another namespace (another robot) commands a namespaced driver '
+                                '(issue 14 finding 5)',
+                          checked='the default expected_publisher is relative: /robot1/base_driver takes torques '
+                                  'from /robot1/platform_controller only; /platform_controller refused (zero, '
+                                  f'ERROR naming it); {INV}')
+def test_expected_publisher_follows_the_driver_namespace(ros_graph, ros_node, rclpy_session, emulators, tmp_path):
+    emu, name, exe, port, topic, cls, make, good = _cmd_rig('base', emulators, tmp_path, watchdog_s=0.2)
+    diag = Diag(ros_node, name)
+    ros_graph.start('wmm_drivers', exe, name=name, remaps={'__ns': '/robot1'},
+                    params={'port': port, 'autostart': True, 'command_timeout_s': 5.0, **FAST})
+    ros_node.wait_for_subscribers(topic, graph=ros_graph)
+    wait_until(lambda: emu.streaming(), 20, ros_node.spin, 'driver active', on_timeout=ros_graph.report)
+    for ns, forwarded in (('/', False), ('/robot1', True)):
+        ctrl = rclpy_session.create_node(topics.PLATFORM_CONTROLLER, namespace=ns)
+        try:
+            pub = ctrl.create_publisher(cls, topic, topics.QOS_DEPTH)
+            ros_node.wait_for_publishers(topic, 1, graph=ros_graph)
+            if forwarded:
+                wait_until(lambda: (pub.publish(make(good, _now(ros_node))),
+                                    emu.last_command() == pytest.approx(good))[1],
+                           15.0, ros_node.spin, f'torques from {ns} at the board', on_timeout=ros_graph.report)
+            else:
+                since = len(diag.statuses)
+                st = diag.wait(lambda s: (pub.publish(make(good, _now(ros_node))), s.level == F.ERROR
+                                          and '/platform_controller on' in s.message)[1],
+                               'ERROR naming the foreign controller', ros_graph, since=since)
+                assert '/robot1/platform_controller' in st.message
+                assert emu.peak_applied == 0.0
+        finally:
+            ctrl.destroy_node()
+        wait_until(lambda: ros_node.node.count_publishers(topic) == 0, 20, ros_node.spin, 'publisher gone')
+    F.check_processes(ros_graph)
