@@ -4,7 +4,11 @@ The emulators run as threads in this process (their device-model API injects the
 what the motors were given); each driver is its own process. The drivers run on the wall clock (the
 robot has no sim time), so the 'zero' check here is on the board: the command the motors hold right
 after the fault, no wall-clock timing assertion. Rows: serial port vanishes and returns, garbage and
-corrupted frames, commands beyond the limits (clamped or refused), touch sensor lost contact.
+corrupted frames, commands beyond the limits (clamped or refused), touch sensor lost contact; and the
+drivers as the last line (issue 14): stale / unstamped / safe_stop / second-publisher commands,
+bags/sample played with its command topics, the e-stop, a motor board without a safe watchdog (at
+configure and after a reconnect), board fault flags, a foreign last_cmd_sequence, read-only limits,
+a board reset with the port open (re-enabled, ticks continuous), the namespaced expected publisher.
 """
 from __future__ import annotations
 
