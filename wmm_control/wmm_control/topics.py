@@ -180,12 +180,12 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError', PLATFORM_CONTROLLER, (SIM + ' (series)',),
           'control rate, while subscribed',
           'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
-    Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER, f'{WELD_DRIVER} (robot) / {SIM} (sim)'),
+    Topic(ESTOP, 'std_msgs/msg/Bool', 'operator / safety PLC', (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER, f'{ARM_DRIVER}, {BASE_DRIVER}, {WELD_DRIVER} (robot) / {SIM} (sim)'),
           'on event (heartbeat: periodic)', '-',
           'true latches zero commands until reset: ros2 run wmm_control estop_reset (calls each '
           'controller\'s ~/estop_reset service; refused while pressed). Publish transient-local so '
-          'late joiners get the state; require_estop_heartbeat: silence = pressed; the weld driver (sim: the sim) '
-          'drops arc and gas'),
+          'late joiners get the state; require_estop_heartbeat: silence = pressed; the motor drivers zero their '
+          'boards while it is true, the weld driver (sim: the sim) drops arc and gas'),
     Topic(SHOP_ESTOP, 'std_msgs/msg/Bool', 'shop safety PLC / operator station',
           (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER, f'{WELD_DRIVER} (robot) / {SIM} (sim)'), 'on event', '-',
           'shop-wide e-stop (global: every robot of the domain, whatever its namespace); true latches like '

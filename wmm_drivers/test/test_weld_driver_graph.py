@@ -39,7 +39,10 @@ class Rig:
         self.estop_pub = ros_node.node.create_publisher(Bool, topics.ESTOP, topics.QOS_DEPTH)
         self.WeldCommand, self.Bool = WeldCommand, Bool
         self.proc = ros_graph.start('wmm_drivers', 'weld_driver', name=topics.WELD_DRIVER,
-                                    params={'port': self.emu.path, 'autostart': True, **FAST, **params})
+                                    params={'port': self.emu.path, 'autostart': True, **FAST,
+                                            # the 10 s board watchdog of these tests is far above the
+                                            # robot's limit (250 ms): allowed here only
+                                            'max_board_watchdog_ms': int(watchdog_s * 1000) + 1, **params})
         ros_node.wait_for_subscribers(topics.WELD_COMMAND, graph=ros_graph)
         ros_node.wait_for_subscribers(topics.ESTOP, graph=ros_graph)
         ros_node.wait_for_messages(topics.WELD_STATE, 3, graph=ros_graph)

@@ -37,6 +37,11 @@ class WeldDriver(BoardDriver):
     NODE_NAME = topics.WELD_DRIVER
     OUTPUTS_OFF = 'arc and gas off'
     OUTPUTS_OFF_STATUS = 'arc and gas commanded off'
+    # FLAG_FAULT in a weld sample is the power source's fault (the arc went out with the contactor
+    # closed), not a hardware fault: handle_sample reports it (ERROR 'arc lost', WeldState.board_fault
+    # for the supervisor) and it clears with the contactor open; hardware ErrorReports still latch
+    SAMPLE_FAULT_LATCHES = False
+    PUBLISH_WHILE_FAULTED = True
 
     def declare_driver_parameters(self):
         default = C.WeldCalibration()
@@ -44,6 +49,10 @@ class WeldDriver(BoardDriver):
             self._declare(f'calibration.{f.name}', getattr(default, f.name), _CAL_DOC[f.name],
                           (1, 65535) if f.name == 'adc_max' else None)
         self._declare('command_timeout_s', 0.5, 'no weld command for this long -> arc and gas off [s]', (0.02, 10.0))
+        # like the motor boards (issue 14): a weld board that would keep the arc burning long after the
+        # host died fails configure
+        self._declare('max_board_watchdog_ms', 250, 'configure fails if the weld board announces no watchdog or '
+                      'one longer than this [ms] (read-only)', (1, 20000), read_only=True)
         self._declare('refresh_period_s', 0.05, "the gated outputs are re-sent this often (feeds the board's "
                       'watchdog while this driver is alive) [s]', (0.005, 1.0))
         self.cal = default
