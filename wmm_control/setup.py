@@ -25,9 +25,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'manipulator_controller = wmm_control.nodes.manipulator_controller:main',
-            'platform_controller = wmm_control.nodes.platform_controller:main',
-            'estop_reset = wmm_control.nodes.estop_reset:main',
+            'manipulator_controller = wmm_control.entry_points:manipulator_controller',
+            'platform_controller = wmm_control.entry_points:platform_controller',
+            'estop_reset = wmm_control.entry_points:estop_reset',
         ],
     },
 )

@@ -25,13 +25,13 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'sim = wmm_sim.nodes.sim_node:main',
-            'board_emulators = wmm_sim.nodes.board_emulators:main',
-            'run_sim = wmm_sim.run_sim:main',
-            'recorder = wmm_sim.nodes.recorder:main',
-            'player = wmm_sim.nodes.player:main',
-            'plot_bag = wmm_sim.plot_bag:main',
-            'replay_check = wmm_sim.replay_check:main',
+            'sim = wmm_sim.entry_points:sim',
+            'board_emulators = wmm_sim.entry_points:board_emulators',
+            'run_sim = wmm_sim.entry_points:run_sim',
+            'recorder = wmm_sim.entry_points:recorder',
+            'player = wmm_sim.entry_points:player',
+            'plot_bag = wmm_sim.entry_points:plot_bag',
+            'replay_check = wmm_sim.entry_points:replay_check',
         ],
     },
 )
