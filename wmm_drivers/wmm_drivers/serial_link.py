@@ -32,6 +32,8 @@ from wmm_drivers import protocol as P
 class LinkError(Exception):
     """A link failure, worded as one sentence for the operator."""
 
+    hello = None     # the board's Hello when it answered but is the wrong board or protocol version
+
 
 def _open_serial(port: str, baud: int, timeout: float):
     import serial
@@ -46,9 +48,21 @@ def _open_serial(port: str, baud: int, timeout: float):
             reason = 'it is in use by another process'
         else:
             reason = str(exc).rstrip('.')
-        raise LinkError(f'cannot open serial port {port} at {baud} baud: {reason}.') from None
+        raise LinkError(_with_hint(f'cannot open serial port {port} at {baud} baud: {reason}', port,
+                                   getattr(exc, 'errno', None))) from None
     except (OSError, ValueError) as exc:
-        raise LinkError(f'cannot open serial port {port} at {baud} baud: {exc}.') from None
+        raise LinkError(_with_hint(f'cannot open serial port {port} at {baud} baud: {exc}', port,
+                                   getattr(exc, 'errno', None))) from None
+
+
+def _with_hint(text: str, port: str, err) -> str:
+    """``text`` + what to do (missing udev rule or group, busy port: wmm_drivers.port_diagnosis)."""
+    from wmm_drivers.port_diagnosis import open_error_hint
+    try:
+        hint = open_error_hint(port, err)
+    except Exception:     # a diagnosis must never hide the error itself
+        hint = ''
+    return f'{text}; {hint}.' if hint else f'{text}.'
 
 
 def write_all(fd: int, data: bytes, timeout: float) -> None:
@@ -145,14 +159,18 @@ class BoardLink:
                     next_ask = self.clock() + 0.2
                 for msg in decoder.feed(ser.read(256)):
                     if isinstance(msg, P.Hello):
+                        err = None
                         if msg.board != self.board:
                             got = P.BOARD_NAMES.get(msg.board, f'unknown board id {msg.board}')
-                            raise LinkError(f'serial port {self.port} is the {got}, not the {want}: '
+                            err = LinkError(f'serial port {self.port} is the {got}, not the {want}: '
                                             f'check the port parameter.')
-                        if msg.protocol_version != P.PROTOCOL_VERSION:
-                            raise LinkError(f'the {want} on {self.port} speaks protocol version '
+                        elif msg.protocol_version != P.PROTOCOL_VERSION:
+                            err = LinkError(f'the {want} on {self.port} speaks protocol version '
                                             f'{msg.protocol_version}, this driver needs '
                                             f'{P.PROTOCOL_VERSION}: update its firmware.')
+                        if err is not None:
+                            err.hello = msg
+                            raise err
                         return msg
         except LinkError:
             raise
