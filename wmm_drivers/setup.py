@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/doc', glob('doc/*.md')),
+        ('share/' + package_name + '/udev', glob('udev/*.rules')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -25,10 +26,14 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'touch_sensor_driver = wmm_drivers.nodes.touch_sensor_driver:main',
-            'joint_sensor_driver = wmm_drivers.nodes.joint_sensor_driver:main',
-            'base_driver = wmm_drivers.nodes.base_driver:main',
-            'arm_driver = wmm_drivers.nodes.arm_driver:main',
+            'touch_sensor_driver = wmm_drivers.entry_points:touch_sensor_driver',
+            'joint_sensor_driver = wmm_drivers.entry_points:joint_sensor_driver',
+            'base_driver = wmm_drivers.entry_points:base_driver',
+            'arm_driver = wmm_drivers.entry_points:arm_driver',
+            'check = wmm_drivers.entry_points:check',
+            'install_udev = wmm_drivers.entry_points:install_udev',
+            'install_service = wmm_drivers.entry_points:install_service',
+            'robot_service = wmm_drivers.entry_points:robot_service',
         ],
     },
 )
