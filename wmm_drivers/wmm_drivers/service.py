@@ -48,7 +48,9 @@ def _systemd_quote(word: str) -> str:
 
 
 def _env_value(value: str) -> str:
-    return _systemd_quote(value)
+    """An Environment= assignment, quoted (systemd expands % specifiers there, not $ variables)."""
+    escaped = value.replace('\\', '\\\\').replace('"', '\\"').replace('%', '%%')
+    return f'"{escaped}"'
 
 
 def default_workspace_setup() -> Optional[str]:
@@ -81,8 +83,9 @@ def render_unit(*, user: str, ros_setup: str, workspace_setup: str, executable: 
 # that again with other options; remove it with `ros2 run wmm_drivers install_service --uninstall`.
 [Unit]
 Description=WMM welding mobile manipulator: board drivers and controllers (robot.launch.py)
-After=network-online.target
-Wants=network-online.target
+# ordered after the network if something pulls network-online.target in; not waited for (a robot on
+# its own must start without one: localhost DDS needs no network)
+After=network.target network-online.target
 StartLimitIntervalSec={START_LIMIT_INTERVAL_S}
 StartLimitBurst={START_LIMIT_BURST}
 
