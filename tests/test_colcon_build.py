@@ -1,5 +1,6 @@
 """A clean, plain `colcon build` of ros2_ws (what a robot PC runs: no --symlink-install) works."""
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -29,11 +30,13 @@ def test_clean_plain_colcon_build(tmp_path):
     # every console script declared in setup.py is installed where `ros2 run` looks for it
     for pkg in PACKAGES[1:]:
         setup_text = (ROOT / pkg / 'setup.py').read_text()
-        exes = [line.split('=')[0].strip().strip("'\"") for line in setup_text.splitlines()
-                if ' = ' in line and ':main' in line]
+        exes = re.findall(r"'(\w+) = [\w.]+:\w+'", setup_text)
         assert exes, pkg
         for exe in exes:
             assert (install / pkg / 'lib' / pkg / exe).is_file(), f'{pkg}/{exe} not installed'
+    # the robot PC's system files ship with wmm_drivers (issue 17)
+    rules = install / 'wmm_drivers' / 'share' / 'wmm_drivers' / 'udev' / '99-wmm.rules'
+    assert rules.read_text() == (ROOT / 'wmm_drivers' / 'udev' / '99-wmm.rules').read_text()
     # the generated message package imports from the plain install
     site = next((install / 'wmm_msgs' / 'lib').glob('python3*/site-packages'))
     env = dict(os.environ, PYTHONPATH=f'{site}{os.pathsep}{os.environ.get("PYTHONPATH", "")}',
