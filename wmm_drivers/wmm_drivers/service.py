@@ -67,7 +67,20 @@ def default_workspace_setup() -> Optional[str]:
 
 
 def default_executable(workspace_setup: str) -> str:
-    return str(Path(workspace_setup).parent / 'wmm_drivers' / 'lib' / 'wmm_drivers' / 'robot_service')
+    """``robot_service`` of the installed wmm_drivers (isolated or merged install)."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+        exe = Path(get_package_prefix('wmm_drivers')) / 'lib' / 'wmm_drivers' / 'robot_service'
+        if exe.is_file():
+            return str(exe)
+    except Exception:
+        pass
+    install = Path(workspace_setup).parent
+    for exe in (install / 'wmm_drivers' / 'lib' / 'wmm_drivers' / 'robot_service',
+                install / 'lib' / 'wmm_drivers' / 'robot_service'):
+        if exe.is_file():
+            return str(exe)
+    return str(install / 'wmm_drivers' / 'lib' / 'wmm_drivers' / 'robot_service')
 
 
 def render_unit(*, user: str, ros_setup: str, workspace_setup: str, executable: Optional[str] = None,
@@ -155,7 +168,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             if not cfg.is_file():
                 ap.error(f'--robot-config {a.robot_config} does not exist')
             launch_args.append(f'robot_config:={cfg}')
-        unit = render_unit(user=user, ros_setup=str(Path(a.ros_setup).resolve()),
+        exe = default_executable(str(Path(ws).resolve()))
+        if not Path(exe).is_file():
+            ap.error(f'{exe} is not installed: build the workspace (colcon build) first')
+        unit = render_unit(user=user, ros_setup=str(Path(a.ros_setup).resolve()), executable=exe,
                            workspace_setup=str(Path(ws).resolve()), launch_args=launch_args, environment=env)
         inst.write(UNIT_PATH, unit)
         inst.run(['systemctl', 'daemon-reload'])
