@@ -40,6 +40,8 @@ from wmm_drivers import protocol as P
 class LinkError(Exception):
     """A link failure, worded as one sentence for the operator."""
 
+    hello = None     # the board's Hello when it answered but is the wrong board or protocol version
+
 
 def _open_serial(port: str, baud: int, timeout: float):
     import serial
@@ -54,9 +56,21 @@ def _open_serial(port: str, baud: int, timeout: float):
             reason = 'it is in use by another process'
         else:
             reason = str(exc).rstrip('.')
-        raise LinkError(f'cannot open serial port {port} at {baud} baud: {reason}.') from None
+        raise LinkError(_with_hint(f'cannot open serial port {port} at {baud} baud: {reason}', port,
+                                   getattr(exc, 'errno', None))) from None
     except (OSError, ValueError) as exc:
-        raise LinkError(f'cannot open serial port {port} at {baud} baud: {exc}.') from None
+        raise LinkError(_with_hint(f'cannot open serial port {port} at {baud} baud: {exc}', port,
+                                   getattr(exc, 'errno', None))) from None
+
+
+def _with_hint(text: str, port: str, err) -> str:
+    """``text`` + what to do (missing udev rule or group, busy port: wmm_drivers.port_diagnosis)."""
+    from wmm_drivers.port_diagnosis import open_error_hint
+    try:
+        hint = open_error_hint(port, err)
+    except Exception:     # a diagnosis must never hide the error itself
+        hint = ''
+    return f'{text}; {hint}.' if hint else f'{text}.'
 
 
 def write_all(fd: int, data: bytes, timeout: float) -> None:
@@ -163,7 +177,9 @@ class BoardLink:
                     if isinstance(msg, P.Hello):
                         problem = self.check_hello(msg)
                         if problem:
-                            raise LinkError(problem)
+                            err = LinkError(problem)
+                            err.hello = msg          # port_diagnosis: what the board said
+                            raise err
                         return msg
         except LinkError:
             raise
