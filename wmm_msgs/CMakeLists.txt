@@ -5,6 +5,7 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TouchSensorRaw.msg"
@@ -13,7 +14,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WheelEncoders.msg"
   "msg/WheelTorqueCommand.msg"
   "msg/JointVelocityCommand.msg"
-  DEPENDENCIES std_msgs builtin_interfaces
+  "action/Weld.action"
+  DEPENDENCIES std_msgs builtin_interfaces action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -4,7 +4,7 @@
   <name>wmm_msgs</name>
   <version>0.1.0</version>
   <description>Interfaces of the two-wheeled welding mobile manipulator (WMM): touch-sensor readings, the
-    tracking errors E_T and E_mb, wheel encoders, and the actuator commands of the decentralized controllers.</description>
+    tracking errors E_T and E_mb, wheel encoders, and the actuator commands of the decentralized controllers, and the Weld action of the weld cycle.</description>
   <maintainer email="dev@wmm-robotics.example.com">WMM developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,7 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
   <depend>std_msgs</depend>
   <depend>builtin_interfaces</depend>
+  <depend>action_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>
 
