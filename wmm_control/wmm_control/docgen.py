@@ -1,5 +1,5 @@
-"""Generated README sections: the topic table (wmm_control.topics) and the controller parameter table
-(wmm_control.params.PARAMETER_SPECS). ``python -m wmm_control.docgen README.md`` rewrites them; a test
+"""Generated README sections: the topic table (wmm_control.topics), the controller parameter table
+(wmm_control.params.PARAMETER_SPECS) and the weld schedule table (wmm_control.weld_schedule). ``python -m wmm_control.docgen README.md`` rewrites them; a test
 fails when the README is stale, so the documentation cannot drift from the code."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Callable, Dict
 
-from wmm_control import params, topics
+from wmm_control import params, topics, weld_schedule
 
 
 def _fmt(v: float) -> str:
@@ -22,9 +22,21 @@ def parameter_table_markdown() -> str:
     return '\n'.join(rows)
 
 
+def schedule_table_markdown() -> str:
+    names = list(weld_schedule.SCHEDULES)
+    rows = ['| value | unit | ' + ' | '.join(f'`{n}`' for n in names) + ' | range | meaning |',
+            '|---|---|' + '---|' * len(names) + '---|---|']
+    for key, spec in weld_schedule.SCHEDULE_SPECS.items():
+        values = ' | '.join(_fmt(getattr(weld_schedule.SCHEDULES[n], key)) for n in names)
+        rows.append(f'| `{key}` | {spec.unit or "-"} | {values} | [{_fmt(spec.min)}, {_fmt(spec.max)}] '
+                    f'| {spec.description} |')
+    return '\n'.join(rows)
+
+
 BLOCKS: Dict[str, Callable[[], str]] = {
     'topic-table': topics.topic_table_markdown,
     'parameter-table': parameter_table_markdown,
+    'schedule-table': schedule_table_markdown,
 }
 
 
