@@ -14,6 +14,12 @@ Contact is lost (the slider at a stop, or the sensor arm beyond its rotary range
 roller arm (rotary pot 2) then swings to its end stop, outside the drivers' contact window, so the
 drivers' conversions flag ``in_range = False``. In contact the roller arm rests at 0.
 
+The seam has an end (``seam.length``): once R would lie beyond it, there is no wall for the roller.
+It runs round the wall's end edge and its spring swings the roller arm to its + end stop while the
+slider and the sensor arm stay where the wall left them (inside their ranges). A contact lost
+mid-seam instead puts the slider or the sensor arm at its stop; ``wmm_control.seam_end`` tells the
+two apart from the calibrated readings (doc/derivation.md, "The seam's end").
+
 The sim produces what the boards produce (ADC counts, joint encoder counts, accumulated wheel ticks)
 and turns them into values with the SAME functions the drivers use (``wmm_drivers.conversions``).
 Modes: ``ideal`` (no quantisation/noise/delay; values still through Eq. 48), ``quantised`` (ADC and
@@ -34,6 +40,7 @@ from wmm_drivers import conversions as conv
 
 SENSOR_MODES = ('ideal', 'quantised', 'delayed')
 HALF_PI = 0.5 * math.pi
+SEAM_END_EPS = 1e-9   # [m] R beyond seam.length by more than this: the roller is past the wall's end
 
 
 class Contact(NamedTuple):
@@ -138,6 +145,15 @@ def touch_contact(seam, torch_pose, roller_radius: float, geometry: TouchSensorG
     a1 = HALF_PI + e3
     reason = ''
     converged = resid < 1e-9
+    length = getattr(seam, 'length', math.inf)
+    if converged and s > length + SEAM_END_EPS:
+        # past the seam's end: the roller has run round the wall's end edge and its spring swings the
+        # roller arm out towards where the wall was (+ stop); the slider and the sensor arm stay where
+        # the wall left them (the straight extension's solution, continuous with the last contact)
+        d_c = min(max(d, geo.d_min), geo.d_max)
+        a_c = min(max(a1, geo.rotary_1_min), geo.rotary_1_max)
+        return Contact(False, d_c, s, ref, e1, e2, e3, a_c, geo.roller_arm_stop,
+                       f'roller past the seam end (s = {s:.4f} m > {length:.4f} m)')
     if not converged:
         reason = 'no roller contact solution (sensor axis along the seam)'
     elif not geo.d_min <= d <= geo.d_max:
