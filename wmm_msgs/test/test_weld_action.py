@@ -114,3 +114,10 @@ def test_action_server_and_client_round_trip(rclpy_session):
         executor.shutdown()
         server_node.destroy_node()
         client_node.destroy_node()
+
+
+def test_the_cycle_uses_the_action_s_outcome_constants():
+    from wmm_control import weld_cycle
+    from wmm_msgs.action import Weld
+    assert (weld_cycle.COMPLETED, weld_cycle.CANCELLED, weld_cycle.ABORTED) == \
+        (Weld.Result.COMPLETED, Weld.Result.CANCELLED, Weld.Result.ABORTED)
