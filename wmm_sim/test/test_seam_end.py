@@ -145,3 +145,13 @@ def test_detector_refuses_bad_settings():
         SeamEndDetector((0, 1), (0, 1), (0, 1), expected_length=-1.0)
     with pytest.raises(ValueError, match='tolerance'):
         SeamEndDetector((0, 1), (0, 1), (0, 1), tolerance=math.nan)
+
+
+def test_monitor_defaults_match_the_drivers_default_calibrations():
+    from wmm_control.weld_monitor import MonitorConfig
+    from wmm_drivers import conversions as conv
+    cfg, cal, jc = MonitorConfig(), conv.TouchSensorCalibration(), conv.JointSensorCalibration()
+    assert cfg.rotary_1_range == pytest.approx(cal.rotary_1_range)
+    assert cfg.linear_range == pytest.approx(cal.linear_range)
+    assert cfg.contact_range == pytest.approx(cal.contact_range)
+    assert cfg.joint_min == pytest.approx(jc.angle_min) and cfg.joint_max == pytest.approx(jc.angle_max)

@@ -1,0 +1,120 @@
+"""weld_monitor.py: the supervisor's messages -> CycleInputs (freshness, contact, seam end, workspace,
+controllers, weld board, measured distance)."""
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from wmm_control.weld_cycle import check_reason, failing_checks
+from wmm_control.weld_monitor import CycleMonitor, MonitorConfig
+
+GOOD = (math.pi / 4, math.pi / 2, -math.pi / 4)
+
+
+def reading(a1=math.pi / 2, a2=0.0, d=-0.01545, in_range=True):
+    return SimpleNamespace(angle_rotary_1=a1, angle_rotary_2=a2, displacement=d, in_range=in_range)
+
+
+def fed(t=1.0, **cfg):
+    """A monitor that has heard everything healthy at t."""
+    m = CycleMonitor(MonitorConfig(**cfg))
+    m.tracking_error(t, 0.0, 0.0001, 0.001, True)
+    m.touch_raw(t, reading())
+    m.joint_states(t, GOOD)
+    m.wheel_encoders(t)
+    m.command('arm', t, False)
+    m.command('platform', t, False)
+    m.weld_state(t, True, False, False)
+    m.motion(t, 0.0)
+    return m
+
+
+def test_all_healthy_passes_every_check():
+    m = fed()
+    assert check_reason(m.inputs(1.0)) == ''
+
+
+def test_nothing_heard_fails_every_stream_check():
+    inp = CycleMonitor().inputs(0.0)
+    names = failing_checks(inp)
+    assert 'sensors fresh (touch sensor, joint sensors, wheel encoders stale)' in names
+    for n in ('touch sensor in contact', 'touch sensor in range', 'arm in workspace', 'controllers alive',
+              'weld board ready'):
+        assert n in names
+
+
+def test_staleness_names_the_sensor():
+    m = fed(t=1.0)
+    m.tracking_error(1.25, 0, 0, 0, True)
+    m.joint_states(1.25, GOOD)
+    inp = m.inputs(1.25)
+    assert not inp.sensors_fresh and inp.stale == 'wheel encoders'
+    assert not inp.controllers_alive and not inp.weld_board_ok
+
+
+def test_safe_stop_and_estop_and_board_fault():
+    m = fed()
+    m.command('platform', 1.0, True)
+    m.estop(True)
+    m.weld_state(1.0, True, True, True)
+    inp = m.inputs(1.0)
+    assert inp.controllers_safe_stop and inp.estop and not inp.weld_board_ok and not inp.arc_established
+    with pytest.raises(ValueError, match='unknown command stream'):
+        m.command('torch', 1.0, False)
+
+
+def test_arc_established_needs_a_fresh_valid_board():
+    m = fed()
+    m.weld_state(1.0, True, False, True)
+    assert m.inputs(1.0).arc_established
+    assert not m.inputs(1.5).arc_established          # the board went silent
+
+
+@pytest.mark.parametrize('angles, words', [
+    ((math.pi / 4, 0.01, 0.0), 'joint_2'),
+    ((math.pi / 4, 0.1, 0.0), 'near singular'),
+    ((math.nan, 1.0, 0.0), 'finite'),
+])
+def test_workspace(angles, words):
+    m = fed()
+    m.joint_states(1.0, angles)
+    assert not m.inputs(1.0).arm_in_workspace and words in m.workspace_reason
+
+
+def test_distance_integrates_the_measured_speed_and_resets():
+    m = fed(t=0.0)
+    for k in range(1, 101):
+        m.motion(k * 0.01, 0.0075)
+    assert m.distance == pytest.approx(0.0075 * 1.0 - 0.5 * 0.0075 * 0.01, rel=1e-9)
+    assert m.inputs(1.0).speed == 0.0075
+    m.reset()
+    assert m.distance == 0.0
+
+
+def test_seam_end_versus_lost_contact():
+    m = fed(seam_length=0.0)
+    # the end: roller arm swung out, slider and sensor arm inside their ranges
+    m.tracking_error(1.0, 0, 0, 0, False)
+    m.touch_raw(1.0, reading(a2=math.radians(25.0), in_range=False))
+    inp = m.inputs(1.0)
+    assert inp.seam_end_detected and not inp.touch_in_contact and not inp.contact_lost
+    m.reset()
+    # mid-seam: the slider at its stop
+    m.touch_raw(1.0, reading(a2=math.radians(25.0), d=-0.01545 + 0.025, in_range=False))
+    inp = m.inputs(1.0)
+    assert not inp.seam_end_detected and inp.contact_lost and 'slider' in m.touch_reason
+
+
+def test_without_raw_samples_tracking_error_valid_decides_contact():
+    m = CycleMonitor()
+    m.tracking_error(1.0, 0, 0, 0, True)
+    assert m.inputs(1.0).touch_in_contact
+    m.tracking_error(1.0, 0, 0, 0, False)
+    assert not m.inputs(1.0).touch_in_contact and m.inputs(1.0).contact_lost
+
+
+def test_bad_config_is_refused():
+    with pytest.raises(ValueError, match='sensor_timeout_s'):
+        MonitorConfig(sensor_timeout_s=0.0)
+    with pytest.raises(ValueError, match='seam_length'):
+        MonitorConfig(seam_length=-1.0)
