@@ -77,6 +77,7 @@ pkg_hash() {
     find -L "$1" -type f ! -path '*/__pycache__/*' ! -name '*.pyc' ! -path '*/test/*' | sort
     find -L "$1" -maxdepth 1 -type f \( -name package.xml -o -name setup.py -o -name setup.cfg -o -name CMakeLists.txt \) -print0 | sort -z | xargs -0 cat
     [ -d "$1/msg" ] && cat "$1"/msg/* || true
+    [ -d "$1/action" ] && cat "$1"/action/* || true
   } | sha256sum | cut -d' ' -f1)
 }
 STAMPS="$WS/install/.wmm-stamps"

@@ -28,6 +28,7 @@ setup(
             'manipulator_controller = wmm_control.nodes.manipulator_controller:main',
             'platform_controller = wmm_control.nodes.platform_controller:main',
             'estop_reset = wmm_control.nodes.estop_reset:main',
+            'weld_supervisor = wmm_control.nodes.weld_supervisor:main',
         ],
     },
 )

@@ -14,6 +14,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WheelEncoders.msg"
   "msg/WheelTorqueCommand.msg"
   "msg/JointVelocityCommand.msg"
+  "msg/CycleCommand.msg"
+  "msg/WeldCommand.msg"
+  "msg/WeldState.msg"
   "action/Weld.action"
   DEPENDENCIES std_msgs builtin_interfaces action_msgs
 )

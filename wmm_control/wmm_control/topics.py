@@ -33,6 +33,12 @@ CLOCK = '/clock'
 SIM_GROUND_TRUTH = '/wmm/sim/ground_truth'
 SIM_TRUE_TRACKING_ERROR = '/wmm/sim/tracking_error'
 SIM_MARKERS = '/wmm/sim/markers'
+# the weld cycle (issue 13; shared design). Their TOPICS rows come with the supervisor's place in the
+# launch graphs (the e2e test checks every row's publisher in the sim graph).
+CYCLE = '/wmm/cycle'
+WELD_COMMAND = '/wmm/weld/command'
+WELD_STATE = '/wmm/weld/state'
+WELD_ACTION = '/wmm/weld'
 
 # node names (the executables are named the same)
 MANIPULATOR_CONTROLLER = 'manipulator_controller'
@@ -43,6 +49,7 @@ JOINT_SENSOR_DRIVER = 'joint_sensor_driver'
 BASE_DRIVER = 'base_driver'
 ARM_DRIVER = 'arm_driver'
 RECORDER = 'wmm_recorder'
+WELD_SUPERVISOR = 'weld_supervisor'
 
 # services: each controller serves its own e-stop reset (node-private, like ~/set_parameters). One
 # shared name served by both would let a fresh client (ros2 service call) reach whichever server it

@@ -1,0 +1,209 @@
+"""weld_supervisor node (graph test): the Weld action over the weld cycle against a scripted world in
+the test process (sensors, both controllers' commands, the platform's motion following v_R, a weld
+board whose arc establishes when commanded).
+
+- a goal is REJECTED when a check fails (the check named on /diagnostics);
+- a full cycle: accepted, every phase in the feedback, a second goal rejected while it runs, arc on
+  only in arc_start..crater_fill, /wmm/cycle enabled only during the goal, result COMPLETED;
+- cancel during travel: the controlled stop, result CANCELLED;
+- e-stop during travel: ABORTED with the reason, the arc off.
+"""
+import math
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from wmm_control import topics  # noqa: E402
+from wmm_control.testing.graph import DiagnosticsWatch, wait_until  # noqa: E402
+
+FAST = """schedules:
+  fast:
+    pre_flow_s: 0.1
+    acquire_dwell_s: 0.1
+    acceleration: 0.01
+    crater_fill_s: 0.1
+    post_flow_s: 0.1
+    arc_establish_timeout_s: 2.0
+"""
+GOOD = (math.pi / 4, math.pi / 2, -math.pi / 4)
+
+
+class World:
+    """Publishes every input of the supervisor at 50 Hz (wall stamps) and records its outputs."""
+
+    def __init__(self, probe):
+        from geometry_msgs.msg import TwistStamped
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool
+        from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, TouchSensorRaw, TrackingError,
+                                  WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
+        n = probe.node
+        self.node = n
+        self.types = dict(TwistStamped=TwistStamped, JointState=JointState, TrackingError=TrackingError,
+                          TouchSensorRaw=TouchSensorRaw, WheelEncoders=WheelEncoders, WeldState=WeldState,
+                          JointVelocityCommand=JointVelocityCommand, WheelTorqueCommand=WheelTorqueCommand)
+        q = topics.QOS_DEPTH
+        self.pubs = {
+            topics.TRACKING_ERROR: n.create_publisher(TrackingError, topics.TRACKING_ERROR, q),
+            topics.TOUCH_SENSOR_RAW: n.create_publisher(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, q),
+            topics.JOINT_STATES: n.create_publisher(JointState, topics.JOINT_STATES, q),
+            topics.WHEEL_ENCODERS: n.create_publisher(WheelEncoders, topics.WHEEL_ENCODERS, q),
+            topics.ARM_JOINT_VELOCITY_CMD: n.create_publisher(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, q),
+            topics.BASE_WHEEL_TORQUE_CMD: n.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, q),
+            topics.PLATFORM_MOTION: n.create_publisher(TwistStamped, topics.PLATFORM_MOTION, q),
+            topics.WELD_STATE: n.create_publisher(WeldState, topics.WELD_STATE, q),
+        }
+        self.estop_pub = n.create_publisher(Bool, topics.ESTOP, q)
+        self.board = False
+        self.v_r = 0.0
+        self.arc_cmd = False
+        self.cycles = []
+        self.welds = []
+        n.create_subscription(CycleCommand, topics.CYCLE, self._on_cycle, q)
+        n.create_subscription(WeldCommand, topics.WELD_COMMAND, self._on_weld, q)
+        n.create_timer(0.02, self.tick)
+
+    def _on_cycle(self, m):
+        self.cycles.append(m)
+        self.v_r = m.v_r if m.enable else 0.0
+
+    def _on_weld(self, m):
+        self.welds.append(m)
+        self.arc_cmd = m.arc_on
+
+    def estop(self, active):
+        from std_msgs.msg import Bool
+        self.estop_pub.publish(Bool(data=active))
+
+    def tick(self):
+        T = self.types
+        stamp = self.node.get_clock().now().to_msg()
+        js = T['JointState'](name=list(topics.JOINT_NAMES), position=list(GOOD), velocity=[0.0] * 3)
+        js.header.stamp = stamp
+        self.pubs[topics.JOINT_STATES].publish(js)
+        for topic, msg in ((topics.WHEEL_ENCODERS, T['WheelEncoders']()),
+                           (topics.ARM_JOINT_VELOCITY_CMD, T['JointVelocityCommand']()),
+                           (topics.BASE_WHEEL_TORQUE_CMD, T['WheelTorqueCommand']())):
+            msg.header.stamp = stamp
+            self.pubs[topic].publish(msg)
+        tw = T['TwistStamped']()
+        tw.header.stamp = stamp
+        tw.twist.linear.x = self.v_r
+        self.pubs[topics.PLATFORM_MOTION].publish(tw)
+        if self.board:
+            ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd, arc_established=self.arc_cmd)
+            ws.header.stamp = stamp
+            self.pubs[topics.WELD_STATE].publish(ws)
+        raw = T['TouchSensorRaw'](angle_rotary_1=math.pi / 2, angle_rotary_2=0.0, displacement_linear=-0.01545,
+                                  in_range=True)
+        raw.header.stamp = stamp
+        self.pubs[topics.TOUCH_SENSOR_RAW].publish(raw)
+        te = T['TrackingError'](e1=0.0, e2=0.0001, e3=0.001, valid=True)
+        te.header.stamp = stamp
+        self.pubs[topics.TRACKING_ERROR].publish(te)    # last: the supervisor steps on it
+
+
+@pytest.fixture
+def supervisor(ros_graph, ros_node, tmp_path):
+    f = tmp_path / 'schedules.yaml'
+    f.write_text(FAST)
+    ros_graph.start('wmm_control', 'weld_supervisor',
+                    params={'schedule_file': str(f), 'sensor_timeout_s': 0.5, 'command_timeout_s': 0.5,
+                            'weld_state_timeout_s': 0.5})
+    from rclpy.action import ActionClient
+    from wmm_msgs.action import Weld
+    world = World(ros_node)
+    diag = DiagnosticsWatch(ros_node, topics.WELD_SUPERVISOR)
+    client = ActionClient(ros_node.node, Weld, topics.WELD_ACTION)
+    wait_until(client.server_is_ready, 30, ros_node.spin, 'the weld action server',
+               on_timeout=ros_graph.report)
+    ros_node.wait_for_subscribers(topics.TRACKING_ERROR, 1, graph=ros_graph)
+    ros_node.wait_for_publishers(topics.CYCLE, 1, graph=ros_graph)
+    wait_until(lambda: world.cycles, 20, ros_node.spin, 'a first /wmm/cycle', on_timeout=ros_graph.report)
+    yield world, client, diag
+    client.destroy()
+
+
+def _send(probe, client, graph, feedback=None, **goal):
+    from wmm_msgs.action import Weld
+    fut = client.send_goal_async(Weld.Goal(**goal), feedback_callback=(
+        (lambda m: feedback.append(m.feedback)) if feedback is not None else None))
+    wait_until(fut.done, 20, probe.spin, 'the goal response', on_timeout=graph.report)
+    return fut.result()
+
+
+def _result(probe, handle, graph):
+    fut = handle.get_result_async()
+    wait_until(fut.done, 60, probe.spin, 'the weld result', on_timeout=graph.report)
+    return fut.result()
+
+
+def test_weld_action_reject_complete_cancel_abort(supervisor, ros_node, ros_graph):
+    from action_msgs.msg import GoalStatus
+    from wmm_msgs.action import Weld
+    world, client, diag = supervisor
+    # before any goal: disabled, no gas, no arc
+    assert not any(c.enable for c in world.cycles) and not any(w.gas_on or w.arc_on for w in world.welds)
+
+    # 1. no weld board: the goal is rejected, the check named on /diagnostics
+    handle = _send(ros_node, client, ros_graph, travel_speed=0.0075, length=0.01, schedule='fast')
+    assert not handle.accepted
+    st = diag.wait(lambda s: 'weld board ready' in (diag.value(s, 'last_rejection') or ''),
+                   'the rejection on /diagnostics', ros_graph, since=0)
+    assert 'check failed' in st.message
+
+    # 2. unknown schedule: rejected
+    world.board = True
+    diag.wait(lambda s: diag.value(s, 'checks') == 'pass', 'every check passing', ros_graph)
+    handle = _send(ros_node, client, ros_graph, schedule='nope')
+    assert not handle.accepted
+
+    # 3. a full cycle; a second goal while it runs is rejected
+    feedback = []
+    n_cycles = len(world.cycles)
+    handle = _send(ros_node, client, ros_graph, feedback, travel_speed=0.0075, length=0.01, schedule='fast')
+    assert handle.accepted, ros_graph.report()
+    second = _send(ros_node, client, ros_graph, schedule='fast')
+    assert not second.accepted
+    res = _result(ros_node, handle, ros_graph)
+    assert res.status == GoalStatus.STATUS_SUCCEEDED, res.result.reason
+    assert res.result.outcome == Weld.Result.COMPLETED
+    assert res.result.distance == pytest.approx(0.01, abs=0.003)
+    seen = []
+    for fb in feedback:
+        if not seen or seen[-1] != fb.phase:
+            seen.append(fb.phase)
+    assert seen[:2] == ['checks', 'acquire'] or seen[0] == 'acquire'
+    for ph in ('pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill', 'post_flow'):
+        assert ph in seen, seen
+    during = world.cycles[n_cycles:]
+    assert any(c.enable and c.v_r > 0 for c in during)
+    assert len({c.cycle_id for c in during if c.enable}) == 1
+    assert all(not w.arc_on or w.gas_on for w in world.welds)
+    wait_until(lambda: not world.cycles[-1].enable, 10, ros_node.spin, 'disabled after the weld')
+
+    # 4. cancel in travel: the controlled stop
+    handle = _send(ros_node, client, ros_graph, feedback, travel_speed=0.0075, length=0.5, schedule='fast')
+    assert handle.accepted
+    wait_until(lambda: world.cycles[-1].phase == 'travel' and world.cycles[-1].v_r > 0.003, 30, ros_node.spin,
+               'travel at speed', on_timeout=ros_graph.report)
+    cancel = handle.cancel_goal_async()
+    wait_until(cancel.done, 20, ros_node.spin, 'the cancel response')
+    res = _result(ros_node, handle, ros_graph)
+    assert res.status == GoalStatus.STATUS_CANCELED
+    assert res.result.outcome == Weld.Result.CANCELLED and 'cancelled' in res.result.reason
+    phases_after = [c.phase for c in world.cycles[-200:]]
+    assert 'ramp_down' in phases_after and 'crater_fill' in phases_after
+
+    # 5. e-stop in travel: abort, arc off
+    handle = _send(ros_node, client, ros_graph, travel_speed=0.0075, length=0.5, schedule='fast')
+    assert handle.accepted
+    wait_until(lambda: world.cycles[-1].phase == 'travel', 30, ros_node.spin, 'travel', on_timeout=ros_graph.report)
+    world.estop(True)
+    res = _result(ros_node, handle, ros_graph)
+    assert res.status == GoalStatus.STATUS_ABORTED
+    assert res.result.outcome == Weld.Result.ABORTED and 'e-stop in travel' in res.result.reason
+    wait_until(lambda: not world.welds[-1].arc_on and not world.welds[-1].gas_on, 10, ros_node.spin, 'all off')
+    diag.wait(lambda s: 'aborted' in s.message, 'the abort on /diagnostics', ros_graph, since=0)
+    ros_graph.assert_alive()

@@ -1,0 +1,360 @@
+"""weld_supervisor node: the Weld action /wmm/weld over the weld cycle (issue 13 item 2).
+
+Thin glue over :class:`wmm_control.weld_cycle.WeldCycle` and :class:`wmm_control.weld_monitor.CycleMonitor`:
+
+- every message it reads goes to the monitor (touch sensor, joints, encoders, e-stop, both
+  controllers' commands with their ``safe_stop``, the platform's measured motion, the weld board);
+- it steps once per touch-sensor sample, at that sample's stamp t_k (deterministic in lockstep), and
+  publishes ``CycleCommand`` (enable, cycle_id, v_r, phase) on /wmm/cycle and ``WeldCommand`` (gas,
+  arc) on /wmm/weld/command, stamped t_k; before and after a goal: enable false, gas and arc off;
+- a steady-clock watchdog steps at the ROS time when the touch sensor goes silent during a goal, so
+  a vanished sensor still aborts the cycle;
+- one goal at a time: the goal callback REJECTS a second goal, an unknown schedule, a bad speed or
+  length, and any failing check (named in the log and on /diagnostics: a ROS 2 goal response carries
+  no reason); cancel = the cycle's controlled stop; the result carries the outcome and the reason.
+
+Parameters (typed, ranged, described): ``schedule_file`` ('' = the installed
+config/weld_schedules.yaml), ``profile`` (whose v_R a goal's travel_speed 0 means), the stream
+timeouts, ``seam_length`` (the expected seam length for the seam-end rule, 0 = unknown),
+``feedback_rate_hz``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Optional
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from wmm_msgs.action import Weld
+from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, TouchSensorRaw, TrackingError, WeldCommand,
+                          WeldState, WheelEncoders, WheelTorqueCommand)
+
+from wmm_control import params as wparams
+from wmm_control import topics
+from wmm_control import weld_schedule as ws
+from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descriptor_for, joint_positions, \
+    shutdown_in_progress
+from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES, GoalError, WeldCycle, \
+    check_reason, feedback_fields, resolve_goal
+from wmm_control.weld_monitor import CycleMonitor, MonitorConfig
+
+# name -> (default, description, unit, (min, max) or None)
+PARAMS = {
+    'schedule_file': ('', 'weld schedule YAML (empty = the installed config/weld_schedules.yaml)', '', None),
+    'profile': ('production', 'control profile whose v_R a goal with travel_speed 0 uses', '', None),
+    'sensor_timeout_s': (0.1, 'a sensor stream older than this is stale', 's', (0.001, 60.0)),
+    'command_timeout_s': (0.1, 'a controller whose command is older than this is silent', 's', (0.001, 60.0)),
+    'weld_state_timeout_s': (0.2, 'a weld board whose state is older than this is lost', 's', (0.001, 60.0)),
+    'seam_length': (0.0, 'expected seam length for the seam-end rule (0 = unknown)', 'm', (0.0, 1000.0)),
+    'feedback_rate_hz': (10.0, 'largest rate of the action feedback (phase changes always)', 'Hz',
+                         (0.1, 1000.0)),
+}
+
+
+def _sec(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class _Reading:
+    """TouchSensorRaw's calibrated values under the names seam_end reads."""
+
+    __slots__ = ('angle_rotary_1', 'angle_rotary_2', 'displacement', 'in_range')
+
+    def __init__(self, m):
+        self.angle_rotary_1 = m.angle_rotary_1
+        self.angle_rotary_2 = m.angle_rotary_2
+        self.displacement = m.displacement_linear
+        self.in_range = m.in_range
+
+
+class WeldSupervisorNode(Node):
+    NODE_NAME = topics.WELD_SUPERVISOR
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        for name, (default, desc, unit, rng) in PARAMS.items():
+            spec = {'description': desc, 'unit': unit}
+            if rng:
+                spec.update(min=rng[0], max=rng[1])
+            try:
+                self.declare_parameter(name, default, descriptor_for(name, default, spec, read_only=True))
+            except Exception as exc:   # rclpy's InvalidParameterValue/TypeException: one clear line
+                raise ConfigError(f'parameter {name}: {str(exc).splitlines()[0]}') from None
+        self.add_on_set_parameters_callback(self._refuse_changes)
+        g = self.get_parameter
+        for name, (_, _, _, rng) in PARAMS.items():
+            v = g(name).value
+            if rng and not (isinstance(v, float) and math.isfinite(v) and rng[0] <= v <= rng[1]):
+                raise ConfigError(f'parameter {name} = {v!r} is out of range [{rng[0]:g}, {rng[1]:g}]')
+        path = g('schedule_file').value or str(ws.default_path())
+        try:
+            self.schedules = ws.load_schedules(path)
+        except ws.ScheduleError as exc:
+            raise ConfigError(str(exc)) from None
+        try:
+            self.v_R = wparams.load_profile(g('profile').value).v_R
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self.monitor = CycleMonitor(MonitorConfig(
+            sensor_timeout_s=g('sensor_timeout_s').value, command_timeout_s=g('command_timeout_s').value,
+            weld_state_timeout_s=g('weld_state_timeout_s').value, seam_length=g('seam_length').value))
+        self.sensor_timeout_s = g('sensor_timeout_s').value
+        self.feedback_period = 1.0 / g('feedback_rate_hz').value
+
+        self.cycle: Optional[WeldCycle] = None
+        self.cycle_id = 0
+        self._goal_handle = None
+        self._done: Optional[Future] = None
+        self._cancel = False
+        self._last_t: Optional[float] = None
+        self._last_step_wall = time.monotonic()
+        self._last_inputs = None
+        self._last_fb_t = -math.inf
+        self._last_fb_phase = ''
+        self._joint_index: dict = {}
+        self.last_rejection = ''
+        self.last_outcome = ''
+        self.last_reason = ''
+
+        q = topics.QOS_DEPTH
+        self._cycle_pub = self.create_publisher(CycleCommand, topics.CYCLE, q)
+        self._weld_pub = self.create_publisher(WeldCommand, topics.WELD_COMMAND, q)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, q)
+        m = self.monitor
+        self.create_subscription(TrackingError, topics.TRACKING_ERROR, self._on_tracking_error, q)
+        self.create_subscription(TouchSensorRaw, topics.TOUCH_SENSOR_RAW,
+                                 lambda msg: m.touch_raw(_sec(msg.header.stamp), _Reading(msg)), q)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints, q)
+        self.create_subscription(WheelEncoders, topics.WHEEL_ENCODERS,
+                                 lambda msg: m.wheel_encoders(_sec(msg.header.stamp)), q)
+        self.create_subscription(Bool, topics.ESTOP, lambda msg: m.estop(msg.data), q)
+        self.create_subscription(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD,
+                                 lambda msg: m.command('arm', _sec(msg.header.stamp), msg.safe_stop), q)
+        self.create_subscription(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD,
+                                 lambda msg: m.command('platform', _sec(msg.header.stamp), msg.safe_stop), q)
+        self.create_subscription(TwistStamped, topics.PLATFORM_MOTION,
+                                 lambda msg: m.motion(_sec(msg.header.stamp), msg.twist.linear.x), q)
+        self.create_subscription(WeldState, topics.WELD_STATE,
+                                 lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault,
+                                                          msg.arc_established), q)
+        self._server = ActionServer(self, Weld, topics.WELD_ACTION, execute_callback=self._execute,
+                                    goal_callback=self._on_goal, cancel_callback=self._on_cancel)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.05, self._watchdog, clock=steady)
+        self.create_timer(1.0, self._publish_status, clock=steady)
+        self.get_logger().info(f'serving {topics.WELD_ACTION}; schedules {", ".join(self.schedules)} from {path}')
+
+    # --- parameters ---------------------------------------------------------------------------------
+    def _refuse_changes(self, parameters) -> SetParametersResult:
+        names = [p.name for p in parameters if p.name in PARAMS]
+        if names:
+            return SetParametersResult(successful=False,
+                                       reason=f'{", ".join(names)}: read-only (restart the supervisor)')
+        return SetParametersResult(successful=True)
+
+    # --- inputs -------------------------------------------------------------------------------------
+    def _on_joints(self, msg) -> None:
+        th, err = joint_positions(msg, self._joint_index)
+        self.monitor.joint_states(_sec(msg.header.stamp), th if th is not None else (math.nan,) * 3)
+
+    def _on_tracking_error(self, msg) -> None:
+        t = _sec(msg.header.stamp)
+        self.monitor.tracking_error(t, msg.e1, msg.e2, msg.e3, msg.valid)
+        self._step(t, msg.header.stamp)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds / NS
+
+    def _watchdog(self) -> None:
+        """The touch sensor went silent during a goal: step at the ROS time (the stale check aborts)."""
+        if self.cycle is None or self.cycle.done or self.cycle.phase == 'idle':
+            return
+        if time.monotonic() - self._last_step_wall < self.sensor_timeout_s:
+            return
+        t = self._now()
+        if self._last_t is not None and t <= self._last_t:
+            return                       # a stalled sim clock: nothing can be stale in sim time
+        self._step(t, self.get_clock().now().to_msg())
+
+    # --- the step -----------------------------------------------------------------------------------
+    def _step(self, t: float, stamp) -> None:
+        if self._last_t is not None and t < self._last_t:
+            return                       # an older sample: the cycle only moves forward
+        self._last_t = t
+        self._last_step_wall = time.monotonic()
+        c = self.cycle
+        enable, v_r, phase, gas, arc = False, 0.0, 'idle', False, False
+        if c is not None and c.phase not in ('idle',) and not (c.done and self._done is None):
+            inputs = self.monitor.inputs(t, self._cancel)
+            out = c.step(inputs) if not c.done else c.output
+            self._last_inputs = inputs
+            enable, v_r, phase, gas, arc = out.enable, out.v_r, out.phase, out.gas_on, out.arc_on
+            self._feedback(t, inputs)
+            if out.done and self._done is not None and not self._done.done():
+                self._finish()
+        cmd = CycleCommand(enable=enable, cycle_id=self.cycle_id, v_r=float(v_r), phase=phase)
+        cmd.header.stamp = stamp
+        self._cycle_pub.publish(cmd)
+        wc = WeldCommand(gas_on=gas, arc_on=arc)
+        wc.header.stamp = stamp
+        self._weld_pub.publish(wc)
+
+    def _feedback(self, t: float, inputs) -> None:
+        gh = self._goal_handle
+        if gh is None or not gh.is_active:
+            return
+        phase = self.cycle.phase
+        if phase == self._last_fb_phase and t - self._last_fb_t < self.feedback_period:
+            return
+        if phase != self._last_fb_phase:
+            self.get_logger().info(f'cycle {self.cycle_id}: {phase}')
+            self._set_dirty()
+        self._last_fb_t, self._last_fb_phase = t, phase
+        gh.publish_feedback(Weld.Feedback(**feedback_fields(self.cycle, inputs)))
+
+    def _finish(self) -> None:
+        res = self.cycle.result()
+        self.last_outcome = OUTCOME_NAMES.get(res.outcome, '?')
+        self.last_reason = res.reason
+        text = (f'cycle {self.cycle_id}: {self.last_outcome}: {res.reason} (welded {res.distance:.4f} m in '
+                f'{res.duration:.2f} s, e2_rms {res.e2_rms * 1e3:.3f} mm)')
+        if res.outcome == ABORTED:      # (rclpy: one severity per call site)
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+        self._done.set_result(res)
+        self._publish_status()
+
+    # --- the action ---------------------------------------------------------------------------------
+    def _reject(self, reason: str) -> GoalResponse:
+        self.last_rejection = reason
+        self.get_logger().warning(f'weld goal rejected: {reason}')
+        self._publish_status()
+        return GoalResponse.REJECT
+
+    def _on_goal(self, request) -> GoalResponse:
+        if self.cycle is not None and not self.cycle.done:
+            return self._reject(f'a weld is running (cycle {self.cycle_id}, phase {self.cycle.phase})')
+        try:
+            schedule = ws.select(self.schedules, request.schedule)
+            goal = resolve_goal(request.travel_speed, request.length, schedule, self.v_R)
+        except (ws.ScheduleError, GoalError) as exc:
+            return self._reject(str(exc))
+        reason = check_reason(self.monitor.inputs(self._last_t if self._last_t is not None else self._now()))
+        if reason:
+            return self._reject(reason)
+        self.cycle = WeldCycle(schedule, goal)      # reserved now: a second goal is refused at once
+        self._done = None
+        self.last_rejection = ''
+        return GoalResponse.ACCEPT
+
+    def _on_cancel(self, goal_handle) -> CancelResponse:
+        self._cancel = True
+        self.get_logger().info(f'cycle {self.cycle_id}: cancel requested (controlled stop)')
+        return CancelResponse.ACCEPT
+
+    async def _execute(self, goal_handle):
+        self.cycle_id += 1
+        self._cancel = False
+        self._goal_handle = goal_handle
+        self._last_fb_phase = ''
+        self.monitor.reset()
+        self._done = Future()
+        t0 = self._last_t if self._last_t is not None else self._now()
+        self.cycle.start(t0)
+        self.get_logger().info(f'cycle {self.cycle_id}: accepted (speed {self.cycle.goal.travel_speed * 1e3:g} '
+                               f'mm/s, length {self.cycle.goal.length:g} m, schedule {self.cycle.schedule.name})')
+        res = await self._done
+        result = Weld.Result(outcome=int(res.outcome), reason=res.reason, distance=float(res.distance),
+                             duration=float(res.duration), e2_rms=float(res.e2_rms))
+        if res.outcome == COMPLETED:
+            goal_handle.succeed()
+        elif res.outcome == CANCELLED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        self._goal_handle = None
+        self._done = None
+        return result
+
+    # --- diagnostics --------------------------------------------------------------------------------
+    def _set_dirty(self) -> None:
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        c = self.cycle
+        phase = c.phase if c is not None else 'idle'
+        running = c is not None and not c.done and phase != 'idle'
+        if running:
+            level, message = OK, f'welding: {phase}'
+        elif self.last_outcome == 'ABORTED':
+            level, message = ERROR, f'last weld aborted: {self.last_reason}'
+        elif self.last_rejection:
+            level, message = WARN, f'goal rejected: {self.last_rejection}'
+        else:
+            level, message = OK, 'idle' + (f' (last weld {self.last_outcome}: {self.last_reason})'
+                                           if self.last_outcome else '')
+        st = DiagnosticStatus(level=level, name=f'{self.get_name()}: weld cycle', message=message,
+                              hardware_id='wmm')
+        checks = check_reason(self.monitor.inputs(self._last_t)) if self._last_t is not None else \
+            'check failed: no touch-sensor sample yet'
+        values = [('phase', phase), ('checks', checks or 'pass'), ('cycle_id', str(self.cycle_id)),
+                  ('last_outcome', self.last_outcome),
+                  ('last_reason', self.last_reason), ('last_rejection', self.last_rejection)]
+        st.values = [KeyValue(key=k, value=v) for k, v in values]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+
+
+def main(argv=None) -> int:
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from wmm_control.nodes.paramfiles import check_argv
+    argv = list(sys.argv if argv is None else argv)
+    err = check_argv(argv)
+    if err:
+        print(f'{WeldSupervisorNode.NODE_NAME}: {err}', file=sys.stderr, flush=True)
+        return 2
+    try:
+        rclpy.init(args=argv)
+    except RuntimeError as exc:
+        print(f'{WeldSupervisorNode.NODE_NAME}: bad ROS arguments: {str(exc).splitlines()[0]}', file=sys.stderr,
+              flush=True)
+        return 2
+    node = None
+    code = 0
+    try:
+        node = WeldSupervisorNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except ConfigError as exc:
+        print(f'{WeldSupervisorNode.NODE_NAME}: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if not shutdown_in_progress():
+            raise
+    finally:
+        if node is not None:
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
