@@ -6,6 +6,8 @@ board whose arc establishes when commanded).
 - a full cycle: accepted, every phase in the feedback, a second goal rejected while it runs, arc on
   only in arc_start..crater_fill, /wmm/cycle enabled only during the goal, result COMPLETED;
 - cancel during travel: the controlled stop, result CANCELLED;
+- a goal while the touch sensor is silent: rejected with the stale sensor named; the touch sensor
+  vanishing during travel: ABORTED (sensor stale) through the watchdog;
 - e-stop during travel: ABORTED with the reason, the arc off.
 """
 import math
@@ -56,6 +58,7 @@ class World:
         }
         self.estop_pub = n.create_publisher(Bool, topics.ESTOP, q)
         self.board = False
+        self.touch = True
         self.v_r = 0.0
         self.arc_cmd = False
         self.cycles = []
@@ -99,9 +102,10 @@ class World:
                                   in_range=True)
         raw.header.stamp = stamp
         self.pubs[topics.TOUCH_SENSOR_RAW].publish(raw)
-        te = T['TrackingError'](e1=0.0, e2=0.0001, e3=0.001, valid=True)
-        te.header.stamp = stamp
-        self.pubs[topics.TRACKING_ERROR].publish(te)    # last: the supervisor steps on it
+        if self.touch:
+            te = T['TrackingError'](e1=0.0, e2=0.0001, e3=0.001, valid=True)
+            te.header.stamp = stamp
+            self.pubs[topics.TRACKING_ERROR].publish(te)    # last: the supervisor steps on it
 
 
 @pytest.fixture
@@ -196,7 +200,29 @@ def test_weld_action_reject_complete_cancel_abort(supervisor, ros_node, ros_grap
     phases_after = [c.phase for c in world.cycles[-200:]]
     assert 'ramp_down' in phases_after and 'crater_fill' in phases_after
 
-    # 5. e-stop in travel: abort, arc off
+    # 5. the touch sensor goes silent while idle: the checks see it stale (by the clock, not by its
+    #    last stamp) and a goal is rejected with the stale sensor named
+    world.touch = False
+    diag.wait(lambda s: 'touch sensor stale' in (diag.value(s, 'checks') or ''), 'the stale check', ros_graph)
+    handle = _send(ros_node, client, ros_graph, schedule='fast')
+    assert not handle.accepted
+    diag.wait(lambda s: 'touch sensor stale' in (diag.value(s, 'last_rejection') or ''), 'the stale rejection',
+              ros_graph, since=0)
+    world.touch = True
+    diag.wait(lambda s: diag.value(s, 'checks') == 'pass', 'every check passing again', ros_graph)
+
+    # 6. the touch sensor vanishes in travel: the watchdog aborts (sensor stale), the arc goes off
+    handle = _send(ros_node, client, ros_graph, travel_speed=0.0075, length=0.5, schedule='fast')
+    assert handle.accepted
+    wait_until(lambda: world.cycles[-1].phase == 'travel', 30, ros_node.spin, 'travel', on_timeout=ros_graph.report)
+    world.touch = False
+    res = _result(ros_node, handle, ros_graph)
+    assert res.result.outcome == Weld.Result.ABORTED and 'sensor stale in travel: touch sensor' in res.result.reason
+    assert not world.welds[-1].arc_on
+    world.touch = True
+    diag.wait(lambda s: diag.value(s, 'checks') == 'pass', 'every check passing again', ros_graph)
+
+    # 7. e-stop in travel: abort, arc off
     handle = _send(ros_node, client, ros_graph, travel_speed=0.0075, length=0.5, schedule='fast')
     assert handle.accepted
     wait_until(lambda: world.cycles[-1].phase == 'travel', 30, ros_node.spin, 'travel', on_timeout=ros_graph.report)

@@ -250,7 +250,9 @@ class WeldSupervisorNode(Node):
             goal = resolve_goal(request.travel_speed, request.length, schedule, self.v_R)
         except (ws.ScheduleError, GoalError) as exc:
             return self._reject(str(exc))
-        reason = check_reason(self.monitor.inputs(self._last_t if self._last_t is not None else self._now()))
+        # now, not the last sample's stamp: a sensor that went silent must look stale
+        t = max(self._now(), self._last_t if self._last_t is not None else -math.inf)
+        reason = check_reason(self.monitor.inputs(t))
         if reason:
             return self._reject(reason)
         self.cycle = WeldCycle(schedule, goal)      # reserved now: a second goal is refused at once
@@ -306,8 +308,8 @@ class WeldSupervisorNode(Node):
                                            if self.last_outcome else '')
         st = DiagnosticStatus(level=level, name=f'{self.get_name()}: weld cycle', message=message,
                               hardware_id='wmm')
-        checks = check_reason(self.monitor.inputs(self._last_t)) if self._last_t is not None else \
-            'check failed: no touch-sensor sample yet'
+        checks = check_reason(self.monitor.inputs(max(self._now(), self._last_t))) \
+            if self._last_t is not None else 'check failed: no touch-sensor sample yet'
         values = [('phase', phase), ('checks', checks or 'pass'), ('cycle_id', str(self.cycle_id)),
                   ('last_outcome', self.last_outcome),
                   ('last_reason', self.last_reason), ('last_rejection', self.last_rejection)]
