@@ -13,7 +13,9 @@ Every seam is tabulated once on a uniform s grid (x, y, theta, kappa at each nod
 reparameterised to ~1e-12 m) and evaluated by cubic Hermite interpolation (position with the unit
 tangent as derivative, theta with kappa as derivative): positions are exact to ~1e-10 m, cheap
 enough for the 1 kHz loop (plain floats, no numpy per call). Outside [0, length] a seam continues
-along its end tangents (kappa = 0), so projections near the ends stay well defined.
+along its end tangents (kappa = 0), so projections near the ends stay well defined; the wall itself
+ends at ``length``: past it the touch-sensor model (sensors.py) reports the seam's end (the roller
+arm swings out), which ``wmm_control.seam_end`` tells apart from a contact lost mid-seam.
 
 Registry: ``SEAMS[name]() -> Seam`` and :func:`make_seam` with a clear error listing the names.
 """
