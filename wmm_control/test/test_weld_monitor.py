@@ -91,6 +91,20 @@ def test_distance_integrates_the_measured_speed_and_resets():
     assert m.distance == 0.0
 
 
+def test_the_reference_distance_wins_over_the_odometry():
+    """On a curved seam the platform's odometry is not the torch's progress: the supervisor sets the
+    reference's progress, which the inputs and the seam-end gate then use."""
+    m = fed(t=0.0, seam_length=1.0)
+    m.motion(1.0, 0.01)
+    m.reference_distance = 0.5
+    assert m.inputs(1.0).distance == 0.5 and m.odometry_distance == pytest.approx(0.005)
+    m.tracking_error(1.0, 0, 0, 0, False)
+    m.touch_raw(1.0, reading(a2=math.radians(25.0), in_range=False))   # an end signature at 0.5 of 1.0 m
+    assert m.inputs(1.0).contact_lost and 'before the seam' in m.touch_reason
+    m.reset()
+    assert m.reference_distance is None and m.distance == 0.0
+
+
 def test_seam_end_versus_lost_contact():
     m = fed(seam_length=0.0)
     # the end: roller arm swung out, slider and sensor arm inside their ranges

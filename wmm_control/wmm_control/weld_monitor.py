@@ -12,9 +12,12 @@ seconds of the ROS clock: sim time in the simulation) and, once per control peri
   values; the seam's end by :class:`~wmm_control.seam_end.SeamEndDetector` on the raw values with the
   distance along the seam;
 - the arm's workspace: every joint inside its limits and |sin th2| above the singular threshold;
-- the distance along the seam: the measured platform speed v_P integrated over the motion stamps
-  since :meth:`reset` (the torch runs at the platform's speed along a straight seam; the result's
-  distance is measured, not the commanded one); the measured speed is the latest v_P.
+- the distance along the seam: the supervisor sets :attr:`CycleMonitor.reference_distance`, the
+  reference point's progress along the seam (the sum of v_R dt, which the torch tracks within |E_T|,
+  on a curved seam too); without it, the platform's odometry (v_P integrated over the motion stamps
+  since :meth:`reset`), which equals the torch's progress only on a straight seam (on an arc of
+  radius R the platform runs on a radius differing by the arm's reach). The measured speed is the
+  latest v_P.
 """
 from __future__ import annotations
 
@@ -82,7 +85,8 @@ class CycleMonitor:
         self._arc_established = False
         self._speed = 0.0
         self._motion_stamp: Optional[float] = None
-        self._distance = 0.0
+        self._distance = 0.0              # platform odometry since reset
+        self.reference_distance: Optional[float] = None
         self._detector = SeamEndDetector(config.rotary_1_range, config.linear_range, config.contact_range,
                                          config.seam_length, config.seam_end_tolerance)
 
@@ -97,7 +101,7 @@ class CycleMonitor:
         calibrated values; the node maps displacement_linear -> displacement)."""
         self._have_raw = True
         self._raw_in_range = bool(reading.in_range)
-        st = self._detector.update(reading, self._distance)
+        st = self._detector.update(reading, self.distance)
         self._touch_status, self._touch_reason = st.status, st.reason
 
     def joint_states(self, stamp: float, angles: Sequence[float]) -> None:
@@ -145,12 +149,18 @@ class CycleMonitor:
     def reset(self) -> None:
         """A new goal: distance from zero, the seam-end decision cleared."""
         self._distance = 0.0
+        self.reference_distance = None
         self._detector.reset()
         self._touch_status, self._touch_reason = CONTACT, ''
 
     # --- the step's inputs -------------------------------------------------------------------------
     @property
     def distance(self) -> float:
+        """[m] along the seam since reset: the reference's progress when set, else the odometry."""
+        return self.reference_distance if self.reference_distance is not None else self._distance
+
+    @property
+    def odometry_distance(self) -> float:
         return self._distance
 
     @property
@@ -180,7 +190,7 @@ class CycleMonitor:
             e1=e1, e2=e2, e3=e3, arm_in_workspace=self._joints_ok, estop=self._estop,
             controllers_alive=alive, controllers_safe_stop=any(self._safe_stop.values()),
             weld_board_ok=weld_ok, arc_established=self._arc_established and weld_ok,
-            distance=self._distance, speed=self._speed, cancel_requested=bool(cancel_requested))
+            distance=self.distance, speed=self._speed, cancel_requested=bool(cancel_requested))
 
 
 __all__ = ['MonitorConfig', 'CycleMonitor', 'SENSORS', 'COMMANDS']

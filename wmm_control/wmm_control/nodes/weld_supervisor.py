@@ -55,7 +55,8 @@ PARAMS = {
     'sensor_timeout_s': (0.1, 'a sensor stream older than this is stale', 's', (0.001, 60.0)),
     'command_timeout_s': (0.1, 'a controller whose command is older than this is silent', 's', (0.001, 60.0)),
     'weld_state_timeout_s': (0.2, 'a weld board whose state is older than this is lost', 's', (0.001, 60.0)),
-    'seam_length': (0.0, 'expected seam length for the seam-end rule (0 = unknown)', 'm', (0.0, 1000.0)),
+    'seam_length': (0.0, 'expected distance from the weld start to the seam end, for the seam-end rule '
+                    '(0 = unknown: the sensor signature decides)', 'm', (0.0, 1000.0)),
     'feedback_rate_hz': (10.0, 'largest rate of the action feedback (phase changes always)', 'Hz',
                          (0.1, 1000.0)),
 }
@@ -195,6 +196,7 @@ class WeldSupervisorNode(Node):
         c = self.cycle
         enable, v_r, phase, gas, arc = False, 0.0, 'idle', False, False
         if c is not None and c.phase not in ('idle',) and not (c.done and self._done is None):
+            self.monitor.reference_distance = c.s_ref      # the torch tracks the reference along the seam
             inputs = self.monitor.inputs(t, self._cancel)
             out = c.step(inputs) if not c.done else c.output
             self._last_inputs = inputs
