@@ -502,3 +502,12 @@ def test_the_invariant_helper_catches_violations(bad):
     base.update(bad)
     with pytest.raises(AssertionError):
         check_invariants(cycle, healthy(0.01), prev, wc.CycleOutput(**base), DT)
+
+
+def test_an_older_sample_changes_nothing():
+    cycle = WeldCycle(SCHED, WeldGoal(V, 0.1))
+    cycle.start(1.0)
+    out = cycle.step(healthy(1.01))
+    assert out.phase == 'acquire'
+    assert cycle.step(healthy(0.5, estop=True)) == out        # reordered: ignored
+    assert cycle.step(healthy(1.02, estop=True)).outcome == ABORTED

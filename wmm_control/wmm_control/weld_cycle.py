@@ -237,7 +237,9 @@ class WeldCycle:
         t = self._time(i.t)
         if self.phase in ('idle', 'done'):
             return self._last
-        dt = max(0.0, t - self._t_prev) if self._t_prev is not None else 0.0
+        if self._t_prev is not None and t < self._t_prev:
+            return self._last            # an older sample (reordered delivery): the cycle only moves forward
+        dt = t - self._t_prev if self._t_prev is not None else 0.0
         self._t_prev = t
         if math.isfinite(i.distance):
             self._last_distance = float(i.distance)
