@@ -131,3 +131,17 @@ def test_yaml_values_are_floats_for_every_key():
     for name, values in data['schedules'].items():
         assert set(values) == set(SCHEDULE_SPECS), name
         assert all(isinstance(v, float) for v in values.values()), name
+
+
+def test_python_dash_m_exit_codes(tmp_path):
+    import subprocess
+    import sys
+    ok = subprocess.run([sys.executable, '-m', 'wmm_control.weld_schedule', str(CONFIG)],
+                        capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0, ok.stderr
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('schedules:\n  default:\n    crater_fill_s: -2\n')
+    r = subprocess.run([sys.executable, '-m', 'wmm_control.weld_schedule', str(bad)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1
+    assert r.stderr.strip().count('\n') == 0 and 'crater_fill_s' in r.stderr and "schedule 'default'" in r.stderr

@@ -233,3 +233,21 @@ def test_weld_action_reject_complete_cancel_abort(supervisor, ros_node, ros_grap
     wait_until(lambda: not world.welds[-1].arc_on and not world.welds[-1].gas_on, 10, ros_node.spin, 'all off')
     diag.wait(lambda s: 'aborted' in s.message, 'the abort on /diagnostics', ros_graph, since=0)
     ros_graph.assert_alive()
+
+
+@pytest.mark.parametrize('params, words', [
+    ({'schedule_file': 'BAD'}, "schedule 'default': post_flow_s"),
+    ({'schedule_file': '/nonexistent/s.yaml'}, 'cannot read'),
+    ({'sensor_timeout_s': 100.0}, 'sensor_timeout_s'),
+    ({'profile': 'nope'}, 'unknown control profile'),
+])
+def test_bad_configuration_is_one_line_and_exit_2(ros_graph, tmp_path, params, words):
+    if params.get('schedule_file') == 'BAD':
+        bad = tmp_path / 'bad.yaml'
+        bad.write_text('schedules:\n  default:\n    post_flow_s: 99\n')
+        params = {'schedule_file': str(bad)}
+    proc = ros_graph.start('wmm_control', 'weld_supervisor', params=params)
+    wait_until(lambda: not proc.alive(), 30, None, 'the supervisor to exit', on_timeout=ros_graph.report)
+    assert proc.popen.returncode == 2, proc.log()
+    lines = [ln for ln in proc.log().splitlines() if ln.strip()]
+    assert len(lines) == 1 and words in lines[0], proc.log()
