@@ -112,9 +112,10 @@ class World:
 def supervisor(ros_graph, ros_node, tmp_path):
     f = tmp_path / 'schedules.yaml'
     f.write_text(FAST)
-    ros_graph.start('wmm_control', 'weld_supervisor',
-                    params={'schedule_file': str(f), 'sensor_timeout_s': 0.5, 'command_timeout_s': 0.5,
-                            'weld_state_timeout_s': 0.5})
+    from wmm_control.nodes.specs import weld_supervisor_spec
+    spec = weld_supervisor_spec(schedule_file=str(f), extra_parameters={
+        'sensor_timeout_s': 0.5, 'command_timeout_s': 0.5, 'weld_state_timeout_s': 0.5})
+    ros_graph.start(spec.package, spec.executable, spec.name, params=spec.parameters)
     from rclpy.action import ActionClient
     from wmm_msgs.action import Weld
     world = World(ros_node)

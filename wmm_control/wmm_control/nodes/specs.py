@@ -50,3 +50,14 @@ def controller_specs(profile: str = 'production', trigger: str = 'timer', use_si
             files = (str(path),)
     return [NodeSpec(PACKAGE, exe, exe, parameters=dict(params), params_files=files)
             for exe in (topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER)]
+
+
+def weld_supervisor_spec(profile: str = 'production', use_sim_time: bool = False, schedule_file: str = '',
+                         seam_length: float = 0.0,
+                         extra_parameters: Optional[Dict[str, object]] = None) -> NodeSpec:
+    """NodeSpec of weld_supervisor (for the launch graphs; ``schedule_file`` '' = the installed
+    config/weld_schedules.yaml; ``seam_length`` the expected distance to the seam's end, 0 = unknown)."""
+    params: Dict[str, object] = {'profile': profile, 'use_sim_time': bool(use_sim_time),
+                                 'schedule_file': str(schedule_file), 'seam_length': float(seam_length)}
+    params.update(extra_parameters or {})
+    return NodeSpec(PACKAGE, topics.WELD_SUPERVISOR, topics.WELD_SUPERVISOR, parameters=params)
