@@ -39,3 +39,10 @@ def test_estop_reset_is_a_service_of_each_controller():
         '/manipulator_controller/estop_reset', '/platform_controller/estop_reset']
     assert service_name('/robot1/platform_controller') == '/robot1/platform_controller/estop_reset'
     assert service_name('platform_controller') == 'platform_controller/estop_reset'   # our namespace
+
+
+def test_local_names_follow_the_namespace_except_the_graph_wide_ones():
+    assert topics.local(topics.WELD_ACTION) == 'wmm/weld'
+    assert topics.local(topics.TRACKING_ERROR) == 'wmm/tracking_error'
+    for name in (topics.DIAGNOSTICS, topics.CLOCK, '/shop/estop', 'wmm/weld', '~/reset'):
+        assert topics.local(name) == name

@@ -40,6 +40,18 @@ WELD_COMMAND = '/wmm/weld/command'
 WELD_STATE = '/wmm/weld/state'
 WELD_ACTION = '/wmm/weld'
 
+# Graph-wide names that stay absolute in a robot's namespace (one /diagnostics, one /clock, one shop
+# e-stop); every other name of the contract lives under the robot's namespace.
+GLOBAL_NAMES = (DIAGNOSTICS, CLOCK, '/shop/estop')
+
+
+def local(name: str) -> str:
+    """The name a node creates its endpoint with: robot names relative (``'/wmm/weld'`` -> ``'wmm/weld'``,
+    resolved in the node's namespace: ``/robot1/wmm/weld`` under ``__ns:=/robot1``, ``/wmm/weld`` at
+    the root), the graph-wide :data:`GLOBAL_NAMES` and already-relative names unchanged."""
+    return name if name in GLOBAL_NAMES or not name.startswith('/') else name[1:]
+
+
 # node names (the executables are named the same)
 MANIPULATOR_CONTROLLER = 'manipulator_controller'
 PLATFORM_CONTROLLER = 'platform_controller'

@@ -11,7 +11,12 @@ Thin glue over :class:`wmm_control.weld_cycle.WeldCycle` and :class:`wmm_control
   a vanished sensor still aborts the cycle;
 - one goal at a time: the goal callback REJECTS a second goal, an unknown schedule, a bad speed or
   length, and any failing check (named in the log and on /diagnostics: a ROS 2 goal response carries
-  no reason); cancel = the cycle's controlled stop; the result carries the outcome and the reason.
+  no reason: its status carries ``last_rejection``, a ``rejections`` counter and the ``action`` it
+  serves, which the operator client ``weld`` reads); cancel = the cycle's controlled stop; the result
+  carries the outcome and the reason;
+- every endpoint is created with ``topics.local(name)``: relative, so the whole robot (and the action,
+  ``wmm/weld``) follows the node's namespace (``-r __ns:=/robot1`` serves ``/robot1/wmm/weld``);
+  /diagnostics stays graph-wide.
 
 Parameters (typed, ranged, described): ``schedule_file`` ('' = the installed
 config/weld_schedules.yaml), ``profile`` (whose v_R a goal's travel_speed 0 means), the stream
@@ -124,36 +129,38 @@ class WeldSupervisorNode(Node):
         self._last_fb_phase = ''
         self._joint_index: dict = {}
         self.last_rejection = ''
+        self.rejections = 0
         self.last_outcome = ''
         self.last_reason = ''
 
         q = topics.QOS_DEPTH
-        self._cycle_pub = self.create_publisher(CycleCommand, topics.CYCLE, q)
-        self._weld_pub = self.create_publisher(WeldCommand, topics.WELD_COMMAND, q)
-        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, q)
+        self._cycle_pub = self.create_publisher(CycleCommand, topics.local(topics.CYCLE), q)
+        self._weld_pub = self.create_publisher(WeldCommand, topics.local(topics.WELD_COMMAND), q)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), q)
         m = self.monitor
-        self.create_subscription(TrackingError, topics.TRACKING_ERROR, self._on_tracking_error, q)
-        self.create_subscription(TouchSensorRaw, topics.TOUCH_SENSOR_RAW,
+        self.create_subscription(TrackingError, topics.local(topics.TRACKING_ERROR), self._on_tracking_error, q)
+        self.create_subscription(TouchSensorRaw, topics.local(topics.TOUCH_SENSOR_RAW),
                                  lambda msg: m.touch_raw(_sec(msg.header.stamp), _Reading(msg)), q)
-        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joints, q)
-        self.create_subscription(WheelEncoders, topics.WHEEL_ENCODERS,
+        self.create_subscription(JointState, topics.local(topics.JOINT_STATES), self._on_joints, q)
+        self.create_subscription(WheelEncoders, topics.local(topics.WHEEL_ENCODERS),
                                  lambda msg: m.wheel_encoders(_sec(msg.header.stamp)), q)
-        self.create_subscription(Bool, topics.ESTOP, lambda msg: m.estop(msg.data), q)
-        self.create_subscription(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD,
+        self.create_subscription(Bool, topics.local(topics.ESTOP), lambda msg: m.estop(msg.data), q)
+        self.create_subscription(JointVelocityCommand, topics.local(topics.ARM_JOINT_VELOCITY_CMD),
                                  lambda msg: m.command('arm', _sec(msg.header.stamp), msg.safe_stop), q)
-        self.create_subscription(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD,
+        self.create_subscription(WheelTorqueCommand, topics.local(topics.BASE_WHEEL_TORQUE_CMD),
                                  lambda msg: m.command('platform', _sec(msg.header.stamp), msg.safe_stop), q)
-        self.create_subscription(TwistStamped, topics.PLATFORM_MOTION,
+        self.create_subscription(TwistStamped, topics.local(topics.PLATFORM_MOTION),
                                  lambda msg: m.motion(_sec(msg.header.stamp), msg.twist.linear.x), q)
-        self.create_subscription(WeldState, topics.WELD_STATE,
+        self.create_subscription(WeldState, topics.local(topics.WELD_STATE),
                                  lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault,
                                                           msg.arc_established), q)
-        self._server = ActionServer(self, Weld, topics.WELD_ACTION, execute_callback=self._execute,
+        self.action_name = self.resolve_topic_name(topics.local(topics.WELD_ACTION))
+        self._server = ActionServer(self, Weld, topics.local(topics.WELD_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self._watchdog, clock=steady)
         self.create_timer(1.0, self._publish_status, clock=steady)
-        self.get_logger().info(f'serving {topics.WELD_ACTION}; schedules {", ".join(self.schedules)} from {path}')
+        self.get_logger().info(f'serving {self.action_name}; schedules {", ".join(self.schedules)} from {path}')
 
     # --- parameters ---------------------------------------------------------------------------------
     def _refuse_changes(self, parameters) -> SetParametersResult:
@@ -240,6 +247,7 @@ class WeldSupervisorNode(Node):
     # --- the action ---------------------------------------------------------------------------------
     def _reject(self, reason: str) -> GoalResponse:
         self.last_rejection = reason
+        self.rejections += 1
         self.get_logger().warning(f'weld goal rejected: {reason}')
         self._publish_status()
         return GoalResponse.REJECT
@@ -314,7 +322,8 @@ class WeldSupervisorNode(Node):
             if self._last_t is not None else 'check failed: no touch-sensor sample yet'
         values = [('phase', phase), ('checks', checks or 'pass'), ('cycle_id', str(self.cycle_id)),
                   ('last_outcome', self.last_outcome),
-                  ('last_reason', self.last_reason), ('last_rejection', self.last_rejection)]
+                  ('last_reason', self.last_reason), ('last_rejection', self.last_rejection),
+                  ('rejections', str(self.rejections)), ('action', self.action_name)]
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
