@@ -1,0 +1,62 @@
+"""The operator client's command line and output (wmm_control.weld_cli), plain pytest."""
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from wmm_control import weld_cli as cli
+
+
+@pytest.mark.parametrize('text, value', [
+    ('7.5mm/s', 0.0075), ('7.5 mm/s', 0.0075), ('0.0075m/s', 0.0075), ('0.0075', 0.0075), ('.01', 0.01),
+    ('5e-3m/s', 0.005), ('20mm/s', 0.02), ('100mm/s', 0.1),
+])
+def test_speeds_in_mm_s_and_m_s(text, value):
+    assert cli.parse_speed(text) == pytest.approx(value)
+
+
+@pytest.mark.parametrize('text, words', [
+    ('fast', 'not a speed'), ('7.5 km/h', 'not a speed'), ('7.5mm', 'not a speed'), ('', 'not a speed'),
+    ('0', 'must be > 0'), ('-1mm/s', 'must be > 0'), ('nan', 'not a speed'), ('inf', 'not a speed'),
+    ('7.5', 'did you mean 7.5mm/s'), ('0.5m/s', 'above the largest travel speed'), ('101mm/s', 'above'),
+])
+def test_a_bad_speed_is_one_line(text, words):
+    with pytest.raises(cli.UsageError) as exc:
+        cli.parse_speed(text)
+    assert words in str(exc.value) and '\n' not in str(exc.value)
+
+
+def test_defaults_come_from_the_schedule():
+    o = cli.parse_args([])
+    assert (o.speed, o.length, o.schedule, o.namespace, o.progress) == (0.0, 0.0, 'default', None, None)
+    o = cli.parse_args(['--speed', '7.5mm/s', '--length', '0.4', '--schedule', 'thin_sheet',
+                        '--namespace', 'robot1', '--timeout', '2', '--lines'])
+    assert o.speed == pytest.approx(0.0075) and o.length == 0.4 and o.schedule == 'thin_sheet'
+    assert o.namespace == '/robot1' and o.timeout == 2.0 and o.progress is False
+    assert cli.parse_args(['--length', '400mm', '--bar']).length == pytest.approx(0.4)
+    assert cli.parse_args(['--namespace', '/shop/robot2']).namespace == '/shop/robot2'
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['--length', '-1'], '--length'), (['--length', 'far'], '--length'), (['--timeout', '0'], '--timeout'),
+    (['--timeout', 'x'], '--timeout'), (['--schedule', 'a b'], '--schedule'), (['--namespace', '1x'], '--namespace'),
+    (['--namespace', ''], '--namespace'), (['--nope'], 'unrecognized'), (['--speed'], 'expected one argument'),
+    (['--bar', '--lines'], 'not allowed'), (['--speed', '7.5'], 'mm/s'),
+])
+def test_bad_usage_is_one_line(argv, words):
+    with pytest.raises(cli.UsageError) as exc:
+        cli.parse_args(argv)
+    assert words in str(exc.value) and '\n' not in str(exc.value)
+
+
+def test_progress_and_result_text():
+    fb = SimpleNamespace(phase='travel', distance=0.1, travel_speed=0.0075, e1=0.0, e2=1e-4, e3=1e-3, arc_on=True)
+    line = cli.progress_text(fb, 0.4)
+    for words in ('travel', '0.1000/0.4000 m', '7.50 mm/s', 'e2  +0.100 mm', 'e3   +1.00 mrad', 'arc ON'):
+        assert words in line, line
+    assert cli.progress_bar(fb, 0.4, width=8).startswith('[##......]  25% travel')
+    fb.phase, fb.distance = 'post_flow', 0.0
+    assert cli.progress_bar(fb, 0.0, width=8).startswith('[#######.]  88% post_flow')
+    res = SimpleNamespace(outcome=1, reason='cancelled in travel', distance=0.05, duration=9.5, e2_rms=2e-4)
+    assert cli.result_text(res) == 'CANCELLED: cancelled in travel (welded 0.0500 m in 9.50 s, e2_rms 0.200 mm)'
+    assert math.isclose(cli.MAX_SPEED, 0.1)
