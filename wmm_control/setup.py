@@ -29,6 +29,7 @@ setup(
             'platform_controller = wmm_control.nodes.platform_controller:main',
             'estop_reset = wmm_control.nodes.estop_reset:main',
             'weld_supervisor = wmm_control.nodes.weld_supervisor:main',
+            'weld = wmm_control.nodes.weld_client:main',
         ],
     },
 )

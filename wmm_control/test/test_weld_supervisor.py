@@ -10,102 +10,13 @@ board whose arc establishes when commanded).
   vanishing during travel: ABORTED (sensor stale) through the watchdog;
 - e-stop during travel: ABORTED with the reason, the arc off.
 """
-import math
-
 import pytest
 
 pytest.importorskip('rclpy')
 
 from wmm_control import topics  # noqa: E402
 from wmm_control.testing.graph import DiagnosticsWatch, wait_until  # noqa: E402
-
-FAST = """schedules:
-  fast:
-    pre_flow_s: 0.1
-    acquire_dwell_s: 0.1
-    acceleration: 0.01
-    crater_fill_s: 0.1
-    post_flow_s: 0.1
-    arc_establish_timeout_s: 2.0
-"""
-GOOD = (math.pi / 4, math.pi / 2, -math.pi / 4)
-
-
-class World:
-    """Publishes every input of the supervisor at 50 Hz (wall stamps) and records its outputs."""
-
-    def __init__(self, probe):
-        from geometry_msgs.msg import TwistStamped
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Bool
-        from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, TouchSensorRaw, TrackingError,
-                                  WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
-        n = probe.node
-        self.node = n
-        self.types = dict(TwistStamped=TwistStamped, JointState=JointState, TrackingError=TrackingError,
-                          TouchSensorRaw=TouchSensorRaw, WheelEncoders=WheelEncoders, WeldState=WeldState,
-                          JointVelocityCommand=JointVelocityCommand, WheelTorqueCommand=WheelTorqueCommand)
-        q = topics.QOS_DEPTH
-        self.pubs = {
-            topics.TRACKING_ERROR: n.create_publisher(TrackingError, topics.TRACKING_ERROR, q),
-            topics.TOUCH_SENSOR_RAW: n.create_publisher(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, q),
-            topics.JOINT_STATES: n.create_publisher(JointState, topics.JOINT_STATES, q),
-            topics.WHEEL_ENCODERS: n.create_publisher(WheelEncoders, topics.WHEEL_ENCODERS, q),
-            topics.ARM_JOINT_VELOCITY_CMD: n.create_publisher(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, q),
-            topics.BASE_WHEEL_TORQUE_CMD: n.create_publisher(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, q),
-            topics.PLATFORM_MOTION: n.create_publisher(TwistStamped, topics.PLATFORM_MOTION, q),
-            topics.WELD_STATE: n.create_publisher(WeldState, topics.WELD_STATE, q),
-        }
-        self.estop_pub = n.create_publisher(Bool, topics.ESTOP, q)
-        self.board = False
-        self.touch = True
-        self.v_r = 0.0
-        self.arc_cmd = False
-        self.cycles = []
-        self.welds = []
-        n.create_subscription(CycleCommand, topics.CYCLE, self._on_cycle, q)
-        n.create_subscription(WeldCommand, topics.WELD_COMMAND, self._on_weld, q)
-        n.create_timer(0.02, self.tick)
-
-    def _on_cycle(self, m):
-        self.cycles.append(m)
-        self.v_r = m.v_r if m.enable else 0.0
-
-    def _on_weld(self, m):
-        self.welds.append(m)
-        self.arc_cmd = m.arc_on
-
-    def estop(self, active):
-        from std_msgs.msg import Bool
-        self.estop_pub.publish(Bool(data=active))
-
-    def tick(self):
-        T = self.types
-        stamp = self.node.get_clock().now().to_msg()
-        js = T['JointState'](name=list(topics.JOINT_NAMES), position=list(GOOD), velocity=[0.0] * 3)
-        js.header.stamp = stamp
-        self.pubs[topics.JOINT_STATES].publish(js)
-        for topic, msg in ((topics.WHEEL_ENCODERS, T['WheelEncoders']()),
-                           (topics.ARM_JOINT_VELOCITY_CMD, T['JointVelocityCommand']()),
-                           (topics.BASE_WHEEL_TORQUE_CMD, T['WheelTorqueCommand']())):
-            msg.header.stamp = stamp
-            self.pubs[topic].publish(msg)
-        tw = T['TwistStamped']()
-        tw.header.stamp = stamp
-        tw.twist.linear.x = self.v_r
-        self.pubs[topics.PLATFORM_MOTION].publish(tw)
-        if self.board:
-            ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd, arc_established=self.arc_cmd)
-            ws.header.stamp = stamp
-            self.pubs[topics.WELD_STATE].publish(ws)
-        raw = T['TouchSensorRaw'](angle_rotary_1=math.pi / 2, angle_rotary_2=0.0, displacement_linear=-0.01545,
-                                  in_range=True)
-        raw.header.stamp = stamp
-        self.pubs[topics.TOUCH_SENSOR_RAW].publish(raw)
-        if self.touch:
-            te = T['TrackingError'](e1=0.0, e2=0.0001, e3=0.001, valid=True)
-            te.header.stamp = stamp
-            self.pubs[topics.TRACKING_ERROR].publish(te)    # last: the supervisor steps on it
+from wmm_control.testing.weld_world import FAST, World  # noqa: E402
 
 
 @pytest.fixture

@@ -1,0 +1,107 @@
+"""A scripted world for the weld supervisor's graph tests (the supervisor's and the operator client's).
+
+:class:`World` publishes every input of the supervisor at 50 Hz from a probe node (wall stamps): joint
+states in the workspace, wheel encoders, both controllers' commands, the platform's motion following
+the commanded v_R, the touch sensor in contact, a weld board (``board``) whose arc establishes when
+commanded; it records /wmm/cycle and /wmm/weld/command. ``ns`` puts the robot's topics under a
+namespace (``/robot1/wmm/...``; /diagnostics stays graph-wide, like ``topics.local``).
+"""
+import math
+
+from wmm_control import topics
+
+FAST = """schedules:
+  fast:
+    pre_flow_s: 0.1
+    acquire_dwell_s: 0.1
+    acceleration: 0.01
+    crater_fill_s: 0.1
+    post_flow_s: 0.1
+    arc_establish_timeout_s: 2.0
+"""
+GOOD = (math.pi / 4, math.pi / 2, -math.pi / 4)
+
+
+class World:
+    """Publishes every input of the supervisor at 50 Hz (wall stamps) and records its outputs."""
+
+    def __init__(self, probe, ns: str = ''):
+        from geometry_msgs.msg import TwistStamped
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool
+        from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, TouchSensorRaw, TrackingError,
+                                  WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
+        n = probe.node
+        self.ns = ns.rstrip('/')
+        N = self.name
+        self.node = n
+        self.types = dict(TwistStamped=TwistStamped, JointState=JointState, TrackingError=TrackingError,
+                          TouchSensorRaw=TouchSensorRaw, WheelEncoders=WheelEncoders, WeldState=WeldState,
+                          JointVelocityCommand=JointVelocityCommand, WheelTorqueCommand=WheelTorqueCommand)
+        q = topics.QOS_DEPTH
+        P = n.create_publisher
+        self.pubs = {
+            topics.TRACKING_ERROR: P(TrackingError, N(topics.TRACKING_ERROR), q),
+            topics.TOUCH_SENSOR_RAW: P(TouchSensorRaw, N(topics.TOUCH_SENSOR_RAW), q),
+            topics.JOINT_STATES: P(JointState, N(topics.JOINT_STATES), q),
+            topics.WHEEL_ENCODERS: P(WheelEncoders, N(topics.WHEEL_ENCODERS), q),
+            topics.ARM_JOINT_VELOCITY_CMD: P(JointVelocityCommand, N(topics.ARM_JOINT_VELOCITY_CMD), q),
+            topics.BASE_WHEEL_TORQUE_CMD: P(WheelTorqueCommand, N(topics.BASE_WHEEL_TORQUE_CMD), q),
+            topics.PLATFORM_MOTION: P(TwistStamped, N(topics.PLATFORM_MOTION), q),
+            topics.WELD_STATE: P(WeldState, N(topics.WELD_STATE), q),
+        }
+        self.estop_pub = n.create_publisher(Bool, N(topics.ESTOP), q)
+        self.board = False
+        self.touch = True
+        self.v_r = 0.0
+        self.arc_cmd = False
+        self.cycles = []
+        self.welds = []
+        n.create_subscription(CycleCommand, N(topics.CYCLE), self._on_cycle, q)
+        n.create_subscription(WeldCommand, N(topics.WELD_COMMAND), self._on_weld, q)
+        n.create_timer(0.02, self.tick)
+
+    def name(self, topic: str) -> str:
+        """``topic`` in the robot's namespace (the graph-wide names unchanged)."""
+        local = topics.local(topic)
+        return local if local.startswith('/') else f'{self.ns}/{local}'
+
+    def _on_cycle(self, m):
+        self.cycles.append(m)
+        self.v_r = m.v_r if m.enable else 0.0
+
+    def _on_weld(self, m):
+        self.welds.append(m)
+        self.arc_cmd = m.arc_on
+
+    def estop(self, active):
+        from std_msgs.msg import Bool
+        self.estop_pub.publish(Bool(data=active))
+
+    def tick(self):
+        T = self.types
+        stamp = self.node.get_clock().now().to_msg()
+        js = T['JointState'](name=list(topics.JOINT_NAMES), position=list(GOOD), velocity=[0.0] * 3)
+        js.header.stamp = stamp
+        self.pubs[topics.JOINT_STATES].publish(js)
+        for topic, msg in ((topics.WHEEL_ENCODERS, T['WheelEncoders']()),
+                           (topics.ARM_JOINT_VELOCITY_CMD, T['JointVelocityCommand']()),
+                           (topics.BASE_WHEEL_TORQUE_CMD, T['WheelTorqueCommand']())):
+            msg.header.stamp = stamp
+            self.pubs[topic].publish(msg)
+        tw = T['TwistStamped']()
+        tw.header.stamp = stamp
+        tw.twist.linear.x = self.v_r
+        self.pubs[topics.PLATFORM_MOTION].publish(tw)
+        if self.board:
+            ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd, arc_established=self.arc_cmd)
+            ws.header.stamp = stamp
+            self.pubs[topics.WELD_STATE].publish(ws)
+        raw = T['TouchSensorRaw'](angle_rotary_1=math.pi / 2, angle_rotary_2=0.0, displacement_linear=-0.01545,
+                                  in_range=True)
+        raw.header.stamp = stamp
+        self.pubs[topics.TOUCH_SENSOR_RAW].publish(raw)
+        if self.touch:
+            te = T['TrackingError'](e1=0.0, e2=0.0001, e3=0.001, valid=True)
+            te.header.stamp = stamp
+            self.pubs[topics.TRACKING_ERROR].publish(te)    # last: the supervisor steps on it
