@@ -57,6 +57,13 @@ class World:
         self.arc_cmd = False
         self.cycles = []
         self.welds = []
+        # fault injection: the board's arc ignites (ignite), the joint states stream (joints), the roller
+        # is on the wall (contact: False = the slider at its end stop, E_T invalid: lost mid-seam)
+        self.ignite = True
+        self.joints = True
+        self.contact = True
+        self.stamps = []          # every tick's stamp [s], in order
+        self.on_phase = {}        # phase -> callable, called once when /wmm/cycle first shows it
         n.create_subscription(CycleCommand, N(topics.CYCLE), self._on_cycle, q)
         n.create_subscription(WeldCommand, N(topics.WELD_COMMAND), self._on_weld, q)
         n.create_timer(0.02, self.tick)
@@ -68,6 +75,9 @@ class World:
 
     def _on_cycle(self, m):
         self.cycles.append(m)
+        hook = self.on_phase.pop(m.phase, None)
+        if hook is not None:
+            hook()
         self.v_r = m.v_r if m.enable else 0.0
 
     def _on_weld(self, m):
@@ -81,9 +91,11 @@ class World:
     def tick(self):
         T = self.types
         stamp = self.node.get_clock().now().to_msg()
+        self.stamps.append(stamp.sec + stamp.nanosec * 1e-9)
         js = T['JointState'](name=list(topics.JOINT_NAMES), position=list(GOOD), velocity=[0.0] * 3)
         js.header.stamp = stamp
-        self.pubs[topics.JOINT_STATES].publish(js)
+        if self.joints:
+            self.pubs[topics.JOINT_STATES].publish(js)
         for topic, msg in ((topics.WHEEL_ENCODERS, T['WheelEncoders']()),
                            (topics.ARM_JOINT_VELOCITY_CMD, T['JointVelocityCommand']()),
                            (topics.BASE_WHEEL_TORQUE_CMD, T['WheelTorqueCommand']())):
@@ -94,14 +106,15 @@ class World:
         tw.twist.linear.x = self.v_r
         self.pubs[topics.PLATFORM_MOTION].publish(tw)
         if self.board:
-            ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd, arc_established=self.arc_cmd)
+            ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd,
+                                arc_established=self.arc_cmd and self.ignite)
             ws.header.stamp = stamp
             self.pubs[topics.WELD_STATE].publish(ws)
-        raw = T['TouchSensorRaw'](angle_rotary_1=math.pi / 2, angle_rotary_2=0.0, displacement_linear=-0.01545,
-                                  in_range=True)
+        raw = T['TouchSensorRaw'](angle_rotary_1=math.pi / 2, angle_rotary_2=0.0,
+                                  displacement_linear=-0.01545 if self.contact else 0.5, in_range=self.contact)
         raw.header.stamp = stamp
         self.pubs[topics.TOUCH_SENSOR_RAW].publish(raw)
         if self.touch:
-            te = T['TrackingError'](e1=0.0, e2=0.0001, e3=0.001, valid=True)
+            te = T['TrackingError'](e1=0.0, e2=0.0001, e3=0.001, valid=self.contact)
             te.header.stamp = stamp
             self.pubs[topics.TRACKING_ERROR].publish(te)    # last: the supervisor steps on it

@@ -1,0 +1,219 @@
+"""Fault matrix, weld-cycle side: the weld supervisor's abort and cancel paths that a probe can drive.
+
+One real weld_supervisor process serves the module; its inputs are played by the scripted world
+(wmm_control.testing.weld_world, 50 Hz, wall stamps) with a schedule whose phases last long enough
+(about a second) to inject a fault in a chosen phase when /wmm/cycle first shows it. Each row checks:
+
+- the result: ABORTED (CANCELLED for a cancel) with the reason naming the fault and the phase;
+- the arc off within one control period of the fault: the arc is off in every /wmm/weld/command from
+  the second sample stamped at/after the fault on (the fault reaches the supervisor with the next
+  sample at the latest, and the cycle switches the arc off in the step that sees it);
+- the travel stopped: v_R = 0 from that step on, /wmm/cycle disabled at the end;
+- the gas post-flow after an abort in a gas phase (gas on, arc off), then everything off;
+- the reason on /diagnostics (ERROR 'last weld aborted: <reason>'); the supervisor alive.
+
+Rows not here (they need the weld board's driver/emulator or the sim graph): the arc failing to ignite
+and the arc dropping mid-travel through the real board, the board's port vanishing.
+"""
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from wmm_control import topics  # noqa: E402
+from wmm_control.testing.graph import DiagnosticsWatch, GraphProbe, RosGraph, wait_until  # noqa: E402
+from wmm_control.testing.weld_world import World  # noqa: E402
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
+SLOW = """schedules:
+  slow:
+    pre_flow_s: 1.0
+    acquire_dwell_s: 1.0
+    acceleration: 0.01
+    deceleration: 0.005
+    crater_fill_s: 1.0
+    post_flow_s: 1.0
+    arc_establish_timeout_s: 3.0
+"""
+SENSOR_TIMEOUT_S = 0.3
+ARC_OFF = 'arc off within one control period, v_R 0'
+AFTER = 'gas post-flow, all off, reason in result + /diagnostics, supervisor alive'
+
+
+class Rig:
+    def __init__(self, rclpy_session, tmp):
+        from rclpy.action import ActionClient
+        from wmm_msgs.action import Weld
+        from wmm_control.nodes.specs import weld_supervisor_spec
+        f = tmp / 'schedules.yaml'
+        f.write_text(SLOW)
+        self.graph = RosGraph(tmp / 'logs')
+        spec = weld_supervisor_spec(schedule_file=str(f), extra_parameters={
+            'sensor_timeout_s': SENSOR_TIMEOUT_S, 'command_timeout_s': 0.5, 'weld_state_timeout_s': 0.5})
+        self.proc = self.graph.start(spec.package, spec.executable, spec.name, params=spec.parameters)
+        self.probe = GraphProbe(rclpy_session.create_node('wmm_test_weld_fault_matrix'))
+        self.world = World(self.probe)
+        self.world.board = True
+        self.diag = DiagnosticsWatch(self.probe, topics.WELD_SUPERVISOR)
+        self.Weld = Weld
+        self.client = ActionClient(self.probe.node, Weld, topics.WELD_ACTION)
+        wait_until(self.client.server_is_ready, 30, self.probe.spin, 'the weld action server',
+                   on_timeout=self.graph.report)
+
+    def ready(self):
+        """Every input good again and the supervisor's checks passing."""
+        w = self.world
+        w.on_phase.clear()
+        w.estop(False)
+        w.ignite = w.joints = w.contact = w.touch = True
+        self.diag.wait(lambda s: self.diag.value(s, 'checks') == 'pass' and s.message.startswith(('idle', 'last',
+                                                                                                   'goal')),
+                       'every check passing', self.graph, timeout=30)
+
+    def weld(self, length=0.05):
+        fut = self.client.send_goal_async(self.Weld.Goal(travel_speed=0.0075, length=length, schedule='slow'))
+        wait_until(fut.done, 20, self.probe.spin, 'the goal response', on_timeout=self.graph.report)
+        handle = fut.result()
+        assert handle.accepted, self.graph.report()
+        return handle
+
+    def result(self, handle):
+        fut = handle.get_result_async()
+        wait_until(fut.done, 60, self.probe.spin, 'the weld result', on_timeout=self.graph.report)
+        return fut.result().result
+
+    def inject_in(self, phase, action):
+        """Run ``action`` when /wmm/cycle first shows ``phase``; returns a dict with the fault's time."""
+        at = {}
+
+        def fire():
+            at['t'] = self.probe.node.get_clock().now().nanoseconds * 1e-9
+            action()
+        self.world.on_phase[phase] = fire
+        return at
+
+    def close(self):
+        self.client.destroy()
+        self.graph.stop_all()
+        self.probe.node.destroy_node()
+
+
+@pytest.fixture(scope='module')
+def rig(rclpy_session, tmp_path_factory):
+    r = Rig(rclpy_session, tmp_path_factory.mktemp('weld_fault_matrix'))
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _check_stop(rig, t_fault: float, gas_phase: bool, n_welds: int, n_cycles: int):
+    """Arc off and v_R = 0 from the second sample stamped at/after ``t_fault`` on; post flow; all off."""
+    w = rig.world
+    wait_until(lambda: not w.cycles[-1].enable and not w.welds[-1].gas_on, 20, rig.probe.spin, 'everything off',
+               on_timeout=rig.graph.report)
+    wait_until(lambda: sum(1 for s in w.stamps if s >= t_fault) >= 3, 10, rig.probe.spin, 'samples after the fault')
+    wait_until(lambda: w.welds and _stamp(w.welds[-1]) >= [s for s in w.stamps if s >= t_fault][1], 10,
+               rig.probe.spin, 'the commands of those samples')
+    t_off = [s for s in w.stamps if s >= t_fault][1]        # one control period after the fault's sample
+    welds = [m for m in w.welds[n_welds:] if _stamp(m) >= t_off - 1e-6]
+    cycles = [m for m in w.cycles[n_cycles:] if _stamp(m) >= t_off - 1e-6]
+    assert welds and cycles
+    assert not any(m.arc_on for m in welds), [(round(_stamp(m) - t_fault, 3), m.arc_on) for m in welds[:5]]
+    assert all(m.v_r == 0.0 for m in cycles), [(round(_stamp(m) - t_fault, 3), m.v_r) for m in cycles[:5]]
+    if gas_phase:
+        assert any(m.gas_on and not m.arc_on for m in welds), 'no gas post-flow after the abort'
+    assert rig.proc.alive(), rig.graph.report()
+
+
+def _abort_row(rig, phase, inject, words, arm=None):
+    rig.ready()
+    w = rig.world
+    if arm is not None:
+        arm()
+    n_welds, n_cycles, since = len(w.welds), len(w.cycles), len(rig.diag.statuses)
+    at = rig.inject_in(phase, inject)
+    handle = rig.weld()
+    res = rig.result(handle)
+    assert res.outcome == rig.Weld.Result.ABORTED, (res.outcome, res.reason)
+    assert words in res.reason and phase in res.reason, res.reason
+    assert 't' in at, 'the fault was never injected'
+    _check_stop(rig, at['t'], phase != 'acquire', n_welds, n_cycles)
+    st = rig.diag.wait(lambda s: s.message == f'last weld aborted: {res.reason}', 'the abort on /diagnostics',
+                       rig.graph, since=since)
+    from diagnostic_msgs.msg import DiagnosticStatus
+    assert res.reason in st.message and st.level == DiagnosticStatus.ERROR, st.message
+    return res
+
+
+@pytest.mark.parametrize('phase', ['acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill'])
+@pytest.mark.fault_matrix(fault='weld cycle: e-stop in a phase', checked=f'ABORTED "e-stop in <phase>"; {ARC_OFF}; '
+                          f'{AFTER}')
+def test_estop_in_a_phase(rig, phase):
+    hold = (lambda: setattr(rig.world, 'ignite', False)) if phase == 'arc_start' else None
+    _abort_row(rig, phase, lambda: rig.world.estop(True), 'e-stop in', arm=hold)
+
+
+@pytest.mark.fault_matrix(fault='weld cycle: a sensor goes stale in travel (joint states stop)',
+                          checked=f'ABORTED "sensor stale in travel: joint sensors"; {ARC_OFF} after the '
+                          f'timeout; {AFTER}')
+def test_sensor_stale_in_travel(rig):
+    at = {}
+
+    def stop():
+        rig.world.joints = False
+    rig.ready()
+    w = rig.world
+    n_welds, n_cycles = len(w.welds), len(w.cycles)
+    inj = rig.inject_in('travel', stop)
+    res = rig.result(rig.weld())
+    assert res.outcome == rig.Weld.Result.ABORTED and 'sensor stale in travel' in res.reason, res.reason
+    assert 'joint' in res.reason, res.reason
+    # the fault is the stream's age passing the timeout: from the last joint sample's stamp
+    at['t'] = max(s for s in w.stamps if s <= inj['t']) + SENSOR_TIMEOUT_S
+    _check_stop(rig, at['t'], True, n_welds, n_cycles)
+    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
+
+
+@pytest.mark.parametrize('phase', ['travel', 'crater_fill'])
+@pytest.mark.fault_matrix(fault='weld cycle: touch-sensor contact lost mid-seam',
+                          checked=f'ABORTED "touch sensor lost contact mid-seam" (not a seam end); {ARC_OFF}; '
+                          f'{AFTER}')
+def test_contact_lost_mid_seam(rig, phase):
+    _abort_row(rig, phase, lambda: setattr(rig.world, 'contact', False), 'mid-seam')
+
+
+@pytest.mark.parametrize('phase', ['acquire', 'pre_flow', 'arc_start', 'travel', 'crater_fill'])
+@pytest.mark.fault_matrix(fault='weld cycle: cancel in a phase',
+                          checked='CANCELLED "cancelled by the operator in <phase>"; the controlled stop '
+                          '(travel ramps down + crater fill); all off; idle on /diagnostics')
+def test_cancel_in_a_phase(rig, phase):
+    rig.ready()
+    w = rig.world
+    if phase == 'arc_start':
+        w.ignite = False
+    n_cycles, since = len(w.cycles), len(rig.diag.statuses)
+    handle = rig.weld()
+    wait_until(lambda: w.cycles[-1].phase == phase, 30, rig.probe.spin, phase, on_timeout=rig.graph.report)
+    cancel = handle.cancel_goal_async()
+    wait_until(cancel.done, 20, rig.probe.spin, 'the cancel response')
+    res = rig.result(handle)
+    assert res.outcome == rig.Weld.Result.CANCELLED, (res.outcome, res.reason)
+    assert f'cancelled by the operator in {phase}' in res.reason, res.reason
+    wait_until(lambda: not w.cycles[-1].enable and not w.welds[-1].gas_on and not w.welds[-1].arc_on, 20,
+               rig.probe.spin, 'everything off', on_timeout=rig.graph.report)
+    phases = [c.phase for c in w.cycles[n_cycles:]]
+    if phase == 'travel':
+        assert 'ramp_down' in phases and 'crater_fill' in phases, phases
+    c = w.cycles[n_cycles:]           # no step in v_R: |dv| <= the schedule's acceleration bound * dt
+    steps = [(round(_stamp(b) - _stamp(a), 3), b.v_r - a.v_r) for a, b in zip(c, c[1:])
+             if abs(b.v_r - a.v_r) > 0.01 * max(_stamp(b) - _stamp(a), 0.0) + 1e-9]
+    assert not steps, steps
+    rig.diag.wait(lambda s: s.message.startswith('idle (last weld CANCELLED'), 'idle on /diagnostics', rig.graph,
+                  since=since)
+    assert rig.proc.alive(), rig.graph.report()
