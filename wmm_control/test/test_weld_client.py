@@ -2,6 +2,7 @@
 its inputs played by a scripted world in the test process (wmm_control.testing.weld_world):
 
 - a full cycle: exit 0, one progress line per phase (stdout is not a TTY), the COMPLETED result;
+  with --bar the bar rewritten in place;
 - SIGINT / SIGTERM in travel: the goal cancelled (the controlled stop), the CANCELLED result printed,
   exit 1, the supervisor back to idle;
 - a goal rejected by a failing check: the check printed (read from /diagnostics), exit 1;
@@ -81,6 +82,16 @@ def test_a_full_cycle_exits_0_with_the_progress_lines(supervisor, ros_node, ros_
     assert welded and float(welded.group(1)) == pytest.approx(0.01, abs=0.003), lines[-1]
     assert any(c.enable and 0.0074 < c.v_r <= 0.0075 for c in world.cycles)     # the speed in m/s reached it
     _assert_supervisor_alive(ros_graph)
+
+
+def test_the_progress_bar(supervisor, ros_node, ros_graph):
+    proc = _client(ros_graph, '--speed', '7.5mm/s', '--length', '0.01', '--schedule', 'fast', '--bar')
+    assert _exit_code(proc, ros_node, ros_graph) == 0, proc.log()
+    log = proc.log()
+    bars = [b for b in log.replace('\n', '\r').split('\r') if b.startswith('[')]
+    assert any(b.startswith('[') and '%' in b and ' travel ' in b and 'arc ON' in b for b in bars), log
+    assert any('] 100% ' in b for b in bars), log
+    assert log.splitlines()[-1].startswith('COMPLETED: '), log
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])

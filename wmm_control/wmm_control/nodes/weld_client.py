@@ -9,7 +9,9 @@ weld one seam through the weld supervisor's ``Weld`` action (issue 13 item 7).
   plain line per phase change and at most one a second otherwise (``--bar`` / ``--lines`` force one).
 - Ctrl-C (SIGINT) and SIGTERM cancel the goal: the supervisor's controlled stop (ramp down, crater
   fill, post flow) from wherever the cycle is; the client waits for the result and prints it. A second
-  signal after the cancel was accepted leaves at once (the supervisor finishes the stop by itself).
+  signal counts only once the cancel was accepted (so the copy of a Ctrl-C that ``ros2 run`` forwards
+  is not a second one) and leaves at once: the supervisor finishes the stop by itself. (Leaving without
+  a cancel would not stop the weld: a goal outlives its client.)
 - A rejected goal prints the reason. A ROS 2 goal response carries none: the supervisor publishes it
   on ``/diagnostics`` (its status's ``last_rejection``, with a ``rejections`` counter and the
   ``action`` it serves); the client reads the counter before sending and the first status of its
