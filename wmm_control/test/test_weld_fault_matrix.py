@@ -12,8 +12,9 @@ One real weld_supervisor process serves the module; its inputs are played by the
 - the gas post-flow after an abort in a gas phase (gas on, arc off), then everything off;
 - the reason on /diagnostics (ERROR 'last weld aborted: <reason>'); the supervisor alive.
 
-Rows not here (they need the weld board's driver/emulator or the sim graph): the arc failing to ignite
-and the arc dropping mid-travel through the real board, the board's port vanishing.
+The weld board's rows here play its WeldState from the probe (the arc fails to ignite, drops in
+travel, the board's state stream stops); the same faults through the real weld-board driver and its
+emulator (the port vanishing) belong to the weld-board side and the sim graph.
 """
 from __future__ import annotations
 
@@ -37,6 +38,8 @@ SLOW = """schedules:
     arc_establish_timeout_s: 3.0
 """
 SENSOR_TIMEOUT_S = 0.3
+WELD_STATE_TIMEOUT_S = 0.5
+ARC_ESTABLISH_TIMEOUT_S = 3.0
 ARC_OFF = 'arc off within one control period, v_R 0'
 AFTER = 'gas post-flow, all off, reason in result + /diagnostics, supervisor alive'
 
@@ -50,7 +53,8 @@ class Rig:
         f.write_text(SLOW)
         self.graph = RosGraph(tmp / 'logs')
         spec = weld_supervisor_spec(schedule_file=str(f), extra_parameters={
-            'sensor_timeout_s': SENSOR_TIMEOUT_S, 'command_timeout_s': 0.5, 'weld_state_timeout_s': 0.5})
+            'sensor_timeout_s': SENSOR_TIMEOUT_S, 'command_timeout_s': 0.5,
+            'weld_state_timeout_s': WELD_STATE_TIMEOUT_S})
         self.proc = self.graph.start(spec.package, spec.executable, spec.name, params=spec.parameters)
         self.probe = GraphProbe(rclpy_session.create_node('wmm_test_weld_fault_matrix'))
         self.world = World(self.probe)
@@ -66,7 +70,7 @@ class Rig:
         w = self.world
         w.on_phase.clear()
         w.estop(False)
-        w.ignite = w.joints = w.contact = w.touch = True
+        w.ignite = w.joints = w.contact = w.touch = w.board = True
         self.diag.wait(lambda s: self.diag.value(s, 'checks') == 'pass' and s.message.startswith(('idle', 'last',
                                                                                                    'goal')),
                        'every check passing', self.graph, timeout=30)
@@ -217,3 +221,39 @@ def test_cancel_in_a_phase(rig, phase):
     rig.diag.wait(lambda s: s.message.startswith('idle (last weld CANCELLED'), 'idle on /diagnostics', rig.graph,
                   since=since)
     assert rig.proc.alive(), rig.graph.report()
+
+
+@pytest.mark.fault_matrix(fault='weld cycle: the arc fails to ignite (scripted board state)',
+                          checked=f'ABORTED "arc failed to ignite" after arc_establish_timeout_s; {ARC_OFF}; {AFTER}')
+def test_arc_fails_to_ignite(rig):
+    rig.ready()
+    w = rig.world
+    w.ignite = False
+    n_welds, n_cycles = len(w.welds), len(w.cycles)
+    seen = rig.inject_in('arc_start', lambda: None)
+    res = rig.result(rig.weld())
+    assert res.outcome == rig.Weld.Result.ABORTED and 'arc failed to ignite' in res.reason, res.reason
+    # the fault: the timeout from the phase's start (which is no later than the probe saw it)
+    _check_stop(rig, seen['t'] + ARC_ESTABLISH_TIMEOUT_S, True, n_welds, n_cycles)
+    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
+
+
+@pytest.mark.fault_matrix(fault='weld cycle: the arc drops in travel (scripted board state)',
+                          checked=f'ABORTED "arc lost in travel"; {ARC_OFF}; {AFTER}')
+def test_arc_drops_in_travel(rig):
+    _abort_row(rig, 'travel', lambda: setattr(rig.world, 'ignite', False), 'arc lost in')
+
+
+@pytest.mark.fault_matrix(fault='weld cycle: the weld board goes silent in travel (scripted board state)',
+                          checked=f'ABORTED "weld board lost in travel"; {ARC_OFF} after weld_state_timeout_s; '
+                          f'{AFTER}')
+def test_weld_board_silent_in_travel(rig):
+    rig.ready()
+    w = rig.world
+    n_welds, n_cycles = len(w.welds), len(w.cycles)
+    inj = rig.inject_in('travel', lambda: setattr(w, 'board', False))
+    res = rig.result(rig.weld())
+    assert res.outcome == rig.Weld.Result.ABORTED and 'weld board lost in travel' in res.reason, res.reason
+    t_fault = max(s for s in w.stamps if s <= inj['t']) + WELD_STATE_TIMEOUT_S
+    _check_stop(rig, t_fault, True, n_welds, n_cycles)
+    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
