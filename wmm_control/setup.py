@@ -28,6 +28,8 @@ setup(
             'manipulator_controller = wmm_control.entry_points:manipulator_controller',
             'platform_controller = wmm_control.entry_points:platform_controller',
             'estop_reset = wmm_control.entry_points:estop_reset',
+            'weld_supervisor = wmm_control.entry_points:weld_supervisor',
+            'weld = wmm_control.entry_points:weld',
         ],
     },
 )

@@ -5,3 +5,5 @@ from wmm_control.deps import entry
 manipulator_controller = entry('wmm_control.nodes.manipulator_controller:main', needs=('yaml',))
 platform_controller = entry('wmm_control.nodes.platform_controller:main', needs=('yaml',))
 estop_reset = entry('wmm_control.nodes.estop_reset:main')
+weld_supervisor = entry('wmm_control.nodes.weld_supervisor:main', needs=('yaml',))
+weld = entry('wmm_control.nodes.weld_client:main')

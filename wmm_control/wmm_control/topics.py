@@ -38,6 +38,12 @@ CLOCK = '/clock'
 SIM_GROUND_TRUTH = '/wmm/sim/ground_truth'
 SIM_TRUE_TRACKING_ERROR = '/wmm/sim/tracking_error'
 SIM_MARKERS = '/wmm/sim/markers'
+# the weld cycle (issue 13; shared design). Their TOPICS rows come with the supervisor's place in the
+# launch graphs (the e2e test checks every row's publisher in the sim graph).
+CYCLE = '/wmm/cycle'
+WELD_COMMAND = '/wmm/weld/command'
+WELD_STATE = '/wmm/weld/state'
+WELD_ACTION = '/wmm/weld'
 
 # --- namespaces (several robots in one ROS domain, each under its own namespace) -----------------
 # The names above are the names in the root namespace (a robot started without a namespace), as in the
