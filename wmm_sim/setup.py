@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'sim = wmm_sim.nodes.sim_node:main',
+            'composed_sim = wmm_sim.composed:main',
             'board_emulators = wmm_sim.nodes.board_emulators:main',
             'run_sim = wmm_sim.run_sim:main',
             'recorder = wmm_sim.nodes.recorder:main',

@@ -181,7 +181,8 @@ def load_launch_file(path):
 
 def spec_summary(spec) -> tuple:
     """What a launch_ros Node built from a wmm_control.graph_spec.NodeSpec must carry."""
-    return (spec.package, spec.executable, spec.name, [*spec.params_files, dict(spec.parameters)],
+    params = [*spec.params_files, dict(spec.parameters)] if (spec.params_files or spec.parameters) else []
+    return (spec.package, spec.executable, spec.name or None, params,
             list(spec.remaps.items()), list(spec.arguments))
 
 

@@ -79,6 +79,9 @@ def to_launch_node(spec: NodeSpec, extra_parameters: Sequence[dict] = ()):
     """A ``launch_ros.actions.Node`` for ``spec`` (only on machines with launch_ros)."""
     from launch_ros.actions import Node
     params: list = [*spec.params_files, dict(spec.parameters), *extra_parameters]
-    return Node(package=spec.package, executable=spec.executable, name=spec.name,
+    if not (spec.params_files or spec.parameters or extra_parameters):
+        params = []       # a process of several nodes (wmm_sim.composed): no process-wide parameters
+    # name None: no process-wide '__node:=' (it would rename every node of a composed process)
+    return Node(package=spec.package, executable=spec.executable, name=spec.name or None,
                 parameters=params, remappings=list(spec.remaps.items()),
                 arguments=list(spec.arguments), output='screen', emulate_tty=True)

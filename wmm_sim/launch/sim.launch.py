@@ -1,10 +1,12 @@
 """The WMM simulation graph: sim + manipulator/platform controllers (+ recorder, + drivers with hil).
 
     ros2 launch wmm_sim sim.launch.py seam:=straight_arc_1m duration:=60 profile:=production rate:=100 \
-        sensors:=quantised realtime:=false bag:=/tmp/wmm_bag
+        sensors:=quantised realtime:=false bag:=/tmp/wmm_bag [composed:=false]
 
 The nodes come from ``wmm_sim.graph.sim_graph`` (the same NodeSpecs ``make sim`` starts as processes),
-turned into launch_ros actions by ``wmm_control.graph_spec.to_launch_node``. ``make sim`` is the
+turned into launch_ros actions by ``wmm_control.graph_spec.to_launch_node``; in lockstep by default as
+ONE process (``composed_sim``, ``wmm_sim.composed``) that runs those nodes, each with its own name and
+parameters (``composed:=false``: one process per node). ``make sim`` is the
 supported way to run and report a weld; this file is for the robot PC / RViz users with a full ROS
 install. Needs launch / launch_ros; on machines without them the file still imports, and
 generate_launch_description() says what is missing.
@@ -26,6 +28,8 @@ ARGUMENTS = (
     ('hil_dir', '/tmp/wmm-hil', 'directory of the emulated boards\' pty symlinks'),
     ('bag', '', 'record a rosbag2 MCAP bag into this (new) directory; empty: no recorder'),
     ('exit_on_done', 'true', 'the sim exits at the end of the weld (false: stays up)'),
+    ('composed', 'true', 'lockstep: every node in one process (wmm_sim.composed, the default of make sim); '
+     'false: one process per node. Real time and hil: always one process per node'),
 )
 
 
@@ -49,8 +53,10 @@ def options_from(values: dict):
 
 def specs_from(values: dict):
     """The NodeSpecs of the graph for the launch arguments' values (what ``make sim`` starts)."""
+    from wmm_sim.composed import deploy
     from wmm_sim.graph import sim_graph
-    return sim_graph(options_from(values))
+    options = options_from(values)
+    return deploy(sim_graph(options), composed=_true(values['composed']) and options.mode == 'lockstep')
 
 
 def generate_launch_description():

@@ -86,7 +86,7 @@ def test_launch_file_starts_the_graph_make_sim_starts():
     with pytest.raises(ValueError, match='bad argument'):
         mod.options_from(dict(values, rate='fast'))
     assert_launch_file_starts(mod, (
-        ({}, G.sim_graph(G.SimOptions())),
+        ({'composed': 'false'}, G.sim_graph(G.SimOptions())),     # composed (default): test_composed.py
         ({'realtime': 'true', 'rate': '200', 'bag': '/tmp/wmm_bag', 'seam': 'arc_0p5m'},
          G.sim_graph(G.SimOptions(realtime=True, control_rate_hz=200.0, bag_dir='/tmp/wmm_bag', seam='arc_0p5m'))),
         ({'hil': 'true'}, G.sim_graph(G.SimOptions(hil=True)))))

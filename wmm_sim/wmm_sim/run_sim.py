@@ -66,7 +66,7 @@ def _sentence(message: str) -> str:
     m = message.strip()
     if m.startswith('unrecognized arguments:'):
         return (f'unknown option {m.split(":", 1)[1].strip()}; valid options: --duration, --seam, --profile, '
-                '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --out, --sweep')
+                '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --processes, --out, --sweep')
     if m.startswith('argument '):
         opt, _, why = m[len('argument '):].partition(': ')
         opt = opt.split('/')[-1]
@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--disturbance', default='none', metavar='NAME', help='platform disturbance (default none)')
     p.add_argument('--realtime', action='store_true', help='wall-clock pacing (default: lockstep)')
     p.add_argument('--hil', action='store_true', help='drivers against emulated boards on ptys (real time)')
+    p.add_argument('--processes', action='store_true',
+                   help='lockstep: one process per node (default: the nodes composed in one process, '
+                        'wmm_sim.composed; real time and --hil are always one process per node)')
     p.add_argument('--out', default='runs', metavar='DIR', help='output directory (default runs)')
     p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
     return p
@@ -247,7 +250,11 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     if problems:
         out('run_sim: the sim graph is inconsistent: ' + '; '.join(problems))
         return EXIT_BROKEN
-    out(f'run_sim: {a.scenario.name}, {opts.mode}, ROS_DOMAIN_ID {domain}, output {run_dir}')
+    from wmm_sim.composed import deploy
+    composed = opts.mode == 'lockstep' and not getattr(a, 'processes', False)
+    launch = deploy(specs, composed)
+    out(f'run_sim: {a.scenario.name}, {opts.mode}' + (', composed in one process' if composed else '')
+        + f', ROS_DOMAIN_ID {domain}, output {run_dir}')
     import rclpy
     rclpy.init()
     node = rclpy.create_node('wmm_run_sim')
@@ -264,14 +271,15 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     last_line = ''
     try:
         try:
-            for s in specs:
-                procs[s.name] = (s, graph.start(s.package, s.executable, name=s.name, params=s.parameters,
-                                                params_files=s.params_files, remaps=s.remaps,
-                                                extra_args=s.arguments, label=s.name))
+            for s in launch:
+                label = s.name or s.executable
+                procs[label] = (s, graph.start(s.package, s.executable, name=s.name, params=s.parameters,
+                                               params_files=s.params_files, remaps=s.remaps,
+                                               extra_args=s.arguments, label=label))
         except (FileNotFoundError, LookupError) as exc:    # not built / package not found
             out(f'run_sim: cannot start the graph: {exc}')
             return EXIT_BROKEN
-        sim_proc = procs[specs[0].name][1]
+        sim_proc = procs[launch[0].name or launch[0].executable][1]
         started_at = None
         while True:
             rclpy.spin_once(node, timeout_sec=0.1)

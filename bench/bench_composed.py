@@ -1,0 +1,299 @@
+#!/usr/bin/env python3
+"""Composed lockstep (issue 15): the floor of one step with the three nodes in ONE process, and the
+composed sim graph (``wmm_sim.composed``) at 100 and 500 Hz, with the accounting of a step.
+
+- ``dds_floor_rtf``: the three-process floor of the contract's message pattern (bench_dds_floor.py),
+  measured in this run so that every number below has its ceiling beside it;
+- ``composed_floor_rtf``: the same pattern (4 messages out, 3 back, 12 deliveries, no work, reliable
+  keep-last-10) by three rclpy nodes in one process, stepped by an rclpy ``SingleThreadedExecutor``,
+  ``rclpy.experimental.EventsExecutor`` or one wait set of our own (``wait``: what the composed
+  graph uses, wmm_control/nodes/direct_wait.py);
+- ``composed_lockstep_rtf``: the composed graph (sim + both controllers, no recorder) at 100 and 500 Hz,
+  ``composed_with_recorder``: at 100 Hz with the recorder in the process, as ``make sim`` runs it;
+- ``step_accounting_us``: where a 100 Hz composed step's wall time goes, each part measured in one
+  instrumented run (wrappers around the plant, the sensor model, the controllers' maths, every publish,
+  every subscription callback, the wait set and the executor turns): plant, sensors, controller maths,
+  node glue (callbacks minus what they call), messaging (publish + wait/take), executor turns.
+
+    scripts/localnet.sh python bench/bench_composed.py --out /tmp/composed.json [--quick]
+
+Runs the graph in this process (rclpy initialised and shut down per weld). Through scripts/localnet.sh.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+NS = 1_000_000_000
+FLOOR_LOOPS = ('single', 'events', 'wait')
+
+
+# ---------------------------------------------------------------------------------- composed floor
+def composed_floor(loop: str, steps: int, warmup: int = 50) -> dict:
+    """The contract's step pattern by three nodes in this process (no maths), stepped by ``loop``."""
+    import rclpy
+    from bench_dds_floor import _qos, _set_stamp, _stamp_of, _topics
+    from wmm_control.nodes.direct_wait import DirectWait
+    rclpy.init()
+    try:
+        p = _topics()['contract']
+        q = _qos('reliable')
+        nodes = [rclpy.create_node(f'bench_cfloor_{r}') for r in ('sim', 'manip', 'platform')]
+        sim = nodes[0]
+        pubs = [(sim.create_publisher(cls, topic, q), cls()) for topic, cls in p['out']]
+        for _, m in pubs:
+            if hasattr(m, 'name'):
+                m.name = ['joint_1', 'joint_2', 'joint_3']
+                m.position = [0.1, 0.2, 0.3]
+                m.velocity = [0.0, 0.0, 0.0]
+        answered = {}
+        subs = []
+        subs += [sim.create_subscription(cls, topic, (lambda tp: lambda m: answered.setdefault(tp, set()).add(
+            _stamp_of(m)))(topic), q) for topic, cls in p['waits']]
+        subs += [sim.create_subscription(cls, topic, lambda m: None, q) for topic, cls in p['extra']]
+        out_cls = dict(p['out'])
+        for node, role in zip(nodes[1:], ('manip', 'platform')):
+            need, others, outs = p[role]
+            opubs = [(node.create_publisher(cls, topic, q), cls()) for topic, cls in outs]
+            for _, m in opubs:
+                if hasattr(m, 'velocity') and not isinstance(m.velocity, float):
+                    m.velocity = [0.0, 0.0, 0.0]
+            got = {}
+
+            def on_input(topic, need=need, got=got, opubs=opubs):
+                def cb(msg):
+                    t = _stamp_of(msg)
+                    s = got.setdefault(t, set())
+                    s.add(topic)
+                    if len(s) == len(need):
+                        del got[t]
+                        for pub, m in opubs:
+                            _set_stamp(m, t // NS, t % NS)
+                            pub.publish(m)
+                return cb
+            subs += [node.create_subscription(out_cls[t], t, on_input(t), q) for t in need]
+            subs += [node.create_subscription(cls, t, lambda m: None, q) for t, cls in others]
+        if loop == 'events':
+            from rclpy.experimental import EventsExecutor
+            ex = EventsExecutor()
+        else:
+            from rclpy.executors import SingleThreadedExecutor
+            ex = SingleThreadedExecutor()
+        for n in nodes:
+            ex.add_node(n)
+        waiter = DirectWait(sim, subs) if loop == 'wait' else None
+        deadline = time.monotonic() + 30
+        while not (all(pub.get_subscription_count() >= 1 for pub, _ in pubs)
+                   and all(s.get_publisher_count() >= 1 for s in subs)):
+            ex.spin_once(timeout_sec=0.01)
+            if time.monotonic() > deadline:
+                raise RuntimeError('the composed floor nodes did not match within 30 s')
+        waits = [t for t, _ in p['waits']]
+        stalls = 0
+
+        def step(k):
+            nonlocal stalls
+            t = (k + 1) * NS // 100
+            for pub, m in pubs:
+                _set_stamp(m, t // NS, t % NS)
+            t0 = time.perf_counter()
+            for pub, m in pubs:
+                pub.publish(m)
+            while not all(t in answered.get(w, ()) for w in waits):
+                if waiter is not None:
+                    waiter.wait(0.1)
+                else:
+                    ex.spin_once(timeout_sec=0.1)
+                if time.perf_counter() - t0 > 2.0:
+                    stalls += 1
+                    raise RuntimeError(f'composed floor ({loop}): no answer for step {k} within 2 s')
+            answered.clear()
+            return time.perf_counter() - t0
+
+        for k in range(warmup):
+            step(k)
+        rts = []
+        t_start = time.perf_counter()
+        for k in range(warmup, warmup + steps):
+            rts.append(step(k))
+        wall = time.perf_counter() - t_start
+        rts.sort()
+        for n in nodes:
+            n.destroy_node()
+        return {'loop': loop, 'steps': steps, 'per_step_ms': 1e3 * wall / steps,
+                'rtf_at_100hz': steps / wall / 100.0, 'round_trip_p50_ms': 1e3 * rts[len(rts) // 2],
+                'round_trip_p99_ms': 1e3 * rts[int(len(rts) * 0.99)]}
+    finally:
+        rclpy.try_shutdown()
+
+
+# ---------------------------------------------------------------------------------- composed graph
+class _Acc:
+    """Cumulative wall time of wrapped calls, per part (re-entrant parts are subtracted by the caller)."""
+
+    def __init__(self):
+        self.t = {}
+        self.n = {}
+
+    def wrap(self, key, fn):
+        t, n, pc = self.t, self.n, time.perf_counter
+        t.setdefault(key, 0.0)
+        n.setdefault(key, 0)
+
+        def w(*a, **kw):
+            t0 = pc()
+            try:
+                return fn(*a, **kw)
+            finally:
+                t[key] += pc() - t0
+                n[key] += 1
+        return w
+
+
+def _instrument(graph, acc: _Acc) -> None:
+    sim = graph.sim
+    core = sim.core
+    core.plant.step_for = acc.wrap('plant', core.plant.step_for)
+    core.sensors.sample = acc.wrap('sensors', core.sensors.sample)
+    core.sample = acc.wrap('sim_core_sample', core.sample)
+    core.apply = acc.wrap('sim_core_apply', core.apply)
+    for c in graph.controllers:
+        c.controller.step = acc.wrap('controller_maths', c.controller.step)
+        if hasattr(c, 'estimator'):
+            est = c.estimator
+            est.update = acc.wrap('controller_maths', est.update)
+    for n in graph.nodes.values():
+        for pub in n.publishers:
+            pub.publish = acc.wrap('publish', pub.publish)
+    for s in graph.step_subscriptions():
+        s.callback = acc.wrap('callbacks', s.callback)
+    graph._turn = acc.wrap('executor_turns', graph._turn)
+
+
+def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool = False, loop: str = 'wait',
+                  account: bool = False, seam: str = 'straight_arc_1m', series: bool = False,
+                  stall_warn_s: float = 2.0) -> dict:
+    """One composed lockstep weld in this process; the sim's run statistics (+ accounting)."""
+    import rclpy
+    from dataclasses import replace
+    from wmm_sim.composed import ComposedGraph
+    from wmm_sim.graph import SimOptions, sim_graph
+    tag = f'{seam}-{rate_hz:g}-{time.monotonic_ns()}'
+    opts = SimOptions(seam=seam, duration_s=duration_s, control_rate_hz=rate_hz,
+                      stats_path=str(tmp / f'stats-{tag}.json'),
+                      series_path=str(tmp / f'series-{tag}.npz') if series else '',
+                      bag_dir=str(tmp / f'bag-{tag}') if recorder else None)
+    specs = sim_graph(opts)
+    specs[0] = replace(specs[0], parameters=dict(specs[0].parameters, stall_warn_s=stall_warn_s))
+    rclpy.init()
+    graph = None
+    try:
+        graph = ComposedGraph(specs, loop=loop)
+        acc = None
+        if account:
+            acc = _Acc()
+            _instrument(graph, acc)
+        wall0 = time.perf_counter()
+        code = graph.run()
+        st = graph.sim.stats()
+        st['exit_code'] = code
+        st['process_wall_s'] = time.perf_counter() - wall0
+        if acc is not None:
+            st['accounting'] = _accounting(st, acc)
+        return st
+    finally:
+        if graph is not None:
+            graph.destroy()
+        rclpy.try_shutdown()
+
+
+def _accounting(st: dict, acc: _Acc) -> dict:
+    steps = max(1, st['steps'])
+    us = lambda k: 1e6 * acc.t.get(k, 0.0) / steps  # noqa: E731
+    wall = 1e6 * st['wall_time_s'] / steps
+    plant, sensors = us('plant'), us('sensors')
+    core_other = us('sim_core_sample') + us('sim_core_apply') - plant - sensors
+    maths = us('controller_maths')
+    publish = us('publish')
+    callbacks = us('callbacks')
+    turns = us('executor_turns')
+    # callbacks contain: sim advance (apply + sample + publishes), the controllers' maths + publishes
+    glue = callbacks - (us('sim_core_sample') + us('sim_core_apply') + maths) - publish
+    wait_take = wall - callbacks - turns
+    return {'wall_per_step': wall, 'plant': plant, 'sensors': sensors, 'sim_core_other': core_other,
+            'controller_maths': maths, 'node_glue': glue, 'messaging_publish': publish,
+            'messaging_wait_take': wait_take, 'messaging': publish + wait_take, 'executor_turns': turns,
+            'publish_calls_per_step': acc.n.get('publish', 0) / steps,
+            'callbacks_per_step': acc.n.get('callbacks', 0) / steps,
+            'note': 'us per step; the instrumented run is slower than the plain one by the wrappers '
+                    '(~1 us per wrapped call); messaging_wait_take = wall - callbacks - executor turns '
+                    '(the wait set, takes and deserialisation, DirectWait\'s loop)'}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--out', required=True, help='JSON output path')
+    ap.add_argument('--quick', action='store_true', help='short runs')
+    ap.add_argument('--duration', type=float, default=20.0, help='sim seconds of the 100 Hz welds (500 Hz: a quarter)')
+    ap.add_argument('--recorder-duration', type=float, default=60.0, help="sim seconds of the make sim default run")
+    ap.add_argument('--floor-steps', type=int, default=3000)
+    ap.add_argument('--skip-dds-floor', action='store_true', help='no three-process floor')
+    a = ap.parse_args(argv)
+    from wmm_sim.dds_isolation import apply_local_dds_env
+    apply_local_dds_env()
+    ls = 4.0 if a.quick else a.duration
+    reps = 1 if a.quick else 2
+    floor_steps = 500 if a.quick else a.floor_steps
+    out = {'composed_floor': {}, 'composed_lockstep': {}}
+    if not a.skip_dds_floor:
+        from bench_dds_floor import measure
+        f = measure('contract', floor_steps, 'events', 'reliable')
+        out['dds_floor_rtf'] = f['rtf_at_100hz']
+        out['dds_floor'] = f
+        print(f'three-process floor (contract)     : {f["rtf_at_100hz"]:6.2f}x at 100 Hz, '
+              f'{1e3 / (100 * f["rtf_at_100hz"]):.3f} ms per step', flush=True)
+    for loop in FLOOR_LOOPS:
+        f = out['composed_floor'][loop] = composed_floor(loop, floor_steps)
+        print(f'composed floor, {loop:7s}            : {f["rtf_at_100hz"]:6.2f}x at 100 Hz, '
+              f'{f["per_step_ms"]:.3f} ms per step', flush=True)
+    out['composed_floor_rtf'] = out['composed_floor']['wait']['rtf_at_100hz']
+    with tempfile.TemporaryDirectory() as tmpd:
+        tmp = Path(tmpd)
+        for rate, dur in (('100', ls), ('500', ls / 4)):
+            runs = [composed_weld(tmp, dur, float(rate)) for _ in range(reps)]
+            rtfs = [r['real_time_factor'] for r in runs]
+            out['composed_lockstep'][rate] = {'median': statistics.median(rtfs), 'runs': rtfs, 'sim_time_s': dur,
+                                              'stalls': sum(r['stalls'] for r in runs),
+                                              'round_trip_ms': runs[-1]['lockstep_round_trip']}
+            print(f'composed graph {rate:>4} Hz, no recorder: RTF {statistics.median(rtfs):6.2f} {rtfs}', flush=True)
+        out['composed_lockstep_rtf'] = out['composed_lockstep']['100']['median']
+        rd = 4.0 if a.quick else a.recorder_duration
+        r = composed_weld(tmp, rd, 100.0, recorder=True)
+        out['composed_with_recorder'] = {'100': r['real_time_factor'], 'sim_time_s': rd, 'stalls': r['stalls']}
+        print(f'composed graph  100 Hz + recorder ({rd:g} s, make sim default): RTF {r["real_time_factor"]:6.2f}',
+              flush=True)
+        acc = composed_weld(tmp, ls, 100.0, account=True)['accounting']
+        out['step_accounting_us'] = acc
+        print('accounting of a 100 Hz composed step [us]: ' + ', '.join(
+            f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
+        acc = composed_weld(tmp, ls, 100.0, recorder=True, account=True)['accounting']
+        out['step_accounting_with_recorder_us'] = acc
+        print('... with the recorder [us]: ' + ', '.join(
+            f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
+    out['notes'] = ('composed_floor: the contract step pattern, three rclpy nodes in one process, per loop '
+                    '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
+                    'directly). composed_lockstep: wmm_sim.composed (loop wait), sim + 2 controllers; '
+                    'composed_with_recorder: + the recorder in the process (make sim default).')
+    Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
+    print(f'bench_composed: {a.out}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""Composed lockstep (wmm_sim.composed, issue 15): the sim graph's nodes in one process.
+
+- the composed deployment carries the very NodeSpecs of sim_graph (names, parameters, params files),
+  only lockstep composes (real time / --hil: one process per node), an unknown node is refused;
+- sim.launch.py gives the choice as the launch argument ``composed`` (default true; false and real
+  time: one launch_ros Node per node), checked with the launch stand-ins;
+- a short weld of every seam gives the same series composed and as separate processes, every sample
+  equal (lockstep is deterministic whatever the deployment);
+- in the composed process each node keeps its name, parameters and services.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from wmm_control import topics
+from wmm_sim import graph as G
+from wmm_sim import composed as C
+
+LAUNCH_FILE = Path(__file__).resolve().parents[1] / 'launch' / 'sim.launch.py'
+SHORT_WELD_S = 2.0
+
+
+# ---------------------------------------------------------------------------------------------- specs
+def test_composed_spec_carries_the_graphs_node_specs():
+    specs = G.sim_graph(G.SimOptions(bag_dir='/tmp/b', series_path='/tmp/s.npz'))
+    one = C.composed_spec(specs)
+    assert (one.package, one.executable) == ('wmm_sim', 'composed_sim')
+    assert one.name == '' and one.parameters == {} and one.params_files == ()   # nothing process-wide
+    assert C.member_specs(one) == specs
+    assert C.deploy(specs, composed=False) == specs
+    assert C.deploy(specs, composed=True) == [one]
+
+
+@pytest.mark.parametrize('opts', [G.SimOptions(realtime=True), G.SimOptions(hil=True)], ids=['realtime', 'hil'])
+def test_only_lockstep_composes(opts):
+    with pytest.raises(C.ComposeError, match='lockstep only'):
+        C.composed_spec(G.sim_graph(opts))
+
+
+def test_an_unknown_node_is_refused():
+    from wmm_control.graph_spec import NodeSpec
+    specs = G.sim_graph(G.SimOptions()) + [NodeSpec('wmm_drivers', 'base_driver', 'base_driver')]
+    with pytest.raises(C.ComposeError, match='base_driver'):
+        C.composed_spec(specs)
+
+
+def test_composed_sim_refuses_bad_arguments():
+    import subprocess
+    from wmm_sim.process_graph import executable_path
+    exe = executable_path('wmm_sim', 'composed_sim')
+    p = subprocess.run([str(exe), '--specs-json', '[{"package": "wmm_sim"}]'], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and 'composed_sim: --specs-json' in p.stderr, p.stderr
+
+
+def test_launch_file_offers_the_composed_deployment():
+    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
+    mod = load_launch_file(LAUNCH_FILE)
+    assert ('composed' in [name for name, _, _ in mod.ARGUMENTS])
+    graph = G.sim_graph(G.SimOptions())
+    assert_launch_file_starts(mod, (
+        ({}, [C.composed_spec(graph)]),
+        ({'composed': 'false'}, graph),
+        ({'bag': '/tmp/wmm_bag'}, [C.composed_spec(G.sim_graph(G.SimOptions(bag_dir='/tmp/wmm_bag')))]),
+        # real time and --hil are one process per node whatever 'composed' says
+        ({'realtime': 'true'}, G.sim_graph(G.SimOptions(realtime=True))),
+        ({'hil': 'true', 'composed': 'true'}, G.sim_graph(G.SimOptions(hil=True)))))
+
+
+# ---------------------------------------------------------------------------------------------- graph
+def _weld(tmp: Path, seam: str, composed: bool, timeout_s: float = 180.0) -> dict:
+    """Run one short lockstep weld of ``seam``; its series (numpy arrays) and run statistics."""
+    from wmm_sim.process_graph import RosGraph
+    from wmm_sim.sim_core import load_series
+    tmp.mkdir(parents=True, exist_ok=True)
+    opts = G.SimOptions(seam=seam, duration_s=SHORT_WELD_S, series_path=str(tmp / 'series.npz'),
+                        stats_path=str(tmp / 'stats.json'))
+    launch = C.deploy(G.sim_graph(opts), composed)
+    with RosGraph(tmp / 'logs') as graph:
+        procs = [graph.start(s.package, s.executable, name=s.name, params=s.parameters,
+                             params_files=s.params_files, remaps=s.remaps, extra_args=s.arguments,
+                             label=s.name or s.executable) for s in launch]
+        try:
+            procs[0].popen.wait(timeout=timeout_s)       # the sim (or the composed process) ends the weld
+        except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
+            pytest.fail(f'the {"composed" if composed else "per-process"} weld of {seam} did not finish within '
+                        f'{timeout_s:.0f} s\n{graph.report(30)}')
+        assert procs[0].popen.returncode == 0, graph.report(30)
+        assert all(p.alive() for p in procs[1:]), graph.report(30)   # per process: the controllers still up
+    stats = json.loads((tmp / 'stats.json').read_text())
+    return {'series': load_series(tmp / 'series.npz'), 'stats': stats}
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize('seam', ['straight_arc_1m', 'arc_0p5m', 's_curve', 'long_spline'])
+def test_composed_and_per_process_welds_give_the_same_series(tmp_path, seam):
+    import numpy as np
+    a = _weld(tmp_path / 'processes', seam, composed=False)
+    b = _weld(tmp_path / 'composed', seam, composed=True)
+    for run in (a, b):
+        assert run['stats']['completed'] and run['stats']['steps'] == int(SHORT_WELD_S * 100) + 1
+        assert run['stats']['stalls'] == 0 and run['stats']['command_faults'] == 0
+    assert set(a['series']) == set(b['series'])
+    differ = {}
+    for k in sorted(a['series']):
+        x, y = np.asarray(a['series'][k]), np.asarray(b['series'][k])
+        if x.shape != y.shape or not np.array_equal(x, y, equal_nan=True):
+            i = int(np.argmax(x != y)) if x.shape == y.shape else -1
+            differ[k] = f'shape {x.shape} vs {y.shape}' if i < 0 else f'row {i}: {x[i]!r} vs {y[i]!r}'
+    assert not differ, f'{seam}: composed and per-process series differ: {differ}'
+    assert np.abs(np.asarray(b['series']['tau_rw'])).max() > 0, 'no command reached the plant'
+
+
+@pytest.mark.graph
+def test_composed_nodes_keep_their_names_parameters_and_services(ros_graph, ros_node, tmp_path):
+    """The composed process, kept up after a short weld: every node of the graph is there under its own
+    name, with its own parameters (the controllers' trigger, the sim's seam) and its e-stop service."""
+    from rcl_interfaces.srv import GetParameters
+    from std_srvs.srv import Trigger
+    from wmm_test_support.graph_probe import call_idempotent, wait_until
+    specs = G.sim_graph(G.SimOptions(duration_s=0.5, seam='arc_0p5m', exit_on_done=False))
+    one = C.composed_spec(specs)
+    ros_graph.start(one.package, one.executable, extra_args=one.arguments, label='composed')
+    names = {s.name for s in specs}
+    wait_until(lambda: names <= set(ros_node.node.get_node_names()), 60, ros_node.spin, 'the composed nodes',
+               on_timeout=ros_graph.report)
+
+    def param(node: str, name: str):
+        client = ros_node.node.create_client(GetParameters, f'/{node}/get_parameters')
+        try:
+            resp = call_idempotent(client, GetParameters.Request(names=[name]), 30, ros_node.spin,
+                                   f'{node} get_parameters', on_timeout=ros_graph.report)
+        finally:
+            ros_node.node.destroy_client(client)
+        return resp.values[0]
+    assert param(topics.MANIPULATOR_CONTROLLER, 'trigger').string_value == 'synced'
+    assert param(topics.PLATFORM_CONTROLLER, 'profile').string_value == 'production'
+    assert param(topics.SIM, 'seam').string_value == 'arc_0p5m'
+    for node in (topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER):
+        client = ros_node.node.create_client(Trigger, f'/{node}/' + topics.ESTOP_RESET.split('/', 1)[1])
+        try:
+            resp = call_idempotent(client, Trigger.Request(), 30, ros_node.spin, f'{node} estop_reset',
+                                   on_timeout=ros_graph.report)
+        finally:
+            ros_node.node.destroy_client(client)
+        assert resp.success and 'not latched' in resp.message

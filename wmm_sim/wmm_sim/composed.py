@@ -1,0 +1,308 @@
+"""Composed lockstep: the sim graph's nodes in ONE process, stepped by one loop (issue 15).
+
+Executable ``composed_sim`` (node-free itself). It runs the very :class:`~wmm_control.graph_spec.NodeSpec` s
+of :func:`wmm_sim.graph.sim_graph` - the sim, both controllers and the recorder - as separate rclpy
+``Node`` s with their own names, parameters (each node gets its spec's ``--ros-args`` as node-local
+``cli_args``: the same ``-r __node:=``, ``-p`` and ``--params-file`` a process would get), services
+and topics. Nothing of the nodes changes; only the deployment does. ``make sim`` uses it by default
+in lockstep (``--processes``: one process per node), ``sim.launch.py`` with ``composed:=true``.
+
+Why: a lockstep step is a round trip through the three nodes. Across processes each delivery wakes
+a process (the DDS floor, ``bench/bench_dds_floor.py``); in one process the deliveries are
+intra-process and the cost left is rclpy's dispatch. rclpy's executors rebuild their wait set over
+every entity of every node for each callback (``SingleThreadedExecutor``: slower composed than as
+three processes), and ``rclpy.experimental.EventsExecutor`` (7.1.6) stops delivering callbacks in a
+loop that mixes ``spin_once`` with work done outside it (doc/ARCHITECTURE.md "Composed lockstep").
+So the loop here does what the sim node already does for its own commands
+(:class:`wmm_control.nodes.direct_wait.DirectWait`): ONE wait set over the subscriptions of the
+step (the sim's commands and series, the controllers' sensors, feedback and e-stop), whose callbacks
+it runs itself, plus the recorder's direct drain; an ordinary executor runs the timers and the
+services (and /clock) every ``SPIN_EVERY_S`` of wall time in between, and everything before t_0
+and after the weld.
+
+Determinism: the controllers' synced trigger depends on the stamps only (never on arrival order), so
+the composed run produces the same series as the per-process one, sample for sample
+(``wmm_sim/test/test_composed.py``).
+
+Command line: ``composed_sim --specs-json '<json list of NodeSpec fields>' [--ros-args ...]``; the
+JSON is what :func:`composed_spec` writes from ``sim_graph`` (``run_sim``, the launch file).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+from wmm_control.graph_spec import NodeSpec
+
+PACKAGE = 'wmm_sim'
+EXECUTABLE = 'composed_sim'
+# wall time between executor turns (timers: supervisors, the recorder's discovery/flush; services)
+SPIN_EVERY_S = 0.02
+# one executor turn (services, /clock; it rebuilds a wait set over every entity) every this many turns
+SERVICE_EVERY = 2
+# (package, executable) of the nodes the composed process can hold
+COMPOSABLE = (('wmm_sim', 'sim'), ('wmm_control', 'manipulator_controller'),
+              ('wmm_control', 'platform_controller'), ('wmm_sim', 'recorder'))
+LOOPS = ('wait', 'single', 'events')
+
+
+class ComposeError(ValueError):
+    """The graph cannot be composed (a node the composed process does not know, real time)."""
+
+
+# ---------------------------------------------------------------------------------- specs (ROS-free)
+def spec_to_dict(spec: NodeSpec) -> dict:
+    d = asdict(spec)
+    d['params_files'] = list(spec.params_files)
+    d['arguments'] = list(spec.arguments)
+    return d
+
+
+def spec_from_dict(d: dict) -> NodeSpec:
+    return NodeSpec(package=d['package'], executable=d['executable'], name=d['name'],
+                    parameters=dict(d.get('parameters', {})), params_files=tuple(d.get('params_files', ())),
+                    remaps=dict(d.get('remaps', {})), arguments=tuple(d.get('arguments', ())),
+                    required=bool(d.get('required', True)))
+
+
+def check_composable(specs: Sequence[NodeSpec]) -> None:
+    for s in specs:
+        if (s.package, s.executable) not in COMPOSABLE:
+            raise ComposeError(f'{s.package}/{s.executable} ({s.name}) cannot run in the composed process '
+                               f'(composable: {", ".join(f"{p}/{e}" for p, e in COMPOSABLE)})')
+        if s.package == PACKAGE and s.executable == 'sim' and (
+                s.parameters.get('mode', 'lockstep') != 'lockstep' or s.parameters.get('hil')):
+            raise ComposeError('the composed deployment is lockstep only (real time and --hil: one process '
+                               'per node)')
+
+
+def composed_spec(specs: Sequence[NodeSpec], loop: str = 'wait') -> NodeSpec:
+    """The one NodeSpec (process) that runs ``specs`` composed. No node name and no parameters of its
+    own (a process-wide ``__node:=`` / parameter file would apply to every node in it): the member
+    specs travel as JSON in its arguments."""
+    check_composable(specs)
+    if loop not in LOOPS:
+        raise ComposeError(f'loop {loop!r}: one of {LOOPS}')
+    args = ('--specs-json', json.dumps([spec_to_dict(s) for s in specs], separators=(',', ':')), '--loop', loop)
+    return NodeSpec(PACKAGE, EXECUTABLE, '', arguments=args, required=True)
+
+
+def deploy(specs: Sequence[NodeSpec], composed: bool, loop: str = 'wait') -> List[NodeSpec]:
+    """What to start for the graph ``specs``: with ``composed`` (lockstep only) the one composed
+    process, else one process per node (the specs themselves). ``run_sim`` and ``sim.launch.py``."""
+    return [composed_spec(specs, loop)] if composed else list(specs)
+
+
+def member_specs(spec: NodeSpec) -> List[NodeSpec]:
+    """The node specs inside a :func:`composed_spec` (for tools that read the graph: check_graph, tests)."""
+    args = list(spec.arguments)
+    return [spec_from_dict(d) for d in json.loads(args[args.index('--specs-json') + 1])]
+
+
+# ---------------------------------------------------------------------------------- the process
+def _factory(spec: NodeSpec) -> Callable:
+    key = (spec.package, spec.executable)
+    if key == ('wmm_sim', 'sim'):
+        from wmm_sim.nodes.sim_node import SimNode
+        return SimNode
+    if key == ('wmm_control', 'manipulator_controller'):
+        from wmm_control.nodes.manipulator_controller import ManipulatorControllerNode
+        return ManipulatorControllerNode
+    if key == ('wmm_control', 'platform_controller'):
+        from wmm_control.nodes.platform_controller import PlatformControllerNode
+        return PlatformControllerNode
+    if key == ('wmm_sim', 'recorder'):
+        from wmm_sim.nodes.recorder import Recorder
+        return Recorder
+    raise ComposeError(f'{key} is not composable')
+
+
+class ComposedGraph:
+    """The nodes of ``specs`` in this process (rclpy initialised by the caller) and the one loop.
+
+    ``run()`` returns the sim's exit code. ``loop``: 'wait' (default: one wait set over the step's
+    subscriptions, see the module docstring), 'single' / 'events' (that rclpy executor spins every node:
+    for the benchmark's comparison)."""
+
+    def __init__(self, specs: Sequence[NodeSpec], loop: str = 'wait', context=None):
+        check_composable(specs)
+        self.loop = loop
+        self.nodes: Dict[str, object] = {}
+        self.sim = None
+        self.recorder = None
+        self.controllers: List[object] = []
+        self._context = context
+        try:
+            for s in specs:
+                cls = _factory(s)
+                kwargs = dict(cli_args=s.ros_arguments())
+                if context is not None:
+                    kwargs['context'] = context
+                node = cls(**kwargs)
+                self.nodes[s.name] = node
+                if s.executable == 'sim':
+                    self.sim = node
+                elif s.executable == 'recorder':
+                    self.recorder = node
+                else:
+                    self.controllers.append(node)
+        except BaseException:
+            self.destroy()
+            raise
+        if self.sim is None:
+            self.destroy()
+            raise ComposeError('a composed graph needs the sim node')
+        self.executor = self._make_executor('events' if loop == 'events' else 'single')
+        for n in self.nodes.values():
+            self.executor.add_node(n)
+        self._wait = None
+        self.spins = 0
+
+    def _make_executor(self, name: str):
+        kw = {'context': self._context} if self._context is not None else {}
+        if name == 'events':
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(**kw)
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(**kw)
+
+    def step_subscriptions(self) -> list:
+        """The subscriptions a lockstep step goes through: the sim's per-step ones and every controller
+        subscription except its TimeSource's /clock (best effort, depth 1: the executor's turn)."""
+        subs = list(self.sim._step_subs)
+        for c in self.controllers:
+            ts = getattr(getattr(c, '_time_source', None), '_clock_sub', None)
+            subs += [s for s in c.subscriptions if s is not ts]
+        return subs
+
+    def _run_timers(self) -> int:
+        """Call every ready timer of every node here (what the executor's turn would do for them, without
+        rebuilding a wait set over every entity: the timers are the supervisors and the recorder's
+        discovery/flush, a few per second)."""
+        n = 0
+        for node in self.nodes.values():
+            for tmr in list(node.timers):
+                try:
+                    with tmr.handle:
+                        if not tmr.handle.is_timer_ready():
+                            continue
+                        tmr.handle.call_timer()
+                except Exception:  # noqa: BLE001 - destroyed (InvalidHandle) or cancelled meanwhile
+                    continue
+                tmr.callback()
+                n += 1
+        return n
+
+    def _turn(self) -> None:
+        """Between steps, every SPIN_EVERY_S: the ready timers, then one executor turn (services, /clock,
+        the recorder's newly discovered topics), which rebuilds its wait set once."""
+        self._run_timers()
+        self.spins += 1
+        if self.spins % SERVICE_EVERY == 0:
+            self.executor.spin_once(timeout_sec=0.0)
+
+    def run(self, should_stop: Callable[[], bool] = lambda: False) -> int:
+        import rclpy
+        from wmm_control.nodes.common import shutdown_in_progress
+        from wmm_control.nodes.direct_wait import DirectWait
+        sim = self.sim
+        done = sim.done_future
+        ok = (lambda: self._context.ok()) if self._context is not None else rclpy.ok
+        rec = self.recorder
+        last_spin = 0.0
+        while ok() and not done.done() and not should_stop():
+            try:
+                if self.loop == 'wait' and sim.stepping:
+                    if self._wait is None:
+                        self._wait = DirectWait(sim, self.step_subscriptions())
+                    self._wait.wait(0.01)
+                    if rec is not None:
+                        rec.drain()
+                    now = time.monotonic()
+                    if now - last_spin >= SPIN_EVERY_S:
+                        last_spin = now
+                        self._turn()
+                    continue
+                if rec is not None and rec.drain():
+                    self.executor.spin_once(timeout_sec=0.0)
+                    continue
+                self.executor.spin_once(timeout_sec=0.01 if self.loop == 'events' else 0.05)
+            except RuntimeError:
+                if not shutdown_in_progress():
+                    raise
+        if done.done():
+            if rec is not None:
+                rec.drain()
+            sim.flush()
+            return sim.exit_code
+        return sim.interrupted()
+
+    def destroy(self) -> None:
+        if self.recorder is not None:
+            try:
+                self.recorder.drain()
+            except Exception:  # noqa: BLE001 - context gone
+                pass
+            self.recorder.close()
+        for n in list(self.nodes.values()):
+            try:
+                n.destroy_node()
+            except Exception:  # noqa: BLE001 - already torn down by the shutdown
+                pass
+        self.nodes.clear()
+
+
+def parse_argv(argv: Sequence[str]) -> Tuple[List[NodeSpec], str]:
+    from rclpy.utilities import remove_ros_args
+    p = argparse.ArgumentParser(prog=EXECUTABLE, description='the lockstep sim graph composed in one process')
+    p.add_argument('--specs-json', required=True, help='JSON list of NodeSpec fields (wmm_sim.composed)')
+    p.add_argument('--loop', choices=LOOPS, default='wait', help='how the nodes are stepped (default wait)')
+    a = p.parse_args(remove_ros_args(list(argv))[1:])
+    try:
+        specs = [spec_from_dict(d) for d in json.loads(a.specs_json)]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ComposeError(f'--specs-json: {exc}') from None
+    return specs, a.loop
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from wmm_control.nodes.common import ConfigError as ControllerConfigError
+    from wmm_sim.nodes.sim_node import ConfigError as SimConfigError
+    argv = list(sys.argv if argv is None else argv)
+    try:
+        specs, loop = parse_argv(argv)
+        check_composable(specs)
+    except ComposeError as exc:
+        print(f'{EXECUTABLE}: {exc}', file=sys.stderr, flush=True)
+        return 2
+    rclpy.init(args=argv)
+    graph = None
+    code = 0
+    try:
+        graph = ComposedGraph(specs, loop=loop)
+        graph.run()
+        code = graph.sim.exit_code if graph.sim.done_future.done() else graph.sim.interrupted()
+    except (SimConfigError, ControllerConfigError, ComposeError) as exc:
+        print(f'{EXECUTABLE}: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = graph.sim.interrupted() if graph is not None and graph.sim is not None else 130
+    finally:
+        if graph is not None:
+            if graph.recorder is not None:
+                print(graph.recorder.report_text(), flush=True)
+            graph.destroy()
+        rclpy.try_shutdown()
+    return code
+
+
+__all__ = ['ComposedGraph', 'composed_spec', 'deploy', 'member_specs', 'check_composable', 'ComposeError', 'main']
+
+if __name__ == '__main__':
+    sys.exit(main())
