@@ -4,11 +4,14 @@ each other in a circle: tests/test_bench_imports.py keeps it so).
 - :func:`cpu_seconds`: CPU time of a process from /proc (utime + stime).
 - :func:`use_test_support`: the benches drive nodes with the tests' probes (lockstep probe, graph
   waits), which live in the repository's ``test_support/`` folder, not in an installed package.
+- :func:`composed_weld`: one composed lockstep weld (wmm_sim.composed) in this process, optionally
+  with the accounting of a step (bench_composed.py, bench_composed_stalls.py).
 """
 from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 
 CLK = os.sysconf('SC_CLK_TCK')
@@ -27,3 +30,111 @@ def use_test_support() -> None:
     """Make ``wmm_test_support`` importable (idempotent)."""
     if str(TEST_SUPPORT) not in sys.path:
         sys.path.insert(0, str(TEST_SUPPORT))
+
+
+# ---------------------------------------------------------------------------------- composed graph
+class _Acc:
+    """Cumulative wall time of wrapped calls, per part (re-entrant parts are subtracted by the caller)."""
+
+    def __init__(self):
+        self.t = {}
+        self.n = {}
+
+    def wrap(self, key, fn):
+        t, n, pc = self.t, self.n, time.perf_counter
+        t.setdefault(key, 0.0)
+        n.setdefault(key, 0)
+
+        def w(*a, **kw):
+            t0 = pc()
+            try:
+                return fn(*a, **kw)
+            finally:
+                t[key] += pc() - t0
+                n[key] += 1
+        return w
+
+
+def _instrument(graph, acc: _Acc) -> None:
+    sim = graph.sim
+    core = sim.core
+    core.plant.step_for = acc.wrap('plant', core.plant.step_for)
+    core.sensors.sample = acc.wrap('sensors', core.sensors.sample)
+    core.sample = acc.wrap('sim_core_sample', core.sample)
+    core.apply = acc.wrap('sim_core_apply', core.apply)
+    for c in graph.controllers:
+        c.controller.step = acc.wrap('controller_maths', c.controller.step)
+        if hasattr(c, 'estimator'):
+            est = c.estimator
+            est.update = acc.wrap('controller_maths', est.update)
+    for n in graph.nodes.values():
+        for pub in n.publishers:
+            pub.publish = acc.wrap('publish', pub.publish)
+    for s in graph.step_subscriptions():
+        s.callback = acc.wrap('callbacks', s.callback)
+    graph._turn = acc.wrap('executor_turns', graph._turn)
+
+
+def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool = False, loop: str = 'wait',
+                  account: bool = False, seam: str = 'straight_arc_1m', series: bool = False,
+                  stall_warn_s: float = 2.0, deadline_s: float = 600.0) -> dict:
+    """One composed lockstep weld in this process; the sim's run statistics (+ accounting). A weld not
+    done after ``deadline_s`` (wall) is ended and reported ``hung``."""
+    import rclpy
+    from dataclasses import replace
+    from wmm_sim.composed import ComposedGraph
+    from wmm_sim.graph import SimOptions, sim_graph
+    tag = f'{seam}-{rate_hz:g}-{time.monotonic_ns()}'
+    opts = SimOptions(seam=seam, duration_s=duration_s, control_rate_hz=rate_hz,
+                      stats_path=str(tmp / f'stats-{tag}.json'),
+                      series_path=str(tmp / f'series-{tag}.npz') if series else '',
+                      bag_dir=str(tmp / f'bag-{tag}') if recorder else None)
+    specs = sim_graph(opts)
+    specs[0] = replace(specs[0], parameters=dict(specs[0].parameters, stall_warn_s=stall_warn_s))
+    rclpy.init()
+    graph = None
+    try:
+        graph = ComposedGraph(specs, loop=loop)
+        acc = None
+        if account:
+            acc = _Acc()
+            _instrument(graph, acc)
+        wall0 = time.perf_counter()
+        deadline = time.monotonic() + deadline_s
+        code = graph.run(should_stop=lambda: time.monotonic() > deadline)
+        st = graph.sim.stats()
+        st['exit_code'] = code
+        st['hung'] = not graph.sim.done_future.done()      # the watchdog ended it, not the weld
+        st['process_wall_s'] = time.perf_counter() - wall0
+        if acc is not None:
+            st['accounting'] = _accounting(st, acc)
+        return st
+    finally:
+        if graph is not None:
+            graph.destroy()
+        rclpy.try_shutdown()
+
+
+def _accounting(st: dict, acc: _Acc) -> dict:
+    steps = max(1, st['steps'])
+    us = lambda k: 1e6 * acc.t.get(k, 0.0) / steps  # noqa: E731
+    wall = 1e6 * st['wall_time_s'] / steps
+    plant, sensors = us('plant'), us('sensors')
+    core_other = us('sim_core_sample') + us('sim_core_apply') - plant - sensors
+    maths = us('controller_maths')
+    publish = us('publish')
+    callbacks = us('callbacks')
+    turns = us('executor_turns')
+    # callbacks contain: sim advance (apply + sample + publishes), the controllers' maths + publishes
+    glue = callbacks - (us('sim_core_sample') + us('sim_core_apply') + maths) - publish
+    wait_take = wall - callbacks - turns
+    return {'wall_per_step': wall, 'plant': plant, 'sensors': sensors, 'sim_core_other': core_other,
+            'controller_maths': maths, 'node_glue': glue, 'messaging_publish': publish,
+            'messaging_wait_take': wait_take, 'messaging': publish + wait_take, 'executor_turns': turns,
+            'publish_calls_per_step': acc.n.get('publish', 0) / steps,
+            'callbacks_per_step': acc.n.get('callbacks', 0) / steps,
+            'note': 'us per step; the instrumented run is slower than the plain one by the wrappers '
+                    '(~1 us per wrapped call); messaging_wait_take = wall - callbacks - executor turns '
+                    '(the wait set, takes and deserialisation, DirectWait\'s loop)'}
+
+

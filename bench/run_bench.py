@@ -25,6 +25,7 @@ BENCHMARKS = [
     ('controllers', 'bench_controllers.py', []),
     ('sim_core', 'bench_sim_core.py', []),
     ('graph', 'bench_graph.py', []),
+    ('composed', 'bench_composed.py', []),
     ('decoder', 'bench_decoder.py', []),
     ('recorder', 'bench_recorder.py', []),
 ]
@@ -122,6 +123,15 @@ def flatten_top_level(results: dict) -> dict:
         'decoder_frames_per_s': ('decoder', 'decoder_frames_per_s'),
         'driver_latency_ms': ('decoder', 'driver_latency_ms'),
         'driver_stages_ms': ('decoder', 'driver_stages_ms'),
+        # composed lockstep (issue 15): the three-process floor of the same run, the composed floor, the
+        # composed graph (each at 100 Hz) and where a composed step's time goes
+        'dds_floor_rtf': ('composed', 'dds_floor_rtf'),
+        'composed_floor_rtf': ('composed', 'composed_floor_rtf'),
+        'composed_lockstep_rtf': ('composed', 'composed_lockstep_rtf'),
+        'composed_floor': ('composed', 'composed_floor'),
+        'composed_lockstep': ('composed', 'composed_lockstep'),
+        'composed_with_recorder': ('composed', 'composed_with_recorder'),
+        'composed_step_accounting_us': ('composed', 'step_accounting_us'),
     }
     for key, (bench, field) in lift.items():
         if bench in b and field in b[bench]:
@@ -182,6 +192,15 @@ TARGETS = [
      lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)', _lockstep_why),
     ('lockstep graph at 500 Hz [x real time]', lambda r: r['lockstep_rtf']['500']['median'], '(info)',
      None, None, ''),
+    ('composed floor of a lockstep step (3 nodes, 1 process, own wait set), 100 Hz [x real time]',
+     lambda r: r['composed_floor_rtf'], '(info)', None, None, ''),
+    ('composed lockstep graph at 100 Hz, no recorder [x real time]', lambda r: r['composed_lockstep_rtf'],
+     '>= 25', lambda v: v >= 25, lambda v: f'{25 / v:.2f}x short ({10 / v:.2f} ms per step, budget 0.4 ms)',
+     lambda r: _composed_why(r)),
+    ('composed lockstep graph at 500 Hz [x real time]', lambda r: r['composed_lockstep']['500']['median'],
+     '(info)', None, None, ''),
+    ('make sim default (composed + recorder, 100 Hz) [x real time]', lambda r: r['composed_with_recorder']['100'],
+     '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short', lambda r: _composed_why(r, True)),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,
      lambda v: f'{v - 2:.2f} ms over', 'timer-triggered controllers wait up to one period (2 ms) for their '
      'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '
@@ -199,6 +218,17 @@ TARGETS = [
     ('driver latency, board sample -> ROS topic, p99 [ms]', lambda r: r['driver_latency_ms']['p99'], '< 2',
      lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over', lambda r: _driver_latency_why(r)),
 ]
+
+
+def _composed_why(r: dict, recorder: bool = False) -> str:
+    """Where a composed step's time goes, measured in the same run (bench_composed step accounting)."""
+    acc = r['raw']['composed']['step_accounting_with_recorder_us' if recorder else 'step_accounting_us']
+    parts = ('plant', 'sensors', 'sim_core_other', 'controller_maths', 'node_glue', 'messaging_publish',
+             'messaging_wait_take', 'executor_turns')
+    return (f"composed floor of the same run {r['composed_floor_rtf']:.3g}x; a step (instrumented run) takes "
+            f"{acc['wall_per_step']:.0f} us: " + ', '.join(f'{k} {acc[k]:.0f}' for k in parts if k in acc)
+            + ' us (node glue = callbacks minus the maths and publishes they call; messaging = publish + '
+            'wait set, take, deserialisation)')
 
 
 def _driver_latency_why(r: dict) -> str:

@@ -1,10 +1,13 @@
 """``make sim``: weld a seam in simulation with the whole ROS graph and report against the paper.
 
     make sim ARGS='--duration 60 --seam straight_arc_1m --profile production --ic table2 --rate 100
-                   --sensors quantised --disturbance none [--realtime] [--hil] [--out runs] [--sweep]'
+                   --sensors quantised --disturbance none [--realtime] [--hil] [--processes] [--out runs]
+                   [--sweep]'
 
-It starts every node of :func:`wmm_sim.graph.sim_graph` as its own process (sim, both controllers,
-recorder; ``--hil``: the four drivers against the emulated boards) on a private ROS_DOMAIN_ID, shows
+It starts the nodes of :func:`wmm_sim.graph.sim_graph` (sim, both controllers, recorder; ``--hil``: the
+four drivers against the emulated boards) on a private ROS_DOMAIN_ID: in lockstep composed in ONE process
+(``wmm_sim.composed``, each still a node of its own; ``--processes``: each node its own process), in real
+time and with ``--hil`` each node its own process. It shows
 progress (sim time, real-time factor, e1..e3), shuts everything down (SIGINT, wait, kill) and writes
 ``<out>/<timestamp>/`` (and the symlink ``<out>/latest``):
 
