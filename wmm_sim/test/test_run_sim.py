@@ -88,10 +88,12 @@ def _children(pid: int):
     return out
 
 
-def _start_long_run(tmp_path):
+def _start_long_run(tmp_path, processes: bool = True):
     import time
     env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60', PYTHONUNBUFFERED='1')
-    proc = subprocess.Popen([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', '600', '--out', str(tmp_path)],
+    extra = ['--processes'] if processes else []      # default of make sim: composed in one process
+    proc = subprocess.Popen([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', '600', '--out', str(tmp_path),
+                             *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     lines = []
     deadline = time.monotonic() + 120
@@ -107,11 +109,13 @@ def _start_long_run(tmp_path):
 
 
 @pytest.mark.graph
-def test_interrupt_shuts_the_graph_down(tmp_path):
+@pytest.mark.parametrize('processes', [True, False], ids=['processes', 'composed'])
+def test_interrupt_shuts_the_graph_down(tmp_path, processes):
     import signal
-    proc, _ = _start_long_run(tmp_path)
+    proc, _ = _start_long_run(tmp_path, processes)
     kids = [pid for pid, _ in _children(proc.pid)]
-    assert len(kids) >= 4, kids                  # sim, both controllers, recorder
+    # sim, both controllers, recorder: one process each, or the one composed process
+    assert (len(kids) >= 4) if processes else (len(kids) == 1), kids
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130, out
