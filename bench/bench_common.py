@@ -100,12 +100,19 @@ def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool =
             acc = _Acc()
             _instrument(graph, acc)
         wall0 = time.perf_counter()
+        cpu0 = time.process_time()
         deadline = time.monotonic() + deadline_s
         code = graph.run(should_stop=lambda: time.monotonic() > deadline)
         st = graph.sim.stats()
         st['exit_code'] = code
         st['hung'] = not graph.sim.done_future.done()      # the watchdog ended it, not the weld
         st['process_wall_s'] = time.perf_counter() - wall0
+        # CPU of this process (every thread: DDS's too) per step, start-up included: what a step costs
+        # whatever else loads the machine; 1 / (cpu per step * rate) is the RTF on a free core
+        cpu_s = time.process_time() - cpu0
+        steps = max(1, st['steps'])
+        st['cpu_ms_per_step'] = 1e3 * cpu_s / steps
+        st['cpu_bound_rtf'] = steps / cpu_s / rate_hz if cpu_s > 0 else None
         if acc is not None:
             st['accounting'] = _accounting(st, acc)
         return st

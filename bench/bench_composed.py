@@ -135,6 +135,26 @@ def composed_floor(loop: str, steps: int, warmup: int = 50) -> dict:
         rclpy.try_shutdown()
 
 
+def process_weld(tmp: Path, duration_s: float, rate_hz: float, composed: bool, recorder_apart: bool = False,
+                 timeout_s: float = 600.0) -> dict:
+    """One lockstep weld with the recorder, started as make sim starts it (wmm_sim.composed.deploy):
+    composed with the recorder inside or as a process of its own, or one process per node."""
+    from wmm_sim.composed import deploy
+    from wmm_sim.graph import SimOptions, sim_graph
+    from wmm_sim.process_graph import RosGraph
+    tag = f'p-{time.monotonic_ns()}'
+    opts = SimOptions(duration_s=duration_s, control_rate_hz=rate_hz, stats_path=str(tmp / f'stats-{tag}.json'),
+                      bag_dir=str(tmp / f'bag-{tag}'))
+    launch = deploy(sim_graph(opts), composed, recorder_apart=recorder_apart)
+    with RosGraph(tmp / f'logs-{tag}') as graph:
+        procs = [graph.start(s.package, s.executable, name=s.name, params=s.parameters, params_files=s.params_files,
+                             remaps=s.remaps, extra_args=s.arguments, label=s.name or s.executable) for s in launch]
+        procs[0].popen.wait(timeout=timeout_s)
+        if procs[0].popen.returncode != 0:
+            raise RuntimeError(f'the weld exited with {procs[0].popen.returncode}\n' + graph.report(20))
+    return json.loads((tmp / f'stats-{tag}.json').read_text())
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out', required=True, help='JSON output path')
@@ -149,7 +169,7 @@ def main(argv=None) -> int:
     ls = 4.0 if a.quick else a.duration
     reps = 1 if a.quick else 2
     floor_steps = 500 if a.quick else a.floor_steps
-    out = {'composed_floor': {}, 'composed_lockstep': {}}
+    out = {'composed_floor': {}, 'composed_lockstep': {}, 'load_average_at_start': os.getloadavg()}
     if not a.skip_dds_floor:
         from bench_dds_floor import measure
         f = measure('contract', floor_steps, 'events', 'reliable')
@@ -167,16 +187,29 @@ def main(argv=None) -> int:
         for rate, dur in (('100', ls), ('500', ls / 4)):
             runs = [composed_weld(tmp, dur, float(rate)) for _ in range(reps)]
             rtfs = [r['real_time_factor'] for r in runs]
+            cpu_rtf = [r['cpu_bound_rtf'] for r in runs]
             out['composed_lockstep'][rate] = {'median': statistics.median(rtfs), 'runs': rtfs, 'sim_time_s': dur,
+                                              'cpu_ms_per_step': statistics.median(r['cpu_ms_per_step'] for r in runs),
+                                              'cpu_bound_rtf': statistics.median(cpu_rtf),
                                               'stalls': sum(r['stalls'] for r in runs),
                                               'round_trip_ms': runs[-1]['lockstep_round_trip']}
-            print(f'composed graph {rate:>4} Hz, no recorder: RTF {statistics.median(rtfs):6.2f} {rtfs}', flush=True)
+            print(f'composed graph {rate:>4} Hz, no recorder: RTF {statistics.median(rtfs):6.2f} {rtfs}; CPU '
+                  f'{out["composed_lockstep"][rate]["cpu_ms_per_step"]:.3f} ms per step = '
+                  f'{statistics.median(cpu_rtf):.1f}x on a free core', flush=True)
         out['composed_lockstep_rtf'] = out['composed_lockstep']['100']['median']
         rd = 4.0 if a.quick else a.recorder_duration
         r = composed_weld(tmp, rd, 100.0, recorder=True)
-        out['composed_with_recorder'] = {'100': r['real_time_factor'], 'sim_time_s': rd, 'stalls': r['stalls']}
-        print(f'composed graph  100 Hz + recorder ({rd:g} s, make sim default): RTF {r["real_time_factor"]:6.2f}',
-              flush=True)
+        out['composed_with_recorder'] = {'100': r['real_time_factor'], 'sim_time_s': rd, 'stalls': r['stalls'],
+                                         'cpu_ms_per_step': r['cpu_ms_per_step'], 'cpu_bound_rtf': r['cpu_bound_rtf']}
+        print(f'composed graph  100 Hz + recorder ({rd:g} s, make sim default): RTF {r["real_time_factor"]:6.2f}; CPU '
+              f'{r["cpu_ms_per_step"]:.3f} ms per step = {r["cpu_bound_rtf"]:.1f}x on a free core', flush=True)
+        # where the recorder pays: inside the composed process (make sim's default) or beside it
+        out['recorder_placement_rtf'] = {}
+        for key, composed, apart in (('composed_recorder_inside', True, False),
+                                     ('composed_recorder_process', True, True), ('processes', False, False)):
+            st = process_weld(tmp, ls, 100.0, composed, apart)
+            out['recorder_placement_rtf'][key] = st['real_time_factor']
+            print(f'100 Hz + recorder, {key:26s}: RTF {st["real_time_factor"]:6.2f}', flush=True)
         acc = composed_weld(tmp, ls, 100.0, account=True)['accounting']
         out['step_accounting_us'] = acc
         print('accounting of a 100 Hz composed step [us]: ' + ', '.join(
@@ -189,8 +222,10 @@ def main(argv=None) -> int:
                     '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
                     'directly). composed_lockstep: wmm_sim.composed (loop wait), sim + 2 controllers; '
                     'composed_with_recorder: + the recorder in the process (make sim default).')
+    out['load_average_at_end'] = os.getloadavg()
     Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
-    print(f'bench_composed: {a.out}')
+    print(f'bench_composed: {a.out} (load average {out["load_average_at_start"][0]:.1f} at the start, '
+          f'{out["load_average_at_end"][0]:.1f} at the end, {os.cpu_count()} cores)')
     return 0
 
 

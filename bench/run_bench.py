@@ -94,10 +94,17 @@ def main(argv=None) -> int:
             data['bench_wall_s'] = round(time.monotonic() - t0, 1)
             results['benchmarks'][key] = data
 
+    out_dir = Path(args.out_dir)
+    if args.only and (out_dir / 'results.json').is_file():
+        # a partial run (--only): the other benchmarks keep their figures of the previous full run
+        previous = json.loads((out_dir / 'results.json').read_text())
+        kept = {k: v for k, v in (previous.get('raw') or {}).items() if k not in results['benchmarks']}
+        results['benchmarks'] = {**kept, **results['benchmarks']}
+        results['machine']['partial_run'] = {'measured': sorted(args.only), 'kept_from': (
+            previous.get('machine') or {}).get('date_utc')}
     results['machine']['bench_wall_s'] = round(time.monotonic() - t_start, 1)
     results['machine']['quick'] = bool(args.quick)
     merged = flatten_top_level(results)
-    out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'results.json').write_text(json.dumps(merged, indent=2, sort_keys=False) + '\n')
     table = render_markdown(merged)
@@ -197,6 +204,8 @@ TARGETS = [
     ('composed lockstep graph at 100 Hz, no recorder [x real time]', lambda r: r['composed_lockstep_rtf'],
      '>= 25', lambda v: v >= 25, lambda v: f'{25 / v:.2f}x short ({10 / v:.2f} ms per step, budget 0.4 ms)',
      lambda r: _composed_why(r)),
+    ('composed lockstep graph at 100 Hz, CPU per step -> x real time on a free core',
+     lambda r: r['composed_lockstep']['100']['cpu_bound_rtf'], '(info)', None, None, ''),
     ('composed lockstep graph at 500 Hz [x real time]', lambda r: r['composed_lockstep']['500']['median'],
      '(info)', None, None, ''),
     ('make sim default (composed + recorder, 100 Hz) [x real time]', lambda r: r['composed_with_recorder']['100'],
@@ -271,7 +280,9 @@ def render_markdown(r: dict) -> str:
     lines = [f"# Benchmarks ({m['date_utc']})", '',
              f"Machine: {m.get('cpu_model', m['machine'])}, {m['cpus']} cores; Python {m['python']}; "
              f"ROS 2 {m['ros_distro']} (rclpy {m['rclpy']}, {m['rmw']}). Figures compare only within this run. "
-             f"Whole bench: {m.get('bench_wall_s', '?')} s wall.{quick}", '',
+             f"Whole bench: {m.get('bench_wall_s', '?')} s wall.{quick}"
+             + (f" Partial run: {', '.join(m['partial_run']['measured'])} measured now, the rest kept from the "
+                f"run of {m['partial_run']['kept_from']}." if m.get('partial_run') else ''), '',
              '| figure | measured | target | met | shortfall | why |', '|---|---|---|---|---|---|']
     for label, get, target, ok, short, why in TARGETS:
         try:

@@ -91,10 +91,15 @@ def composed_spec(specs: Sequence[NodeSpec], loop: str = 'wait') -> NodeSpec:
     return NodeSpec(PACKAGE, EXECUTABLE, '', arguments=args, required=True)
 
 
-def deploy(specs: Sequence[NodeSpec], composed: bool, loop: str = 'wait') -> List[NodeSpec]:
+def deploy(specs: Sequence[NodeSpec], composed: bool, loop: str = 'wait',
+           recorder_apart: bool = False) -> List[NodeSpec]:
     """What to start for the graph ``specs``: with ``composed`` (lockstep only) the one composed
-    process, else one process per node (the specs themselves). ``run_sim`` and ``sim.launch.py``."""
-    return [composed_spec(specs, loop)] if composed else list(specs)
+    process (``recorder_apart``: the recorder as a process of its own beside it), else one process per
+    node (the specs themselves). ``run_sim`` and ``sim.launch.py``."""
+    if not composed:
+        return list(specs)
+    inside = [s for s in specs if not (recorder_apart and s.executable == 'recorder')]
+    return [composed_spec(inside, loop)] + [s for s in specs if s not in inside]
 
 
 def member_specs(spec: NodeSpec) -> List[NodeSpec]:
