@@ -107,9 +107,12 @@ def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool =
         st['exit_code'] = code
         st['hung'] = not graph.sim.done_future.done()      # the watchdog ended it, not the weld
         st['process_wall_s'] = time.perf_counter() - wall0
-        # CPU of this process (every thread: DDS's too) per step, start-up included: what a step costs
+        # CPU of this process (every thread: DDS's too) per step from t_0 to the end: what a step costs
         # whatever else loads the machine; 1 / (cpu per step * rate) is the RTF on a free core
-        cpu_s = time.process_time() - cpu0
+        if graph.cpu_at_start is not None and graph.cpu_at_end is not None:
+            cpu_s = graph.cpu_at_end - graph.cpu_at_start        # t_0 .. the last step: the weld only
+        else:
+            cpu_s = time.process_time() - cpu0
         steps = max(1, st['steps'])
         st['cpu_ms_per_step'] = 1e3 * cpu_s / steps
         st['cpu_bound_rtf'] = steps / cpu_s / rate_hz if cpu_s > 0 else None

@@ -26,6 +26,7 @@ BENCHMARKS = [
     ('sim_core', 'bench_sim_core.py', []),
     ('graph', 'bench_graph.py', []),
     ('composed', 'bench_composed.py', []),
+    ('composed_stalls', 'bench_composed_stalls.py', []),
     ('decoder', 'bench_decoder.py', []),
     ('recorder', 'bench_recorder.py', []),
 ]
@@ -139,6 +140,7 @@ def flatten_top_level(results: dict) -> dict:
         'composed_lockstep': ('composed', 'composed_lockstep'),
         'composed_with_recorder': ('composed', 'composed_with_recorder'),
         'composed_step_accounting_us': ('composed', 'step_accounting_us'),
+        'composed_stalls': ('composed_stalls', 'summary'),
     }
     for key, (bench, field) in lift.items():
         if bench in b and field in b[bench]:
@@ -208,6 +210,10 @@ TARGETS = [
      lambda r: r['composed_lockstep']['100']['cpu_bound_rtf'], '(info)', None, None, ''),
     ('composed lockstep graph at 500 Hz [x real time]', lambda r: r['composed_lockstep']['500']['median'],
      '(info)', None, None, ''),
+    ('consecutive short composed welds with a stall, hang or re-send',
+     lambda r: r['composed_stalls']['stalled_welds'], '0', lambda v: v == 0,
+     lambda v: f'{v:g} of the welds', lambda r: f"{r['composed_stalls']['welds']} welds of "
+     f"{r['composed_stalls']['sim_s_each']:g} s; see raw.composed_stalls.welds"),
     ('make sim default (composed + recorder, 100 Hz) [x real time]', lambda r: r['composed_with_recorder']['100'],
      '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short', lambda r: _composed_why(r, True)),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,

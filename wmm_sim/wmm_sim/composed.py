@@ -166,6 +166,8 @@ class ComposedGraph:
             self.executor.add_node(n)
         self._wait = None
         self.spins = 0
+        self.cpu_at_start: Optional[float] = None   # process CPU time [s] at t_0 and at the end of the weld
+        self.cpu_at_end: Optional[float] = None
 
     def _make_executor(self, name: str):
         kw = {'context': self._context} if self._context is not None else {}
@@ -221,6 +223,10 @@ class ComposedGraph:
         last_spin = 0.0
         while ok() and not done.done() and not should_stop():
             try:
+                if self.cpu_at_start is None and sim.started:
+                    self.cpu_at_start = time.process_time()     # CPU of the weld itself (bench)
+                if self.cpu_at_end is None and sim.finished:
+                    self.cpu_at_end = time.process_time()
                 if self.loop == 'wait' and sim.stepping:
                     if self._wait is None:
                         self._wait = DirectWait(sim, self.step_subscriptions())
