@@ -243,7 +243,16 @@ def _composed_why(r: dict, recorder: bool = False) -> str:
     return (f"composed floor of the same run {r['composed_floor_rtf']:.3g}x; a step (instrumented run) takes "
             f"{acc['wall_per_step']:.0f} us: " + ', '.join(f'{k} {acc[k]:.0f}' for k in parts if k in acc)
             + ' us (node glue = callbacks minus the maths and publishes they call; messaging = publish + '
-            'wait set, take, deserialisation)')
+            'wait set, take, deserialisation)' + _load_note(r['raw']['composed']))
+
+
+def _load_note(raw: dict) -> str:
+    la0, la1 = raw.get('load_average_at_start'), raw.get('load_average_at_end')
+    if not la0 or not la1:
+        return ''
+    return (f'; 1-min load average {la0[0]:.1f} at the start, {la1[0]:.1f} at the end of this run on '
+            f"{os.cpu_count()} cores: the figures are depressed by other work on the machine (CPU per step "
+            'is the less load-dependent one)')
 
 
 def _driver_latency_why(r: dict) -> str:

@@ -40,11 +40,15 @@ def test_only_lockstep_composes(opts):
         C.composed_spec(G.sim_graph(opts))
 
 
-def test_an_unknown_node_is_refused():
+def test_an_unknown_node_is_refused_by_the_process_and_deployed_beside_it():
     from wmm_control.graph_spec import NodeSpec
-    specs = G.sim_graph(G.SimOptions()) + [NodeSpec('wmm_drivers', 'base_driver', 'base_driver')]
+    extra = NodeSpec('wmm_drivers', 'base_driver', 'base_driver')
+    graph = G.sim_graph(G.SimOptions())
     with pytest.raises(C.ComposeError, match='base_driver'):
-        C.composed_spec(specs)
+        C.composed_spec(graph + [extra])
+    assert C.deploy(graph + [extra], composed=True) == [C.composed_spec(graph), extra]
+    rec = G.sim_graph(G.SimOptions(bag_dir='/tmp/b'))
+    assert C.deploy(rec, composed=True, recorder_apart=True) == [C.composed_spec(rec[:-1]), rec[-1]]
 
 
 def test_composed_sim_refuses_bad_arguments():

@@ -94,11 +94,14 @@ def composed_spec(specs: Sequence[NodeSpec], loop: str = 'wait') -> NodeSpec:
 def deploy(specs: Sequence[NodeSpec], composed: bool, loop: str = 'wait',
            recorder_apart: bool = False) -> List[NodeSpec]:
     """What to start for the graph ``specs``: with ``composed`` (lockstep only) the one composed
-    process (``recorder_apart``: the recorder as a process of its own beside it), else one process per
-    node (the specs themselves). ``run_sim`` and ``sim.launch.py``."""
+    process (``recorder_apart``: the recorder as a process of its own beside it; a node it cannot hold:
+    a process of its own beside it too), else one process per node (the specs themselves). ``run_sim``
+    and ``sim.launch.py``."""
     if not composed:
         return list(specs)
-    inside = [s for s in specs if not (recorder_apart and s.executable == 'recorder')]
+    # a node the composed process does not know (a later addition to sim_graph) runs beside it
+    inside = [s for s in specs if (s.package, s.executable) in COMPOSABLE
+              and not (recorder_apart and s.executable == 'recorder')]
     return [composed_spec(inside, loop)] + [s for s in specs if s not in inside]
 
 
