@@ -25,6 +25,8 @@ BENCHMARKS = [
     ('controllers', 'bench_controllers.py', []),
     ('sim_core', 'bench_sim_core.py', []),
     ('graph', 'bench_graph.py', []),
+    ('composed', 'bench_composed.py', []),
+    ('composed_stalls', 'bench_composed_stalls.py', []),
     ('decoder', 'bench_decoder.py', []),
     ('recorder', 'bench_recorder.py', []),
 ]
@@ -93,10 +95,17 @@ def main(argv=None) -> int:
             data['bench_wall_s'] = round(time.monotonic() - t0, 1)
             results['benchmarks'][key] = data
 
+    out_dir = Path(args.out_dir)
+    if args.only and (out_dir / 'results.json').is_file():
+        # a partial run (--only): the other benchmarks keep their figures of the previous full run
+        previous = json.loads((out_dir / 'results.json').read_text())
+        kept = {k: v for k, v in (previous.get('raw') or {}).items() if k not in results['benchmarks']}
+        results['benchmarks'] = {**kept, **results['benchmarks']}
+        results['machine']['partial_run'] = {'measured': sorted(args.only), 'kept_from': (
+            previous.get('machine') or {}).get('date_utc')}
     results['machine']['bench_wall_s'] = round(time.monotonic() - t_start, 1)
     results['machine']['quick'] = bool(args.quick)
     merged = flatten_top_level(results)
-    out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / 'results.json').write_text(json.dumps(merged, indent=2, sort_keys=False) + '\n')
     table = render_markdown(merged)
@@ -122,6 +131,16 @@ def flatten_top_level(results: dict) -> dict:
         'decoder_frames_per_s': ('decoder', 'decoder_frames_per_s'),
         'driver_latency_ms': ('decoder', 'driver_latency_ms'),
         'driver_stages_ms': ('decoder', 'driver_stages_ms'),
+        # composed lockstep (issue 15): the three-process floor of the same run, the composed floor, the
+        # composed graph (each at 100 Hz) and where a composed step's time goes
+        'dds_floor_rtf': ('composed', 'dds_floor_rtf'),
+        'composed_floor_rtf': ('composed', 'composed_floor_rtf'),
+        'composed_lockstep_rtf': ('composed', 'composed_lockstep_rtf'),
+        'composed_floor': ('composed', 'composed_floor'),
+        'composed_lockstep': ('composed', 'composed_lockstep'),
+        'composed_with_recorder': ('composed', 'composed_with_recorder'),
+        'composed_step_accounting_us': ('composed', 'step_accounting_us'),
+        'composed_stalls': ('composed_stalls', 'summary'),
     }
     for key, (bench, field) in lift.items():
         if bench in b and field in b[bench]:
@@ -182,6 +201,21 @@ TARGETS = [
      lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)', _lockstep_why),
     ('lockstep graph at 500 Hz [x real time]', lambda r: r['lockstep_rtf']['500']['median'], '(info)',
      None, None, ''),
+    ('composed floor of a lockstep step (3 nodes, 1 process, own wait set), 100 Hz [x real time]',
+     lambda r: r['composed_floor_rtf'], '(info)', None, None, ''),
+    ('composed lockstep graph at 100 Hz, no recorder [x real time]', lambda r: r['composed_lockstep_rtf'],
+     '>= 25', lambda v: v >= 25, lambda v: f'{25 / v:.2f}x short ({10 / v:.2f} ms per step, budget 0.4 ms)',
+     lambda r: _composed_why(r)),
+    ('composed lockstep graph at 100 Hz, CPU per step -> x real time on a free core',
+     lambda r: r['composed_lockstep']['100']['cpu_bound_rtf'], '(info)', None, None, ''),
+    ('composed lockstep graph at 500 Hz [x real time]', lambda r: r['composed_lockstep']['500']['median'],
+     '(info)', None, None, ''),
+    ('consecutive short composed welds with a stall, hang or re-send',
+     lambda r: r['composed_stalls']['stalled_welds'], '0', lambda v: v == 0,
+     lambda v: f'{v:g} of the welds', lambda r: f"{r['composed_stalls']['welds']} welds of "
+     f"{r['composed_stalls']['sim_s_each']:g} s; see raw.composed_stalls.welds"),
+    ('make sim default (composed + recorder, 100 Hz) [x real time]', lambda r: r['composed_with_recorder']['100'],
+     '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short', lambda r: _composed_why(r, True)),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,
      lambda v: f'{v - 2:.2f} ms over', 'timer-triggered controllers wait up to one period (2 ms) for their '
      'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '
@@ -199,6 +233,26 @@ TARGETS = [
     ('driver latency, board sample -> ROS topic, p99 [ms]', lambda r: r['driver_latency_ms']['p99'], '< 2',
      lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over', lambda r: _driver_latency_why(r)),
 ]
+
+
+def _composed_why(r: dict, recorder: bool = False) -> str:
+    """Where a composed step's time goes, measured in the same run (bench_composed step accounting)."""
+    acc = r['raw']['composed']['step_accounting_with_recorder_us' if recorder else 'step_accounting_us']
+    parts = ('plant', 'sensors', 'sim_core_other', 'controller_maths', 'node_glue', 'messaging_publish',
+             'messaging_wait_take', 'executor_turns')
+    return (f"composed floor of the same run {r['composed_floor_rtf']:.3g}x; a step (instrumented run) takes "
+            f"{acc['wall_per_step']:.0f} us: " + ', '.join(f'{k} {acc[k]:.0f}' for k in parts if k in acc)
+            + ' us (node glue = callbacks minus the maths and publishes they call; messaging = publish + '
+            'wait set, take, deserialisation)' + _load_note(r['raw']['composed']))
+
+
+def _load_note(raw: dict) -> str:
+    la0, la1 = raw.get('load_average_at_start'), raw.get('load_average_at_end')
+    if not la0 or not la1:
+        return ''
+    return (f'; 1-min load average {la0[0]:.1f} at the start, {la1[0]:.1f} at the end of this run on '
+            f"{os.cpu_count()} cores: the figures are depressed by other work on the machine (CPU per step "
+            'is the less load-dependent one)')
 
 
 def _driver_latency_why(r: dict) -> str:
@@ -241,7 +295,9 @@ def render_markdown(r: dict) -> str:
     lines = [f"# Benchmarks ({m['date_utc']})", '',
              f"Machine: {m.get('cpu_model', m['machine'])}, {m['cpus']} cores; Python {m['python']}; "
              f"ROS 2 {m['ros_distro']} (rclpy {m['rclpy']}, {m['rmw']}). Figures compare only within this run. "
-             f"Whole bench: {m.get('bench_wall_s', '?')} s wall.{quick}", '',
+             f"Whole bench: {m.get('bench_wall_s', '?')} s wall.{quick}"
+             + (f" Partial run: {', '.join(m['partial_run']['measured'])} measured now, the rest kept from the "
+                f"run of {m['partial_run']['kept_from']}." if m.get('partial_run') else ''), '',
              '| figure | measured | target | met | shortfall | why |', '|---|---|---|---|---|---|']
     for label, get, target, ok, short, why in TARGETS:
         try:

@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'sim = wmm_sim.entry_points:sim',
+            'composed_sim = wmm_sim.entry_points:composed_sim',
             'board_emulators = wmm_sim.entry_points:board_emulators',
             'run_sim = wmm_sim.entry_points:run_sim',
             'recorder = wmm_sim.entry_points:recorder',

@@ -181,8 +181,9 @@ def load_launch_file(path):
 
 def spec_summary(spec) -> tuple:
     """What a launch_ros Node built from a wmm_control.graph_spec.NodeSpec must carry."""
-    return (spec.package, spec.executable, spec.name, spec.namespace or None,
-            [*spec.params_files, dict(spec.parameters)], list(spec.remaps.items()), list(spec.arguments))
+    params = [*spec.params_files, dict(spec.parameters)] if (spec.params_files or spec.parameters) else []
+    return (spec.package, spec.executable, spec.name or None, spec.namespace or None, params,
+            list(spec.remaps.items()), list(spec.arguments))
 
 
 def node_summary(node: Node) -> tuple:

@@ -66,13 +66,25 @@ def test_robot_and_controller_graphs_take_a_namespace():
 
 
 @pytest.mark.parametrize('launch, expected', [
-    ('wmm_sim/launch/sim.launch.py', lambda: G.sim_graph(G.SimOptions(namespace='r1'))),
+    ('wmm_sim/launch/sim.launch.py', lambda: G.sim_graph(G.SimOptions(namespace='r1'))),   # composed:=false
     ('wmm_drivers/launch/robot.launch.py', lambda: __import__('wmm_drivers.robot_graph', fromlist=['x']).robot_specs(namespace='r1', control_rate_hz=100.0)),
 ])
 def test_launch_files_take_namespace(launch, expected):
     from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(ROOT / launch)
-    assert_launch_file_starts(mod, (({'namespace': 'r1'}, expected()),))
+    args = {'namespace': 'r1'}
+    if 'composed' in {a[0] for a in mod.ARGUMENTS}:
+        args['composed'] = 'false'
+    assert_launch_file_starts(mod, ((args, expected()),))
+
+
+def test_a_composed_sim_process_keeps_each_node_in_the_namespace():
+    """make sim's default (lockstep, composed): every node of the one process carries the namespace."""
+    from wmm_sim.composed import deploy, spec_from_dict, spec_to_dict
+    specs = G.sim_graph(G.SimOptions(namespace='r1'))
+    assert [spec_from_dict(spec_to_dict(s)) for s in specs] == specs        # what the process gets
+    launch = deploy(specs, True)
+    assert len(launch) == 1 and '"namespace": "/r1"' in ' '.join(launch[0].arguments).replace('":"', '": "')
 
 
 def test_the_robot_config_applies_in_any_namespace():

@@ -3,6 +3,7 @@ wmm_control.deps.entry, so a missing dependency is one line naming it and its in
 from wmm_control.deps import entry
 
 sim = entry('wmm_sim.nodes.sim_node:main')
+composed_sim = entry('wmm_sim.composed:main', needs=('yaml', 'mcap', 'mcap_ros2'))
 board_emulators = entry('wmm_sim.nodes.board_emulators:main')
 run_sim = entry('wmm_sim.run_sim:main', needs=('yaml', 'mcap', 'mcap_ros2', 'matplotlib'))
 recorder = entry('wmm_sim.nodes.recorder:main', needs=('yaml', 'mcap', 'mcap_ros2'))

@@ -95,7 +95,7 @@ class RosGraph:
         """Start a :class:`~wmm_control.graph_spec.NodeSpec` (``overrides``: start()'s keywords)."""
         kw = dict(name=spec.name, params=spec.parameters, params_files=spec.params_files, remaps=spec.remaps,
                   extra_args=spec.arguments, namespace=spec.namespace,
-                  label=label or (spec.namespace.strip('/').replace('/', '.') + '.' if spec.namespace else '') + spec.name)
+                  label=label or (spec.namespace.strip('/').replace('/', '.') + '.' if spec.namespace else '') + (spec.name or spec.executable))
         kw.update(overrides)
         return self.start(spec.package, spec.executable, **kw)
 
