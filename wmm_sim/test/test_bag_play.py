@@ -216,7 +216,7 @@ def test_player_interrupted_stops_cleanly(ros_graph, ros_node, synth_bag):
     ros_node.wait_for_messages(T.TRACKING_ERROR, 1, graph=ros_graph)  # playing (40 msgs take ~8 s)
     proc.signal(signal.SIGINT)
     wait_until(lambda: not proc.alive(), 20, ros_node.spin, 'player to stop', on_timeout=ros_graph.report)
-    assert proc.popen.returncode == 130 and 'Traceback' not in proc.log(), proc.log()
+    assert proc.popen.returncode == 0 and 'Traceback' not in proc.log(), proc.log()
     assert 'interrupted after' in proc.log() and len(got) < N
 
 

@@ -367,7 +367,7 @@ def _start_sim_with(rig, k: int, executor):
 
 @pytest.mark.parametrize('executor', [None, 'events'], ids=['default_executor', 'events_executor'])
 @pytest.mark.fault_matrix(fault='the sim stopped with SIGINT mid-run (after a restart of the run)',
-                          checked=f'exit 130, no traceback; controllers keep running; {INV}')
+                          checked=f'exit 0 (clean shutdown), no traceback; controllers keep running; {INV}')
 def test_sim_sigint_mid_run(rig, executor):
     for d in rig.probe.by_stamp.values():
         d.clear()
@@ -375,5 +375,5 @@ def test_sim_sigint_mid_run(rig, executor):
     _live_sim_steps(rig, 20)
     code = sim.stop()
     rig.killed.append(sim)
-    assert code == 130, sim.log()[-2000:]
+    assert code == 0, sim.log()[-2000:]
     rig.check_invariants()

@@ -58,7 +58,7 @@ def reset(node, names: Sequence[str], timeout: float, executor) -> List[tuple]:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.utilities import remove_ros_args
     argv = list(sys.argv if argv is None else argv)
     opts = build_parser().parse_args(remove_ros_args(argv)[1:])
@@ -76,6 +76,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'{n}: {"ok" if ok else "FAILED"}: {message}', flush=True)
         return EXIT_OK if all(ok for _, ok, _ in results) else EXIT_FAILED
     except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    except (ExternalShutdownException, RuntimeError):
+        # SIGTERM: rclpy's handler shuts the context down under the waiting call (an RCLError)
+        if rclpy.ok():
+            raise
         return EXIT_INTERRUPTED
     finally:
         if node is not None:

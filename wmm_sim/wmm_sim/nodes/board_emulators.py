@@ -139,16 +139,23 @@ class BoardEmulatorsNode(Node):
 def main(args=None):
     from rclpy.executors import ExternalShutdownException
     rclpy.init(args=args)
-    node = BoardEmulatorsNode()
+    node = None
     try:
+        node = BoardEmulatorsNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # a signal while the node was being built: the context is gone under create_publisher (RCLError)
+        if rclpy.ok():
+            raise
     finally:
-        node.shutdown()
-        node.destroy_node()
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+    return 0
 
 
 if __name__ == '__main__':

@@ -283,10 +283,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except BagError as exc:
         print(f'player: error: {exc}', file=sys.stderr, flush=True)
         return EXIT_BAD_INPUT
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
+        # SIGTERM: rclpy's handler shuts the context down under publish() (an RCLError): that is the
+        # shutdown asked for; any other RuntimeError is a real error
+        if isinstance(exc, RuntimeError) and rclpy.ok():
+            raise
         if player is not None:
             print(f'player: interrupted after {sum(player.published.values())} message(s)', flush=True)
-        return 130
+        return 0      # a requested, clean shutdown: ros2 launch reports it as finished cleanly
     finally:
         if node is not None:
             # let reliable late messages drain to their readers before the publishers disappear

@@ -725,14 +725,15 @@ class SimNode(Node):
         self._diag_pub.publish(arr)
 
     def interrupted(self) -> int:
-        """Shut down before the end (SIGINT/SIGTERM): keep what was simulated; exit code 130."""
+        """Shut down before the end (SIGINT/SIGTERM): keep what was simulated; exit code 0 (a requested,
+        clean shutdown, which ``ros2 launch`` reports as finished cleanly; issue 16)."""
         if self.finished:
             return self.exit_code
         print(f'sim: interrupted at step {self.core.k}/{self.core.n_steps}', file=sys.stderr, flush=True)
         if self.started:
             self._t_end_wall = time.monotonic()
             self._write_outputs()
-        return 130
+        return 0
 
     def flush(self, timeout_s: float = 2.0) -> None:
         """Wait (bounded) until every subscriber acknowledged what was published (final diagnostic, bag)."""
@@ -798,7 +799,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'sim: {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = node.interrupted() if node is not None else 130
+        code = node.interrupted() if node is not None else 0
     finally:
         if node is not None:
             node.stop_boards()
