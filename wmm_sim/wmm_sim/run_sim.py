@@ -248,6 +248,10 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         out('run_sim: the sim graph is inconsistent: ' + '; '.join(problems))
         return EXIT_BROKEN
     out(f'run_sim: {a.scenario.name}, {opts.mode}, ROS_DOMAIN_ID {domain}, output {run_dir}')
+    from wmm_sim.attach import write_record
+    write_record(run_dir, domain)
+    out(f'run_sim: ROS tools can join this run: scripts/attach.sh --run {run_dir} COMMAND '
+        f'(e.g. scripts/attach.sh ros2 topic echo /wmm/tracking_error)')
     import rclpy
     rclpy.init()
     node = rclpy.create_node('wmm_run_sim')
