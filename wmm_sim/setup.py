@@ -32,6 +32,7 @@ setup(
             'player = wmm_sim.nodes.player:main',
             'plot_bag = wmm_sim.plot_bag:main',
             'replay_check = wmm_sim.replay_check:main',
+            'foxglove_view = wmm_sim.nodes.foxglove_view:main',
         ],
     },
 )

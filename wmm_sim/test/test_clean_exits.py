@@ -51,6 +51,7 @@ NODES = {
     ('wmm_sim', 'board_emulators'): ('board_emulators', lambda tmp: _ros(
         touch_path=str(tmp / 'touch'), arm_joints_path=str(tmp / 'arm_joints'),
         arm_motors_path=str(tmp / 'arm_motors'), base_path=str(tmp / 'base'))),
+    ('wmm_sim', 'foxglove_view'): ('wmm_foxglove_view', lambda tmp: _ros(port=0)),
     ('wmm_sim', 'recorder'): (T.RECORDER, lambda tmp: _ros(output=str(tmp / 'bag'))),
     # playing the committed bag slowly, in a loop: interrupted mid-play
     ('wmm_sim', 'player'): ('wmm_player', lambda tmp: [str(SAMPLE_BAG), '--rate', '0.2', '--loop',
@@ -62,7 +63,6 @@ TOOLS = {
     ('wmm_sim', 'run_sim'): '`make sim`; interrupted it shuts its graph down (test_run_sim.py)',
     ('wmm_sim', 'plot_bag'): '`make plot`, a batch job without ROS',
     ('wmm_sim', 'replay_check'): '`make replay`, a batch job',
-    ('wmm_sim', 'foxglove_view'): None,   # a node: listed in NODES when it exists (see test_foxglove_view)
 }
 
 
