@@ -11,7 +11,7 @@ test: setup
 	@bash scripts/run_tests.sh $(ARGS)
 
 sim: setup
-	@$(ENV) && scripts/localnet.sh python -m wmm_sim.run_sim $(ARGS)
+	@$(ENV) && scripts/sim.sh $(ARGS)
 
 bench: setup
 	@$(ENV) && scripts/localnet.sh python bench/run_bench.py $(ARGS)

@@ -13,7 +13,7 @@ PACKAGES = ('wmm_control', 'wmm_drivers', 'wmm_sim')
 PYTHON_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'serial': 'python3-serial',
                'matplotlib': 'python3-matplotlib', 'pytest': 'python3-pytest'}
 # no rosdep key on Ubuntu 24.04: installed, pinned, by make setup from requirements/python.txt
-PIP_ONLY = {'mcap', 'mcap_ros2'}
+PIP_ONLY = {'mcap', 'mcap_ros2', 'foxglove'}
 OWN = set(PACKAGES) | {'wmm_msgs'}
 
 

@@ -1,7 +1,8 @@
 """``make sim``: weld a seam in simulation with the whole ROS graph and report against the paper.
 
     make sim ARGS='--duration 60 --seam straight_arc_1m --profile production --ic table2 --rate 100
-                   --sensors quantised --disturbance none [--realtime] [--hil] [--out runs] [--sweep]'
+                   --sensors quantised --disturbance none [--realtime] [--hil] [--out runs] [--sweep]
+                   [--view [--view-port 8765]]'
 
 It starts every node of :func:`wmm_sim.graph.sim_graph` as its own process (sim, both controllers,
 recorder; ``--hil``: the four drivers against the emulated boards) on a private ROS_DOMAIN_ID, shows
@@ -66,7 +67,7 @@ def _sentence(message: str) -> str:
     m = message.strip()
     if m.startswith('unrecognized arguments:'):
         return (f'unknown option {m.split(":", 1)[1].strip()}; valid options: --duration, --seam, --profile, '
-                '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --out, --sweep')
+                '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --out, --sweep, --view, --view-port')
     if m.startswith('argument '):
         opt, _, why = m[len('argument '):].partition(': ')
         opt = opt.split('/')[-1]
@@ -92,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--hil', action='store_true', help='drivers against emulated boards on ptys (real time)')
     p.add_argument('--out', default='runs', metavar='DIR', help='output directory (default runs)')
     p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
+    p.add_argument('--view', action='store_true',
+                   help='serve the graph to Foxglove over WebSocket on 127.0.0.1 (foxglove_view)')
+    p.add_argument('--view-port', type=int, default=8765, metavar='PORT',
+                   help='port of --view on the host\'s 127.0.0.1 (default 8765)')
     return p
 
 
@@ -110,8 +115,10 @@ def parse_args(argv: Sequence[str]):
     if not (math.isfinite(a.rate) and CONTROL_RATE_RANGE[0] <= a.rate <= CONTROL_RATE_RANGE[1]):
         raise UsageError(f'--rate {a.rate:g} is not valid; valid values: Hz in '
                          f'[{CONTROL_RATE_RANGE[0]:g}, {CONTROL_RATE_RANGE[1]:g}]')
-    if a.sweep and (a.realtime or a.hil):
-        raise UsageError('--sweep runs in-process and cannot be combined with --realtime or --hil')
+    if a.sweep and (a.realtime or a.hil or a.view):
+        raise UsageError('--sweep runs in-process and cannot be combined with --realtime, --hil or --view')
+    if not 1 <= a.view_port <= 65535:
+        raise UsageError(f'--view-port {a.view_port} is not valid; valid values: 1..65535')
     try:
         a.scenario = scenario_of(a)
     except ValueError as exc:
@@ -224,6 +231,31 @@ class _Progress:
         return ' | '.join(parts)
 
 
+def start_view(a, graph, run_dir: Path, out=print):
+    """``--view``: the foxglove_view node on 127.0.0.1:PORT where this process runs, and, inside the
+    private network namespace of localnet.sh, the namespace half of the relay that brings the host's
+    127.0.0.1:PORT in (``scripts/sim.sh`` started the host half; ``wmm_sim.socket_relay``)."""
+    from wmm_sim.attach import update_record
+    from wmm_sim.socket_relay import unix_to_tcp
+    port = int(a.view_port)
+    proc = graph.start('wmm_sim', 'foxglove_view', params={'port': port}, label='foxglove_view')
+    url = f'ws://127.0.0.1:{port}'
+    layout = Path(__file__).resolve().parents[1] / 'foxglove' / 'wmm_layout.json'
+    if not layout.is_file():
+        layout = Path('wmm_sim/foxglove/wmm_layout.json')
+    view = {'port': port, 'url': url, 'pid': proc.pid}
+    if os.environ.get('WMM_IN_LOCALNET') == '1':
+        sock = os.environ.get('WMM_VIEW_SOCKET') or str(run_dir / 'view.sock')
+        unix_to_tcp(sock, port).start()
+        view['socket'] = sock
+        if not os.environ.get('WMM_VIEW_SOCKET'):
+            out(f'run_sim: the view is inside this run\'s network namespace; from the host: '
+                f'python -m wmm_sim.socket_relay tcp-to-unix --port {port} --socket {sock}')
+    update_record(run_dir, view=view)
+    out(f'run_sim: live view: open {url} in Foxglove (Open connection -> Foxglove WebSocket), '
+        f'layout {layout}')
+
+
 def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = None,
               stall_abort_s: float = 120.0) -> int:
     """Start the sim graph, wait for the weld to finish, report. Returns the exit code.
@@ -275,6 +307,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         except (FileNotFoundError, LookupError) as exc:    # not built / package not found
             out(f'run_sim: cannot start the graph: {exc}')
             return EXIT_BROKEN
+        if a.view:
+            start_view(a, graph, run_dir, out)
         sim_proc = procs[specs[0].name][1]
         started_at = None
         while True:
