@@ -26,7 +26,8 @@ Modes (parameter ``mode``):
 At the end of the weld (t_N = duration) it publishes a final diagnostic, writes the series
 (``series_path``, .npz with the ``wmm_sim.series`` signals) and the run statistics (``stats_path``,
 JSON: steps, wall time, real-time factor, stalls, command latencies) and exits with code 0
-(``exit_on_done: false`` keeps it up, idle). Exit code 2: a bad parameter; 1: the plant failed.
+(``exit_on_done: false`` keeps it up, idle). Exit code 2: a bad parameter; 1: the plant failed;
+0 also on SIGINT/SIGTERM before the end, after writing what was simulated (a clean shutdown).
 """
 from __future__ import annotations
 
