@@ -95,7 +95,7 @@ def _pins(path):
 def test_robot_pc_requirements_are_the_pip_only_packages_pinned_as_everywhere():
     robot = _pins(ROOT / 'requirements' / 'robot-pc.txt')
     every = _pins(ROOT / 'requirements' / 'python.txt')
-    assert set(robot) == {'mcap', 'mcap-ros2-support'}
+    assert set(robot) == {'mcap', 'mcap-ros2-support', 'foxglove-sdk'}
     for name, line in robot.items():
         assert every[name] == line
     # the same set the package.xml test exempts, and the command the README gives
@@ -103,6 +103,6 @@ def test_robot_pc_requirements_are_the_pip_only_packages_pinned_as_everywhere():
     spec = util.spec_from_file_location('tpd', ROOT / 'tests' / 'test_package_deps.py')
     tpd = util.module_from_spec(spec)
     spec.loader.exec_module(tpd)
-    assert tpd.PIP_ONLY == {'mcap', 'mcap_ros2'}
+    assert tpd.PIP_ONLY == {'mcap', 'mcap_ros2', 'foxglove'}
     assert {deps.KNOWN[m][1] for m in tpd.PIP_ONLY} == {deps.PIP_COMMAND}
     assert deps.PIP_COMMAND.split(' (')[0] in (ROOT / 'README.md').read_text()

@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/doc', glob('doc/*.md')),
+        ('share/' + package_name + '/foxglove', glob('foxglove/*.json')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -33,6 +34,7 @@ setup(
             'player = wmm_sim.entry_points:player',
             'plot_bag = wmm_sim.entry_points:plot_bag',
             'replay_check = wmm_sim.entry_points:replay_check',
+            'foxglove_view = wmm_sim.entry_points:foxglove_view',
         ],
     },
 )

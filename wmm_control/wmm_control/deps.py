@@ -30,6 +30,7 @@ ROS_COMMAND = 'source /opt/ros/jazzy/setup.bash && source ros2_ws/install/setup.
 KNOWN: Dict[str, Tuple[str, str]] = {
     'mcap': ("the Python package 'mcap'", PIP_COMMAND),
     'mcap_ros2': ("the Python package 'mcap-ros2-support'", PIP_COMMAND),
+    'foxglove': ("the Python package 'foxglove-sdk'", PIP_COMMAND),
     'serial': ("the Python package 'pyserial' (rosdep key python3-serial)", ROSDEP_COMMAND),
     'numpy': ("the Python package 'numpy' (rosdep key python3-numpy)", ROSDEP_COMMAND),
     'yaml': ("the Python package 'PyYAML' (rosdep key python3-yaml)", ROSDEP_COMMAND),

@@ -104,7 +104,6 @@ ARM_DRIVER = 'arm_driver'
 WELD_DRIVER = 'weld_driver'
 WELD_SUPERVISOR = 'weld_supervisor'
 RECORDER = 'wmm_recorder'
-WELD_SUPERVISOR = 'weld_supervisor'
 
 # services: each controller serves its own reset (node-private, like ~/set_parameters). One shared
 # name served by both would let a fresh client (ros2 service call) reach whichever server it discovered

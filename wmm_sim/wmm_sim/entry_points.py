@@ -10,3 +10,4 @@ recorder = entry('wmm_sim.nodes.recorder:main', needs=('yaml', 'mcap', 'mcap_ros
 player = entry('wmm_sim.nodes.player:main', needs=('mcap', 'mcap_ros2'))
 plot_bag = entry('wmm_sim.plot_bag:main', needs=('mcap', 'mcap_ros2', 'matplotlib'))
 replay_check = entry('wmm_sim.replay_check:main', needs=('yaml', 'mcap', 'mcap_ros2'))
+foxglove_view = entry('wmm_sim.nodes.foxglove_view:main', needs=('foxglove',))

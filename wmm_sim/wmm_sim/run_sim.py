@@ -2,7 +2,7 @@
 
     make sim ARGS='--duration 60 --seam straight_arc_1m --profile production --ic table2 --rate 100
                    --sensors quantised --disturbance none [--realtime] [--hil] [--processes] [--out runs]
-                   [--sweep]'
+                   [--sweep] [--namespace NAME] [--view [--view-port 8765]]'
 
 It starts the nodes of :func:`wmm_sim.graph.sim_graph` (sim, both controllers, recorder; ``--hil``: the
 four drivers against the emulated boards) on a private ROS_DOMAIN_ID: in lockstep composed in ONE process
@@ -69,7 +69,8 @@ def _sentence(message: str) -> str:
     m = message.strip()
     if m.startswith('unrecognized arguments:'):
         return (f'unknown option {m.split(":", 1)[1].strip()}; valid options: --duration, --seam, --profile, '
-                '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --processes, --out, --sweep')
+                '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --processes, --out, --sweep, --namespace, '
+                '--view, --view-port')
     if m.startswith('argument '):
         opt, _, why = m[len('argument '):].partition(': ')
         opt = opt.split('/')[-1]
@@ -100,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
     p.add_argument('--namespace', default='', metavar='NAME',
                    help="the simulated robot's namespace: every name of its graph under /NAME (default: root)")
+    p.add_argument('--view', action='store_true',
+                   help='serve the graph to Foxglove over WebSocket on 127.0.0.1 (foxglove_view)')
+    p.add_argument('--view-port', type=int, default=8765, metavar='PORT',
+                   help='port of --view on the host\'s 127.0.0.1 (default 8765)')
     return p
 
 
@@ -123,8 +128,10 @@ def parse_args(argv: Sequence[str]):
         a.namespace = normalize_namespace(a.namespace)
     except ValueError as exc:
         raise UsageError(f'--namespace: {exc}') from None
-    if a.sweep and (a.realtime or a.hil):
-        raise UsageError('--sweep runs in-process and cannot be combined with --realtime or --hil')
+    if a.sweep and (a.realtime or a.hil or a.view):
+        raise UsageError('--sweep runs in-process and cannot be combined with --realtime, --hil or --view')
+    if not 1 <= a.view_port <= 65535:
+        raise UsageError(f'--view-port {a.view_port} is not valid; valid values: 1..65535')
     try:
         a.scenario = scenario_of(a)
     except ValueError as exc:
@@ -237,6 +244,37 @@ class _Progress:
         return ' | '.join(parts)
 
 
+def _resolve_topic(name: str, namespace: str) -> str:
+    from wmm_control.topics import resolve
+    return resolve(name, namespace)
+
+
+def start_view(a, graph, run_dir: Path, out=print):
+    """``--view``: the foxglove_view node on 127.0.0.1:PORT where this process runs, and, inside the
+    private network namespace of localnet.sh, the namespace half of the relay that brings the host's
+    127.0.0.1:PORT in (``scripts/sim.sh`` started the host half; ``wmm_sim.socket_relay``)."""
+    from wmm_sim.attach import update_record
+    from wmm_sim.socket_relay import unix_to_tcp
+    port = int(a.view_port)
+    proc = graph.start('wmm_sim', 'foxglove_view', params={'port': port}, label='foxglove_view',
+                       namespace=getattr(a, 'namespace', ''))   # sees the robot's own topics
+    url = f'ws://127.0.0.1:{port}'
+    layout = Path(__file__).resolve().parents[1] / 'foxglove' / 'wmm_layout.json'
+    if not layout.is_file():
+        layout = Path('wmm_sim/foxglove/wmm_layout.json')
+    view = {'port': port, 'url': url, 'pid': proc.pid}
+    if os.environ.get('WMM_IN_LOCALNET') == '1':
+        sock = os.environ.get('WMM_VIEW_SOCKET') or str(run_dir / 'view.sock')
+        unix_to_tcp(sock, port).start()
+        view['socket'] = sock
+        if not os.environ.get('WMM_VIEW_SOCKET'):
+            out(f'run_sim: the view is inside this run\'s network namespace; from the host: '
+                f'python -m wmm_sim.socket_relay tcp-to-unix --port {port} --socket {sock}')
+    update_record(run_dir, view=view)
+    out(f'run_sim: live view: open {url} in Foxglove (Open connection -> Foxglove WebSocket), '
+        f'layout {layout}')
+
+
 def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = None,
               stall_abort_s: float = 120.0) -> int:
     """Start the sim graph, wait for the weld to finish, report. Returns the exit code.
@@ -267,6 +305,10 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     where = f', namespace {a.namespace}' if a.namespace else ''
     out(f'run_sim: {a.scenario.name}, {opts.mode}{where}' + (', composed in one process' if composed else '')
         + f', ROS_DOMAIN_ID {domain}, output {run_dir}')
+    from wmm_sim.attach import write_record
+    write_record(run_dir, domain)
+    out(f'run_sim: ROS tools can join this run: scripts/attach.sh --run {run_dir} COMMAND '
+        f'(e.g. scripts/attach.sh ros2 topic echo {_resolve_topic("/wmm/tracking_error", a.namespace)})')
     import rclpy
     rclpy.init()
     node = rclpy.create_node('wmm_run_sim')
@@ -289,6 +331,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         except (FileNotFoundError, LookupError) as exc:    # not built / package not found
             out(f'run_sim: cannot start the graph: {exc}')
             return EXIT_BROKEN
+        if a.view:
+            start_view(a, graph, run_dir, out)
         sim_proc = procs[launch[0].name or launch[0].executable][1]
         started_at = None
         while True:

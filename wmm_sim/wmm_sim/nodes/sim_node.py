@@ -34,7 +34,8 @@ Modes (parameter ``mode``):
 At the end of the weld (t_N = duration) it publishes a final diagnostic, writes the series
 (``series_path``, .npz with the ``wmm_sim.series`` signals) and the run statistics (``stats_path``,
 JSON: steps, wall time, real-time factor, stalls, command latencies) and exits with code 0
-(``exit_on_done: false`` keeps it up, idle). Exit code 2: a bad parameter; 1: the plant failed.
+(``exit_on_done: false`` keeps it up, idle). Exit code 2: a bad parameter; 1: the plant failed;
+0 also on SIGINT/SIGTERM before the end, after writing what was simulated (a clean shutdown).
 """
 from __future__ import annotations
 
@@ -796,14 +797,15 @@ class SimNode(Node):
         self._diag_pub.publish(arr)
 
     def interrupted(self) -> int:
-        """Shut down before the end (SIGINT/SIGTERM): keep what was simulated; exit code 130."""
+        """Shut down before the end (SIGINT/SIGTERM): keep what was simulated; exit code 0 (a requested,
+        clean shutdown, which ``ros2 launch`` reports as finished cleanly; issue 16)."""
         if self.finished:
             return self.exit_code
         print(f'sim: interrupted at step {self.core.k}/{self.core.n_steps}', file=sys.stderr, flush=True)
         if self.started:
             self._t_end_wall = time.monotonic()
             self._write_outputs()
-        return 130
+        return 0
 
     def flush(self, timeout_s: float = 2.0) -> None:
         """Wait (bounded) until every subscriber acknowledged what was published (final diagnostic, bag)."""
@@ -869,7 +871,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'sim: {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = node.interrupted() if node is not None else 130
+        code = node.interrupted() if node is not None else 0
     finally:
         if node is not None:
             node.stop_boards()
