@@ -415,3 +415,65 @@ def test_lockstep_waits_for_the_cycle_command_like_feedback_and_silence_while_en
         assert out[3][3] is True and topics.CYCLE in node._message and 'enabled' in node._message
     finally:
         node.destroy_node()
+
+
+# ------------------------------------------------------------------ lockstep start: the feedback link
+class _FeedbackWriter:
+    """A stand-in of the feedback publisher: matched to ``matched`` readers (DDS pairwise matching)."""
+
+    def __init__(self, capture, topic):
+        self.capture, self.topic_name, self.matched = capture, topic, 0
+
+    def publish(self, msg):
+        self.capture.publish(msg)
+
+    def get_subscription_count(self):
+        return self.matched
+
+
+class _Info:
+    def __init__(self, node_name):
+        self.node_name = node_name
+
+
+def test_t0_waits_until_its_feedback_reaches_the_other_controller(rclpy_session, monkeypatch):
+    """A t_0 feedback published before the other controller's reader had matched was lost and made t_1
+    a safe stop (a fresh-clone make test, test_lockstep_weld_of_the_whole_graph): t_0 is answered only
+    once the other controller's subscription is discovered and every discovered reader is matched, or
+    after FEEDBACK_MATCH_WAIT_S; the answer is the same either way (deterministic)."""
+    node, caps, cb = make(PlatformControllerNode, 'p')
+    try:
+        writer = _FeedbackWriter(caps['_motion_pub'], topics.PLATFORM_MOTION)
+        node._motion_pub = writer
+        discovered = []
+        monkeypatch.setattr(node, 'get_subscriptions_info_by_topic', lambda topic: list(discovered))
+        monkeypatch.setattr(node, 'FEEDBACK_MATCH_WAIT_S', 60.0)
+        platform_step(cb, 0)
+        node._supervise()
+        assert caps['_tau_pub'].msgs == [], 'answered t_0 before its feedback could arrive'
+        discovered[:] = [_Info(topics.MANIPULATOR_CONTROLLER), _Info(topics.RECORDER)]
+        writer.matched = 1                      # the recorder matched, the manipulator not yet
+        node._supervise()
+        assert caps['_tau_pub'].msgs == []
+        writer.matched = 2
+        node._supervise()                       # the supervisor tick retries the waiting t_0
+        assert len(caps['_tau_pub'].msgs) == 1 and len(writer.capture.msgs) == 1
+        platform_step(cb, 1, fb=arm_cmd(0))     # later steps are not gated
+        assert len(caps['_tau_pub'].msgs) == 2
+    finally:
+        node.destroy_node()
+
+
+def test_t0_does_not_wait_forever_for_a_feedback_reader(rclpy_session, monkeypatch):
+    node, caps, cb = make(ManipulatorControllerNode, 'm')
+    try:
+        node._pub = _FeedbackWriter(caps['_pub'], topics.ARM_JOINT_VELOCITY_CMD)
+        monkeypatch.setattr(node, 'get_subscriptions_info_by_topic', lambda topic: [])   # never discovered
+        monkeypatch.setattr(node, 'FEEDBACK_MATCH_WAIT_S', 0.05)
+        manip_step(cb, 0)
+        assert node._pub.capture.msgs == []
+        time.sleep(0.06)                         # the bound is wall time by design
+        node._supervise()
+        assert len(node._pub.capture.msgs) == 1 and not node._pub.capture.msgs[0][-1]    # not a safe stop
+    finally:
+        node.destroy_node()

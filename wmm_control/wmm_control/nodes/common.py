@@ -539,6 +539,8 @@ class ControllerNode(Node):
         wall-clock supervisor.)
         """
         prev = self._prev
+        if prev is None and p.count == self._n and force_fault is None and not self._feedback_link_matched(p):
+            return False                   # t_0 of a run: its feedback must reach the other node (below)
         fb = None if prev is None else self._fb.get(prev)
         newest = self._newest
         cycle_wait = self._cycle_wait(prev, newest, force_fault is not None)
@@ -799,9 +801,43 @@ class ControllerNode(Node):
         return response
 
     # ------------------------------------------------------------------ diagnostics
+    #: the other controller, the consumer of this node's feedback output (FEEDBACK of the other node)
+    FEEDBACK_CONSUMER = ''
+    #: longest wall time t_0 of a lockstep run waits for its feedback link to match (a ghost subscriber
+    #: of a killed process never matches; the other node absent: nothing to wait for)
+    FEEDBACK_MATCH_WAIT_S = 0.5
+
+    def feedback_publisher(self):
+        """The publisher whose messages the other controller reads as its FEEDBACK (None: none)."""
+        return None
+
+    def _feedback_link_matched(self, p: '_Pending') -> bool:
+        """Whether t_0's answer will reach the other controller as its t_1 feedback.
+
+        Why: in lockstep the feedback stamped t_{k-1} is required at t_k, and a reliable volatile writer
+        drops what it publishes before a reader has matched. Discovery is pairwise: the sim seeing every
+        endpoint (its start-up wait) does not mean that this writer has matched that reader, and a t_0
+        feedback lost that way made one step a safe stop (seen once in a fresh-clone make test:
+        test_lockstep_weld_of_the_whole_graph, safe_stop at row 1). So t_0 waits until the other
+        controller's subscription is discovered and every discovered subscriber of our feedback topic
+        is matched to our writer, for at most FEEDBACK_MATCH_WAIT_S of wall time. The answer does not
+        depend on when it is computed, so the run stays deterministic."""
+        pub = self.feedback_publisher()
+        if pub is None or not self.FEEDBACK_CONSUMER:
+            return True
+        try:
+            subs = self.get_subscriptions_info_by_topic(pub.topic_name)
+            ready = (any(i.node_name == self.FEEDBACK_CONSUMER for i in subs)
+                     and pub.get_subscription_count() >= len(subs))
+        except Exception:  # noqa: BLE001 - a graph query failing must not stall the lockstep
+            ready = True
+        return ready or time.monotonic() - p.since > self.FEEDBACK_MATCH_WAIT_S
+
     def _supervise(self) -> None:
         """Steady-clock supervisor: 1 Hz diagnostics; synced mode: break a wait for lost feedback."""
         self._supervisor_ticks += 1
+        if self._control_timer is None and self._pending and self._prev is None:
+            self._drain()                  # t_0 waiting for its feedback link (_feedback_link_matched)
         if self._control_timer is None and self._pending:
             t = min(self._pending)
             p = self._pending[t]

@@ -134,6 +134,11 @@ class ManipulatorControllerNode(ControllerNode):
         self._last = c
         return None
 
+    FEEDBACK_CONSUMER = topics.PLATFORM_CONTROLLER
+
+    def feedback_publisher(self):
+        return self._pub
+
     def republish_last(self) -> None:
         self._pub.publish(self._cmd)
 

@@ -169,6 +169,11 @@ class PlatformControllerNode(ControllerNode):
         self._last = c
         return None
 
+    FEEDBACK_CONSUMER = topics.MANIPULATOR_CONTROLLER
+
+    def feedback_publisher(self):
+        return self._motion_pub
+
     def republish_last(self) -> None:
         self._tau_pub.publish(self._tau)
         self._motion_pub.publish(self._motion)
