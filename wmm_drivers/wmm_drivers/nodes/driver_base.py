@@ -553,6 +553,12 @@ def run(node_cls, args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT/SIGTERM: rclpy's handler shuts the context down, and a spin iteration starting just then
+        # fails to build its wait set (RCLError 'context is not valid'); that is the shutdown we asked
+        # for (seen once under SIGTERM in a fresh-clone make test, test_clean_exits), anything else is not
+        if rclpy.ok():
+            raise
     finally:
         try:
             node._close()
