@@ -555,9 +555,11 @@ def run(node_cls, args=None) -> None:
         pass
     except RuntimeError:
         # SIGINT/SIGTERM: rclpy's handler shuts the context down, and a spin iteration starting just then
-        # fails to build its wait set (RCLError 'context is not valid'); that is the shutdown we asked
-        # for (seen once under SIGTERM in a fresh-clone make test, test_clean_exits), anything else is not
-        if rclpy.ok():
+        # fails to build its wait set (RCLError 'context is not valid'; seen once under SIGTERM in a
+        # fresh-clone make test, test_clean_exits). The controllers' helper also waits for the shutdown
+        # to complete, since the error can come just before rclpy.ok() turns false.
+        from wmm_control.nodes.common import shutdown_in_progress
+        if not shutdown_in_progress():
             raise
     finally:
         try:
