@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from typing import Callable, Dict, Iterable, List, Optional, Set, Tuple
 
+from wmm_control.service_call import call_resending
 from wmm_sim.process_graph import RosGraph
 
 
@@ -41,21 +42,50 @@ def call_idempotent(client, request, timeout: float, spin: Callable[[float], Non
     transitions).
     """
     wait_until(client.service_is_ready, timeout, spin, f'{what} (service ready)', on_timeout)
+    response, sent = call_resending(client, request, timeout, spin, resend_s)
+    if response is None:
+        extra = ('\n' + on_timeout()) if on_timeout else ''
+        raise TimeoutError(f'timed out after {timeout:.1f} s waiting for the response of {what} '
+                           f'({sent} requests sent){extra}')
+    return response
+
+
+def lifecycle_transition(change_client, get_client, transition_id: int, goal_state_id: int, timeout: float,
+                         spin: Callable[[float], None], on_timeout: Optional[Callable[[], str]] = None,
+                         reply_s: float = 3.0) -> str:
+    """Ask a lifecycle node for one transition and check that it reached ``goal_state_id``; how that was
+    known: ``'reply'`` (the change_state response said success) or ``'state'`` (the response was lost and
+    ``get_state`` shows the goal state).
+
+    A transition must not be sent twice, so a lost change_state response (the race of
+    :func:`call_idempotent`) is not re-sent: after ``reply_s`` without it, the node's state is read
+    through the idempotent ``get_state`` instead. A refused transition still fails the caller.
+    """
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    wait_until(change_client.service_is_ready, timeout, spin, f'{change_client.srv_name} (service ready)',
+               on_timeout)
+    fut = change_client.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
     deadline = time.monotonic() + timeout
-    futures, next_send = [], 0.0
-    while True:
-        for f in futures:
-            if f.done():
-                return f.result()
-        now = time.monotonic()
-        if now > deadline:
+    ask_state_at = time.monotonic() + reply_s
+    label = None
+    while not fut.done():
+        if time.monotonic() > deadline:
             extra = ('\n' + on_timeout()) if on_timeout else ''
-            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for the response of {what} '
-                               f'({len(futures)} requests sent){extra}')
-        if now >= next_send:
-            futures.append(client.call_async(request))
-            next_send = now + resend_s
+            raise TimeoutError(f'timed out after {timeout:.1f} s: no reply of {change_client.srv_name} to '
+                               f'transition {transition_id}, node state {label!r}{extra}')
+        if time.monotonic() >= ask_state_at:
+            # a slow transition is still running (a transition state): ask again later, never re-send it
+            state = call_idempotent(get_client, GetState.Request(), max(deadline - time.monotonic(), 0.1), spin,
+                                    get_client.srv_name, on_timeout).current_state
+            if state.id == goal_state_id:
+                change_client.remove_pending_request(fut)
+                return 'state'
+            label, ask_state_at = state.label, time.monotonic() + reply_s
         spin(0.05)
+    if not fut.result().success:
+        raise AssertionError(f'{change_client.srv_name}: transition {transition_id} refused')
+    return 'reply'
 
 
 class GraphProbe:

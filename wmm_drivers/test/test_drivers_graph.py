@@ -9,7 +9,7 @@ import pytest
 
 from wmm_control import topics
 from wmm_test_support.graph_probe import DiagnosticsWatch as Diag
-from wmm_test_support.graph_probe import wait_until
+from wmm_test_support.graph_probe import call_idempotent, lifecycle_transition, wait_until
 
 pytestmark = pytest.mark.graph
 
@@ -194,18 +194,16 @@ def test_lifecycle_services_and_stale_stream(ros_graph, ros_node, emulators, tmp
     wait_until(lambda: change.service_is_ready() and get.service_is_ready(), 20, ros_node.spin, 'services',
                on_timeout=ros_graph.report)
 
-    def call(client, req):
-        fut = client.call_async(req)
-        wait_until(fut.done, 10, ros_node.spin, 'service reply')
-        return fut.result()
+    def call(client, req):          # get_state and set_parameters: idempotent, re-sent if a reply is lost
+        return call_idempotent(client, req, 20, ros_node.spin, client.srv_name, ros_graph.report)
 
-    def transition(tid):
-        assert call(change, ChangeState.Request(transition=Transition(id=tid))).success
+    def transition(tid, goal):
+        lifecycle_transition(change, get, tid, goal, 20, ros_node.spin, ros_graph.report)
 
     assert call(get, GetState.Request()).current_state.id == State.PRIMARY_STATE_UNCONFIGURED
-    transition(Transition.TRANSITION_CONFIGURE)
+    transition(Transition.TRANSITION_CONFIGURE, State.PRIMARY_STATE_INACTIVE)
     assert not emu.streaming(P.BoardKind.ARM_JOINTS)
-    transition(Transition.TRANSITION_ACTIVATE)
+    transition(Transition.TRANSITION_ACTIVATE, State.PRIMARY_STATE_ACTIVE)
     assert call(get, GetState.Request()).current_state.id == State.PRIMARY_STATE_ACTIVE
     ros_node.wait_for_messages(topics.JOINT_STATES, 5, graph=ros_graph)
     m = js[-1]
@@ -242,9 +240,9 @@ def test_lifecycle_services_and_stale_stream(ros_graph, ros_node, emulators, tmp
     emu.set_sensor_state((math.pi / 4, math.pi / 2, -math.pi / 4))
     diag.wait(lambda s: s.level == OK_, 'back in range', ros_graph)
 
-    transition(Transition.TRANSITION_DEACTIVATE)
+    transition(Transition.TRANSITION_DEACTIVATE, State.PRIMARY_STATE_INACTIVE)
     wait_until(lambda: not emu.streaming(P.BoardKind.ARM_JOINTS), 5, ros_node.spin, 'stream stopped')
-    transition(Transition.TRANSITION_CLEANUP)
+    transition(Transition.TRANSITION_CLEANUP, State.PRIMARY_STATE_UNCONFIGURED)
     assert call(get, GetState.Request()).current_state.id == State.PRIMARY_STATE_UNCONFIGURED
     ros_graph.assert_alive()
 

@@ -7,7 +7,7 @@ import yaml
 
 from wmm_control import topics
 from wmm_sim.process_graph import executable_path
-from wmm_test_support.graph_probe import wait_until
+from wmm_test_support.graph_probe import call_idempotent
 from wmm_drivers import robot_graph
 
 PKG = Path(__file__).resolve().parents[1]
@@ -56,18 +56,6 @@ def _flatten(d, prefix=''):
             yield f'{prefix}{k}', v
 
 
-def _call(probe, client, request, graph, attempts=5):
-    """Call a service; re-send if the reply is lost (a just-discovered client may miss it)."""
-    for _ in range(attempts):
-        fut = client.call_async(request)
-        try:
-            wait_until(fut.done, 3, probe.spin, f'reply of {client.srv_name}')
-            return fut.result()
-        except TimeoutError:
-            client.remove_pending_request(fut)
-    raise TimeoutError(f'no reply from {client.srv_name}\n' + graph.report())
-
-
 @pytest.mark.graph
 def test_every_robot_yaml_parameter_is_declared_by_its_node(ros_graph, ros_node, tmp_path):
     """A typo in robot.yaml would be ignored silently by ROS: check each key against the live node."""
@@ -82,8 +70,8 @@ def test_every_robot_yaml_parameter_is_declared_by_its_node(ros_graph, ros_node,
     ros_node.wait_for_nodes([s.name for s in specs], graph=ros_graph)
     for s in specs:
         client = ros_node.node.create_client(ListParameters, f'/{s.name}/list_parameters')
-        wait_until(client.service_is_ready, 20, ros_node.spin, f'{s.name} parameters service')
-        declared = set(_call(ros_node, client, ListParameters.Request(), ros_graph).result.names)
+        reply = call_idempotent(client, ListParameters.Request(), 20, ros_node.spin, client.srv_name, ros_graph.report)
+        declared = set(reply.result.names)
         wanted = {k for k, _ in _flatten(robot_graph.config_entry(cfg, s.name))}
         assert wanted <= declared, f'{s.name}: robot.yaml sets undeclared {sorted(wanted - declared)}'
     ros_graph.assert_alive()

@@ -13,7 +13,7 @@ import pytest
 
 from wmm_control import topics
 from wmm_test_support.graph_probe import DiagnosticsWatch as Diag
-from wmm_test_support.graph_probe import wait_until
+from wmm_test_support.graph_probe import lifecycle_transition, wait_until
 
 pytestmark = pytest.mark.graph
 
@@ -128,25 +128,23 @@ def test_estop_drops_arc_and_gas_and_needs_a_re_arm(ros_graph, ros_node, emulato
 
 
 def test_deactivate_drops_arc_and_gas_and_activate_needs_a_re_arm(ros_graph, ros_node, emulators, tmp_path):
-    from lifecycle_msgs.msg import Transition
-    from lifecycle_msgs.srv import ChangeState
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
     # board watchdog 10 s: the off can only come from the driver's deactivate
     rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=10.0, command_timeout_s=5.0)
     rig.strike()
     change = ros_node.node.create_client(ChangeState, f'/{topics.WELD_DRIVER}/change_state')
-    wait_until(change.service_is_ready, 20, ros_node.spin, 'change_state')
+    get = ros_node.node.create_client(GetState, f'/{topics.WELD_DRIVER}/get_state')
 
-    def transition(tid):
-        fut = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
-        wait_until(fut.done, 10, ros_node.spin, 'transition')
-        assert fut.result().success
+    def transition(tid, goal):
+        lifecycle_transition(change, get, tid, goal, 20, ros_node.spin, ros_graph.report)
     trips = rig.emu.watchdog_trips
-    transition(Transition.TRANSITION_DEACTIVATE)
+    transition(Transition.TRANSITION_DEACTIVATE, State.PRIMARY_STATE_INACTIVE)
     wait_until(lambda: rig.emu.outputs() == (False, False), 10, ros_node.spin, 'arc and gas off at deactivate')
     assert rig.emu.watchdog_trips == trips
     for _ in range(5):
         rig.command(True, True)                          # ignored while inactive
-    transition(Transition.TRANSITION_ACTIVATE)
+    transition(Transition.TRANSITION_ACTIVATE, State.PRIMARY_STATE_ACTIVE)
     rig.stream_until(True, True, lambda: 're-arm' in rig.states[-1].reason if rig.states else False,
                      'blocked after activate until re-armed')
     assert rig.emu.outputs() == (False, False)

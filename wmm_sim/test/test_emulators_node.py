@@ -12,7 +12,7 @@ if _mod is not None and getattr(_mod, '__file__', None) is None:
 importlib.import_module('wmm_sim')
 
 from wmm_control import topics  # noqa: E402
-from wmm_test_support.graph_probe import wait_until  # noqa: E402
+from wmm_test_support.graph_probe import call_idempotent, wait_until  # noqa: E402
 
 pytestmark = pytest.mark.graph
 
@@ -21,20 +21,12 @@ def _set(probe, graph, name, value, node='board_emulators'):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     client = probe.node.create_client(SetParameters, f'/{node}/set_parameters')
-    wait_until(client.service_is_ready, 20, probe.spin, 'set_parameters', on_timeout=graph.report)
     if isinstance(value, str):
         pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
     else:
         pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
     req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
-    for _ in range(5):   # a just-discovered client can miss its first reply
-        fut = client.call_async(req)
-        try:
-            wait_until(fut.done, 3, probe.spin, 'reply')
-            return fut.result().results[0]
-        except TimeoutError:
-            client.remove_pending_request(fut)
-    raise TimeoutError(f'no reply from /{node}/set_parameters\n' + graph.report())
+    return call_idempotent(client, req, 20, probe.spin, client.srv_name, graph.report).results[0]
 
 
 def test_node_serves_boards_and_injects_faults(ros_graph, ros_node, tmp_path):

@@ -24,7 +24,7 @@ import fault_helpers as F  # noqa: E402
 
 from wmm_control import topics  # noqa: E402
 from wmm_test_support.graph_probe import DiagnosticsWatch as Diag  # noqa: E402
-from wmm_test_support.graph_probe import wait_until  # noqa: E402
+from wmm_test_support.graph_probe import call_idempotent, wait_until  # noqa: E402
 from wmm_sim import emulators as E  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
@@ -558,10 +558,8 @@ def test_driver_limits_are_read_only_at_run_time(ros_graph, ros_node, emulators,
     iface = E.P.BoardKind.ARM_MOTORS if board == 'arm' else None
     wait_until(lambda: emu.streaming(iface), 20, ros_node.spin, 'driver active', on_timeout=ros_graph.report)
 
-    def call(client, req):
-        fut = client.call_async(req)
-        wait_until(fut.done, 10, ros_node.spin, 'service reply')
-        return fut.result()
+    def call(client, req):      # get, and set of a read-only parameter: idempotent, re-sent if a reply is lost
+        return call_idempotent(client, req, 20, ros_node.spin, client.srv_name, ros_graph.report)
     D = ParameterType.PARAMETER_DOUBLE
     for pname, pv in ((limit, ParameterValue(type=D, double_value=20.0 if board == 'arm' else 100.0)),
                       ('command_timeout_s', ParameterValue(type=D, double_value=10.0)),

@@ -4,7 +4,8 @@ WMM controllers (doc/ARCHITECTURE.md, "Safety contract"); motion then resumes fr
 Each controller serves its own ``~/estop_reset`` (std_srvs/srv/Trigger); it refuses (success false,
 the reason in the message) while the e-stop is still pressed or, with ``require_estop_heartbeat``, the
 heartbeat is silent. This tool waits for every
-named node's service (default: both controllers), calls each once and prints one line per node, so one
+named node's service (default: both controllers), calls each (re-sending the idempotent request
+every 2 s until an answer comes, as a just-discovered reply path can drop one) and prints one line per node, so one
 command resets the whole robot and says which node did or did not answer. Relative node names follow
 this tool's namespace: ``--namespace robot1`` (or ``--ros-args -r __ns:=/robot1``) resets the robot
 started with ``namespace:=robot1``.
@@ -19,6 +20,7 @@ import sys
 from typing import List, Optional, Sequence
 
 from wmm_control import topics
+from wmm_control.service_call import call_resending
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -50,12 +52,11 @@ def reset(node, names: Sequence[str], timeout: float, executor) -> List[tuple]:
             results.append((n, False, f'no service {node.resolve_service_name(service_name(n))} within '
                                       f'{timeout:g} s (is the node running?)'))
             continue
-        future = client.call_async(Trigger.Request())
-        executor.spin_until_future_complete(future, timeout_sec=timeout)
-        if not future.done():
-            results.append((n, False, f'no answer within {timeout:g} s'))
+        res, sent = call_resending(client, Trigger.Request(), timeout,
+                                   lambda dt: executor.spin_once(timeout_sec=dt))
+        if res is None:
+            results.append((n, False, f'no answer within {timeout:g} s ({sent} requests sent)'))
         else:
-            res = future.result()
             results.append((n, bool(res.success), res.message))
     for _, client in clients:
         node.destroy_client(client)
