@@ -60,3 +60,38 @@ def test_progress_and_result_text():
     res = SimpleNamespace(outcome=1, reason='cancelled in travel', distance=0.05, duration=9.5, e2_rms=2e-4)
     assert cli.result_text(res) == 'CANCELLED: cancelled in travel (welded 0.0500 m in 9.50 s, e2_rms 0.200 mm)'
     assert math.isclose(cli.MAX_SPEED, 0.1)
+
+
+# --- GoalSend: a lost goal response neither hangs the client nor hides a running weld -------------
+def test_goal_send_an_answer_is_taken_at_once():
+    from wmm_control.nodes.weld_client import GoalSend
+    g = GoalSend(0.0, resend_s=3.0, status_wait_s=3.0)
+    assert g.decide(0.1, [], False) == 'wait'
+    assert g.decide(0.2, [True], False) == 'accepted'
+    g = GoalSend(0.0)
+    assert g.decide(0.2, [False], False) == 'rejected'          # a lone request's rejection is final
+
+
+def test_goal_send_a_lost_response_is_re_sent_and_the_status_shows_the_goal():
+    from wmm_control.nodes.weld_client import GoalSend
+    g = GoalSend(0.0, resend_s=3.0, status_wait_s=3.0)
+    assert [g.decide(t, [], False) for t in (1.0, 2.9)] == ['wait', 'wait']
+    assert g.decide(3.0, [], False) == 'resend' and g.sent == 2
+    assert g.decide(3.1, [], False) == 'wait'
+    # the re-sent copy is refused (the server knows the id) while the status still lags: not final yet
+    assert g.decide(3.5, [False], False) == 'wait'
+    assert g.decide(4.0, [False], True) == 'accepted (status)'
+
+
+def test_goal_send_a_rejection_of_every_copy_counts_once_the_status_had_its_time():
+    from wmm_control.nodes.weld_client import GoalSend
+    g = GoalSend(0.0, resend_s=3.0, status_wait_s=3.0)
+    assert g.decide(3.0, [], False) == 'resend'
+    assert g.decide(4.0, [False], False) == 'wait'
+    assert g.decide(6.9, [False, False], False) == 'wait'
+    assert g.decide(7.0, [False, False], False) == 'rejected'
+
+
+def test_goal_send_the_status_alone_says_accepted():
+    from wmm_control.nodes.weld_client import GoalSend
+    assert GoalSend(0.0).decide(0.5, [], True) == 'accepted (status)'

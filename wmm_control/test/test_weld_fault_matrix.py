@@ -18,6 +18,8 @@ emulator (the port vanishing) belong to the weld-board side and the sim graph.
 """
 from __future__ import annotations
 
+import time
+
 import pytest
 
 pytest.importorskip('rclpy')
@@ -26,6 +28,7 @@ from wmm_control import topics  # noqa: E402
 from wmm_test_support.graph_probe import DiagnosticsWatch, GraphProbe, wait_until  # noqa: E402
 from wmm_sim.process_graph import RosGraph  # noqa: E402
 from wmm_test_support.weld_world import World  # noqa: E402
+from wmm_control.nodes.weld_client import send_goal, watch_goal_status  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 SLOW = """schedules:
@@ -63,6 +66,7 @@ class Rig:
         self.diag = DiagnosticsWatch(self.probe, topics.WELD_SUPERVISOR)
         self.Weld = Weld
         self.client = ActionClient(self.probe.node, Weld, topics.WELD_ACTION)
+        self.goal_status = watch_goal_status(self.probe.node, topics.WELD_ACTION)
         wait_until(self.client.server_is_ready, 30, self.probe.spin, 'the weld action server',
                    on_timeout=self.graph.report)
 
@@ -77,10 +81,11 @@ class Rig:
                        'every check passing', self.graph, timeout=30)
 
     def weld(self, length=0.05):
-        fut = self.client.send_goal_async(self.Weld.Goal(travel_speed=0.0075, length=length, schedule='slow'))
-        wait_until(fut.done, 20, self.probe.spin, 'the goal response', on_timeout=self.graph.report)
-        handle = fut.result()
-        assert handle.accepted, self.graph.report()
+        deadline = time.monotonic() + 20
+        handle = send_goal(self.client, self.Weld, self.Weld.Goal(travel_speed=0.0075, length=length,
+                                                                  schedule='slow'),
+                           self.goal_status, self.probe.spin, lambda: time.monotonic() > deadline)
+        assert handle is not None and handle.accepted, self.graph.report()
         return handle
 
     def result(self, handle):

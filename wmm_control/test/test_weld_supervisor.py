@@ -10,6 +10,8 @@ board whose arc establishes when commanded).
   vanishing during travel: ABORTED (sensor stale) through the watchdog;
 - e-stop during travel: ABORTED with the reason, the arc off.
 """
+import time
+
 import pytest
 
 pytest.importorskip('rclpy')
@@ -17,6 +19,7 @@ pytest.importorskip('rclpy')
 from wmm_control import topics  # noqa: E402
 from wmm_test_support.graph_probe import DiagnosticsWatch, wait_until  # noqa: E402
 from wmm_test_support.weld_world import FAST, World  # noqa: E402
+from wmm_control.nodes.weld_client import send_goal, watch_goal_status  # noqa: E402
 
 
 @pytest.fixture
@@ -43,10 +46,14 @@ def supervisor(ros_graph, ros_node, tmp_path):
 
 def _send(probe, client, graph, feedback=None, **goal):
     from wmm_msgs.action import Weld
-    fut = client.send_goal_async(Weld.Goal(**goal), feedback_callback=(
-        (lambda m: feedback.append(m.feedback)) if feedback is not None else None))
-    wait_until(fut.done, 20, probe.spin, 'the goal response', on_timeout=graph.report)
-    return fut.result()
+    if not hasattr(client, 'wmm_goal_status'):
+        client.wmm_goal_status = watch_goal_status(probe.node, topics.WELD_ACTION)
+    deadline = time.monotonic() + 20
+    handle = send_goal(client, Weld, Weld.Goal(**goal), client.wmm_goal_status, probe.spin,
+                       lambda: time.monotonic() > deadline, feedback_callback=(
+                           (lambda m: feedback.append(m.feedback)) if feedback is not None else None))
+    assert handle is not None, 'no goal response within 20 s\n' + graph.report()
+    return handle
 
 
 def _result(probe, handle, graph):

@@ -27,13 +27,15 @@ import os
 import signal
 import sys
 import time
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 from wmm_control import topics
 from wmm_control.weld_cli import EXIT_COMPLETED, EXIT_FAILED, EXIT_NO_SERVER, EXIT_USAGE, PROG, \
     UsageError, parse_args, progress_bar, progress_text, result_text
 
 REJECTION_WAIT_S = 3.0      # for the rejection's /diagnostics status (published at the rejection)
+GOAL_RESEND_S = 3.0         # no goal response this long: re-send the same goal id (see GoalSend)
+RESULT_RESEND_S = 2.0       # a terminal status without a result this long: ask for the result again
 FIRST_STATUS_WAIT_S = 2.0   # for a first status (the supervisor publishes 1 Hz and on change)
 LINE_PERIOD_S = 1.0         # plain lines: at most one a second besides the phase changes
 
@@ -70,6 +72,46 @@ class _Out:
         print(text, flush=True)
 
 
+class GoalSend:
+    """Whether our goal was taken, from its goal responses and the action's status topic.
+
+    ``server_is_ready()`` only says our request writers matched the server's readers. Discovery is
+    pairwise, so the server's response writer may not yet have matched our fresh reader, and a goal
+    response sent before that is dropped: the goal runs on the robot while a plain client waits
+    forever. So the goal carries our own id; without a response after ``resend_s`` the same id is sent
+    again (the server refuses a known id, and takes it if the first copy never came), and the id in
+    ``<action>/_action/status`` also says the goal was accepted. A rejection counts once no copy can
+    still be the accepted one: at once for a lone request, after ``status_wait_s`` without our id in
+    the status otherwise.
+    """
+
+    def __init__(self, now: float, resend_s: float = GOAL_RESEND_S, status_wait_s: float = REJECTION_WAIT_S):
+        self.resend_s, self.status_wait_s = resend_s, status_wait_s
+        self.sent = 1
+        self.last_send = now
+        self.first_rejection: Optional[float] = None
+
+    def decide(self, now: float, responses: Sequence[bool], in_status: bool) -> str:
+        """``responses``: ``accepted`` of each goal response received so far; ``in_status``: our id seen
+        in the status topic. One of ``accepted``, ``accepted (status)``, ``rejected``, ``resend``,
+        ``wait``."""
+        if any(responses):
+            return 'accepted'
+        if in_status:
+            return 'accepted (status)'
+        if responses:
+            if self.first_rejection is None:
+                self.first_rejection = now
+            if self.sent == 1 or now - self.first_rejection >= self.status_wait_s:
+                return 'rejected'
+            return 'wait'
+        if now - self.last_send >= self.resend_s:
+            self.sent += 1
+            self.last_send = now
+            return 'resend'
+        return 'wait'
+
+
 class WeldClient:
     def __init__(self, node, opts, out: _Out):
         from diagnostic_msgs.msg import DiagnosticArray
@@ -82,6 +124,7 @@ class WeldClient:
         self.client = ActionClient(node, Weld, name)
         self.status = None            # the last /diagnostics status of our supervisor
         node.create_subscription(DiagnosticArray, topics.local(topics.DIAGNOSTICS), self._on_diag, 50)
+        self.goal_status = watch_goal_status(node, name)     # lost goal/result responses: GoalSend
 
     def _on_diag(self, arr) -> None:
         for st in arr.status:
@@ -160,16 +203,10 @@ def run(wc: WeldClient, executor, signals: list) -> int:
     speed = f'{opts.speed * 1e3:g} mm/s' if opts.speed > 0 else "the schedule's speed"
     length = f'{opts.length:g} m' if opts.length > 0 else 'to the seam end'
     out.line(f'weld: {wc.action_name}: schedule {opts.schedule}, {speed}, {length}')
-    sent = wc.client.send_goal_async(goal, feedback_callback=lambda m: out.feedback(m.feedback))
-    # the goal response: a signal now still waits for it (an accepted goal must be cancelled)
-    while not sent.done():
-        if not wc.client.server_is_ready() and time.monotonic() - t0 > opts.timeout:
-            break
-        executor.spin_once(timeout_sec=0.05)
-    if not sent.done():
+    handle = _send_goal(wc, executor, goal, t0)
+    if handle is None:
         _err('no goal response: the action server went away')
         return EXIT_FAILED
-    handle = sent.result()
     if not handle.accepted:
         def moved():
             n = wc.rejections()
@@ -183,14 +220,76 @@ def run(wc: WeldClient, executor, signals: list) -> int:
     return _follow(wc, executor, signals, handle)
 
 
+def watch_goal_status(node, action_name: str) -> dict:
+    """A dict ``goal id bytes -> GoalStatus.status`` kept current from ``<action>/_action/status``."""
+    from action_msgs.msg import GoalStatusArray
+    from rclpy.qos import qos_profile_action_status_default
+    seen: dict = {}
+
+    def on_status(arr) -> None:
+        for st in arr.status_list:
+            seen[bytes(st.goal_info.goal_id.uuid)] = st.status
+    node.create_subscription(GoalStatusArray, action_name + '/_action/status', on_status,
+                             qos_profile_action_status_default)
+    return seen
+
+
+def send_goal(client, action_type, goal, goal_status: dict, spin: Callable[[float], None],
+              give_up: Callable[[], bool], feedback_callback=None, logger=None):
+    """Our goal's handle (accepted or not), or None once ``give_up()``; ``goal_status`` from
+    :func:`watch_goal_status`, ``spin(dt)`` runs the node's executor. See :class:`GoalSend`."""
+    from rclpy.action.client import ClientGoalHandle
+    from unique_identifier_msgs.msg import UUID
+    goal_id = UUID(uuid=list(os.urandom(16)))
+    key = bytes(goal_id.uuid)
+
+    def send():
+        return client.send_goal_async(goal, feedback_callback=feedback_callback, goal_uuid=goal_id)
+    futures = [send()]
+    decision = GoalSend(time.monotonic())
+    while True:
+        done = [f.result() for f in futures if f.done()]
+        verdict = decision.decide(time.monotonic(), [h.accepted for h in done], key in goal_status)
+        if verdict == 'accepted':
+            return next(h for h in done if h.accepted)
+        if verdict == 'accepted (status)':
+            # its goal response was lost: the handle the client would have built from it
+            if logger is not None:
+                logger.info('goal response lost; the goal is accepted (its id is in the action status)')
+            return ClientGoalHandle(client, goal_id, action_type.Impl.SendGoalService.Response(accepted=True))
+        if verdict == 'rejected':
+            return done[0]
+        if verdict == 'resend':
+            futures.append(send())
+        if give_up():
+            return None
+        spin(0.05)
+
+
+def _send_goal(wc: WeldClient, executor, goal, t0: float):
+    """A signal now still waits for the answer: an accepted goal must be cancelled."""
+    return send_goal(wc.client, wc.Weld, goal, wc.goal_status, lambda dt: executor.spin_once(timeout_sec=dt),
+                     lambda: not wc.client.server_is_ready() and time.monotonic() - t0 > wc.opts.timeout,
+                     feedback_callback=lambda m: wc.out.feedback(m.feedback), logger=wc.node.get_logger())
+
+
 def _follow(wc: WeldClient, executor, signals: list, handle) -> int:
     from action_msgs.msg import GoalStatus
     out, Weld = wc.out, wc.Weld
-    result = handle.get_result_async()
+    results = [handle.get_result_async()]
+    terminal = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_CANCELED, GoalStatus.STATUS_ABORTED)
+    key = bytes(handle.goal_id.uuid)
+    ended_since = None
     cancel = None
     handled = 0
     lost_since = None
-    while not result.done():
+    while not any(r.done() for r in results):
+        # the result request is idempotent: re-asked if the goal ended and no answer came (a lost reply)
+        if wc.goal_status.get(key) in terminal:
+            ended_since = time.monotonic() if ended_since is None else ended_since
+            if time.monotonic() - ended_since >= RESULT_RESEND_S:
+                results.append(handle.get_result_async())
+                ended_since = time.monotonic()
         if len(signals) > handled:
             handled = len(signals)
             if cancel is None:
@@ -209,7 +308,7 @@ def _follow(wc: WeldClient, executor, signals: list, handle) -> int:
             out.line(f'lost the action server {wc.action_name} for {wc.opts.timeout:g} s: no result')
             return EXIT_FAILED
         executor.spin_once(timeout_sec=0.05)
-    res = result.result()
+    res = next(r for r in results if r.done()).result()
     out.line(result_text(res.result))
     ok = res.status == GoalStatus.STATUS_SUCCEEDED and res.result.outcome == Weld.Result.COMPLETED
     return EXIT_COMPLETED if ok else EXIT_FAILED
