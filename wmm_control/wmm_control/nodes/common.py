@@ -23,6 +23,7 @@ Subclasses set ``SENSORS`` / ``FEEDBACK`` and implement :meth:`build`, :meth:`co
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import re
 import sys
@@ -87,6 +88,26 @@ def shutdown_in_progress(wait_s: float = 1.0) -> bool:
     while rclpy.ok() and time.monotonic() < deadline:
         time.sleep(0.01)
     return not rclpy.ok()
+
+
+@contextlib.contextmanager
+def shutdown_is_normal():
+    """Around a node's construction and spin: SIGINT/SIGTERM ending them is a normal end, not an error.
+
+    Besides KeyboardInterrupt and ExternalShutdownException, a spin iteration (or a create_*) that
+    starts while the signal handler shuts the context down fails with a RuntimeError (RCLError 'context
+    is not valid' building its wait set, seen under SIGTERM in a fresh-clone make test; rclpy 7.1.6's
+    EventsExecutor, a pybind11 conversion error): the same shutdown (see :func:`shutdown_in_progress`).
+    Any other error is raised.
+    """
+    from rclpy.executors import ExternalShutdownException
+    try:
+        yield
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if not shutdown_in_progress():
+            raise
 
 
 def stamp_ns(stamp) -> int:
@@ -906,14 +927,15 @@ def _make_executor(name: str):
     return SingleThreadedExecutor()
 
 
-def run(node_cls, argv: Optional[Sequence[str]] = None) -> int:
-    """main() of a controller node: parse ``--executor``, init, spin, shut down cleanly; exit code."""
-    from rclpy.executors import ExternalShutdownException
+def run(node_cls, argv: Optional[Sequence[str]] = None, choose_executor: bool = True) -> int:
+    """main() of a controller node (and of the weld supervisor, ``choose_executor=False``: single
+    threaded, no ``--executor``): init, spin, shut down cleanly; the exit code."""
     from rclpy.utilities import remove_ros_args
     argv = list(sys.argv if argv is None else argv)
     parser = argparse.ArgumentParser(prog=node_cls.NODE_NAME, description=(node_cls.__doc__ or '').split('\n')[0])
-    parser.add_argument('--executor', choices=EXECUTORS, default=None,
-                        help=f'rclpy executor (default: parameter executor, else {DEFAULT_EXECUTOR})')
+    if choose_executor:
+        parser.add_argument('--executor', choices=EXECUTORS, default=None,
+                            help=f'rclpy executor (default: parameter executor, else {DEFAULT_EXECUTOR})')
     # a malformed --params-file would otherwise be an RCLError traceback from remove_ros_args/init
     from wmm_control.nodes.paramfiles import check_argv
     err = check_argv(argv)
@@ -929,24 +951,23 @@ def run(node_cls, argv: Optional[Sequence[str]] = None) -> int:
     node = None
     code = 0
     try:
-        node = node_cls(executor_default=opts.executor or DEFAULT_EXECUTOR)
-        name = opts.executor or node.executor_name
-        executor = _make_executor(name)
-        executor.add_node(node)
-        if name == 'events':
-            # EventsExecutor.spin() of rclpy 7.1.6 stalls here (busy, callbacks starved); spin_once works
-            while rclpy.ok():
-                executor.spin_once(timeout_sec=0.5)
-        else:
-            executor.spin()
+        with shutdown_is_normal():
+            if choose_executor:
+                node = node_cls(executor_default=opts.executor or DEFAULT_EXECUTOR)
+                name = opts.executor or node.executor_name
+            else:
+                node, name = node_cls(), 'single'
+            executor = _make_executor(name)
+            executor.add_node(node)
+            if name == 'events':
+                # EventsExecutor.spin() of rclpy 7.1.6 stalls here (busy, callbacks starved); spin_once works
+                while rclpy.ok():
+                    executor.spin_once(timeout_sec=0.5)
+            else:
+                executor.spin()
     except ConfigError as exc:
         print(f'{node_cls.NODE_NAME}: {exc}', file=sys.stderr, flush=True)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if not shutdown_in_progress():
-            raise
     finally:
         if node is not None:
             try:

@@ -47,8 +47,7 @@ from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, TouchSensorRaw, Tr
 from wmm_control import params as wparams
 from wmm_control import topics
 from wmm_control import weld_schedule as ws
-from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descriptor_for, joint_positions, \
-    shutdown_in_progress
+from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descriptor_for, joint_positions, run
 from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES, GoalError, WeldCycle, \
     check_reason, feedback_fields, resolve_goal
 from wmm_control.weld_monitor import CycleMonitor, MonitorConfig
@@ -331,42 +330,7 @@ class WeldSupervisorNode(Node):
 
 
 def main(argv=None) -> int:
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from wmm_control.nodes.paramfiles import check_argv
-    argv = list(sys.argv if argv is None else argv)
-    err = check_argv(argv)
-    if err:
-        print(f'{WeldSupervisorNode.NODE_NAME}: {err}', file=sys.stderr, flush=True)
-        return 2
-    try:
-        rclpy.init(args=argv)
-    except RuntimeError as exc:
-        print(f'{WeldSupervisorNode.NODE_NAME}: bad ROS arguments: {str(exc).splitlines()[0]}', file=sys.stderr,
-              flush=True)
-        return 2
-    node = None
-    code = 0
-    try:
-        node = WeldSupervisorNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except ConfigError as exc:
-        print(f'{WeldSupervisorNode.NODE_NAME}: {exc}', file=sys.stderr, flush=True)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if not shutdown_in_progress():
-            raise
-    finally:
-        if node is not None:
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
-        rclpy.try_shutdown()
-    return code
+    return run(WeldSupervisorNode, argv, choose_executor=False)
 
 
 if __name__ == '__main__':

@@ -529,7 +529,7 @@ def run(node_cls, args=None) -> None:
     """main() of every driver: spin until SIGINT, then zero the motors and close the port."""
     import sys
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException
+    from wmm_control.nodes.common import shutdown_is_normal
     from wmm_control.nodes.paramfiles import check_argv
     argv = list(sys.argv if args is None else args)
     # a malformed params file or an out-of-range/mistyped value: one line and exit 2, no traceback
@@ -542,25 +542,20 @@ def run(node_cls, args=None) -> None:
     node = None
     if err is None:
         try:
-            node = node_cls()
+            with shutdown_is_normal():        # a signal while the node is being built
+                node = node_cls()
         except (ParameterException, ValueError, TypeError) as exc:
             err = f'bad parameter: {exc}'
             rclpy.try_shutdown()
     if err is not None:
         print(f'{node_cls.NODE_NAME}: {err}', file=sys.stderr, flush=True)
         raise SystemExit(2)
+    if node is None:
+        rclpy.try_shutdown()
+        return
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT/SIGTERM: rclpy's handler shuts the context down, and a spin iteration starting just then
-        # fails to build its wait set (RCLError 'context is not valid'; seen once under SIGTERM in a
-        # fresh-clone make test, test_clean_exits). The controllers' helper also waits for the shutdown
-        # to complete, since the error can come just before rclpy.ok() turns false.
-        from wmm_control.nodes.common import shutdown_in_progress
-        if not shutdown_in_progress():
-            raise
+        with shutdown_is_normal():
+            rclpy.spin(node)
     finally:
         try:
             node._close()

@@ -170,18 +170,13 @@ class BoardEmulatorsNode(Node):
 
 
 def main(args=None):
-    from rclpy.executors import ExternalShutdownException
+    from wmm_control.nodes.common import shutdown_is_normal
     rclpy.init(args=args)
     node = None
     try:
-        node = BoardEmulatorsNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # a signal while the node was being built: the context is gone under create_publisher (RCLError)
-        if rclpy.ok():
-            raise
+        with shutdown_is_normal():        # also a signal while the node is being built (RCLError)
+            node = BoardEmulatorsNode()
+            rclpy.spin(node)
     finally:
         if node is not None:
             node.shutdown()

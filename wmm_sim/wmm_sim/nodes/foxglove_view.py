@@ -91,7 +91,7 @@ class FoxgloveView(Node):
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException
+    from wmm_control.nodes.common import shutdown_is_normal
     argv = list(sys.argv if argv is None else argv)
     try:
         rclpy.init(args=argv)
@@ -101,17 +101,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     node = None
     code = 0
     try:
-        node = FoxgloveView()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with shutdown_is_normal():
+            node = FoxgloveView()
+            rclpy.spin(node)
     except (ParameterException, ValueError, TypeError) as exc:    # a bad parameter: one line
         print(f'foxglove_view: {exc}', file=sys.stderr, flush=True)
         code = 2
-    except RuntimeError as exc:
-        if rclpy.ok():                              # the port taken, not a shutdown
-            print(f'foxglove_view: {exc}', file=sys.stderr, flush=True)
-            code = 1
+    except RuntimeError as exc:                     # the port taken (a shutdown is normal, above)
+        print(f'foxglove_view: {exc}', file=sys.stderr, flush=True)
+        code = 1
     finally:
         if node is not None:
             node.close()

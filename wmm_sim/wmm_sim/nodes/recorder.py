@@ -331,8 +331,8 @@ def spin(node: Recorder, executor) -> None:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    from rclpy.executors import ExternalShutdownException
     import argparse
+    from wmm_control.nodes.common import shutdown_is_normal
     from rclpy.utilities import remove_ros_args
     argv = list(sys.argv if argv is None else argv)
     ap = argparse.ArgumentParser(prog='recorder', description='Record topics into a rosbag2 MCAP bag.')
@@ -343,13 +343,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     node = None
     code = 0
     try:
-        node = Recorder()
-        from rclpy.executors import SingleThreadedExecutor
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin(node, executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with shutdown_is_normal():
+            node = Recorder()
+            from rclpy.executors import SingleThreadedExecutor
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            spin(node, executor)
     except Exception as exc:  # noqa: BLE001 - one clear line, not a traceback
         print(f'recorder: error: {exc}', file=sys.stderr, flush=True)
         code = 2
