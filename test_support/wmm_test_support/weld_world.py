@@ -26,16 +26,15 @@ class World:
     """Publishes every input of the supervisor at 50 Hz (wall stamps) and records its outputs."""
 
     def __init__(self, probe, ns: str = ''):
-        from geometry_msgs.msg import TwistStamped
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool
-        from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, TouchSensorRaw, TrackingError,
-                                  WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
+        from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformMotion, TouchSensorRaw,
+                                  TrackingError, WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
         n = probe.node
         self.ns = ns.rstrip('/')
         N = self.name
         self.node = n
-        self.types = dict(TwistStamped=TwistStamped, JointState=JointState, TrackingError=TrackingError,
+        self.types = dict(PlatformMotion=PlatformMotion, JointState=JointState, TrackingError=TrackingError,
                           TouchSensorRaw=TouchSensorRaw, WheelEncoders=WheelEncoders, WeldState=WeldState,
                           JointVelocityCommand=JointVelocityCommand, WheelTorqueCommand=WheelTorqueCommand)
         q = topics.QOS_DEPTH
@@ -47,7 +46,7 @@ class World:
             topics.WHEEL_ENCODERS: P(WheelEncoders, N(topics.WHEEL_ENCODERS), q),
             topics.ARM_JOINT_VELOCITY_CMD: P(JointVelocityCommand, N(topics.ARM_JOINT_VELOCITY_CMD), q),
             topics.BASE_WHEEL_TORQUE_CMD: P(WheelTorqueCommand, N(topics.BASE_WHEEL_TORQUE_CMD), q),
-            topics.PLATFORM_MOTION: P(TwistStamped, N(topics.PLATFORM_MOTION), q),
+            topics.PLATFORM_MOTION: P(PlatformMotion, N(topics.PLATFORM_MOTION), q),
             topics.WELD_STATE: P(WeldState, N(topics.WELD_STATE), q),
         }
         self.estop_pub = n.create_publisher(Bool, N(topics.ESTOP), q)
@@ -101,10 +100,9 @@ class World:
                            (topics.BASE_WHEEL_TORQUE_CMD, T['WheelTorqueCommand']())):
             msg.header.stamp = stamp
             self.pubs[topic].publish(msg)
-        tw = T['TwistStamped']()
-        tw.header.stamp = stamp
-        tw.twist.linear.x = self.v_r
-        self.pubs[topics.PLATFORM_MOTION].publish(tw)
+        pm = T['PlatformMotion'](v=float(self.v_r), w=0.0, valid=True)
+        pm.header.stamp = stamp
+        self.pubs[topics.PLATFORM_MOTION].publish(pm)
         if self.board:
             ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd,
                                 arc_established=self.arc_cmd and self.ignite)

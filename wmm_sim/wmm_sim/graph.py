@@ -12,8 +12,12 @@ same list into launch_ros actions. Nodes:
   publish the sensor topics instead of the sim; the weld board (it needs no plant state) is emulated
   by the ``board_emulators`` node and the real ``weld_driver`` publishes the weld state; always real time.
 
-The weld supervisor (``/wmm/weld/command``'s publisher) is not part of these graphs yet: the command
-topic is an external input like the operator's e-stop (:data:`EXTERNAL_INPUTS`).
+- ``weld_supervisor`` (wmm_control) with ``cycle='weld'``: it serves the Weld action and gates the
+  controllers (``require_cycle``); in lockstep it is a lockstep participant (``trigger: synced``) and the
+  sim waits for its WeldCommand and CycleCommand stamped t_k (``weld_cycle``), holds at t_1 until a
+  goal executes and ends when the cycle is done. ``cycle='none'``: the reference moves from t_0 as in
+  the paper's simulation, the weld command and cycle topics are then external inputs
+  (:data:`EXTERNAL_INPUTS`, like the operator's e-stop).
 
 The publish/subscribe tables below (:data:`PUBLISHES`, :func:`subscriptions`) are what the sim waits
 for before t_0 (so no message of the run is lost to discovery) and what the graph tests check against
@@ -33,7 +37,9 @@ SIM_SENSOR_TOPICS = (T.TOUCH_SENSOR_RAW, T.TRACKING_ERROR, T.JOINT_STATES, T.WHE
 SIM_ONLY_TOPICS = (T.CLOCK, T.SIM_GROUND_TRUTH, T.SIM_TRUE_TRACKING_ERROR, T.SIM_MARKERS)
 # contract topics whose publisher may be outside the graph (the operator's e-stop; the weld command
 # until the weld supervisor joins the graph): not having one is not a problem of the graph
-EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP, T.WELD_COMMAND, T.CYCLE)   # published outside the graph (operator, shop, supervisor)
+EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP)          # published outside the graph (the operator, the shop)
+CYCLE_INPUTS = (T.WELD_COMMAND, T.CYCLE)            # the weld supervisor's: external in a graph without it
+CYCLES = ('weld', 'none')
 BOARD_EMULATORS = 'board_emulators'
 
 # executable -> topics it publishes (every node also publishes /diagnostics)
@@ -49,6 +55,7 @@ PUBLISHES: Dict[str, Tuple[str, ...]] = {
     T.ARM_DRIVER: (T.DIAGNOSTICS,),
     T.WELD_DRIVER: (T.WELD_STATE, T.DIAGNOSTICS),
     BOARD_EMULATORS: (T.DIAGNOSTICS,),
+    T.WELD_SUPERVISOR: (T.CYCLE, T.WELD_COMMAND, T.DIAGNOSTICS),
 }
 # executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
 SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
@@ -60,6 +67,8 @@ SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
     T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
     T.ARM_DRIVER: (T.ARM_JOINT_VELOCITY_CMD,),
     T.WELD_DRIVER: (T.WELD_COMMAND, T.ESTOP, T.SHOP_ESTOP),
+    T.WELD_SUPERVISOR: (T.TRACKING_ERROR, T.TOUCH_SENSOR_RAW, T.JOINT_STATES, T.WHEEL_ENCODERS, T.ESTOP,
+                        T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION, T.WELD_STATE),
 }
 SERIES_SUBSCRIPTIONS = (T.PLATFORM_ERROR, T.PLATFORM_MOTION)   # the sim's, when it records the series
 # what the recorder records by default (wmm_sim.nodes.recorder.DEFAULT_TOPICS derives from it, relative)
@@ -90,6 +99,7 @@ class SimOptions:
     controller_executor: Optional[str] = None   # of the controllers (None: their default)
     exit_on_done: bool = True
     namespace: str = ''                  # the simulated robot's namespace ('' = root)
+    cycle: str = 'none'                  # 'weld': the weld supervisor gates the run (CYCLES)
 
     @property
     def mode(self) -> str:
@@ -128,6 +138,8 @@ def subscriptions(spec: NodeSpec, graph: Sequence[NodeSpec] = ()) -> Tuple[str, 
         subs = SUBSCRIBES.get(role, ())
         if role in ('sim', 'sim_hil') and spec.parameters.get('series_path'):
             subs = subs + SERIES_SUBSCRIPTIONS
+        if role in ('sim', 'sim_hil') and spec.parameters.get('weld_cycle'):
+            subs = subs + (T.CYCLE,)
     if spec.parameters.get('use_sim_time') and T.CLOCK not in subs:
         subs = subs + (T.CLOCK,)
     return subs
@@ -149,9 +161,21 @@ def _counts(graph: Sequence[NodeSpec], exclude: NodeSpec) -> Tuple[Dict[str, int
 
 def _controller_specs(o: SimOptions) -> List[NodeSpec]:
     from wmm_control.nodes.specs import controller_specs
-    extra = {'executor': o.controller_executor} if o.controller_executor else None
+    extra = {'executor': o.controller_executor} if o.controller_executor else {}
+    if o.cycle == 'weld':
+        extra['require_cycle'] = True
     return controller_specs(profile=o.profile, trigger='timer' if o.mode == 'realtime' else 'synced',
-                            use_sim_time=True, control_rate_hz=float(o.control_rate_hz), extra_parameters=extra)
+                            use_sim_time=True, control_rate_hz=float(o.control_rate_hz),
+                            extra_parameters=extra or None)
+
+
+def _supervisor_spec(o: SimOptions) -> NodeSpec:
+    from wmm_control.nodes.specs import weld_supervisor_spec
+    from wmm_sim.seams import make_seam
+    # the seam's length from the weld start (s = 0) is known in simulation: the seam-end rule uses it
+    length = float(make_seam(o.seam).length)
+    return weld_supervisor_spec(profile=o.profile, use_sim_time=True, seam_length=length, extra_parameters={
+        'trigger': 'synced' if o.mode == 'lockstep' else 'sample'})
 
 
 def _driver_specs(o: SimOptions) -> List[NodeSpec]:
@@ -177,12 +201,17 @@ def _driver_specs(o: SimOptions) -> List[NodeSpec]:
 def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
     """The node list of one simulation run (sim first; see the module docstring)."""
     o = options
+    if o.cycle not in CYCLES:
+        raise ValueError(f'cycle must be one of {CYCLES}, got {o.cycle!r}')
     sim_params: Dict[str, object] = dict(o.scenario_parameters(), mode=o.mode, hil=bool(o.hil),
-                                         hil_dir=o.hil_dir, exit_on_done=bool(o.exit_on_done))
+                                         hil_dir=o.hil_dir, exit_on_done=bool(o.exit_on_done),
+                                         weld_cycle=o.cycle == 'weld')
     # '' cannot be written as '-p name:=' on a command line: unset paths stay at the node's default ('')
     sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path)) if v})
     sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))
     graph: List[NodeSpec] = [sim, *_controller_specs(o)]
+    if o.cycle == 'weld':
+        graph.append(_supervisor_spec(o))
     if o.hil:
         graph += _driver_specs(o)
         # the weld board needs no plant state: the standalone emulator node hosts it (only it)
@@ -195,7 +224,7 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
     subs, pubs = _counts(graph, sim)
     mine = publications(sim)
     expect_subs = [f'{t}={subs[t]}' for t in mine if t != T.DIAGNOSTICS and subs.get(t)]
-    wanted_pubs = [T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION]
+    wanted_pubs = [T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION, T.CYCLE, T.WELD_COMMAND]
     # inter-controller feedback must be matched too (a lost t_0 feedback breaks determinism)
     for t in (T.ARM_JOINT_VELOCITY_CMD, T.PLATFORM_MOTION):
         n = subs.get(t, 0) + (1 if t in subscriptions(sim) else 0)
@@ -232,7 +261,7 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
             published.setdefault(t, []).append(s.name)
     for topic in T.TOPICS:
         who = published.get(topic.name, [])
-        if not who and topic.name in EXTERNAL_INPUTS:
+        if not who and (topic.name in EXTERNAL_INPUTS or topic.name in CYCLE_INPUTS):
             continue
         if not who:
             problems.append(f'{topic.name} has no publisher in the graph (contract: {topic.publisher})')
@@ -243,10 +272,10 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
                 problems.append(f'{topic.name} is published by {who[0]}, contract says {topic.publisher}')
     for s in graph:
         for t in subscriptions(s, graph):
-            if t in T.TOPIC_BY_NAME and t not in EXTERNAL_INPUTS and t not in published:
+            if t in T.TOPIC_BY_NAME and t not in EXTERNAL_INPUTS + CYCLE_INPUTS and t not in published:
                 problems.append(f'{s.name} subscribes to {t}, which nothing in the graph publishes')
     return problems
 
 
 __all__ = ['SimOptions', 'sim_graph', 'graph_topics', 'check_graph', 'publications', 'subscriptions',
-           'hil_paths', 'PUBLISHES', 'SUBSCRIBES', 'EXTERNAL_INPUTS']
+           'hil_paths', 'PUBLISHES', 'SUBSCRIBES', 'EXTERNAL_INPUTS', 'CYCLE_INPUTS', 'CYCLES']

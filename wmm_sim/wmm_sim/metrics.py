@@ -8,11 +8,16 @@ post-convergence figures of a run that never converged):
 - ee_speed_mm_s {mean, p5, p95}: torch speed along the seam v_E averaged over consecutive 0.2 s
   windows after T; statistics over the window means;
 - e1_rms_mm, e2_rms_mm, e3_rms_deg: RMS of the true E_T after T;
-- e4_final_mm, e5_final_mm, e6_final_deg: E_mb at the last sample (signed, from the true joint angles);
+- e4_final_mm, e5_final_mm, e6_final_deg: E_mb at the last sample (signed, from the true joint angles;
+  with the weld cycle: the last sample of travel);
 - posture_error_max_deg: max over the run and the joints of |th_i - good posture_i|;
 - min_abs_sin_theta2: min |sin th2| over the run (singularity margin, det J = L1 L2 sin th2);
 - max_wheel_torque_nm: max |tau| commanded; sim_time_s; profile; scenario (its fields); control_rate_hz.
 The caller adds wall_time_s / real_time_factor.
+
+A run with the weld cycle (the series has ``wmm_sim.series.CYCLE_SIGNALS``) measures the speed over
+``travel`` at the goal's speed only (acquire, the ramp, crater fill and post flow stand still or
+accelerate by design), and :func:`weld_metrics` gives the ``weld`` object of metrics.json.
 """
 from __future__ import annotations
 
@@ -76,7 +81,12 @@ def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, obj
     out['ee_speed_mm_s'] = {'mean': None, 'p5': None, 'p95': None}
     if k is not None:
         out['converge_time_s'] = _f(t[k] - t[0])
-        w = window_means(t[k:], np.asarray(series['v_E'], float)[k:]) * 1e3
+        v_e = np.asarray(series['v_E'], float)
+        if 'phase_index' in series:
+            at_speed = _at_travel_speed(series)
+            w = window_means(t[at_speed], v_e[at_speed]) * 1e3
+        else:
+            w = window_means(t[k:], v_e[k:]) * 1e3
         if len(w):
             out['ee_speed_mm_s'] = {'mean': _f(np.mean(w)), 'p5': _f(np.percentile(w, 5)),
                                     'p95': _f(np.percentile(w, 95))}
@@ -85,8 +95,12 @@ def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, obj
             x = np.asarray(series[name], float)[k:]
             out[key] = _f(np.sqrt(np.mean(x * x)) * scale)
     th = np.stack([np.asarray(series[f'th{i}'], float) for i in (1, 2, 3)])
-    # final E_mb from the TRUE joint angles (the series' e4..e6 are what the controller measured)
-    e4, e5, e6 = platform_error(tuple(float(v) for v in th[:, -1]), scenario.control_profile.geometry)
+    # final E_mb from the TRUE joint angles (the series' e4..e6 are what the controller measured); with
+    # the weld cycle at the end of travel (the ramp down and crater fill stop the platform by design)
+    last = -1
+    if 'phase_index' in series and _phase_rows(series, 'travel').any():
+        last = int(np.flatnonzero(_phase_rows(series, 'travel'))[-1])
+    e4, e5, e6 = platform_error(tuple(float(v) for v in th[:, last]), scenario.control_profile.geometry)
     out['e4_final_mm'] = _f(e4 * 1e3)
     out['e5_final_mm'] = _f(e5 * 1e3)
     out['e6_final_deg'] = _f(math.degrees(e6))
@@ -101,6 +115,83 @@ def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, obj
     out['scenario'] = scenario.to_dict()
     out['control_rate_hz'] = _f(scenario.control_rate_hz)
     return out
+
+
+def _phase_rows(series: Mapping[str, np.ndarray], phase: str) -> np.ndarray:
+    from wmm_control.weld_cycle import PHASES
+    return np.asarray(series['phase_index'], float) == PHASES.index(phase)
+
+
+def _at_travel_speed(series: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Rows of ``travel`` once v_R(t) has ramped up to the goal's speed (99 %)."""
+    travel = _phase_rows(series, 'travel')
+    v_r = np.asarray(series['v_r'], float)
+    if not travel.any():
+        return travel
+    return travel & (v_r >= 0.99 * float(np.max(v_r[travel])))
+
+
+def weld_metrics(series: Mapping[str, np.ndarray], result: Optional[Mapping[str, object]] = None
+                 ) -> Dict[str, object]:
+    """The ``weld`` object of metrics.json from a weld-cycle series (and the action's result, if any):
+    outcome, reason, distance_m, duration_s, e2_rms_mm (the result's); arc_on_s (time with the arc
+    established); speed_at_arc_on_mm_s (torch speed v_E when the arc was established: a strike at
+    standstill is ~0); arc_on_at_m / arc_off_at_m (s_R where the arc was established / went out);
+    ramp (time from 0 to the goal's speed, the largest |dv_R/dt|); phases (first time of each)."""
+    from wmm_control.weld_cycle import PHASES
+    t = np.asarray(series['t'], float)
+    res = dict(result or {})
+    out: Dict[str, object] = {'outcome': res.get('outcome'), 'reason': res.get('reason'),
+                              'distance_m': res.get('distance'), 'duration_s': res.get('duration'),
+                              'e2_rms_mm': (float(res['e2_rms']) * 1e3) if res.get('e2_rms') is not None else None}
+    arc = np.asarray(series['arc_established'], bool)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    out['arc_on_s'] = _f(arc.sum() * dt)
+    on = np.flatnonzero(arc)
+    s_r = np.asarray(series['s_R'], float)
+    out['speed_at_arc_on_mm_s'] = _f(series['v_E'][on[0]] * 1e3) if len(on) else None
+    out['arc_on_at_m'] = _f(s_r[on[0]]) if len(on) else None
+    out['arc_off_at_m'] = _f(s_r[on[-1]]) if len(on) else None
+    v_r = np.asarray(series['v_r'], float)
+    ramp: Dict[str, object] = {'goal_speed_mm_s': None, 'time_to_speed_s': None, 'max_accel_mm_s2': None}
+    if len(v_r) > 1 and np.max(v_r) > 0:
+        top = float(np.max(v_r))
+        start = int(np.flatnonzero(v_r > 0)[0])
+        reach = int(np.flatnonzero(v_r >= 0.99 * top)[0])
+        ramp = {'goal_speed_mm_s': top * 1e3, 'time_to_speed_s': _f(t[reach] - t[start]),
+                'max_accel_mm_s2': _f(np.max(np.abs(np.diff(v_r))) / dt * 1e3) if dt > 0 else None}
+    out['ramp'] = ramp
+    idx = np.asarray(series['phase_index'], float)
+    out['phases'] = {name: _f(t[np.flatnonzero(idx == i)[0]]) for i, name in enumerate(PHASES)
+                     if (idx == i).any()}
+    return out
+
+
+def weld_rows(weld: Mapping[str, object]) -> List[Dict[str, object]]:
+    """The cycle's rows for the results table (same columns as :func:`paper_claims`)."""
+    ramp = weld.get('ramp') or {}
+    phases = weld.get('phases') or {}
+    order_ok = list(phases.values()) == sorted(phases.values())
+    def row(claim, target, measured, ok):
+        return {'claim': claim, 'kind': 'cycle', 'paper': target, 'measured': measured, 'pass': bool(ok)}
+    return [
+        row('weld outcome', 'COMPLETED', f'{weld.get("outcome")}: {weld.get("reason")}',
+            weld.get('outcome') == 'COMPLETED'),
+        row('distance welded', '> 0', _fmt(weld.get('distance_m'), ' m', 4), (weld.get('distance_m') or 0) > 0),
+        row('arc-on time', '> 0', _fmt(weld.get('arc_on_s'), ' s'), (weld.get('arc_on_s') or 0) > 0),
+        row('torch speed at arc strike', 'travel not started (< 1 mm/s)',
+            _fmt(weld.get('speed_at_arc_on_mm_s'), ' mm/s'),
+            weld.get('speed_at_arc_on_mm_s') is not None and abs(weld['speed_at_arc_on_mm_s']) < 1.0),
+        row('arc on / off along the seam', 'on, then off further on',
+            f'{_fmt(weld.get("arc_on_at_m"), " m", 4)} / {_fmt(weld.get("arc_off_at_m"), " m", 4)}',
+            weld.get('arc_on_at_m') is not None and weld['arc_off_at_m'] > weld['arc_on_at_m']),
+        row('travel-speed ramp (no step in v_R)', 'ramped', f'{_fmt(ramp.get("time_to_speed_s"), " s")} to '
+            f'{_fmt(ramp.get("goal_speed_mm_s"), " mm/s")}, max {_fmt(ramp.get("max_accel_mm_s2"), " mm/s^2")}',
+            (ramp.get('time_to_speed_s') or 0) > 0),
+        row('phases in order', ' -> '.join(['acquire', 'arc_start', 'travel', 'crater_fill', 'done']),
+            ' -> '.join(phases), order_ok and all(p in phases for p in ('acquire', 'arc_start', 'travel',
+                                                                        'crater_fill', 'done'))),
+    ]
 
 
 def _fmt(x, unit='', digits=2) -> str:

@@ -70,7 +70,7 @@ def _sentence(message: str) -> str:
     if m.startswith('unrecognized arguments:'):
         return (f'unknown option {m.split(":", 1)[1].strip()}; valid options: --duration, --seam, --profile, '
                 '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --processes, --out, --sweep, --namespace, '
-                '--view, --view-port')
+                '--view, --view-port, --cycle, --length, --schedule')
     if m.startswith('argument '):
         opt, _, why = m[len('argument '):].partition(': ')
         opt = opt.split('/')[-1]
@@ -105,6 +105,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help='serve the graph to Foxglove over WebSocket on 127.0.0.1 (foxglove_view)')
     p.add_argument('--view-port', type=int, default=8765, metavar='PORT',
                    help='port of --view on the host\'s 127.0.0.1 (default 8765)')
+    p.add_argument('--cycle', default='none', metavar='weld|none',
+                   help='weld: the weld supervisor in the graph, the run welds through one Weld goal '
+                        '(the run ends when the cycle is done; --duration caps it); none (default for now): '
+                        'the reference moves from t_0, as in the paper\'s simulation')
+    p.add_argument('--length', type=float, default=0.0, metavar='M',
+                   help='--cycle weld: the goal\'s length [m] (default 0: to the seam\'s end)')
+    p.add_argument('--schedule', default='', metavar='NAME', help='--cycle weld: the weld schedule (default: default)')
     return p
 
 
@@ -130,6 +137,11 @@ def parse_args(argv: Sequence[str]):
         raise UsageError(f'--namespace: {exc}') from None
     if a.sweep and (a.realtime or a.hil or a.view):
         raise UsageError('--sweep runs in-process and cannot be combined with --realtime, --hil or --view')
+    from wmm_sim.graph import CYCLES
+    if a.cycle not in CYCLES:
+        raise UsageError(f'--cycle {a.cycle!r} is not valid; valid values: {", ".join(CYCLES)}')
+    if not (math.isfinite(a.length) and a.length >= 0):
+        raise UsageError(f'--length {a.length:g} is not valid; valid values: metres >= 0 (0: to the seam\'s end)')
     if not 1 <= a.view_port <= 65535:
         raise UsageError(f'--view-port {a.view_port} is not valid; valid values: 1..65535')
     try:
@@ -190,6 +202,9 @@ def report(series, scenario, run_dir: Path, wall_time_s: float, extra: Optional[
     metrics['wall_time_s'] = float(wall_time_s)
     metrics['real_time_factor'] = (metrics['sim_time_s'] / wall_time_s) if wall_time_s > 0 else None
     rows = paper_claims(metrics)
+    if extra and extra.get('weld'):
+        from wmm_sim.metrics import weld_rows
+        rows += weld_rows(extra['weld'])
     metrics['claims'] = rows
     if extra:
         metrics.update(extra)
@@ -208,6 +223,87 @@ def report(series, scenario, run_dir: Path, wall_time_s: float, extra: Optional[
 
 
 # ---------------------------------------------------------------------------------- the graph run
+class _Operator:
+    """``--cycle weld``: the operator of the run. Once the weld supervisor's checks pass (its /diagnostics;
+    a lockstep sim holds at t_1 meanwhile) it sends one Weld goal through the action, as the ``weld``
+    client does (``wmm_control.nodes.weld_client.send_goal``), prints the phases and keeps the result."""
+
+    READY_TIMEOUT_S = 120.0
+
+    def __init__(self, node, a, out=print):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.action import ActionClient
+        from wmm_control import topics
+        from wmm_control.nodes.weld_client import watch_goal_status
+        from wmm_msgs.action import Weld
+        self.Weld, self.out, self.a = Weld, out, a
+        name = topics.local(topics.WELD_ACTION)
+        self.client = ActionClient(node, Weld, name)
+        self.goal_status = watch_goal_status(node, name)
+        self.action_name = node.resolve_topic_name(name)
+        self.checks = None
+        self.handle = None
+        self.result_future = None
+        self.result: Optional[dict] = None
+        self.phase = ''
+        self.t0 = time.monotonic()
+        node.create_subscription(DiagnosticArray, topics.local(topics.DIAGNOSTICS), self._on_diag, 50)
+
+    def _on_diag(self, arr) -> None:
+        for st in arr.status:
+            values = {kv.key: kv.value for kv in st.values}
+            if values.get('action') == self.action_name:
+                self.checks = values.get('checks')
+
+    def _on_feedback(self, msg) -> None:
+        fb = msg.feedback
+        if fb.phase != self.phase:
+            self.phase = fb.phase
+            self.out(f'\nrun_sim: weld: {fb.phase} (distance {fb.distance:.4f} m)')
+
+    def step(self, spin) -> bool:
+        """One turn of the run loop; False if the weld cannot start."""
+        if self.handle is not None:
+            if self.result_future is not None and self.result_future.done() and self.result is None:
+                self._take(self.result_future.result())
+            return True
+        if self.checks != 'pass' or not self.client.server_is_ready():
+            if time.monotonic() - self.t0 > self.READY_TIMEOUT_S:
+                self.out(f'\nrun_sim: the weld supervisor is not ready after {self.READY_TIMEOUT_S:.0f} s '
+                         f'(checks: {self.checks})')
+                return False
+            return True
+        from wmm_control.nodes.weld_client import send_goal
+        a = self.a
+        goal = self.Weld.Goal(travel_speed=0.0, length=float(a.length), schedule=a.schedule)
+        deadline = time.monotonic() + 30.0
+        self.out(f'\nrun_sim: weld goal to {self.action_name}: schedule {a.schedule or "default"}, '
+                 + (f'{a.length:g} m' if a.length > 0 else "to the seam's end"))
+        handle = send_goal(self.client, self.Weld, goal, self.goal_status, spin,
+                           lambda: time.monotonic() > deadline, feedback_callback=self._on_feedback)
+        if handle is None or not handle.accepted:
+            self.out('run_sim: the weld goal was ' + ('not answered' if handle is None else 'REJECTED')
+                     + f' (checks: {self.checks})')
+            return False
+        self.handle = handle
+        self.result_future = handle.get_result_async()
+        return True
+
+    def _take(self, res) -> None:
+        from wmm_control.weld_cli import OUTCOMES
+        r = res.result
+        self.result = {'outcome': OUTCOMES.get(int(r.outcome), str(r.outcome)), 'reason': r.reason,
+                       'distance': float(r.distance), 'duration': float(r.duration), 'e2_rms': float(r.e2_rms)}
+        self.out(f'run_sim: weld {self.result["outcome"]}: {r.reason} (welded {r.distance:.4f} m)')
+
+    def wait_result(self, spin, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while self.result_future is not None and self.result is None and time.monotonic() < deadline:
+            spin(0.05)
+            if self.result_future.done():
+                self._take(self.result_future.result())
+
+
 class _Progress:
     """Reads the sim's /diagnostics (1 Hz) in this process: sim time, RTF, e1..e3, its state."""
 
@@ -293,7 +389,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                       sensors=a.sensors, disturbance=a.disturbance, realtime=a.realtime, hil=a.hil,
                       bag_dir=str(run_dir / 'bag'), series_path=str(run_dir / 'series.npz'),
                       stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'),
-                      namespace=a.namespace)
+                      namespace=a.namespace, cycle=getattr(a, 'cycle', 'none'))
     specs = sim_graph(opts)
     problems = check_graph(specs)
     if problems:
@@ -313,6 +409,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     rclpy.init()
     node = rclpy.create_node('wmm_run_sim')
     progress = _Progress(node, a.namespace)
+    operator = _Operator(node, a, out) if opts.cycle == 'weld' else None
     graph = RosGraph(run_dir / 'logs')
     procs = {}
     code = EXIT_OK
@@ -356,6 +453,9 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                 break
             if started_at is None and 'sim_time_s' in progress.latest and 'real_time_factor' in progress.latest:
                 started_at = now
+            if operator is not None and not operator.step(lambda dt: rclpy.spin_once(node, timeout_sec=dt)):
+                code = EXIT_BROKEN
+                break
             if started_at is None and now - t0 > startup_timeout_s:
                 out(f'\nrun_sim: the graph did not start within {startup_timeout_s:.0f} s: {progress.message} '
                     f'(nodes seen: {", ".join(sorted(node.get_node_names()))})')
@@ -380,6 +480,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                     out(line)
                 last_line = line
         wall = (time.monotonic() - (started_at or t0))
+        if operator is not None and code == EXIT_OK:
+            operator.wait_result(lambda dt: rclpy.spin_once(node, timeout_sec=dt), 10.0)
     finally:
         exit_codes = graph.stop_all(timeout=10.0)
         signal.signal(signal.SIGINT, old)
@@ -405,7 +507,10 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         out('run_sim: the series is empty')
         return code or EXIT_BROKEN
     extra = {'sim_stats': stats, 'completed': bool(stats.get('completed')), 'mode': opts.mode,
-             'ros_domain_id': domain, 'process_exit_codes': exit_codes}
+             'ros_domain_id': domain, 'process_exit_codes': exit_codes, 'cycle': opts.cycle}
+    if operator is not None:
+        from wmm_sim.metrics import weld_metrics
+        extra['weld'] = weld_metrics(series, operator.result)
     report(series, a.scenario, run_dir, wall, extra, out=out)
     if not stats.get('completed') and code == EXIT_OK:
         code = EXIT_BROKEN

@@ -69,6 +69,17 @@ SIGNALS: Dict[str, tuple] = {
 
 BOOL_SIGNALS = frozenset(k for k, (u, _) in SIGNALS.items() if u == 'bool')
 
+# with the weld cycle (sim parameter weld_cycle): the cycle's state at t_k, beside the rows above
+CYCLE_SIGNALS: Dict[str, tuple] = {
+    'v_r': ('m/s', "reference speed v_R(t) of the supervisor's CycleCommand stamped t_k"),
+    'cycle_enable': ('bool', 'CycleCommand.enable: the controllers may move'),
+    'phase_index': ('-', 'index of CycleCommand.phase in wmm_control.weld_cycle.PHASES (-1: none yet)'),
+    'gas_on': ('bool', 'shielding gas valve open (the weld board, as read at t_k)'),
+    'arc_on': ('bool', 'arc contactor closed'),
+    'arc_established': ('bool', "the power source's arc-established signal"),
+}
+CYCLE_BOOL = frozenset(k for k, (u, _) in CYCLE_SIGNALS.items() if u == 'bool')
+
 
 def unit(name: str) -> str:
     """Unit of a signal; KeyError names the valid signals."""

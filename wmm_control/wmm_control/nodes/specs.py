@@ -58,6 +58,8 @@ def weld_supervisor_spec(profile: str = 'production', use_sim_time: bool = False
     """NodeSpec of weld_supervisor (for the launch graphs; ``schedule_file`` '' = the installed
     config/weld_schedules.yaml; ``seam_length`` the expected distance to the seam's end, 0 = unknown)."""
     params: Dict[str, object] = {'profile': profile, 'use_sim_time': bool(use_sim_time),
-                                 'schedule_file': str(schedule_file), 'seam_length': float(seam_length)}
+                                 'seam_length': float(seam_length)}
+    if schedule_file:             # '' cannot be written as '-p name:=': unset = the node's default ('')
+        params['schedule_file'] = str(schedule_file)
     params.update(extra_parameters or {})
     return NodeSpec(PACKAGE, topics.WELD_SUPERVISOR, topics.WELD_SUPERVISOR, parameters=params)

@@ -4,7 +4,10 @@ Thin glue over :class:`wmm_control.weld_cycle.WeldCycle` and :class:`wmm_control
 
 - every message it reads goes to the monitor (touch sensor, joints, encoders, e-stop, both
   controllers' commands with their ``safe_stop``, the platform's measured motion, the weld board);
-- it steps once per touch-sensor sample, at that sample's stamp t_k (deterministic in lockstep), and
+- ``trigger: sample`` (robot): it steps once per touch-sensor sample, at that sample's stamp t_k;
+  ``trigger: synced`` (lockstep sim): it steps t_k once the sim's sensor set and weld state of t_k and
+  the controllers' answers to t_{k-1} are in, and its monitor sees exactly those
+  (:mod:`wmm_control.step_sync`), so its outputs depend on the stamps only; either way it
   publishes ``CycleCommand`` (enable, cycle_id, v_r, phase) on /wmm/cycle and ``WeldCommand`` (gas,
   arc) on /wmm/weld/command, stamped t_k; before and after a goal: enable false, gas and arc off;
 - a steady-clock watchdog steps at the ROS time when the touch sensor goes silent during a goal, so
@@ -32,7 +35,7 @@ from typing import Optional
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
+from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
@@ -41,8 +44,8 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from wmm_msgs.action import Weld
-from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, TouchSensorRaw, TrackingError, WeldCommand,
-                          WeldState, WheelEncoders, WheelTorqueCommand)
+from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformMotion, TouchSensorRaw, TrackingError,
+                          WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
 
 from wmm_control import params as wparams
 from wmm_control import topics
@@ -50,6 +53,7 @@ from wmm_control import weld_schedule as ws
 from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descriptor_for, joint_positions, run
 from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES, GoalError, WeldCycle, \
     check_reason, feedback_fields, resolve_goal
+from wmm_control.step_sync import StepSync
 from wmm_control.weld_monitor import CycleMonitor, MonitorConfig
 
 # name -> (default, description, unit, (min, max) or None)
@@ -63,7 +67,15 @@ PARAMS = {
                     '(0 = unknown: the sensor signature decides)', 'm', (0.0, 1000.0)),
     'feedback_rate_hz': (10.0, 'largest rate of the action feedback (phase changes always)', 'Hz',
                          (0.1, 1000.0)),
+    'trigger': ('sample', "sample: step on each touch-sensor sample (robot, real time); synced: lockstep, "
+                'step t_k on the sensors of t_k and the commands of t_{k-1} (wmm_control.step_sync)', '', None),
+    'give_up_s': (0.5, 'synced: an input of t_k missing this long (wall) is given up on (lost)', 's',
+                  (0.01, 60.0)),
 }
+TRIGGERS = ('sample', 'synced')
+# synced: streams stamped t_k by the sim, and the answers to t_{k-1} (StepSync's now / prev)
+NOW_STREAMS = ('tracking_error', 'touch_raw', 'joints', 'encoders', 'weld_state')
+PREV_STREAMS = ('arm', 'platform', 'motion')
 
 
 def _sec(stamp) -> float:
@@ -101,6 +113,10 @@ class WeldSupervisorNode(Node):
             v = g(name).value
             if rng and not (isinstance(v, float) and math.isfinite(v) and rng[0] <= v <= rng[1]):
                 raise ConfigError(f'parameter {name} = {v!r} is out of range [{rng[0]:g}, {rng[1]:g}]')
+        self.trigger = g('trigger').value
+        if self.trigger not in TRIGGERS:
+            raise ConfigError(f'parameter trigger = {self.trigger!r}: choose one of {", ".join(TRIGGERS)}')
+        self.sync = StepSync(NOW_STREAMS, PREV_STREAMS, g('give_up_s').value) if self.trigger == 'synced' else None
         path = g('schedule_file').value or str(ws.default_path())
         try:
             self.schedules = ws.load_schedules(path)
@@ -124,6 +140,7 @@ class WeldSupervisorNode(Node):
         self._last_t: Optional[float] = None
         self._last_step_wall = time.monotonic()
         self._last_inputs = None
+        self._last_out = None            # (WeldCommand, CycleCommand) of the last step, for a lost answer
         self._last_fb_t = -math.inf
         self._last_fb_phase = ''
         self._joint_index: dict = {}
@@ -137,27 +154,31 @@ class WeldSupervisorNode(Node):
         self._weld_pub = self.create_publisher(WeldCommand, topics.local(topics.WELD_COMMAND), q)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), q)
         m = self.monitor
-        self.create_subscription(TrackingError, topics.local(topics.TRACKING_ERROR), self._on_tracking_error, q)
-        self.create_subscription(TouchSensorRaw, topics.local(topics.TOUCH_SENSOR_RAW),
-                                 lambda msg: m.touch_raw(_sec(msg.header.stamp), _Reading(msg)), q)
-        self.create_subscription(JointState, topics.local(topics.JOINT_STATES), self._on_joints, q)
-        self.create_subscription(WheelEncoders, topics.local(topics.WHEEL_ENCODERS),
-                                 lambda msg: m.wheel_encoders(_sec(msg.header.stamp)), q)
+        inp = self._input
+
+        def sub(cls, topic, stream, fn):
+            self.create_subscription(cls, topics.local(topic), lambda msg: inp(stream, msg, fn), q)
+        sub(TrackingError, topics.TRACKING_ERROR, 'tracking_error', self._on_tracking_error)
+        sub(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, 'touch_raw',
+            lambda msg: m.touch_raw(_sec(msg.header.stamp), _Reading(msg)))
+        sub(JointState, topics.JOINT_STATES, 'joints', self._on_joints)
+        sub(WheelEncoders, topics.WHEEL_ENCODERS, 'encoders', lambda msg: m.wheel_encoders(_sec(msg.header.stamp)))
+        sub(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, 'arm',
+            lambda msg: m.command('arm', _sec(msg.header.stamp), msg.safe_stop))
+        sub(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, 'platform',
+            lambda msg: m.command('platform', _sec(msg.header.stamp), msg.safe_stop))
+        sub(PlatformMotion, topics.PLATFORM_MOTION, 'motion', lambda msg: m.motion(_sec(msg.header.stamp), msg.v))
+        sub(WeldState, topics.WELD_STATE, 'weld_state',
+            lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault, msg.arc_established))
+        # the e-stop is never held back for a step
         self.create_subscription(Bool, topics.local(topics.ESTOP), lambda msg: m.estop(msg.data), q)
-        self.create_subscription(JointVelocityCommand, topics.local(topics.ARM_JOINT_VELOCITY_CMD),
-                                 lambda msg: m.command('arm', _sec(msg.header.stamp), msg.safe_stop), q)
-        self.create_subscription(WheelTorqueCommand, topics.local(topics.BASE_WHEEL_TORQUE_CMD),
-                                 lambda msg: m.command('platform', _sec(msg.header.stamp), msg.safe_stop), q)
-        self.create_subscription(TwistStamped, topics.local(topics.PLATFORM_MOTION),
-                                 lambda msg: m.motion(_sec(msg.header.stamp), msg.twist.linear.x), q)
-        self.create_subscription(WeldState, topics.local(topics.WELD_STATE),
-                                 lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault,
-                                                          msg.arc_established), q)
         self.action_name = self.resolve_topic_name(topics.local(topics.WELD_ACTION))
         self._server = ActionServer(self, Weld, topics.local(topics.WELD_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.05, self._watchdog, clock=steady)
+        # sample: a silent touch sensor still steps (and aborts); synced: sim time stands still while the
+        # sim is silent, and StepSync gives up on a lost input of t_k (a watchdog step would race it)
+        self.create_timer(0.05, self._watchdog if self.sync is None else self._drain, clock=steady)
         self.create_timer(1.0, self._publish_status, clock=steady)
         self.get_logger().info(f'serving {self.action_name}; schedules {", ".join(self.schedules)} from {path}')
 
@@ -170,14 +191,41 @@ class WeldSupervisorNode(Node):
         return SetParametersResult(successful=True)
 
     # --- inputs -------------------------------------------------------------------------------------
+    def _input(self, stream: str, msg, fn) -> None:
+        """sample: to the monitor at once (tracking_error also steps). synced: queued until its step."""
+        if self.sync is None:
+            fn(msg)
+            if stream == 'tracking_error':
+                self._step(_sec(msg.header.stamp), msg.header.stamp)
+            return
+        st = msg.header.stamp
+        t = st.sec * NS + st.nanosec
+        if (stream == 'tracking_error' and t == self.sync.last_step and self._last_out is not None
+                and time.monotonic() - self._last_step_wall > self.sync.give_up_s):
+            # the sim re-sent a set we answered long ago: our answer was lost (sent before its reader
+            # had matched). The same answer again; a step is never computed twice.
+            for pub, m in zip((self._weld_pub, self._cycle_pub), self._last_out):
+                pub.publish(m)
+            return
+        self.sync.add(stream, t, lambda: fn(msg))
+        self._drain()
+
+    def _drain(self) -> None:
+        """synced: step every stamp whose inputs are all in (or given up on), in order."""
+        while True:
+            t = self.sync.next_step(time.monotonic())
+            if t is None:
+                return
+            for fn in self.sync.take(t):
+                fn()
+            self._step(t / NS, Time(sec=t // NS, nanosec=t % NS))
+
     def _on_joints(self, msg) -> None:
         th, err = joint_positions(msg, self._joint_index)
         self.monitor.joint_states(_sec(msg.header.stamp), th if th is not None else (math.nan,) * 3)
 
     def _on_tracking_error(self, msg) -> None:
-        t = _sec(msg.header.stamp)
-        self.monitor.tracking_error(t, msg.e1, msg.e2, msg.e3, msg.valid)
-        self._step(t, msg.header.stamp)
+        self.monitor.tracking_error(_sec(msg.header.stamp), msg.e1, msg.e2, msg.e3, msg.valid)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds / NS
@@ -212,10 +260,11 @@ class WeldSupervisorNode(Node):
                 self._finish()
         cmd = CycleCommand(enable=enable, cycle_id=self.cycle_id, v_r=float(v_r), phase=phase)
         cmd.header.stamp = stamp
-        self._cycle_pub.publish(cmd)
         wc = WeldCommand(gas_on=gas, arc_on=arc)
         wc.header.stamp = stamp
         self._weld_pub.publish(wc)
+        self._cycle_pub.publish(cmd)
+        self._last_out = (wc, cmd)
 
     def _feedback(self, t: float, inputs) -> None:
         gh = self._goal_handle
@@ -323,6 +372,8 @@ class WeldSupervisorNode(Node):
                   ('last_outcome', self.last_outcome),
                   ('last_reason', self.last_reason), ('last_rejection', self.last_rejection),
                   ('rejections', str(self.rejections)), ('action', self.action_name)]
+        if self.sync is not None:       # synced: steps taken with an input given up on (lost or late)
+            values.append(('inputs_given_up', str(self.sync.gave_up)))
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()

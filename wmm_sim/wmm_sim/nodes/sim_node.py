@@ -47,6 +47,7 @@ import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
+import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -61,13 +62,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 from std_msgs.msg import Bool
-from wmm_msgs.msg import (JointVelocityCommand, PlatformError, PlatformMotion, TouchSensorRaw, TrackingError, WeldCommand,
+from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformError, PlatformMotion, TouchSensorRaw, TrackingError, WeldCommand,
                           WeldState, WheelEncoders, WheelTorqueCommand)
 
 from wmm_control import topics
 from wmm_control.nodes.common import shutdown_in_progress
 from wmm_control.nodes.direct_wait import DirectWait
 from wmm_control.nodes.listeners import listened
+from wmm_control.weld_cycle import PHASES
+from wmm_sim.series import CYCLE_BOOL, CYCLE_SIGNALS
 from wmm_sim.sim_core import NS, Command, SimCore, WeldIO, command_from_messages, save_series
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -79,6 +82,7 @@ DEFAULT_EXECUTOR = 'single'
 # while running: how often (wall) the executor runs the timers and services between the direct waits of pump()
 SPIN_EVERY_S = 0.02
 MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
+HOLD_STEP = 1              # weld_cycle lockstep: hold here until a goal executes (the supervisor has seen t_0's answers)
 
 # what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
 DEFAULT_EXPECT_SUBSCRIBERS = (f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2',
@@ -151,6 +155,16 @@ class SimNode(Node):
         self.resends = 0
         self.startup_settle_s = float(p('startup_settle_s'))
         self.core = SimCore(self.scenario, record=bool(self.series_path))
+        self.weld_cycle = bool(p('weld_cycle'))
+        # lockstep with the supervisor: its answers are part of the step, and the weld board runs on sim time
+        self.weld_in_step = self.weld_cycle and self.mode == 'lockstep' and not self.hil
+        self._cycle_rows: Dict[str, List[float]] = {k: [] for k in CYCLE_SIGNALS}
+        self._weld_cmd: Optional[WeldCommand] = None
+        self._cycle_cmd: Optional[CycleCommand] = None
+        self._goal_running = False     # a Weld goal is executing (the action's status)
+        self._held: Optional[Command] = None   # lockstep: t_1's answers, held until a goal executes
+        self._cycle_over = False
+        self._cycle_seen = False
         rate = self.scenario.control_rate_hz
         self.marker_every = max(1, int(round(rate / float(p('marker_rate_hz')))))
         self.done_future = Future()
@@ -189,11 +203,20 @@ class SimNode(Node):
             self.weld = WeldIO(timeout_s=float(p('weld_command_timeout_s')))
             self._weld_pub = pub(WeldState, topics.WELD_STATE, q)
             self._publishers_all.append(self._weld_pub)
-            sub(WeldCommand, topics.WELD_COMMAND, self._on_weld_command, q)
+            weld_sub = sub(WeldCommand, topics.WELD_COMMAND, self._on_weld_command, q)
+            if self.weld_in_step:                # the supervisor answers every step: wait on it directly
+                self._step_subs += [weld_sub, sub(CycleCommand, topics.CYCLE, self._on_cycle, q)]
             self._pressed = {topics.ESTOP: False, topics.SHOP_ESTOP: False}   # either pressed = pressed
             for t in self._pressed:
                 sub(Bool, t, lambda m, t=t: self._on_estop(m, t), q)
             self._m_weld = WeldState()
+        if self.weld_cycle:
+            from action_msgs.msg import GoalStatusArray
+            from rclpy.qos import qos_profile_action_status_default
+            self.create_subscription(GoalStatusArray, topics.local(topics.WELD_ACTION) + '/_action/status',
+                                     self._on_goal_status, qos_profile_action_status_default)
+            if not self.weld_in_step:
+                sub(CycleCommand, topics.CYCLE, self._on_cycle, q)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._init_messages()
 
@@ -279,6 +302,9 @@ class SimNode(Node):
         d('exit_on_done', True, 'exit (code 0) when the weld duration is reached; false: stay up idle')
         d('weld_command_timeout_s', 0.5, 'no /wmm/weld/command for this long (wall) -> arc and gas off, as the '
           "weld driver's command_timeout_s [s]", (0.02, 10.0))
+        d('weld_cycle', False, 'the weld supervisor is in the graph: lockstep steps also wait for its WeldCommand '
+          'and CycleCommand stamped t_k (the weld board is then in the step, on sim time), the run holds at '
+          't_1 until a Weld goal executes, and it ends when the cycle is done (or at duration_s)')
         d('weld_inject', '', "power-source fault now: 'no_ignition[:count]' (the next strikes fail) | "
           "'arc_drop[:after_s]' (the burning arc goes out, or the next one after_s after ignition)", read_only=False)
 
@@ -458,6 +484,7 @@ class SimNode(Node):
         enc.right_speed, enc.left_speed = float(tw.right_speed), float(tw.left_speed)
 
         self._arm = self._base = None
+        self._weld_cmd = self._cycle_cmd = None
         self._wait_t = s.t_ns
         self._resent = False
         self._wait_since = self._published_wall = time.monotonic()
@@ -559,13 +586,14 @@ class SimNode(Node):
     def _advance(self, cmd: Command) -> None:
         """Apply ``cmd`` over one period; publish the next step or finish."""
         try:
+            self._record_cycle()
             self.core.apply(cmd)
         except (ValueError, FloatingPointError, RuntimeError) as exc:
             self._fail(f'plant failed at t = {self.core.k * self.core.period:.3f} s: {exc}')
             return
         if self.core.input_faults and self._level != ERROR and self.core.last_input_fault:
             self._set_status(WARN, f'command fault (zero applied): {self.core.last_input_fault}')
-        if self.core.done:
+        if self.core.done or self._cycle_over:
             self._finish()
         else:
             self._publish_step()
@@ -591,26 +619,97 @@ class SimNode(Node):
             self.ignored_commands += 1
             return
         setattr(self, mine, msg)
-        if getattr(self, other) is not None:
+        if self._answered():
             self._lockstep_complete(now)
+
+    def _answered(self) -> bool:
+        """Lockstep: every answer stamped t_k is in (both commands; with the weld cycle, the supervisor's too)."""
+        return self._arm is not None and self._base is not None and (
+            not self.weld_in_step or (self._weld_cmd is not None and self._cycle_cmd is not None))
+
+    def _stamped_now(self, msg) -> bool:
+        """Lockstep: ``msg`` answers the step we wait for (else counted and ignored)."""
+        if self._wait_t is None or self.finished:
+            return False
+        st = msg.header.stamp
+        if st.sec * NS + st.nanosec != self._wait_t:
+            self.ignored_commands += 1
+            return False
+        return True
 
     def _lockstep_complete(self, now: float) -> None:
         self._round_trips.append(now - self._published_wall)
         if self._stalled:
             self._stalled = False
             self._set_status(OK, 'lockstep: running (stall over)')
-        self._advance(command_from_messages(self._arm, self._base))
+        if self.weld_in_step:
+            m = self._weld_cmd          # stamped t_k: drives the weld board over [t_k, t_k+1)
+            t = self.core.t_ns / NS
+            self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t)
+            self._note_cycle(self._cycle_cmd)
+        cmd = command_from_messages(self._arm, self._base)
+        if self.weld_cycle and not self._goal_running and not self._cycle_seen and self.core.k >= HOLD_STEP:
+            # nothing moves before a goal, and sim time stands still: the goal starts at t_1 whenever
+            # the operator sends it (t_1: the supervisor has seen both controllers answer t_0)
+            if self._held is None:
+                self._set_status(OK, f'lockstep: holding at t = {self.core.t_ns / NS:.3f} s until a weld goal '
+                                     f'executes ({topics.WELD_ACTION})')
+                self.get_logger().info(self._message)
+            self._held = cmd
+            return
+        self._advance(cmd)
+
+    def _on_goal_status(self, arr) -> None:
+        from action_msgs.msg import GoalStatus
+        running = any(st.status == GoalStatus.STATUS_EXECUTING for st in arr.status_list)
+        if running and not self._goal_running:
+            self._goal_running = True
+            self._cycle_seen = True
+            if self._held is not None:
+                cmd, self._held = self._held, None
+                self._wait_since = time.monotonic()
+                self._set_status(OK, 'lockstep: running (weld goal executing)')
+                self._advance(cmd)
+        self._goal_running = running
+
+    def _on_cycle(self, m: CycleCommand) -> None:
+        if self.weld_in_step:
+            if self._stamped_now(m):
+                self._cycle_cmd = m
+                if self._answered():
+                    self._lockstep_complete(time.monotonic())
+            return
+        self._note_cycle(m)
+
+    def _note_cycle(self, m: CycleCommand) -> None:
+        """The cycle's state at t_k for the series, and the end of the run once the cycle is done."""
+        self._cycle_now = m
+        if m.cycle_id > 0 and m.phase not in ('idle', 'checks'):
+            self._cycle_seen = True
+        if self._cycle_seen and m.phase == 'done':
+            self._cycle_over = True
+
+    def _weld_clock(self) -> float:
+        """The weld board's command-timeout clock: sim time when its answers are in the step (deterministic),
+        else the wall clock (the weld driver's)."""
+        return self.core.t_ns / NS if self.weld_in_step else time.monotonic()
 
     def _on_weld_command(self, m: WeldCommand) -> None:
+        if self.weld_in_step:
+            if self._stamped_now(m):
+                self._weld_cmd = m
+                if self._answered():
+                    self._lockstep_complete(time.monotonic())
+            return
         self.weld.command(bool(m.gas_on), bool(m.arc_on), time.monotonic(), self.core.t_ns / NS)
 
     def _on_estop(self, m: Bool, source: str = topics.ESTOP) -> None:
         self._pressed[source] = bool(m.data)
-        self.weld.estop(any(self._pressed.values()), time.monotonic(), self.core.t_ns / NS)
+        self.weld.estop(any(self._pressed.values()), self._weld_clock(), self.core.t_ns / NS)
 
     def _publish_weld(self, s, stamp) -> None:
         """WeldState of t_k: the power source read as the weld board would, converted as weld_driver does."""
-        r = self.weld.sample(time.monotonic(), s.t_ns / NS)
+        r = self.weld.sample(self._weld_clock(), s.t_ns / NS)
         m = self._m_weld
         m.header.stamp = stamp
         m.sequence = s.k & 0xFFFFFFFF
@@ -631,6 +730,20 @@ class SimNode(Node):
         self.core.add_platform_motion(st.sec * NS + st.nanosec, m.v, m.w)
 
     # ------------------------------------------------------------------ real time
+    def _record_cycle(self) -> None:
+        """The row of t_k of the cycle signals (:data:`CYCLE_SIGNALS`), beside the series row apply() records."""
+        if not (self.weld_cycle and self.core.record):
+            return
+        c = getattr(self, '_cycle_now', None)
+        r = self.weld.sample(self._weld_clock(), self.core.t_ns / NS) if self.weld is not None else None
+        rows = self._cycle_rows
+        rows['v_r'].append(float(c.v_r) if c is not None else 0.0)
+        rows['cycle_enable'].append(bool(c.enable) if c is not None else False)
+        rows['phase_index'].append(float(PHASES.index(c.phase)) if c is not None and c.phase in PHASES else -1.0)
+        rows['gas_on'].append(bool(r.gas_on) if r is not None else False)
+        rows['arc_on'].append(bool(r.arc_on) if r is not None else False)
+        rows['arc_established'].append(bool(r.arc_established) if r is not None else False)
+
     def _held_command(self) -> Command:
         """Real time: the latest command of each controller (zero-order hold; zero before the first)."""
         if self.boards is not None:        # what the boards' servos and motors apply now
@@ -657,11 +770,12 @@ class SimNode(Node):
         self.missed_periods += steps - 1
         for i in range(steps):
             try:
+                self._record_cycle()
                 self.core.apply(self._held_command())
             except (ValueError, FloatingPointError, RuntimeError) as exc:
                 self._fail(f'plant failed at t = {self.core.k * self.core.period:.3f} s: {exc}')
                 return
-            if self.core.done:
+            if self.core.done or self._cycle_over:
                 self._finish()
                 return
             if i < steps - 1:
@@ -683,13 +797,15 @@ class SimNode(Node):
         self._enc_pub.publish(self._m_enc)
 
     def _supervise(self) -> None:
-        if self.started and not self.finished and self.mode == 'lockstep':
-            waited = time.monotonic() - self._wait_since
+        if self.started and not self.finished and self.mode == 'lockstep' and self._held is None:
+            waited = time.monotonic() - self._wait_since   # (holding for a goal is no stall)
             if waited > self.resend_after_s and not self._resent and self.boards is None:
                 self._resend()
             if waited > self.stall_warn_s:
-                missing = [t for t, m in ((topics.ARM_JOINT_VELOCITY_CMD, self._arm),
-                                          (topics.BASE_WHEEL_TORQUE_CMD, self._base)) if m is None]
+                answers = [(topics.ARM_JOINT_VELOCITY_CMD, self._arm), (topics.BASE_WHEEL_TORQUE_CMD, self._base)]
+                if self.weld_in_step:
+                    answers += [(topics.WELD_COMMAND, self._weld_cmd), (topics.CYCLE, self._cycle_cmd)]
+                missing = [t for t, m in answers if m is None]
                 if not self._stalled:
                     self._stalled = True
                     self.stalls += 1
@@ -708,7 +824,7 @@ class SimNode(Node):
         sim_t = max(0, min(steps, self.core.n_steps)) * self.core.period
         return {
             'mode': self.mode, 'scenario': self.scenario.to_dict(), 'steps': steps,
-            'n_steps': self.core.n_steps, 'completed': self.core.done, 'sim_time_s': sim_t,
+            'n_steps': self.core.n_steps, 'completed': self.core.done or self._cycle_over, 'sim_time_s': sim_t,
             'wall_time_s': wall, 'real_time_factor': (sim_t / wall) if wall > 0 else None,
             'stalls': self.stalls, 'resends': self.resends, 'missed_periods': self.missed_periods,
             'ignored_commands': self.ignored_commands, 'command_faults': self.core.input_faults,
@@ -720,7 +836,12 @@ class SimNode(Node):
         try:
             if self.series_path:
                 Path(self.series_path).parent.mkdir(parents=True, exist_ok=True)
-                save_series(self.series_path, self.core.series())
+                series = self.core.series()
+                if self.weld_cycle:
+                    n = len(series['t'])
+                    series.update({k: np.asarray(v[:n], dtype=bool if k in CYCLE_BOOL else float)
+                                   for k, v in self._cycle_rows.items()})
+                save_series(self.series_path, series)
             if self.stats_path:
                 Path(self.stats_path).parent.mkdir(parents=True, exist_ok=True)
                 Path(self.stats_path).write_text(json.dumps(self.stats(), indent=2))

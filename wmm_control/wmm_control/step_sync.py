@@ -1,0 +1,104 @@
+"""Lockstep trigger of the weld supervisor (ROS-free): step t_k once, on exactly the inputs of t_k.
+
+In lockstep (doc/ARCHITECTURE.md, "Lockstep protocol") the sim publishes the sensor set stamped t_k and
+waits for the answers stamped t_k (both controllers' commands and, with the weld cycle, the
+supervisor's WeldCommand); the controllers answer t_k from the sensors of t_k and what the others sent
+at t_{k-1} (their feedback, the supervisor's CycleCommand). The supervisor does the same: its step
+t_k sees
+
+- every **now** stream (the sensors and the weld board's state, stamped t_k by the sim) up to t_k, and
+- every **prev** stream (the controllers' commands and the platform's measured motion) up to t_{k-1}:
+  they are answers to t_{k-1} and their t_k copies may already be here, racing our own t_k step.
+
+Messages arrive on separate topics in any order, so :class:`StepSync` queues each stream's messages
+with their stamps and releases them to the caller's monitor only when the step they belong to runs:
+the supervisor's outputs then depend on the stamps alone, never on arrival order (the determinism the
+sim's lockstep tests compare sample for sample). A step waits until each now stream has its t_k sample
+(or a later one: that one was lost) and each prev stream has reached t_{k-1}; an input missing for more
+than ``give_up_s`` of wall time is given up on (a lost message must not stall the robot's graph), which
+only a loss makes non-deterministic.
+"""
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable, Deque, Dict, List, Optional, Sequence, Tuple
+
+
+class StepSync:
+    """Queue stamped inputs by stream; :meth:`next_step` says which stamp may be stepped, :meth:`take`
+    hands out the inputs that step may see (in stamp order, streams in the order given)."""
+
+    def __init__(self, now: Sequence[str], prev: Sequence[str], give_up_s: float):
+        if not give_up_s > 0:
+            raise ValueError(f'give_up_s must be > 0, got {give_up_s!r}')
+        self.now, self.prev = tuple(now), tuple(prev)
+        self.order = {s: i for i, s in enumerate(self.now + self.prev)}
+        self.give_up_s = float(give_up_s)
+        self.queues: Dict[str, Deque[Tuple[int, Callable[[], None]]]] = {s: deque() for s in self.order}
+        self.newest: Dict[str, Optional[int]] = {s: None for s in self.order}
+        self.last_step: Optional[int] = None
+        self.gave_up = 0                       # steps taken with an input missing (lost or late)
+        self._waiting: Optional[Tuple[int, float]] = None    # (stamp, wall time it became the next step)
+
+    def add(self, stream: str, t: int, apply: Callable[[], None]) -> None:
+        """A message of ``stream`` stamped ``t`` [ns]; ``apply()`` feeds it to the monitor. A stamp at or
+        before the last step (a repeat of a set already stepped) is applied at the next step."""
+        self.queues[stream].append((t, apply))
+        if self.newest[stream] is None or t > self.newest[stream]:
+            self.newest[stream] = t
+
+    def _candidate(self) -> Optional[int]:
+        stamps = [t for s in self.now for t, _ in self.queues[s]
+                  if self.last_step is None or t > self.last_step]
+        return min(stamps) if stamps else None
+
+    def _complete(self, t: int) -> bool:
+        for s in self.now:
+            n = self.newest[s]
+            if n is None or n < t:
+                return False
+        if self.last_step is not None:
+            for s in self.prev:
+                n = self.newest[s]
+                if n is None or n < self.last_step:
+                    return False
+        return True
+
+    def next_step(self, wall: float) -> Optional[int]:
+        """The stamp to step now, or None (nothing new yet, or an input of it may still be in flight)."""
+        t = self._candidate()
+        if t is None:
+            self._waiting = None
+            return None
+        if self._complete(t):
+            return t
+        if self._waiting is None or self._waiting[0] != t:
+            self._waiting = (t, wall)
+            return None
+        if wall - self._waiting[1] > self.give_up_s:
+            self.gave_up += 1
+            return t
+        return None
+
+    def take(self, t: int) -> List[Callable[[], None]]:
+        """Mark ``t`` stepped; the inputs it sees: now streams stamped <= t, prev streams stamped < t."""
+        out = []
+        for s, q in self.queues.items():
+            limit_ok = (lambda x: x <= t) if s in self.now else (lambda x: x < t)
+            while q and limit_ok(q[0][0]):
+                stamp, fn = q.popleft()
+                out.append((stamp, self.order[s], fn))
+        out.sort(key=lambda x: (x[0], x[1]))
+        self.last_step = t
+        self._waiting = None
+        return [fn for _, _, fn in out]
+
+    def reset(self) -> None:
+        for q in self.queues.values():
+            q.clear()
+        self.newest = {s: None for s in self.order}
+        self.last_step = None
+        self._waiting = None
+
+
+__all__ = ['StepSync']
