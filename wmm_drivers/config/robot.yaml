@@ -64,8 +64,18 @@
     trigger: timer
     control_rate_hz: 100.0
     input_timeout_s: 0.1
+    require_cycle: true        # move only while the weld supervisor's /wmm/cycle enables it (a Weld goal)
 /**/platform_controller:
   ros__parameters:
     trigger: timer
     control_rate_hz: 100.0
     input_timeout_s: 0.1
+    require_cycle: true
+/**/weld_supervisor:
+  ros__parameters:
+    trigger: sample            # step on each touch-sensor sample (the robot runs on the wall clock)
+    schedule_file: ''          # '' = wmm_control/config/weld_schedules.yaml (installed)
+    sensor_timeout_s: 0.1
+    command_timeout_s: 0.1
+    weld_state_timeout_s: 0.2
+    seam_length: 0.0           # unknown on the robot: the touch sensor's seam-end signature decides

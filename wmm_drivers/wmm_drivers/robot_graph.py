@@ -1,4 +1,5 @@
-"""The robot graph as NodeSpecs: five board drivers (touch, joints, base, arm, weld) + both controllers (ROS-free).
+"""The robot graph as NodeSpecs: five board drivers (touch, joints, base, arm, weld), both controllers and the
+weld supervisor (ROS-free).
 
 ``launch/robot.launch.py`` turns :func:`robot_specs` into launch_ros Node actions; tests check the
 list against the topic contract. Parameters: each driver gets ``config/robot.yaml``; the controllers
@@ -52,13 +53,14 @@ def config_entry(config: dict, node_name: str) -> dict:
 def robot_specs(profile: str = 'production', robot_config: Optional[str] = None,
                 autostart: Optional[bool] = None, control_rate_hz: Optional[float] = None,
                 namespace: str = '') -> List[NodeSpec]:
-    """Drivers + controllers for the robot PC (trigger: timer, wall clock), in the robot's
-    ``namespace`` ('' = root)."""
-    from wmm_control.nodes.specs import controller_specs
+    """Drivers + controllers + the weld supervisor for the robot PC (trigger: timer, wall clock), in the
+    robot's ``namespace`` ('' = root). robot.yaml sets ``require_cycle: true``: nothing moves and no arc
+    is struck until an operator's Weld goal."""
+    from dataclasses import replace
+    from wmm_control.nodes.specs import controller_specs, weld_supervisor_spec
     cfg = str(robot_config or config_path())
-    controllers = [NodeSpec(s.package, s.executable, s.name, parameters=s.parameters,
-                            params_files=(*s.params_files, cfg), remaps=s.remaps, arguments=s.arguments,
-                            required=s.required)
+    controllers = [replace(s, params_files=(*s.params_files, cfg))
                    for s in controller_specs(profile=profile, trigger='timer', use_sim_time=False,
                                              control_rate_hz=control_rate_hz)]
-    return in_namespace(driver_specs(cfg, profile, autostart) + controllers, namespace)
+    supervisor = replace(weld_supervisor_spec(profile=profile), params_files=(cfg,))
+    return in_namespace(driver_specs(cfg, profile, autostart) + controllers + [supervisor], namespace)
