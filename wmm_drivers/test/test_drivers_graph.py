@@ -165,10 +165,10 @@ def test_wrong_port_and_wrong_board_fail_configure_with_one_sentence(ros_graph, 
     p2 = ros_graph.start('wmm_drivers', 'joint_sensor_driver', name=topics.JOINT_SENSOR_DRIVER,
                          params={'port': emu.path, 'autostart': True, 'hello_timeout_s': 0.5, **FAST})
     st = d_touch.wait(lambda s: s.level == ERR, 'touch ERROR', ros_graph)
-    assert st.message == (f'cannot open serial port {tmp_path / "nothing_here"} at 115200 baud: '
+    assert st.message == (f'configure failed: cannot open serial port {tmp_path / "nothing_here"} at 115200 baud: '
                           f'no such file or directory.')
     st = d_joint.wait(lambda s: s.level == ERR, 'joint ERROR', ros_graph)
-    assert st.message == (f'serial port {emu.path} is the base board, not the arm board (joint sensors): '
+    assert st.message == (f'configure failed: serial port {emu.path} is the base board, not the arm board (joint sensors): '
                           f'check the port parameter.')
     for proc, text in ((p1, 'configure failed: cannot open serial port'),
                        (p2, 'configure failed: serial port ' + emu.path + ' is the base board')):

@@ -22,7 +22,7 @@ def test_unplugged_board_is_named_in_the_configure_error(ros_graph, ros_node, tm
     proc = ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
                            params={'port': str(port), 'autostart': True, **FAST})
     st = diag.wait(lambda s: s.level == DiagnosticStatus.ERROR, 'base ERROR', ros_graph)
-    assert st.message == (f'cannot open serial port {port} at 115200 baud: no such file or directory; {port} '
+    assert st.message == (f'configure failed: cannot open serial port {port} at 115200 baud: no such file or directory; {port} '
                           f'points to /dev/ttyACM_wmm_unplugged, which is gone: the board was unplugged or lost '
                           f'power; check its USB cable and power.')
     wait_until(lambda: 'which is gone: the board was unplugged' in proc.log(), 10, ros_node.spin, 'log line',

@@ -192,3 +192,29 @@ def test_a_driver_configure_failure_carries_the_hint(tmp_path):
     assert str(exc.value) == (f'cannot open serial port {tmp_path / "wmm_base"} at 115200 baud: no such file or '
                               f'directory; {tmp_path / "wmm_base"} points to /dev/ttyACM_wmm_gone, which is gone: the '
                               f'board was unplugged or lost power; check its USB cable and power.')
+
+
+def test_busy_hint_names_the_process_holding_the_lock(tmp_path):
+    """The drivers flock their port (pyserial exclusive=True): the hint names whoever holds the lock
+    (from /proc/locks) by pid and program (the script, not its interpreter); unlocked, the general wording."""
+    import sys
+    dev = tmp_path / 'dev'
+    dev.write_text('')
+    assert D.open_error_hint(str(dev), errno.EAGAIN) == (
+        'another process has the port open (a running driver or the wmm-robot service: sudo systemctl stop '
+        'wmm-robot)')
+    prog = tmp_path / 'holder_prog'
+    prog.write_text(f'#!{sys.executable}\nimport fcntl, sys\nf = open(sys.argv[1])\n'
+                    f'fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)\nprint("locked", flush=True)\nsys.stdin.read()\n')
+    prog.chmod(0o755)
+    holder = subprocess.Popen([str(prog), str(dev)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == 'locked\n'
+        assert D.lock_holders(str(dev)) == [(holder.pid, 'holder_prog')]
+        assert D.open_error_hint(str(dev), errno.EAGAIN) == (
+            f'pid {holder.pid} (holder_prog) holds it: stop that process (a running driver or the wmm-robot '
+            f'service: sudo systemctl stop wmm-robot)')
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=10)
+    assert D.lock_holders(str(dev)) == []

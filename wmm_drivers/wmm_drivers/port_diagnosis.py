@@ -8,7 +8,8 @@ append :func:`open_error_hint` to the operating-system error:
   is the symlink dangling (board unplugged)?
 * permission denied: the device's owner, group and mode, and whether the user is in that group
   (``sudo usermod -aG dialout USER``, then log in again) or is in it but this session is not.
-* busy / locked: another process (a driver, the wmm-robot service) has the port open.
+* busy / locked: another process (a driver, the wmm-robot service) has the port open; the process
+  holding the drivers' lock (``flock``, listed in ``/proc/locks``) is named with its pid.
 
 The USB identities are :data:`USB_IDS` (the table in doc/protocol.md, "USB identity", and the rules
 in ``udev/99-wmm.rules``; a test keeps the three equal).
@@ -154,6 +155,36 @@ def _permission_hint(port: str, user: Optional[str], groups: Optional[Iterable[i
             f'out and in again')
 
 
+def lock_holders(port: str, locks: str = '/proc/locks', proc: str = '/proc') -> List[tuple]:
+    """(pid, program) of every process holding a lock on ``port``'s device (the drivers ``flock`` it)."""
+    try:
+        st = os.stat(port)
+        table = Path(locks).read_text()
+    except OSError:
+        return []
+    dev = f'{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}'
+    out = []
+    for line in table.splitlines():
+        f = line.split()
+        # '1: FLOCK  ADVISORY  WRITE 1234 00:19:5 0 EOF' (blocked waiters carry '->' and are skipped)
+        if len(f) >= 6 and f[1] != '->' and f[5] == dev and f[4].isdigit():
+            pid = int(f[4])
+            out.append((pid, _program(pid, proc)))
+    return sorted(set(out))
+
+
+def _program(pid: int, proc: str = '/proc') -> str:
+    """The program a process runs: the script, not its interpreter ('touch_sensor_driver', not 'python3')."""
+    try:
+        argv = Path(proc, str(pid), 'cmdline').read_bytes().split(b'\0')
+    except OSError:
+        return '?'
+    names = [os.path.basename(a.decode(errors='replace')) for a in argv if a]
+    if len(names) > 1 and names[0].startswith('python') and not names[1].startswith('-'):
+        return names[1]
+    return names[0] if names else '?'
+
+
 def open_error_hint(port: str, err: Optional[int], *, user: Optional[str] = None,
                     groups: Optional[Iterable[int]] = None, rules_dirs: Sequence[str] = RULES_DIRS,
                     sys_usb: str = SYS_USB) -> str:
@@ -163,6 +194,10 @@ def open_error_hint(port: str, err: Optional[int], *, user: Optional[str] = None
     if err in (E.EACCES, E.EPERM):
         return _permission_hint(port, user, groups)
     if err in (E.EBUSY, E.EAGAIN):
-        return ('another process has the port open (a running driver or the wmm-robot service: '
-                'sudo systemctl stop wmm-robot)')
+        what = '(a running driver or the wmm-robot service: sudo systemctl stop wmm-robot)'
+        holders = lock_holders(port)
+        if holders:
+            who = ', '.join(f'pid {pid} ({prog})' for pid, prog in holders)
+            return f'{who} {"holds" if len(holders) == 1 else "hold"} it: stop that process {what}'
+        return f'another process has the port open {what}'
     return ''

@@ -50,10 +50,10 @@ def _open_serial(port: str, baud: int, timeout: float):
                              exclusive=True)
     except serial.SerialException as exc:
         import os
-        if getattr(exc, 'errno', None):
+        if 'lock' in str(exc):          # pyserial's exclusive flock failed (errno EAGAIN)
+            reason = 'it is locked by another process'
+        elif getattr(exc, 'errno', None):
             reason = os.strerror(exc.errno).lower()
-        elif 'lock' in str(exc):
-            reason = 'it is in use by another process'
         else:
             reason = str(exc).rstrip('.')
         raise LinkError(_with_hint(f'cannot open serial port {port} at {baud} baud: {reason}', port,

@@ -10,6 +10,10 @@ A vanished port is handled by :class:`~wmm_drivers.serial_link.BoardLink` (ERROR
 zero, reconnect with backoff); a stalled stream gives a 'stale' ERROR diagnostic. ``autostart``
 configures + activates at start (tests, sim); with it a failed configure is retried every
 ``reconnect_backoff_max_s`` so the start order of boards and drivers does not matter.
+A failed configure is ONE log line ``configure failed: <port and cause>`` (no such device, permission
+denied, locked by another process -- with its pid --, no answer to the hello, wrong board or protocol
+version), logged again only when the cause changes; the diagnostic message is the same text and the
+diagnostic value ``configure_failures`` counts the attempts since the last success (issue 16).
 
 Issue 14 (the drivers are the last line):
 - a motor board whose ``Hello`` announces no watchdog (0 ms) or one above ``max_board_watchdog_ms``
@@ -82,6 +86,7 @@ class BoardDriver(LifecycleNode):
         self.link: Optional[BoardLink] = None
         self.active = False
         self.configure_error = ''
+        self.configure_failures = 0        # failed configure attempts since the last success
         self._stat_lock = threading.Lock()
         self._last_sample_wall: Optional[float] = None
         self._samples_since_report = 0
@@ -183,10 +188,15 @@ class BoardDriver(LifecycleNode):
             self._autostart_timer.timer_period_ns = int(self.p('reconnect_backoff_max_s') * 1e9)
 
     def _fail_configure(self, sentence: str) -> TransitionCallbackReturn:
-        self.configure_error = sentence
-        if sentence != self._logged_configure_error:
-            self.get_logger().error(f'configure failed: {sentence}')
-            self._logged_configure_error = sentence
+        """One log line per change of cause (the autostart retry repeats the same one silently); the
+        diagnostic message is the same text."""
+        text = f'configure failed: {sentence}'
+        self.configure_error = text
+        self.configure_failures += 1
+        if text != self._logged_configure_error:
+            self.get_logger().error(text)
+            self._logged_configure_error = text
+        self._last_level = ERROR          # just logged: not again as a change of level
         self.publish_diagnostics('unconfigured')
         return TransitionCallbackReturn.FAILURE
 
@@ -215,6 +225,7 @@ class BoardDriver(LifecycleNode):
         self.link = link
         self.configure_error = ''
         self._logged_configure_error = ''
+        self.configure_failures = 0
         self.get_logger().info(
             f'{P.BOARD_NAMES[self.BOARD]} on {link.port}: firmware {hello.fw_major}.{hello.fw_minor}.'
             f'{hello.fw_patch}, serial {hello.serial_number}, {hello.sample_rate_hz} Hz'
@@ -459,6 +470,7 @@ class BoardDriver(LifecycleNode):
         age = self.sample_age()
         values: List[Tuple[str, str]] = [
             ('state', state or self._state_label()), ('port', str(self.p('port'))), ('baud', str(self.p('baud'))),
+            ('configure_failures', str(self.configure_failures)),
             ('sample_rate_hz', f'{self._sample_rate:.1f}'),
             ('last_sample_age_s', 'n/a' if age is None else f'{age:.3f}'),
             ('sequence_gaps', str(self.sequence_gaps)),
