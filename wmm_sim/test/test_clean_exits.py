@@ -1,11 +1,13 @@
-"""Clean exits (issue 16, item 5): every node executable the packages install exits 0 on SIGINT and on
+"""Clean exits (issue 16, item 5): every executable the packages install exits 0 on SIGINT and on
 SIGTERM after its clean shutdown, so ``ros2 launch`` reports it as finished cleanly, not ``process has
 died [... exit code 130 ...]``.
 
 The executables are listed from the packages' setup.py entry points (as tests/test_readme_nodes.py
 does), so a new executable must be classified here: a NODE (started with parameters that let it come
-up without hardware, checked) or a one-shot TOOL (a command run from a shell that ends by itself;
-interrupted, it keeps the shell convention 130 so a script can tell "interrupted" from "done").
+up without hardware, checked), a ONE_SHOT command (ends by itself; interrupted mid-work it exits 0
+too, with one line saying it was interrupted and what it wrote -- checked), or a TOOL (an installer,
+a batch job without ROS, or a command whose own contract gives its interrupt another exit status:
+the ``weld`` client exits 0 only for a COMPLETED weld, a cancelled one is 1).
 """
 import re
 import signal
@@ -61,14 +63,24 @@ NODES = {
                                                        '--topics', T.TRACKING_ERROR, '--clock', 'off',
                                                        '--wait-subscribers', '1']),
 }
+# one-shot commands interrupted mid-work: argv after the executable given a tmp dir, env, and the log
+# text that says the work is under way (then the signal comes)
+ONE_SHOT = {
+    # waiting for a controller that is not there
+    ('wmm_control', 'estop_reset'): (lambda tmp: ['--timeout', '600'], {}, None),
+    # replaying the committed bag (its first step replayed)
+    ('wmm_sim', 'replay_check'): (lambda tmp: [str(SAMPLE_BAG), '--logs', str(tmp / 'replay_logs')], {},
+                                  'replay_check: step 1/'),
+    # a long weld, interrupted once it runs (the progress line shows the real-time factor)
+    ('wmm_sim', 'run_sim'): (lambda tmp: ['--duration', '600', '--out', str(tmp / 'runs')],
+                             {'WMM_SIM_STARTUP_TIMEOUT_S': '60', 'PYTHONUNBUFFERED': '1'}, 'RTF'),
+}
 TOOLS = {
-    ('wmm_control', 'estop_reset'): 'one service call per node, ends by itself',
-    ('wmm_sim', 'run_sim'): '`make sim`; interrupted it shuts its graph down (test_run_sim.py)',
     ('wmm_sim', 'plot_bag'): '`make plot`, a batch job without ROS',
-    ('wmm_sim', 'replay_check'): '`make replay`, a batch job',
     ('wmm_sim', 'composed_sim'): 'the nodes of make sim in one process, started by run_sim with --specs-json; '
                                  'its interrupt is tested both ways in test_run_sim.py',
-    ('wmm_control', 'weld'): 'the operator client: SIGINT/SIGTERM cancel the goal (test_weld_client.py)',
+    ('wmm_control', 'weld'): 'the operator client: SIGINT/SIGTERM cancel the goal, exit 1 (not COMPLETED: its '
+                             'contract, test_weld_client.py)',
     ('wmm_drivers', 'check'): 'the pre-flight check, ends by itself (test_preflight.py)',
     ('wmm_drivers', 'install_udev'): 'an installer, ends by itself',
     ('wmm_drivers', 'install_service'): 'an installer, ends by itself',
@@ -77,7 +89,7 @@ TOOLS = {
 
 
 def test_every_executable_is_classified():
-    missing = [f'{p} {e}' for p, e in entry_points() if (p, e) not in NODES and (p, e) not in TOOLS]
+    missing = [f'{p} {e}' for p, e in entry_points() if (p, e) not in {**NODES, **ONE_SHOT, **TOOLS}]
     assert not missing, f'classify these executables in {Path(__file__).name}: {missing}'
 
 
@@ -120,16 +132,26 @@ def test_node_exits_0_on_signal(ros_graph, ros_node, tmp_path, exe, sig):
 
 @pytest.mark.graph
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_one_shot_tool_interrupted_says_130(ros_graph, ros_node, sig):
-    """estop_reset waiting for a controller that is not there: interrupted, 130 and no traceback."""
+@pytest.mark.parametrize('exe', sorted(ONE_SHOT), ids=[e for _, e in sorted(ONE_SHOT)])
+def test_one_shot_command_interrupted_exits_0_and_says_so(ros_graph, ros_node, tmp_path, exe, sig):
+    """Interrupted mid-work: exit 0 after its clean shutdown, no traceback, and the last line it prints
+    says it was interrupted (what it wrote is checked per command in its own tests)."""
     from wmm_test_support.graph_probe import wait_until
-    proc = ros_graph.start_command([str(executable_path('wmm_control', 'estop_reset')), '--timeout', '600'],
-                                   'estop_reset')
-    ros_node.wait_for_nodes(['estop_reset'], timeout=30, graph=ros_graph)
-    wait_until(lambda: ros_node.node.get_client_names_and_types_by_node('estop_reset', '/'), 30, ros_node.spin,
-               'estop_reset waiting for its service', on_timeout=ros_graph.report)
+    pkg, name = exe
+    argv, env, ready = ONE_SHOT[exe]
+    proc = ros_graph.start_command([str(executable_path(pkg, name)), *argv(tmp_path)], name, env=env)
+    if ready is None:      # estop_reset: its node is on our domain, waiting for the reset service
+        ros_node.wait_for_nodes([name], timeout=30, graph=ros_graph)
+        wait_until(lambda: ros_node.node.get_client_names_and_types_by_node(name, '/'), 30, ros_node.spin,
+                   f'{name} waiting for its service', on_timeout=ros_graph.report)
+    else:                  # the others run on a private domain: their output says they are at work
+        wait_until(lambda: ready in proc.log(), 120, ros_node.spin, f'{name} at work',
+                   on_timeout=ros_graph.report)
     proc.signal(sig)
-    wait_until(lambda: not proc.alive(), 30, ros_node.spin, f'estop_reset to exit on {sig.name}',
+    wait_until(lambda: not proc.alive(), 60, ros_node.spin, f'{name} to exit on {sig.name}',
                on_timeout=ros_graph.report)
-    assert proc.popen.returncode == 130, proc.log()[-3000:]
-    assert 'Traceback' not in proc.log(), proc.log()[-3000:]
+    log = proc.log()
+    assert proc.popen.returncode == 0, f'{name} exit {proc.popen.returncode} on {sig.name}:\n{log[-3000:]}'
+    assert 'Traceback' not in log, log[-3000:]
+    last = [ln for ln in log.splitlines() if ln.strip()][-1]
+    assert last.startswith(f'{name}: interrupted'), log[-3000:]

@@ -72,6 +72,25 @@ def test_sweep_writes_one_row_per_combination(tmp_path, capsys):
     assert 'in-process' in capsys.readouterr().out
 
 
+def test_interrupted_sweep_keeps_the_runs_done_and_exits_0(tmp_path, capsys, monkeypatch):
+    from wmm_sim import closed_loop
+    real, calls = closed_loop.run_with_metrics, []
+
+    def run_then_interrupt(sc):
+        calls.append(sc)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(sc)
+    monkeypatch.setattr(closed_loop, 'run_with_metrics', run_then_interrupt)
+    code = run_sim.main(['--sweep', '--duration', '0.3', '--out', str(tmp_path)])
+    assert code == 0
+    run = (tmp_path / 'latest').resolve()
+    assert len(json.loads((run / 'sweep.json').read_text())) == 2
+    assert (run / 'sweep.md').read_text().count('\n| paper |') == 2
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith('run_sweep: interrupted after 2 of 24 runs: written ') and 'sweep.json' in last, last
+
+
 def _children(pid: int):
     """(pid, argv) of the direct children of ``pid`` (the node processes run_sim started)."""
     from pathlib import Path
@@ -118,8 +137,10 @@ def test_interrupt_shuts_the_graph_down(tmp_path, processes):
     assert (len(kids) >= 4) if processes else (len(kids) == 1), kids
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
-    assert proc.returncode == 130, out
-    assert 'interrupted' in out
+    assert proc.returncode == 0, out          # a requested, clean shutdown (issue 16)
+    last = out.strip().splitlines()[-1]
+    assert last.startswith('run_sim: interrupted (NOT completed) at sim t = ') and 'results in' in last, out
+    assert all(w in last for w in ('bag', 'series.npz', 'metrics.json', 'plots', 'logs')), last   # what was written
     alive = [pid for pid in kids if os.path.exists(f'/proc/{pid}') and
              open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()[0] != 'Z']
     assert not alive, f'node processes left running: {alive}'

@@ -306,7 +306,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'{EXECUTABLE}: {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = graph.sim.interrupted() if graph is not None and graph.sim is not None else 130
+        # interrupted while the graph was being built: nothing simulated, a clean exit all the same
+        code = graph.sim.interrupted() if graph is not None and graph.sim is not None else 0
     finally:
         if graph is not None:
             if graph.recorder is not None:

@@ -8,6 +8,9 @@ joint_states, wheel_encoders, odom, touch_sensor/raw: the CDR bytes as recorded)
 controllers' commands stamped t_k, and feeds back nothing (the controllers feed each other). The
 commands are compared with the recorded ones of the same stamp; the largest deviation per signal is
 printed and the check fails (exit 1) past the tolerance. Bad input: one error line, exit 2.
+Interrupted (SIGINT/SIGTERM): the controllers are stopped, nothing is compared, one line
+``replay_check: interrupted after step K of N: nothing compared; controllers' logs and params in DIR``
+and exit 0 after the clean shutdown (issue 16: every executable exits 0 on a signal).
 """
 from __future__ import annotations
 
@@ -267,8 +270,8 @@ def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: floa
             rep.publish_step(t, inp.sensors[t])
             spin_until(lambda: all(t in rep.got[c] for c in COMMAND_TOPICS), step_timeout,
                        f'the controllers\' commands for step {k} (t = {(t - inp.steps[0]) / 1e9:.3f} s)')
-            if progress and k % 200 == 0:
-                progress(k, len(inp.steps))
+            if progress:
+                progress(k + 1, len(inp.steps))     # steps replayed so far
     finally:
         graph.stop_all()
         node.destroy_node()
@@ -298,6 +301,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument('--step-timeout', type=float, default=10.0)
     ap.add_argument('--logs', default=None, help='directory for the controllers\' logs and params files')
     opts = ap.parse_args(argv)
+    import signal
+    from rclpy.executors import ExternalShutdownException
+    signalled: List[int] = []
+
+    def on_signal(signum, frame):
+        signalled.append(signum)
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, on_signal)    # as SIGINT: unwind, stopping the controllers
+    done = [0, 0]                               # steps replayed, of
+    log_dir = None
+
+    def progress(k, n):
+        done[:] = [k, n]
+        if k % 200 == 1:
+            print(f'replay_check: step {k}/{n}', flush=True)
     try:
         if not opts.tol >= 0 or (opts.tol_torque is not None and not opts.tol_torque >= 0):
             raise BagError('tolerances must be >= 0')
@@ -312,14 +330,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         domain = apply_local_dds_env()
         print(f'replay_check: private ROS_DOMAIN_ID {domain}', flush=True)
         t_start = time.monotonic()
-        replayed = run_replay(inp, step_timeout=opts.step_timeout,
-                              log_dir=Path(opts.logs) if opts.logs else None,
-                              progress=lambda k, n: print(f'replay_check: step {k}/{n}', flush=True))
+        log_dir = Path(opts.logs) if opts.logs else Path(tempfile.mkdtemp(prefix='wmm-replay-'))
+        done[1] = len(inp.steps)
+        replayed = run_replay(inp, step_timeout=opts.step_timeout, log_dir=log_dir, progress=progress)
     except (BagError, OSError) as exc:
         print(f'replay_check: error: {exc}', file=sys.stderr, flush=True)
         return 2
-    except KeyboardInterrupt:
-        return 130
+    except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
+        # SIGINT/SIGTERM (rclpy's handler may shut the context down under a wait: an RCLError)
+        if isinstance(exc, RuntimeError) and not signalled:
+            raise
+        where = f"; controllers' logs and params in {log_dir}" if log_dir is not None else ''
+        print(f'replay_check: interrupted after step {done[0]} of {done[1] or "?"}: nothing compared{where}',
+              flush=True)
+        return 0
     tol = {'default': opts.tol}
     if opts.tol_torque is not None:
         tol['N m'] = opts.tol_torque

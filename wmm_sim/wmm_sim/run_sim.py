@@ -20,7 +20,10 @@ progress (sim time, real-time factor, e1..e3), shuts everything down (SIGINT, wa
 
 At the end it prints each paper claim beside this run's value, PASS/FAIL. Exit codes: 0 the run
 completed (whatever the claims say), 1 the graph broke (a process died, a stall, a start-up timeout),
-2 a bad option, 130 interrupted.
+2 a bad option. Interrupted (SIGINT/SIGTERM) it shuts the graph down, writes and reports what was
+simulated until then (bag, series, metrics with ``completed: false``, plots) and exits 0, its last line
+``run_sim: interrupted (NOT completed) ...: results in DIR`` saying what was written (issue 16: every
+executable exits 0 after a clean shutdown).
 
 ``--sweep`` runs control rates 50/100/200/1000 Hz x sensors ideal/quantised/delayed x both profiles
 in-process (``wmm_sim.closed_loop``, the same plant, sensors and controller maths without ROS, so a
@@ -42,7 +45,8 @@ from typing import Dict, List, Optional, Sequence
 SWEEP_RATES = (50.0, 100.0, 200.0, 1000.0)
 SWEEP_SENSORS = ('ideal', 'quantised', 'delayed')
 SWEEP_PROFILES = ('paper', 'production')
-EXIT_OK, EXIT_BROKEN, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_BROKEN, EXIT_USAGE = 0, 1, 2
+EXIT_INTERRUPTED = 0     # a requested, clean shutdown (issue 16); the last line says what was written
 
 
 class UsageError(Exception):
@@ -340,7 +344,6 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
             now = time.monotonic()
             if interrupted:
                 out('\nrun_sim: interrupted, shutting the graph down')
-                code = EXIT_INTERRUPTED
                 break
             if not sim_proc.alive():
                 rc = sim_proc.popen.returncode
@@ -397,22 +400,33 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         wall = stats.get('wall_time_s') or wall
     out('run_sim: processes stopped: ' + ', '.join(f'{k} {v}' for k, v in exit_codes.items()))
     series_path = run_dir / 'series.npz'
-    if not series_path.is_file():
-        out('run_sim: no series was written (the weld did not finish)')
-        return code or EXIT_BROKEN
-    series = load_series(series_path)
-    if len(series['t']) < 2:
-        out('run_sim: the series is empty')
-        return code or EXIT_BROKEN
+    series = load_series(series_path) if series_path.is_file() else None
+    if series is None or len(series['t']) < 2:
+        if interrupted and code == EXIT_OK:
+            out(f'run_sim: interrupted (NOT completed) before the weld was simulated: no series; '
+                f'written: {_written(run_dir)}; results in {run_dir}')
+            return EXIT_INTERRUPTED
+        out('run_sim: no series was written (the weld did not finish)' if series is None
+            else 'run_sim: the series is empty')
+        return EXIT_BROKEN
     extra = {'sim_stats': stats, 'completed': bool(stats.get('completed')), 'mode': opts.mode,
              'ros_domain_id': domain, 'process_exit_codes': exit_codes}
     report(series, a.scenario, run_dir, wall, extra, out=out)
+    if interrupted and code == EXIT_OK:
+        out(f'\nrun_sim: interrupted (NOT completed) at sim t = {float(series["t"][-1]):.2f} s: wall {wall:.1f} s; '
+            f'written: {_written(run_dir)}; results in {run_dir}')
+        return EXIT_INTERRUPTED
     if not stats.get('completed') and code == EXIT_OK:
         code = EXIT_BROKEN
     out(f'\nrun_sim: {"completed" if code == EXIT_OK else "NOT completed"}: wall {wall:.1f} s, '
         f'real-time factor {(stats.get("real_time_factor") or 0):.2f}, stalls {stats.get("stalls", "?")}; '
         f'results in {run_dir}')
     return code
+
+
+def _written(run_dir: Path) -> str:
+    """What the run directory holds, for the interrupted line ('bag, logs, metrics.json, ...')."""
+    return ', '.join(p.name for p in sorted(run_dir.iterdir())) or 'nothing'
 
 
 # ---------------------------------------------------------------------------------- sweep
@@ -423,6 +437,22 @@ def run_sweep(a, run_dir: Path, out=print) -> int:
     out(f'run_sweep: {len(SWEEP_RATES) * len(SWEEP_SENSORS) * len(SWEEP_PROFILES)} runs of {a.duration:g} s, '
         f'in-process (wmm_sim.closed_loop: same plant, sensors, conversions and controller maths, no ROS)')
     results = []
+    total = len(SWEEP_RATES) * len(SWEEP_SENSORS) * len(SWEEP_PROFILES)
+    try:
+        _sweep_into(a, results, run_with_metrics, paper_claims, out)
+    except KeyboardInterrupt:     # SIGINT, or SIGTERM (main turns it into this): keep the runs done
+        write_json(run_dir / 'sweep.json', results)
+        (run_dir / 'sweep.md').write_text(sweep_markdown(results, a))
+        out(f'\nrun_sweep: interrupted after {len(results)} of {total} runs: written {run_dir / "sweep.md"}, '
+            f'{run_dir / "sweep.json"} (the runs done)')
+        return EXIT_INTERRUPTED
+    write_json(run_dir / 'sweep.json', results)
+    (run_dir / 'sweep.md').write_text(sweep_markdown(results, a))
+    out(f'\nrun_sweep: {run_dir / "sweep.md"}, {run_dir / "sweep.json"}')
+    return EXIT_OK
+
+
+def _sweep_into(a, results: list, run_with_metrics, paper_claims, out) -> None:
     for profile in SWEEP_PROFILES:
         for rate in SWEEP_RATES:
             for sensors in SWEEP_SENSORS:
@@ -435,10 +465,6 @@ def run_sweep(a, run_dir: Path, out=print) -> int:
                 out(f'  {profile:10s} {rate:6.0f} Hz {sensors:9s} converge {_f(m["converge_time_s"], "s")}  '
                     f'speed {_f(sp.get("mean"), "mm/s")}  claims passed {sum(r["pass"] for r in rows)}/{len(rows)}'
                     f'  (RTF {m["real_time_factor"]:.1f})')
-    write_json(run_dir / 'sweep.json', results)
-    (run_dir / 'sweep.md').write_text(sweep_markdown(results, a))
-    out(f'\nrun_sweep: {run_dir / "sweep.md"}, {run_dir / "sweep.json"}')
-    return EXIT_OK
 
 
 def _f(x, unit='', digits=2) -> str:
@@ -477,6 +503,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'make sim: cannot create the output directory under {a.out!r}: {exc.strerror or exc}', file=sys.stderr)
         return EXIT_USAGE
     if a.sweep:
+        def on_term(signum, frame):
+            raise KeyboardInterrupt
+        signal.signal(signal.SIGTERM, on_term)      # SIGTERM interrupts the sweep as SIGINT does
         return run_sweep(a, run_dir)
     return run_graph(a, run_dir)
 

@@ -11,7 +11,10 @@ this tool's namespace: ``--namespace robot1`` (or ``--ros-args -r __ns:=/robot1`
 started with ``namespace:=robot1``.
 
 Exit status: 0 every node answered with success; 1 a node did not answer within ``--timeout`` or
-refused; 2 bad usage; 130 interrupted.
+refused; 2 bad usage. Interrupted (SIGINT/SIGTERM) it prints the answers it had, then one line
+``estop_reset: interrupted; not reset: NODE ...`` and exits 0 after its clean shutdown, like every
+WMM executable (issue 16: ``ros2 launch`` reports it as finished cleanly); the line says what was
+not done.
 """
 from __future__ import annotations
 
@@ -22,7 +25,8 @@ from typing import List, Optional, Sequence
 from wmm_control import topics
 from wmm_control.service_call import call_resending
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_INTERRUPTED = 0     # a requested, clean shutdown (issue 16); the printed line says what was not done
 
 
 def service_name(node: str) -> str:
@@ -42,10 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def reset(node, names: Sequence[str], timeout: float, executor) -> List[tuple]:
-    """Call every node's reset service; ``[(node, ok, message)]`` in the order given."""
+def reset(node, names: Sequence[str], timeout: float, executor, results: Optional[list] = None) -> List[tuple]:
+    """Call every node's reset service; ``[(node, ok, message)]`` in the order given (appended to
+    ``results`` as they come, so an interrupt keeps the answers already had)."""
     from std_srvs.srv import Trigger
-    results = []
+    results = [] if results is None else results
     clients = [(n, node.create_client(Trigger, service_name(n))) for n in names]
     for n, client in clients:
         if not client.wait_for_service(timeout_sec=timeout):
@@ -61,6 +66,20 @@ def reset(node, names: Sequence[str], timeout: float, executor) -> List[tuple]:
     for _, client in clients:
         node.destroy_client(client)
     return results
+
+
+def _print_results(results) -> None:
+    for n, ok, message in results:
+        print(f'{n}: {"ok" if ok else "FAILED"}: {message}', flush=True)
+
+
+def _interrupted(results, names) -> int:
+    _print_results(results)
+    done = {n for n, ok, _ in results if ok}
+    left = [n for n in names if n not in done]
+    print('estop_reset: interrupted; ' + (f'not reset: {" ".join(left)}' if left else 'every node was reset'),
+          flush=True)
+    return EXIT_INTERRUPTED
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -80,22 +99,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'estop_reset: error: --namespace: {exc}', file=sys.stderr)
             return EXIT_USAGE
     node = None
+    results: list = []
     try:
         rclpy.init(args=argv)
         node = rclpy.create_node('estop_reset', **({'namespace': ns} if ns else {}))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        results = reset(node, opts.nodes, opts.timeout, executor)
-        for n, ok, message in results:
-            print(f'{n}: {"ok" if ok else "FAILED"}: {message}', flush=True)
+        reset(node, opts.nodes, opts.timeout, executor, results)
+        _print_results(results)
         return EXIT_OK if all(ok for _, ok, _ in results) else EXIT_FAILED
     except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+        return _interrupted(results, opts.nodes)
     except (ExternalShutdownException, RuntimeError):
         # SIGTERM: rclpy's handler shuts the context down under the waiting call (an RCLError)
         if rclpy.ok():
             raise
-        return EXIT_INTERRUPTED
+        return _interrupted(results, opts.nodes)
     finally:
         if node is not None:
             node.destroy_node()
