@@ -67,6 +67,9 @@ def _point(link, target):
     os.replace(tmp, link)            # atomic, as udev does
 
 
+@pytest.mark.fault_matrix(fault='board missing, then silent, then on the wrong protocol version (driver configure)',
+                          checked='one ERROR line per cause naming port and cause, equal to the /diagnostics '
+                                  'message, none more over 5+ retries each; configures once the right board answers')
 def test_each_change_of_cause_is_one_line_and_the_diagnostic_says_the_same(ros_graph, ros_node, emulators, tmp_path):
     """no such device -> a device that does not answer the hello -> a board with the wrong protocol
     version -> the right board: one log line per cause, each equal to the diagnostic of its time."""
@@ -129,6 +132,9 @@ def _can_drop_dac() -> bool:
     return subprocess.run([sys.executable, '-c', _DROP_DAC, '/bin/true']).returncode == 0
 
 
+@pytest.mark.fault_matrix(fault='serial port not accessible (permission denied)',
+                          checked='one ERROR line naming port, owner:group mode and the udev rule, equal to the '
+                                  'diagnostic, over 5+ retries')
 def test_permission_denied_is_named(ros_graph, ros_node, tmp_path):
     """A port the driver may not open. Run as root the driver process loses CAP_DAC_OVERRIDE (and
     CAP_DAC_READ_SEARCH) before exec, so the kernel applies the file mode to it as to any user."""
@@ -153,6 +159,8 @@ def test_permission_denied_is_named(ros_graph, ros_node, tmp_path):
     ros_graph.assert_alive()
 
 
+@pytest.mark.fault_matrix(fault='serial port locked by another process (a second driver on the port)',
+                          checked='one ERROR line naming the port and the pid holding it, equal to the diagnostic')
 def test_a_port_locked_by_another_driver_is_named(ros_graph, ros_node, emulators, tmp_path):
     """Two drivers on one board: the second says the port is locked, and by which process."""
     emu = emulators(E.TouchBoardEmulator, link_path=str(tmp_path / 'touch'))
@@ -171,6 +179,8 @@ def test_a_port_locked_by_another_driver_is_named(ros_graph, ros_node, emulators
     ros_graph.assert_alive()
 
 
+@pytest.mark.fault_matrix(fault='robot graph started with no boards connected',
+                          checked='one line per driver; the logs do not grow over 10 more retries (no flood)')
 def test_robot_graph_without_boards_logs_one_line_per_driver(ros_graph, ros_node, tmp_path):
     """robot.launch's drivers with no board connected: each says why once, then stays quiet while it
     retries (its whole log stops growing)."""
