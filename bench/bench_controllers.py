@@ -90,7 +90,7 @@ def bench_glue(n_steps):
         pcb = {s.topic_name: s.callback for s in p.subscriptions}
         te = TrackingError(e1=0.004, e2=0.006, e3=-0.1, valid=True)
         js = JointState(name=list(topics.JOINT_NAMES), position=[0.78, 1.57, -0.78])
-        enc = WheelEncoders(ticks_per_rev=4096)
+        enc = WheelEncoders(ticks_per_rev=4096, valid=True)
         fbm, fbj = PlatformMotion(valid=True), JointVelocityCommand()
         tm, tp = [], []
         for k in range(n_steps):

@@ -41,6 +41,7 @@ class SensorSet:
     ticks: Tuple[int, int] = (0, 0)
     ticks_per_rev: int = 4096
     wheel_speed: Tuple[float, float] = (0.0, 0.0)
+    enc_valid: bool = True          # WheelEncoders.valid (false: the base board reports a fault)
 
 
 class LockstepProbe:
@@ -155,6 +156,7 @@ class LockstepProbe:
             m.right_ticks, m.left_ticks = int(s.ticks[0]), int(s.ticks[1])
             m.ticks_per_rev = s.ticks_per_rev
             m.right_speed, m.left_speed = s.wheel_speed
+            m.valid = s.enc_valid
             self.pub_enc.publish(m)
 
     def estop(self, on: bool = True, latched: bool = False) -> None:

@@ -96,7 +96,7 @@ class World:
         js.header.stamp = stamp
         if self.joints:
             self.pubs[topics.JOINT_STATES].publish(js)
-        for topic, msg in ((topics.WHEEL_ENCODERS, T['WheelEncoders']()),
+        for topic, msg in ((topics.WHEEL_ENCODERS, T['WheelEncoders'](valid=True)),
                            (topics.ARM_JOINT_VELOCITY_CMD, T['JointVelocityCommand']()),
                            (topics.BASE_WHEEL_TORQUE_CMD, T['WheelTorqueCommand']())):
             msg.header.stamp = stamp

@@ -57,7 +57,7 @@ def sensors(k):
     js = _stamped(JointState(name=list(topics.JOINT_NAMES),
                              position=[math.pi / 4 + 0.03 * math.sin(4 * s), math.pi / 2 - 0.02 * s,
                                        -math.pi / 4 + 0.05 * s]), t)
-    enc = _stamped(WheelEncoders(right_ticks=3 * k, left_ticks=2 * k, ticks_per_rev=4096), t)
+    enc = _stamped(WheelEncoders(right_ticks=3 * k, left_ticks=2 * k, ticks_per_rev=4096, valid=True), t)
     return t, te, js, enc
 
 

@@ -15,6 +15,7 @@ from wmm_control import params, topics
 from wmm_control.nodes.common import ERROR, OK
 from wmm_control.nodes.manipulator_controller import ManipulatorControllerNode
 from wmm_control.nodes.platform_controller import PlatformControllerNode
+from wmm_control.validity import invalid_joint_values
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_node_arrival_order import DT, NS, Capture, _stamped, make, sensors  # noqa: E402
@@ -36,23 +37,26 @@ def cycle(k, enable=True, cycle_id=1):
     return _stamped(CycleCommand(enable=enable, cycle_id=cycle_id, v_r=0.0075, phase='weld'), T0 + k * DT)
 
 
-def platform_step(cb, k, fb=None, enc_ticks_per_rev=None, theta=None):
+def platform_step(cb, k, fb=None, enc_ticks_per_rev=None, theta=None, enc_valid=True):
     t, te, js, enc = sensors(k)
     if theta is not None:
         js.position = list(theta)
     if enc_ticks_per_rev is not None:
         enc.ticks_per_rev = enc_ticks_per_rev
+    enc.valid = enc_valid
     if fb is not None:
         cb[topics.ARM_JOINT_VELOCITY_CMD](fb)
     for topic, msg in ((topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc), (topics.TRACKING_ERROR, te)):
         cb[topic](msg)
 
 
-def manip_step(cb, k, fb=None, valid=True):
+def manip_step(cb, k, fb=None, valid=True, theta=None):
     t, te, js, enc = sensors(k % 100)          # plausible values; the stamp keeps increasing
     _stamped(te, T0 + k * DT)
     _stamped(js, T0 + k * DT)
     te.valid = valid
+    if theta is not None:
+        js.position = list(theta)
     if fb is not None:
         cb[topics.PLATFORM_MOTION](fb)
     cb[topics.TRACKING_ERROR](te)
@@ -137,6 +141,54 @@ def test_platform_motion_is_invalid_and_safe_stop_while_the_encoders_are_bad(pla
     mot = caps['_motion_pub'].msgs
     assert mot[2][4:] == (True, False)
     assert mot[3][4:] == (False, True), mot[3]
+
+
+# ------------------------------------------------------------------ board fault: samples marked invalid
+NAN3 = invalid_joint_values(3)
+
+
+def test_a_joint_sample_marked_invalid_stops_the_arm_at_its_stamp_and_latches(manip):
+    """A board fault at the joint sensor driver: its sample goes out with NaN positions (the JointState
+    convention). The arm stops at that very stamp, names the topic and the driver, and stays stopped
+    when good samples come back, until the reset (the old driver dropped the sample: a stop only after
+    input_timeout_s)."""
+    node, caps, cb = manip
+    for k in range(3):
+        manip_step(cb, k, motion(k - 1) if k else None)
+    out = caps['_pub'].msgs
+    assert out[2][3] is False
+    manip_step(cb, 3, motion(2), theta=NAN3)
+    assert out[3][2:] == ((0.0, 0.0, 0.0), True)
+    assert node._level == ERROR and topics.JOINT_STATES in node._message
+    assert topics.JOINT_SENSOR_DRIVER in node._message and 'marked invalid' in node._message
+    for k in range(4, 8):                          # valid samples again: latched
+        manip_step(cb, k, motion(k - 1))
+    assert all(m[2:] == ((0.0, 0.0, 0.0), True) for m in out[3:8])
+    assert 'latched' in node._message and topics.JOINT_SENSOR_DRIVER in node._message
+    assert reset(node).success
+    manip_step(cb, 8, motion(7))
+    assert out[8][3] is False
+
+
+def test_samples_marked_invalid_stop_the_platform_at_their_stamp_and_latch(platform):
+    """WheelEncoders.valid = false (base board fault) and a JointState of NaNs (joint board fault):
+    zero torques with safe_stop and PlatformMotion valid = false + safe_stop at that stamp, latched."""
+    node, caps, cb = platform
+    for k in range(3):
+        platform_step(cb, k, arm_cmd(k - 1) if k else None)
+    tau, mot = caps['_tau_pub'].msgs, caps['_motion_pub'].msgs
+    assert tau[2][4] is False
+    platform_step(cb, 3, arm_cmd(2), enc_valid=False)
+    assert tau[3][2:] == (0.0, 0.0, True) and mot[3][4:] == (False, True)
+    assert topics.WHEEL_ENCODERS in node._message and topics.BASE_DRIVER in node._message
+    for k in range(4, 7):
+        platform_step(cb, k, arm_cmd(k - 1))
+    assert all(m[2:] == (0.0, 0.0, True) for m in tau[3:7]) and 'latched' in node._message
+    assert reset(node).success
+    platform_step(cb, 7, arm_cmd(6))
+    platform_step(cb, 8, arm_cmd(7), theta=NAN3)
+    assert tau[7][4] is False and tau[8][2:] == (0.0, 0.0, True)
+    assert topics.JOINT_STATES in node._message and topics.JOINT_SENSOR_DRIVER in node._message
 
 
 # ------------------------------------------------------------------ finding 2: latch, reset, ramp

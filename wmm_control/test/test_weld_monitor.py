@@ -52,6 +52,17 @@ def test_staleness_names_the_sensor():
     assert not inp.controllers_alive and not inp.weld_board_ok
 
 
+def test_wheel_encoders_marked_invalid_fail_the_sensor_check_at_once():
+    """A base board fault: its samples keep coming (fresh) but marked invalid -- not a usable sensor."""
+    m = fed()
+    m.wheel_encoders(1.0, valid=False)
+    inp = m.inputs(1.0)
+    assert not inp.sensors_fresh and inp.stale == 'wheel encoders marked invalid'
+    assert 'sensors fresh (wheel encoders marked invalid stale)' in failing_checks(inp)
+    m.wheel_encoders(1.01)
+    assert m.inputs(1.01).sensors_fresh
+
+
 def test_safe_stop_and_estop_and_board_fault():
     m = fed()
     m.command('platform', 1.0, True)

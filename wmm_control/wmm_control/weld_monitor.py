@@ -5,7 +5,9 @@ seconds of the ROS clock: sim time in the simulation) and, once per control peri
 :meth:`CycleMonitor.inputs` for the step stamped ``t``:
 
 - freshness: the touch sensor (TrackingError), the joint sensors and the wheel encoders must each be
-  younger than ``sensor_timeout_s`` (never received = stale); the controllers are alive while both
+  younger than ``sensor_timeout_s`` (never received = stale) and not marked invalid by its driver (a
+  board fault: WheelEncoders.valid false, wmm_control.validity -- it fails the check at once, named
+  '<sensor> marked invalid'); the controllers are alive while both
   command streams are younger than ``command_timeout_s``; the weld board is ok while its state is
   younger than ``weld_state_timeout_s``, valid and without ``board_fault``;
 - the touch sensor: in contact / in range from TrackingError.valid and the calibrated TouchSensorRaw
@@ -69,6 +71,7 @@ class CycleMonitor:
     def __init__(self, config: MonitorConfig = MonitorConfig()):
         self.config = config
         self._stamp: Dict[str, Optional[float]] = {k: None for k in SENSORS}
+        self._invalid: Dict[str, bool] = {k: False for k in SENSORS}   # the newest sample marked invalid
         self._cmd_stamp: Dict[str, Optional[float]] = {k: None for k in COMMANDS}
         self._safe_stop: Dict[str, bool] = {k: False for k in COMMANDS}
         self._e = (0.0, 0.0, 0.0)
@@ -120,8 +123,9 @@ class CycleMonitor:
             return
         self._joints_ok, self._joints_reason = True, ''
 
-    def wheel_encoders(self, stamp: float) -> None:
+    def wheel_encoders(self, stamp: float, valid: bool = True) -> None:
         self._stamp['wheel encoders'] = float(stamp)
+        self._invalid['wheel encoders'] = not valid
 
     def estop(self, active: bool) -> None:
         self._estop = bool(active)
@@ -176,7 +180,8 @@ class CycleMonitor:
 
     def inputs(self, t: float, cancel_requested: bool = False) -> CycleInputs:
         c = self.config
-        stale = [k for k in SENSORS if not self._fresh(self._stamp[k], t, c.sensor_timeout_s)]
+        stale = [k if not self._fresh(self._stamp[k], t, c.sensor_timeout_s) else f'{k} marked invalid'
+                 for k in SENSORS if self._invalid[k] or not self._fresh(self._stamp[k], t, c.sensor_timeout_s)]
         alive = all(self._fresh(self._cmd_stamp[k], t, c.command_timeout_s) for k in COMMANDS)
         weld_ok = self._weld_ok and self._fresh(self._weld_stamp, t, c.weld_state_timeout_s)
         seam_end = self._touch_status == SEAM_END

@@ -8,3 +8,7 @@ uint32 ticks_per_rev      # encoder counts per wheel revolution
 
 float64 right_speed       # [rad/s] omega_rw, estimated from the counts
 float64 left_speed        # [rad/s] omega_lw, estimated from the counts
+
+bool valid                # false: the board reports a hardware fault (issue 14): not a reading, stop;
+                          # ticks are then held at the last valid count, speeds NaN. Publishers set it
+                          # true for every good reading (default false: a forgetful publisher stops)

@@ -45,7 +45,7 @@ def make_message(topic: str, k: int):
         msg.position = [0.1 * k, 0.2, 0.3]
         msg.velocity = [0.0, 0.0, float(k)]
     elif type_name == 'wmm_msgs/msg/WheelEncoders':
-        msg.sequence, msg.right_ticks, msg.left_ticks, msg.ticks_per_rev = k, 3 * k, -k, 4096
+        msg.sequence, msg.right_ticks, msg.left_ticks, msg.ticks_per_rev, msg.valid = k, 3 * k, -k, 4096, True
     elif type_name == 'wmm_msgs/msg/JointVelocityCommand':
         msg.velocity = [float(k), 0.5, -0.5]
     elif type_name == 'wmm_msgs/msg/WheelTorqueCommand':

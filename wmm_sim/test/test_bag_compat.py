@@ -3,6 +3,7 @@ channel QoS metadata) with the metadata.yaml ``ros2 bag record`` writes on Jazzy
 (v5, QoS as a string with integer policies). Our reader, player plan and plot_bag must take them."""
 from __future__ import annotations
 
+import itertools
 import sys
 from pathlib import Path
 
@@ -144,3 +145,46 @@ def test_parse_qos_accepts_every_version():
     assert parse_qos_profiles('- history: 1\n  depth: 5\n  reliability: 1\n  durability: 1')[0] == {
         'history': 'keep_last', 'depth': 5, 'reliability': 'reliable', 'durability': 'transient_local'}
     assert parse_qos_profiles('') == [] and parse_qos_profiles(None) == [] and parse_qos_profiles('[') == []
+
+
+# ---------------------------------------------------------------- older definitions (bag.upgrade)
+SAMPLE = Path(__file__).resolve().parents[2] / 'bags' / 'sample'
+
+
+def test_wheel_encoders_recorded_before_the_valid_field_play_and_replay_as_valid(rclpy_session):
+    """bags/sample was recorded before WheelEncoders had ``valid``: its raw CDR does not deserialize
+    with the installed type (Fast CDR runs off the end); the player and the replay append valid=true
+    (those readings were valid: a faulted board's samples were not published then)."""
+    from rclpy.serialization import deserialize_message
+    from wmm_msgs.msg import WheelEncoders
+    from wmm_sim.bag import upgraders
+    from wmm_sim.replay_check import load_replay_input
+    reader = BagReader(SAMPLE)
+    ups = upgraders(reader)
+    assert set(ups) == {T.WHEEL_ENCODERS}
+    raw = next(iter(reader.messages([T.WHEEL_ENCODERS]))).data
+    with pytest.raises(Exception):
+        deserialize_message(raw, WheelEncoders)
+    old = reader.decoder(T.WHEEL_ENCODERS)(raw)
+    new = deserialize_message(ups[T.WHEEL_ENCODERS](raw), WheelEncoders)
+    assert new.valid is True
+    assert (new.sequence, new.right_ticks, new.left_ticks, new.ticks_per_rev, new.right_speed) == (
+        old.sequence, old.right_ticks, old.left_ticks, old.ticks_per_rev, old.right_speed)
+    items = plan(reader, topics=[T.WHEEL_ENCODERS]).iter_items()
+    played = list(itertools.islice((d for _, topic, d in items if topic == T.WHEEL_ENCODERS), 20))
+    assert len(played) == 20 and all(deserialize_message(d, WheelEncoders).valid for d in played)
+    inp = load_replay_input(reader, max_steps=5)
+    enc = [d for t in inp.steps for topic, d in inp.sensors[t] if topic == T.WHEEL_ENCODERS]
+    assert len(enc) == 5 and all(deserialize_message(d, WheelEncoders).valid for d in enc)
+
+
+def test_a_bag_of_the_installed_definitions_is_not_upgraded(tmp_path):
+    from wmm_sim.bag import upgrader, upgraders
+    bag = bag_synth.write_synthetic_bag(tmp_path / 'synth', 5, [T.WHEEL_ENCODERS, T.TRACKING_ERROR])
+    assert upgraders(BagReader(bag)) == {}
+    # 'valid' in a dependency's comments (std_msgs/Header) is not the field
+    old = full_message_definition('wmm_msgs/msg/WheelEncoders').replace('\nbool valid', '\n# (no field)')
+    assert upgrader('wmm_msgs/msg/WheelEncoders', old) is not None
+    assert upgrader('wmm_msgs/msg/WheelEncoders', full_message_definition('wmm_msgs/msg/WheelEncoders')) is None
+    assert upgrader('wmm_msgs/msg/WheelEncoders', '') is None            # no schema: nothing known
+    assert upgrader('wmm_msgs/msg/TrackingError', old) is None

@@ -456,8 +456,9 @@ def test_motor_board_without_a_safe_watchdog_fails_configure(ros_graph, ros_node
 @pytest.mark.parametrize('board', ['touch', 'joints', 'base'])
 @pytest.mark.fault_matrix(fault='board reports a hardware fault (FLAG_FAULT / OVERCURRENT / SENSOR_FAULT; '
                                 'issue 14 finding 6)',
-                          checked='ERROR diagnostic names it; touch: E_T valid=false; joints/base: no more samples '
-                                  '(the controllers go stale -> safe stop); base: motors zero, commands refused; '
+                          checked='ERROR diagnostic names it; every sample still published, marked invalid (touch: '
+                                  'E_T valid=false, zeros; joints: NaN positions; base: WheelEncoders valid=false, '
+                                  'no odom); base: motors zero, commands refused; '
                                   f'{INV}')
 def test_board_fault_flags_raise_error_and_invalidate_samples(ros_graph, ros_node, emulators, tmp_path, board):
     if board == 'touch':
@@ -500,16 +501,123 @@ def test_board_fault_flags_raise_error_and_invalidate_samples(ros_graph, ros_nod
         wait_until(lambda: len(got) > n + 3, 10, ros_node.spin, 'E_T keeps coming (invalid)')
         assert not got[-1].valid and (got[-1].e1, got[-1].e2, got[-1].e3) == (0.0, 0.0, 0.0)
     else:
-        n = len(got)
-        diag.wait(lambda s: True, 'one more report', ros_graph)
-        diag.wait(lambda s: True, 'one more report', ros_graph)
-        assert len(got) == n, 'samples of a faulted board published'
+        from wmm_control.validity import joint_state_marked_invalid
+        invalid = (lambda m: joint_state_marked_invalid(m.position)) if board == 'joints' else (lambda m: not m.valid)
+        wait_until(lambda: len(got) > n + 3, 10, ros_node.spin, 'samples keep coming (marked invalid)')
+        assert invalid(got[-1]) and not any(invalid(m) for m in got[:1]), got[-1]
     if board == 'base':
         for _ in range(10):
             pub.publish(cmd())
             ros_node.spin_for(0.02)
         assert emu.last_command() == (0.0, 0.0)
         assert int(Diag.value(st, 'board_faults') or 0) >= 1
+    F.check_processes(ros_graph)
+
+
+# board fault at a sensor driver -> both controllers stop at the flagged sample's stamp (issue 14)
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * F.NS + msg.header.stamp.nanosec
+
+
+@pytest.mark.parametrize('board', ['joints', 'base'])
+@pytest.mark.fault_matrix(fault='board fault at a sensor driver (joint encoders: SENSOR_FAULT, base: OVERCURRENT) '
+                                'with both controllers in lockstep on the driver\'s stamps (issue 14)',
+                          checked='the flagged sample is published marked invalid (joints: NaN positions, wheels: '
+                                  'valid=false); the first command stamped at or after it is zero with safe_stop '
+                                  '(joints: both controllers; base: the platform, the arm at the next step, '
+                                  'following); the controllers\' ERROR names the driver; still zero after the board '
+                                  'reset cleared the fault (latched) until ~/estop_reset, then live again; '
+                                  f'{INV}')
+def test_board_fault_at_a_sensor_driver_stops_both_controllers_at_its_stamp(ros_graph, ros_node, emulators,
+                                                                            tmp_path, board):
+    """Before, the joint sensor and base drivers dropped a faulted board's samples: the sensor set of
+    that stamp never completed and the controllers stopped only after input_timeout_s (here 1 s of
+    stamps, 50 steps). The test node plays the rest of the sensor set: for every sample of the driver
+    it publishes the other sensors stamped the same, so the lockstep runs on the board's stamps."""
+    from std_srvs.srv import Trigger
+    from wmm_control.validity import joint_state_marked_invalid
+    from wmm_test_support.lockstep_probe import LockstepProbe, SensorSet
+    node = ros_node.node
+    probe = LockstepProbe(node)
+    if board == 'joints':
+        emu = emulators(E.ArmBoardEmulator, joints_path=str(tmp_path / 'arm_j'), motors_path=str(tmp_path / 'arm_m'),
+                        rate_hz=50.0)
+        name, exe, port, topic, code = (topics.JOINT_SENSOR_DRIVER, 'joint_sensor_driver', emu.paths()['arm_joints'],
+                                        topics.JOINT_STATES, E.P.ErrorCode.SENSOR_FAULT)
+        invalid = lambda m: joint_state_marked_invalid(m.position)   # noqa: E731
+        extra = {}
+    else:
+        emu = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'), rate_hz=50.0)
+        name, exe, port, topic, code = (topics.BASE_DRIVER, 'base_driver', emu.path, topics.WHEEL_ENCODERS,
+                                        E.P.ErrorCode.OVERCURRENT)
+        invalid = lambda m: not m.valid                               # noqa: E731
+        extra = LONG_WD              # commands from the platform controller, which is started here
+    samples = {}                     # stamp -> the driver's sample
+    rest = SensorSet(e=(0.004, 0.006, -0.1))
+
+    def relay(msg):
+        t = _stamp_ns(msg)
+        samples[t] = msg
+        probe.publish(t, rest, skip=[topic])
+    node.create_subscription(_msg(topic), topic, relay, topics.QOS_DEPTH)
+    for ctrl in (F.MANIP, F.PLAT):
+        ros_graph.start('wmm_control', ctrl, name=ctrl, params={**F.CTRL_PARAMS, 'input_timeout_s': 1.0})
+    probe.wait_connected(report=ros_graph.report)
+    ros_graph.start('wmm_drivers', exe, name=name, params={'port': port, 'autostart': True, **FAST, **extra})
+    out = probe.by_stamp
+
+    def answered():
+        return [t for t in sorted(samples) if all(t in out[o] for o in (F.ARM, F.TAU, F.MOTION))]
+
+    def live_from(after):
+        ts = [t for t in answered() if t > after]
+        return len(ts) >= 3 and all(not out[F.ARM][t].safe_stop and not out[F.TAU][t].safe_stop for t in ts[-3:])
+    probe.spin_until(lambda: live_from(0), 60.0, 'live commands on the driver\'s stamps', ros_graph.report)
+
+    since = len(probe.diagnostics)
+    emu.set_board_fault(code)
+    flagged = lambda: [t for t in sorted(samples) if invalid(samples[t])]   # noqa: E731
+
+    def answered_after_fault():
+        f = flagged()
+        return bool(f) and len([t for t in answered() if t > f[0]]) >= 3
+    probe.spin_until(answered_after_fault, 30.0, 'commands at the flagged samples', ros_graph.report)
+    t_f = flagged()[0]
+    stamps = sorted(samples)
+    before, after = [t for t in stamps if t < t_f][-1], [t for t in stamps if t > t_f][0]
+    assert all(invalid(samples[t]) for t in stamps if t >= t_f), 'a sample after the fault published as valid'
+    assert not out[F.ARM][before].safe_stop and not out[F.TAU][before].safe_stop, 'not live before the fault'
+
+    def first_at_or_after(o, t):
+        return out[o][min(s for s in out[o] if s >= t)]
+    assert F.is_zero(first_at_or_after(F.TAU, t_f)), first_at_or_after(F.TAU, t_f)
+    mot = first_at_or_after(F.MOTION, t_f)
+    assert mot.safe_stop and (board == 'joints' or not mot.valid), mot   # valid: the wheels' estimate is sound
+    # the arm reads the joints itself; the wheels only through the platform's motion feedback (t_{k-1})
+    assert F.is_zero(first_at_or_after(F.ARM, t_f if board == 'joints' else after))
+    assert all(F.is_zero(out[o][t]) for o in (F.ARM, F.TAU) for t in answered() if t > t_f)
+    named = lambda n, *w: probe.wait_status(n, lambda st: st.level == F.ERROR and all(x in st.message for x in w),  # noqa: E731,E501
+                                            since=since, report=ros_graph.report)
+    named(F.PLAT, topic, name, 'marked invalid')
+    named(F.MANIP, *((topic, name) if board == 'joints' else (F.PLAT,)))
+    drv = [st for arr in probe.diagnostics[since:] for st in arr.status
+           if st.name.startswith(name) and st.level == F.ERROR and code.name in st.message]
+    assert drv, f'no ERROR of {name} naming {code.name}'
+
+    # the board is reset (fault gone, valid samples again): the controllers stay at zero, latched
+    emu.clear_board_fault()
+    emu.inject('reset', duration=0.3)
+    valid_after = lambda: [t for t in answered() if t > t_f and not invalid(samples[t])]   # noqa: E731
+    probe.spin_until(lambda: len(valid_after()) >= 5, 30.0, 'valid samples after the board reset', ros_graph.report)
+    assert all(F.is_zero(out[o][t]) for o in (F.ARM, F.TAU) for t in valid_after()), 'resumed by itself'
+    named(F.PLAT, 'latched', name)
+    last = valid_after()[-1]
+    for ctrl in (F.MANIP, F.PLAT):
+        client = node.create_client(Trigger, topics.estop_reset_service(ctrl))
+        res = call_idempotent(client, Trigger.Request(), 15.0, ros_node.spin, ctrl, ros_graph.report)
+        node.destroy_client(client)
+        assert res.success, res.message
+    probe.spin_until(lambda: live_from(last), 30.0, 'live commands after the reset', ros_graph.report)
     F.check_processes(ros_graph)
 
 

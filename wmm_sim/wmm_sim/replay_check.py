@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T
-from wmm_sim.bag import BagError, BagReader
+from wmm_sim.bag import BagError, BagReader, upgraders
 
 SENSOR_TOPICS = (T.TOUCH_SENSOR_RAW, T.TRACKING_ERROR, T.JOINT_STATES, T.WHEEL_ENCODERS, T.ODOM)
 REQUIRED_SENSORS = (T.TRACKING_ERROR, T.JOINT_STATES, T.WHEEL_ENCODERS)   # the controllers' inputs
@@ -74,8 +74,10 @@ def load_replay_input(reader: BagReader, profile: Optional[str] = None,
                        'nothing to compare')
     sensor_topics = [t for t in SENSOR_TOPICS if t in reader.topics]
     sensors: Dict[int, List[Tuple[str, bytes]]] = {}
+    ups = upgraders(reader)            # bytes of an older definition, readable by the installed one
     for m in reader.messages(sensor_topics):
-        sensors.setdefault(cdr_header_stamp(m.data), []).append((m.topic, m.data))
+        up = ups.get(m.topic)
+        sensors.setdefault(cdr_header_stamp(m.data), []).append((m.topic, m.data if up is None else up(m.data)))
     # a step is complete when every required sensor has a message stamped t_k
     steps = sorted(t for t, items in sensors.items() if set(REQUIRED_SENSORS) <= {tp for tp, _ in items})
     if not steps:

@@ -18,6 +18,7 @@ from wmm_control import topics
 from wmm_control.joint_limits import limit_rates, soft_limits
 from wmm_control.manipulator_controller import ManipulatorController
 from wmm_control.nodes.common import ERROR, NS, OK, WARN, ControllerNode, finite, joint_positions, run
+from wmm_control.validity import SENSOR_DRIVER, invalid_sample_fault, joint_state_marked_invalid
 
 # Plausibility bounds of the inputs (beyond them the value is a fault, not a tracking error).
 MAX_E12 = 0.2            # [m]  |e1|, |e2|: the touch sensor's reach is a few cm
@@ -29,13 +30,22 @@ MAX_W_P = 10.0           # [rad/s]
 
 def check_tracking_error(m) -> str | None:
     if not m.valid:
-        return f'{topics.TRACKING_ERROR}: valid = false (sensor out of range / lost contact)'
+        return (f'{topics.TRACKING_ERROR}: valid = false (sensor out of range / lost contact, or a board fault: '
+                f'see the {SENSOR_DRIVER[topics.TRACKING_ERROR]} status on {topics.DIAGNOSTICS})')
     e1, e2, e3 = m.e1, m.e2, m.e3
     if not finite(e1, e2, e3):
         return f'{topics.TRACKING_ERROR}: non-finite e = ({e1}, {e2}, {e3})'
     if abs(e1) > MAX_E12 or abs(e2) > MAX_E12 or abs(e3) > MAX_E3:
         return (f'{topics.TRACKING_ERROR}: e = ({e1:.4g} m, {e2:.4g} m, {e3:.4g} rad) out of range '
                 f'(|e1|,|e2| <= {MAX_E12} m, |e3| <= {MAX_E3:.4g} rad)')
+    return None
+
+
+def check_joint_sample(js) -> str | None:
+    """A JointState its driver marked invalid (board fault: every position NaN, wmm_control.validity)."""
+    if joint_state_marked_invalid(js.position):
+        st = js.header.stamp
+        return invalid_sample_fault(topics.JOINT_STATES, st.sec + st.nanosec / NS)
     return None
 
 
@@ -105,7 +115,7 @@ class ManipulatorControllerNode(ControllerNode):
 
     def _compute(self, msgs, fb, dt):
         te, js = msgs
-        f = check_tracking_error(te)
+        f = check_tracking_error(te) or check_joint_sample(js)
         if f:
             return f
         th, f = joint_positions(js, self._joint_index)

@@ -21,14 +21,18 @@ from wmm_control import topics
 from wmm_control.estimation import PlatformMotionEstimator
 from wmm_control.nodes.common import ERROR, NS, OK, WARN, ControllerNode, finite, joint_positions, run, \
     stamp_ns
-from wmm_control.nodes.manipulator_controller import check_joints, check_tracking_error
+from wmm_control.nodes.manipulator_controller import check_joint_sample, check_joints, check_tracking_error
 from wmm_control.nodes.listeners import listened
 from wmm_control.sliding_mode import PlatformController
+from wmm_control.validity import invalid_sample_fault
 
 MAX_JOINT_RATE_FB = 100.0   # [rad/s] plausibility of the fed-back arm command
 
 
 def check_encoders(m) -> str | None:
+    if not m.valid:                 # the base board reports a fault (wmm_control.validity)
+        st = m.header.stamp
+        return invalid_sample_fault(topics.WHEEL_ENCODERS, st.sec + st.nanosec / NS)
     if m.ticks_per_rev <= 0:
         return f'{topics.WHEEL_ENCODERS}: ticks_per_rev = {m.ticks_per_rev} (must be > 0)'
     return None
@@ -147,7 +151,7 @@ class PlatformControllerNode(ControllerNode):
         return OK, 'running'
 
     def _compute(self, js, te, fb, dt):
-        f = check_tracking_error(te)
+        f = check_tracking_error(te) or check_joint_sample(js)
         if f:
             return f
         th, f = joint_positions(js, self._joint_index)

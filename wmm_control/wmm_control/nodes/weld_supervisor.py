@@ -142,7 +142,7 @@ class WeldSupervisorNode(Node):
                                  lambda msg: m.touch_raw(_sec(msg.header.stamp), _Reading(msg)), q)
         self.create_subscription(JointState, topics.local(topics.JOINT_STATES), self._on_joints, q)
         self.create_subscription(WheelEncoders, topics.local(topics.WHEEL_ENCODERS),
-                                 lambda msg: m.wheel_encoders(_sec(msg.header.stamp)), q)
+                                 lambda msg: m.wheel_encoders(_sec(msg.header.stamp), msg.valid), q)
         self.create_subscription(Bool, topics.local(topics.ESTOP), lambda msg: m.estop(msg.data), q)
         self.create_subscription(JointVelocityCommand, topics.local(topics.ARM_JOINT_VELOCITY_CMD),
                                  lambda msg: m.command('arm', _sec(msg.header.stamp), msg.safe_stop), q)

@@ -25,6 +25,7 @@ class ArmDriver(BoardDriver):
     BOARD = P.BoardKind.ARM_MOTORS
     DEFAULT_PORT = '/dev/wmm_arm_motors'
     NODE_NAME = topics.ARM_DRIVER
+    PUBLISH_WHILE_FAULTED = False      # its motor status publishes nothing; a faulted board's is not checked
 
     def declare_driver_parameters(self):
         self._declare('max_joint_rate', 2.0, 'commands above this |th\'| [rad/s] are refused (read-only)',

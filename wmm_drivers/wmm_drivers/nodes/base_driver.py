@@ -10,6 +10,10 @@ reconnect, re-activation) the first new sample is given the last published count
 counter is followed from there (an offset), so the estimators see no step. Wheel motion while no
 sample came (the reset or the unplugged cable) is not counted -- the odometry loses that much, it never
 sees a spike; the reset is counted in the diagnostics (``board_resets``, ``device_clock_resets``).
+
+A sample of a board that reports a hardware fault is published on WHEEL_ENCODERS with ``valid = false``
+(ticks held at the last published count, speeds NaN; no ODOM), so the platform controller stops at
+its stamp (wmm_control.validity); every good reading has ``valid = true``.
 """
 from __future__ import annotations
 
@@ -50,6 +54,7 @@ class BaseDriver(BoardDriver):
         self.unwrap_r, self.unwrap_l, self.unwrap_t = C.Unwrapper(32), C.Unwrapper(32), C.Unwrapper(32)
         self.board_flags = 0
         self.published = 0
+        self.invalid_published = 0
 
     def create_interfaces(self):
         self.enc_pub = self.create_publisher(WheelEncoders, topics.local(topics.WHEEL_ENCODERS), topics.QOS_DEPTH)
@@ -85,6 +90,11 @@ class BaseDriver(BoardDriver):
 
     def handle_sample(self, msg: P.BaseSample):
         self.board_flags = msg.flags
+        if self.board_fault:               # not a reading: marked invalid, the counters are not followed
+            r, l = self._last_ticks if self._last_ticks is not None else (0, 0)
+            self.enc_pub.publish(self._encoders(msg.sequence, r, l, math.nan, math.nan, False))
+            self.invalid_published += 1
+            return
         r = self.unwrap_r.update(msg.right_ticks) * self.cal.right_sign
         l = self.unwrap_l.update(msg.left_ticks) * self.cal.left_sign
         if self._rebase:                   # a restarted stream continues from the last published count
@@ -96,13 +106,7 @@ class BaseDriver(BoardDriver):
         if not all(math.isfinite(x) for x in (*pose, tw.v, tw.w)):
             return
         stamp = self.sample_stamp          # when the board took it (device clock)
-        enc = WheelEncoders()
-        enc.header.stamp = stamp
-        enc.header.frame_id = topics.PLATFORM_FRAME
-        enc.sequence = msg.sequence
-        enc.right_ticks, enc.left_ticks = int(r), int(l)
-        enc.ticks_per_rev = self.cal.ticks_per_rev
-        enc.right_speed, enc.left_speed = tw.right_speed, tw.left_speed
+        enc = self._encoders(msg.sequence, int(r), int(l), tw.right_speed, tw.left_speed, True)
         od = Odometry()
         od.header.stamp = stamp
         od.header.frame_id = topics.WORLD_FRAME
@@ -116,13 +120,24 @@ class BaseDriver(BoardDriver):
         self.odom_pub.publish(od)
         self.published += 1
 
+    def _encoders(self, sequence, right, left, right_speed, left_speed, valid) -> WheelEncoders:
+        enc = WheelEncoders()
+        enc.header.stamp = self.sample_stamp    # when the board took it (device clock)
+        enc.header.frame_id = topics.PLATFORM_FRAME
+        enc.sequence = sequence
+        enc.right_ticks, enc.left_ticks = right, left
+        enc.ticks_per_rev = self.cal.ticks_per_rev
+        enc.right_speed, enc.left_speed = right_speed, left_speed
+        enc.valid = valid
+        return enc
+
     def driver_status(self):
         if self.board_flags & P.FLAG_WATCHDOG and not self.cmd.zeroed_for_timeout:
             return WARN, 'board motor watchdog tripped: outputs zero'
         return self.cmd.status()
 
     def driver_values(self):
-        return [('samples_published', str(self.published)),
+        return [('samples_published', str(self.published)), ('samples_invalid', str(self.invalid_published)),
                 ('board_watchdog', str(bool(self.board_flags & P.FLAG_WATCHDOG)))] + self.cmd.values()
 
 

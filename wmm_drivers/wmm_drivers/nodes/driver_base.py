@@ -16,9 +16,11 @@ Issue 14 (the drivers are the last line):
   fails configure with one sentence (a board that would not stop by itself is never driven);
 - a board fault -- ``FLAG_FAULT`` in a sample or heartbeat, ``ErrorReport`` ``SENSOR_FAULT`` /
   ``OVERCURRENT`` -- latches ``board_fault``: ERROR diagnostic naming it, motors zero and commands
-  refused, samples invalid (touch: ``TrackingError.valid`` false; joints and wheels: not published, so
-  the controllers' input timeouts stop the machine). It clears only with a new handshake: a board
-  reset, a reconnect, or cleanup + configure;
+  refused, every sample still PUBLISHED but marked invalid (wmm_control.validity: touch
+  ``TrackingError.valid`` false, wheels ``WheelEncoders.valid`` false, joints all-NaN positions), so
+  the controllers' step at that sample's stamp stops the machine at once (in lockstep a dropped
+  sample would leave the set incomplete and stop it only after ``input_timeout_s``). It clears only
+  with a new handshake: a board reset, a reconnect, or cleanup + configure;
 - a board that resets with its port open (device clock restarts) is counted (``board_resets``); one
   whose stream stops for ``stale_timeout_s`` is asked again (``Hello`` + ``StreamControl(1)``, with
   backoff ``reconnect_backoff_min_s`` .. ``_max_s``) until it streams, so a board that rebooted silent
@@ -150,8 +152,9 @@ class BoardDriver(LifecycleNode):
     # read on every use; everything else (port, baud, calibration, ...) is read at configure
     # (the limits and timeouts of the motor drivers are read_only descriptors: rclpy refuses them first)
     LIVE_PARAMETERS = frozenset({'stale_timeout_s', 'autostart', 'use_sim_time'})
-    # touch: a faulted board's samples go out with valid=false; the others drop them (see docstring)
-    PUBLISH_WHILE_FAULTED = False
+    # a faulted board's samples go out marked invalid (handle_sample reads board_fault); False: dropped
+    # (the arm's motor status: nothing of it is published)
+    PUBLISH_WHILE_FAULTED = True
     SAMPLE_FAULT_LATCHES = True     # FLAG_FAULT in a sample is a hardware fault (latched) on this board
     FAULT_CODES = (P.ErrorCode.SENSOR_FAULT, P.ErrorCode.OVERCURRENT)
     RESET_NOTE = ''
@@ -410,7 +413,7 @@ class BoardDriver(LifecycleNode):
             return ERROR, f'stale: no sample from the {P.BOARD_NAMES[self.BOARD]} for {age:.2f} s'
         if self.board_fault:
             motors = 'motors zero, commands refused, ' if self.BOARD in P.COMMAND_TYPE else ''
-            what = 'published valid=false' if self.PUBLISH_WHILE_FAULTED else 'not published'
+            what = 'published marked invalid' if self.PUBLISH_WHILE_FAULTED else 'not published'
             return ERROR, (f'board fault: {self.board_fault}: {motors}samples {what} (clears with a board '
                            f'reset / reconnect or cleanup + configure)')
         err = self._last_handler_error

@@ -2,13 +2,16 @@
 
 Rates come from a least-squares slope over the device timestamps (conversions.JointRateEstimator).
 A sample with a joint outside its limits or a count outside the encoder range is NOT published (the
-controllers then see a stale input and stop safely) and gives a WARN/ERROR diagnostic.
+controllers then see a stale input and stop safely) and gives a WARN/ERROR diagnostic. A sample of a
+board that reports a hardware fault IS published, marked invalid: every position and velocity NaN
+(sensor_msgs/JointState has no validity field; wmm_control.validity), so the controllers stop at its stamp.
 """
 from __future__ import annotations
 
 from sensor_msgs.msg import JointState
 
 from wmm_control import topics
+from wmm_control.validity import invalid_joint_values
 from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
 from wmm_drivers.nodes.driver_base import ERROR, OK, BoardDriver, run
@@ -32,6 +35,7 @@ class JointSensorDriver(BoardDriver):
         self.clock_unwrap = C.Unwrapper(32)
         self.published = 0
         self.rejected_samples = 0
+        self.invalid_published = 0
         self.last_reason = ''
 
     def create_interfaces(self):
@@ -51,6 +55,10 @@ class JointSensorDriver(BoardDriver):
         self.last_reason = ''
 
     def handle_sample(self, msg: P.JointSample):
+        if self.board_fault:                    # the board says its readings are not to be trusted
+            self._publish(invalid_joint_values(3), invalid_joint_values(3))
+            self.invalid_published += 1
+            return
         reading = C.joint_angles_from_counts(msg.counts, self.cal)
         if not reading.in_range:
             self.rejected_samples += 1
@@ -59,12 +67,15 @@ class JointSensorDriver(BoardDriver):
         self.last_reason = ''
         t = self.clock_unwrap.update(msg.device_time_us) * 1e-6
         rates = self.estimator.update(reading.angles, t)
+        self._publish([float(a) for a in reading.angles], [float(r) for r in rates])
+
+    def _publish(self, position, velocity):
         js = JointState()
         js.header.stamp = self.sample_stamp     # when the board took it (device clock)
         js.header.frame_id = topics.PLATFORM_FRAME
         js.name = list(topics.JOINT_NAMES)
-        js.position = [float(a) for a in reading.angles]
-        js.velocity = [float(r) for r in rates]
+        js.position = position
+        js.velocity = velocity
         self.pub.publish(js)
         self.published += 1
 
@@ -74,7 +85,8 @@ class JointSensorDriver(BoardDriver):
         return OK, 'streaming'
 
     def driver_values(self):
-        return [('samples_published', str(self.published)), ('samples_rejected', str(self.rejected_samples))]
+        return [('samples_published', str(self.published)), ('samples_rejected', str(self.rejected_samples)),
+                ('samples_invalid', str(self.invalid_published))]
 
 
 def main(args=None):

@@ -2,7 +2,8 @@
 
 Every sample is published on both topics; a reading outside its calibrated range (lost contact,
 rail count, ADC full-scale mismatch) is published with ``in_range = false`` and a TrackingError of
-zeros with ``valid = false`` -- never a value the controllers would chase -- and a WARN diagnostic.
+zeros with ``valid = false`` -- never a value the controllers would chase -- and a WARN diagnostic;
+so is every sample of a board that reports a hardware fault (ERROR diagnostic, driver_base).
 """
 from __future__ import annotations
 
@@ -29,7 +30,6 @@ _CAL_DOC = {
 
 class TouchSensorDriver(BoardDriver):
     BOARD = P.BoardKind.TOUCH
-    PUBLISH_WHILE_FAULTED = True       # a SENSOR_FAULT: E_T goes out as zeros with valid=false
     DEFAULT_PORT = '/dev/wmm_touch'
     NODE_NAME = topics.TOUCH_SENSOR_DRIVER
 

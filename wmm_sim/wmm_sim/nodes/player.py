@@ -24,10 +24,10 @@ import heapq
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T
-from wmm_sim.bag import BagError, BagReader, DefinitionError, type_hash
+from wmm_sim.bag import BagError, BagReader, DefinitionError, type_hash, upgraders
 
 EXIT_BAD_INPUT = 2
 EXIT_DAMAGED = 3
@@ -53,13 +53,17 @@ class PlayPlan:
     clock_from_bag: bool
     damage: Optional[str] = None
     hashes: Dict[str, str] = field(default_factory=dict)  # output topic -> recorded RIHS01 hash
+    # input topic -> bytes of an older definition made readable by the installed one (bag.upgrade)
+    upgrades: Dict[str, Callable[[bytes], bytes]] = field(default_factory=dict)
 
     def iter_items(self, window_ns: int = REORDER_WINDOW_NS) -> Iterator[Tuple[int, str, bytes]]:
         """The messages in bag-time order; equal times keep file (= receive) order. A message more than
         ``window_ns`` older than one read before it comes out late (the player sends it at once)."""
         heap: List[Tuple[int, int, str, bytes]] = []
         for seq, m in enumerate(self.reader.messages(self.topics, start_ns=self.start_ns, end_ns=self.end_ns)):
-            heapq.heappush(heap, (m.log_time_ns, seq, self.remaps.get(m.topic, m.topic), m.data))
+            up = self.upgrades.get(m.topic)
+            heapq.heappush(heap, (m.log_time_ns, seq, self.remaps.get(m.topic, m.topic),
+                                  m.data if up is None else up(m.data)))
             while heap[0][0] <= m.log_time_ns - window_ns:
                 t, _, topic, data = heapq.heappop(heap)
                 yield t, topic, data
@@ -122,7 +126,8 @@ def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: flo
     types = {remaps.get(t, t): reader.topics[t].type for t in chosen}
     qos = {remaps.get(t, t): reader.topics[t].offered_qos_profiles for t in chosen}
     hashes = {remaps.get(t, t): reader.topics[t].type_description_hash for t in chosen}
-    return PlayPlan(reader, chosen, remaps, types, qos, t0, t1, clock_from_bag, reader.damage, hashes)
+    ups = {t: fn for t, fn in upgraders(reader).items() if t in chosen}
+    return PlayPlan(reader, chosen, remaps, types, qos, t0, t1, clock_from_bag, reader.damage, hashes, ups)
 
 
 def publisher_qos(offered: List[Dict[str, object]], depth: int = 100):

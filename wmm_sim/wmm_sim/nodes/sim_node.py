@@ -353,6 +353,7 @@ class SimNode(Node):
         self._m_enc = WheelEncoders()
         self._m_enc.header.frame_id = topics.PLATFORM_FRAME
         self._m_enc.ticks_per_rev = int(self.core.enc_cal.ticks_per_rev)
+        self._m_enc.valid = True            # the sim's encoders never report a board fault
         self._m_odom = Odometry()
         self._m_odom.header.frame_id = topics.WORLD_FRAME
         self._m_odom.child_frame_id = topics.PLATFORM_FRAME
