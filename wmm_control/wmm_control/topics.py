@@ -164,10 +164,12 @@ TOPICS: Tuple[Topic, ...] = (
           'E_T = [e1, e2, e3] from the potentiometers by Eq. 48'),
     Topic(JOINT_STATES, 'sensor_msgs/msg/JointState', 'joint_sensor_driver (robot) / wmm_sim (sim)',
           (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER), 'sensor rate (sim: control rate)', 'rad, rad/s',
-          'Arm joint angles th1..th3 (cumulative, Eq. 16) and estimated rates'),
+          'Arm joint angles th1..th3 (cumulative, Eq. 16) and estimated rates; all NaN: a sample marked '
+          'invalid by its driver (board fault, wmm_control.validity)'),
     Topic(WHEEL_ENCODERS, 'wmm_msgs/msg/WheelEncoders', 'base_driver (robot) / wmm_sim (sim)',
           (PLATFORM_CONTROLLER,), 'sensor rate (sim: control rate)', 'counts, rad/s',
-          'Accumulated wheel encoder counts and wheel speeds w_rw, w_lw'),
+          'Accumulated wheel encoder counts and wheel speeds w_rw, w_lw; valid = false: a base board fault '
+          '(ticks held, speeds NaN)'),
     Topic(ODOM, 'nav_msgs/msg/Odometry', 'base_driver (robot) / wmm_sim (sim)', ('operator tools (RViz)',),
           'sensor rate (sim: control rate, while subscribed)', 'm, rad, m/s, rad/s',
           'Platform pose (X_P, Y_P, Phi_P) and twist (v_P, w_P) integrated from the encoders (Eq. 2-7)'),
