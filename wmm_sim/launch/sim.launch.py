@@ -29,6 +29,9 @@ ARGUMENTS = (
     ('bag', '', 'record a rosbag2 MCAP bag into this (new) directory; empty: no recorder'),
     ('exit_on_done', 'true', 'the sim exits at the end of the weld (false: stays up)'),
     ('namespace', '', "the simulated robot's namespace (empty: root); with one, /clock is /NAME/clock"),
+    ('cycle', 'none', 'weld: the weld supervisor in the graph (the Weld action /wmm/weld gates the run: '
+     'the robot stands still until a goal; e.g. ros2 run wmm_control weld --length 0.3); none: the reference '
+     'moves from t_0'),
     ('composed', 'true', 'lockstep: every node in one process (wmm_sim.composed, the default of make sim); '
      'false: one process per node. Real time and hil: always one process per node'),
 )
@@ -47,7 +50,8 @@ def options_from(values: dict):
                           disturbance=values['disturbance'], seed=int(values['seed']),
                           realtime=_true(values['realtime']), hil=_true(values['hil']),
                           hil_dir=values['hil_dir'], bag_dir=values['bag'] or None,
-                          exit_on_done=_true(values['exit_on_done']), namespace=values['namespace'])
+                          exit_on_done=_true(values['exit_on_done']), namespace=values['namespace'],
+                          cycle=values['cycle'])
     except ValueError as exc:
         raise ValueError(f'sim.launch.py: bad argument: {exc}') from None
 

@@ -162,7 +162,8 @@ class WeldSupervisorNode(Node):
         sub(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, 'touch_raw',
             lambda msg: m.touch_raw(_sec(msg.header.stamp), _Reading(msg)))
         sub(JointState, topics.JOINT_STATES, 'joints', self._on_joints)
-        sub(WheelEncoders, topics.WHEEL_ENCODERS, 'encoders', lambda msg: m.wheel_encoders(_sec(msg.header.stamp)))
+        sub(WheelEncoders, topics.WHEEL_ENCODERS, 'encoders',
+            lambda msg: m.wheel_encoders(_sec(msg.header.stamp), msg.valid))
         sub(JointVelocityCommand, topics.ARM_JOINT_VELOCITY_CMD, 'arm',
             lambda msg: m.command('arm', _sec(msg.header.stamp), msg.safe_stop))
         sub(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, 'platform',
