@@ -76,6 +76,19 @@ def test_board_reset_restarts_the_estimate_and_stamps_never_go_back():
     assert all(abs(t - true - 0.0003) < 1e-4 for s, true, t, r in rows[10:])
 
 
+def test_a_restart_keeping_the_floor_never_stamps_behind_the_last_stamp():
+    """The driver restarts the estimate (and its device-time unwrapping) after a board reset: with
+    keep_floor the first stamp after it is not behind the last one, even when the host received it
+    early against the old estimate; a plain reset forgets the floor (the old driver's bug)."""
+    for keep, behind in ((True, False), (False, True)):
+        m = DeviceClockMapper(max_error_s=0.1)
+        rows = run(m, 200, lambda k: 0.08)              # a long constant delay: stamps lag 80 ms behind receipt
+        last_t, last_r = rows[-1][2], rows[-1][3]
+        m.reset(keep_floor=keep)
+        t, _ = m.update(0.0, last_r - 0.05 + T)         # received soon after; minus max_error lands before last_t
+        assert (t < last_t) is behind, (keep, t, last_t)
+
+
 def test_device_clock_jumping_ahead_of_the_host_is_a_reset():
     m = DeviceClockMapper(jump_tolerance_s=1.0)
     rows = run(m, 100, lambda k: 0.0003)

@@ -27,7 +27,8 @@ def test_launch_file_starts_the_robot_graph_of_its_specs():
 def test_graph_has_every_robot_node_once_and_they_are_installed():
     specs = robot_graph.robot_specs()
     names = [s.name for s in specs]
-    assert sorted(names) == sorted([*robot_graph.DRIVERS, topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER])
+    assert sorted(names) == sorted([*robot_graph.DRIVERS, topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER,
+                                    topics.WELD_SUPERVISOR])
     for s in specs:
         assert executable_path(s.package, s.executable).is_file()
         assert all(Path(f).is_file() for f in s.params_files)
@@ -36,8 +37,18 @@ def test_graph_has_every_robot_node_once_and_they_are_installed():
         if t.sim_only:
             continue
         robot_pub = t.publisher.split(' (robot)')[0] if '(robot)' in t.publisher else t.publisher
-        if robot_pub in (topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER) or robot_pub.endswith('_driver'):
+        if robot_pub in (topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER, topics.WELD_SUPERVISOR) \
+                or robot_pub.endswith('_driver'):
             assert robot_pub in names, t.name
+
+
+def test_nothing_moves_on_the_robot_before_a_weld_goal():
+    """robot.yaml gates both controllers by the weld supervisor's cycle; the supervisor steps per sample."""
+    import yaml
+    cfg = yaml.safe_load(robot_graph.config_path().read_text())
+    for name in (topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER):
+        assert robot_graph.config_entry(cfg, name)['require_cycle'] is True
+    assert robot_graph.config_entry(cfg, topics.WELD_SUPERVISOR)['trigger'] == 'sample'
 
 
 def test_base_driver_geometry_follows_the_profile():

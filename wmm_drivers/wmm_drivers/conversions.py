@@ -450,12 +450,15 @@ class DeviceClockMapper:
         self.resets = 0
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, keep_floor: bool = False) -> None:
+        """Restart the estimate; ``keep_floor``: the next stamps still never go back behind the last one
+        (a caller that restarts its device-time unwrapping after a board reset)."""
+        last_t = self._last_t if keep_floor and hasattr(self, '_last_t') else None
         self._window: Deque[Tuple[float, float]] = deque()   # (s_i, r_i - s_i) in arrival order
         self._sorted: list = []                              # the r_i - s_i of the window, sorted
         self._last_s: Optional[float] = None
         self._last_r: Optional[float] = None
-        self._last_t: Optional[float] = None
+        self._last_t: Optional[float] = last_t
 
     @property
     def offset(self) -> Optional[float]:

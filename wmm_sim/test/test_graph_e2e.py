@@ -28,18 +28,31 @@ RUN_KEYS = {'wall_time_s', 'real_time_factor'}
 # ---------------------------------------------------------------------------------------------- graph
 @pytest.mark.parametrize('opts', [G.SimOptions(), G.SimOptions(bag_dir='/tmp/b', series_path='/tmp/s.npz'),
                                   G.SimOptions(realtime=True), G.SimOptions(hil=True, bag_dir='/tmp/b'),
-                                  G.SimOptions(ic='text', profile='paper', hil=True)],
-                         ids=['lockstep', 'lockstep+recorder', 'realtime', 'hil+recorder', 'hil-text-paper'])
+                                  G.SimOptions(ic='text', profile='paper', hil=True), G.SimOptions(cycle='weld'),
+                                  G.SimOptions(cycle='weld', realtime=True), G.SimOptions(cycle='weld', hil=True)],
+                         ids=['lockstep', 'lockstep+recorder', 'realtime', 'hil+recorder', 'hil-text-paper',
+                              'weld', 'weld-realtime', 'weld-hil'])
 def test_every_contract_topic_has_its_publisher(opts):
     specs = G.sim_graph(opts)
     assert G.check_graph(specs) == []
     published = G.graph_topics(specs)
-    expected = {t.name for t in topics.TOPICS if t.name not in G.EXTERNAL_INPUTS}
+    # without the weld supervisor its two topics are external inputs, like the operator's e-stop
+    outside = G.EXTERNAL_INPUTS + (() if opts.cycle == 'weld' else G.CYCLE_INPUTS)
+    expected = {t.name for t in topics.TOPICS if t.name not in outside}
     assert set(published) == expected
+    sup = [s for s in specs if s.executable == topics.WELD_SUPERVISOR]
+    assert len(sup) == (opts.cycle == 'weld')
+    if sup:
+        assert sup[0].parameters['trigger'] == ('sample' if opts.mode == 'realtime' else 'synced')
+        sim = specs[0]
+        assert sim.parameters['weld_cycle'] is True
+        assert f'{topics.CYCLE}=1' in sim.parameters['expect_publishers']
     names = [s.name for s in specs]
     assert names[:3] == [topics.SIM, topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER]
     ctrl = [s for s in specs if s.package == 'wmm_control']
+    ctrl = [s for s in ctrl if s.executable != topics.WELD_SUPERVISOR]
     for s in ctrl:
+        assert s.parameters.get('require_cycle', False) is (opts.cycle == 'weld')
         assert s.parameters['trigger'] == ('timer' if opts.mode == 'realtime' else 'synced')
         assert s.parameters['use_sim_time'] is True and s.parameters['profile'] == opts.profile
         assert s.params_files and s.params_files[0].endswith(f'{opts.profile}.yaml')

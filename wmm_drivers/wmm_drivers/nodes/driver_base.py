@@ -280,8 +280,8 @@ class BoardDriver(LifecycleNode):
         self._next_resync = now + self._resync_backoff
         link.resync()
 
-    def _reset_clock(self) -> None:
-        self.clock_map.reset()
+    def _reset_clock(self, keep_floor: bool = False) -> None:
+        self.clock_map.reset(keep_floor=keep_floor)
         self._device_unwrap = C.Unwrapper(32)
 
     def on_activate(self, state: State) -> TransitionCallbackReturn:
@@ -350,7 +350,9 @@ class BoardDriver(LifecycleNode):
         if board_reset:
             self.get_logger().warn(f'{P.BOARD_NAMES[self.BOARD]}: device clock jumped against the ROS clock (board '
                                    f'reset?): clock mapping and stream state restarted')
-            self._reset_clock()                         # the new clock starts near 0: unwrap it afresh
+            # the new clock starts near 0: unwrap it afresh; the published stamps still never go back
+            # (a plain reset here lost that floor: a stamp behind the last one, seen once in a test run)
+            self._reset_clock(keep_floor=True)
             t, _ = self.clock_map.update(self._device_unwrap.update(msg.device_time_us) * 1e-6, received_ns * 1e-9)
             self.board_resets += 1
             self._reset_wall = time.monotonic()
