@@ -90,3 +90,27 @@ def test_plot_bag_bad_bag_one_error_line(tmp_path, capsys):
     assert plot_bag_main([str(tmp_path / 'bad')]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('plot_bag: error:')
+
+
+def test_phase_spans_of_a_weld_cycle_series_and_none_without_it():
+    import numpy as np
+    from wmm_control.weld_cycle import PHASES
+    from wmm_sim.plots import phase_spans
+    t = np.arange(10) * 0.1
+    idx = np.array([0, 0, 2, 2, 2, 5, 5, 7, 9, 9], float)          # idle, acquire, travel, crater_fill, done
+    spans = phase_spans({'t': t, 'phase_index': idx})
+    assert [p for p, _, _ in spans] == [PHASES[2], PHASES[5], PHASES[7]]
+    assert spans[0][1:] == (0.2, pytest.approx(0.5)) and spans[1][1:] == (0.5, pytest.approx(0.7))
+    assert phase_spans({'t': t}) == []
+
+
+def test_a_weld_cycle_series_is_drawn_with_its_phases(tmp_path):
+    import numpy as np
+    from wmm_sim.plots import make_figures
+    from wmm_sim.series import SIGNALS
+    n = 50
+    s = {k: np.zeros(n) for k in SIGNALS}
+    s['t'] = np.arange(n) * 0.01
+    s['phase_index'] = np.repeat([0.0, 2.0, 5.0, 9.0], [10, 10, 20, 10])
+    written = make_figures(s, tmp_path, on_skip=lambda *a: None)
+    assert any(p.name == 'fig16_torch_velocity.png' for p in written)

@@ -95,6 +95,28 @@ def _plt():
     return plt
 
 
+PHASE_COLOURS = {'acquire': 'tab:purple', 'pre_flow': 'tab:cyan', 'arc_start': 'tab:orange',
+                 'travel': 'tab:red', 'ramp_down': 'tab:pink', 'crater_fill': 'tab:brown', 'post_flow': 'tab:gray'}
+
+
+def phase_spans(s: Mapping[str, np.ndarray]) -> List[Tuple[str, float, float]]:
+    """(phase, t_start, t_end) of each weld-cycle phase run in the series (``phase_index`` of a
+    ``--cycle weld`` run; empty without it), in order; idle and done are left out."""
+    if 'phase_index' not in s or 't' not in s or not len(s['t']):
+        return []
+    from wmm_control.weld_cycle import PHASES
+    t = np.asarray(s['t'], dtype=float)
+    idx = np.asarray(s['phase_index'], dtype=float)
+    edges = [0] + [k for k in range(1, len(idx)) if idx[k] != idx[k - 1]] + [len(idx)]
+    out = []
+    for a, b in zip(edges, edges[1:]):
+        i = int(idx[a])
+        name = PHASES[i] if 0 <= i < len(PHASES) else ''
+        if name in PHASE_COLOURS:
+            out.append((name, float(t[a]), float(t[b - 1]) + (float(t[1] - t[0]) if len(t) > 1 else 0.0)))
+    return out
+
+
 def _time_figure(plt, fig: Figure, s: Mapping[str, np.ndarray], title: str):
     t = np.asarray(s['t'], dtype=float)
     sel = slice(None)
@@ -112,6 +134,11 @@ def _time_figure(plt, fig: Figure, s: Mapping[str, np.ndarray], title: str):
             ax.axhspan(WELD_SPEED_MM_S - WELD_SPEED_TOL_MM_S, WELD_SPEED_MM_S + WELD_SPEED_TOL_MM_S,
                        color='tab:green', alpha=0.15, label='7.5 +- 1 mm/s')
         ax.axhline(0.0, color='0.6', lw=0.6)
+        t_lo, t_hi = (t[sel][0], t[sel][-1]) if len(t[sel]) else (0.0, 0.0)
+        for i, (name, a, b) in enumerate(phase_spans(s)):     # the weld cycle's phases on the time axis
+            if b >= t_lo and a <= t_hi:
+                ax.axvspan(max(a, t_lo), min(b, t_hi), color=PHASE_COLOURS[name], alpha=0.08,
+                           label=name if ax is axes[0, 0] else None)
         ax.set_ylabel(panel.ylabel)
         ax.grid(True, alpha=0.3)
         ax.legend(loc='best', fontsize=8)
