@@ -41,6 +41,10 @@ EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP)          # published outside the graph
 CYCLE_INPUTS = (T.WELD_COMMAND, T.CYCLE)            # the weld supervisor's: external in a graph without it
 CYCLES = ('weld', 'none')
 BOARD_EMULATORS = 'board_emulators'
+# --hil runs eleven Python processes on the 2-core CI machine: a sensor stream pausing 0.1-0.2 s
+# there is load, not a fault (measured: the controllers' input_timeout_s 0.1 latched a safe stop in
+# the travel of a --hil weld, ages 0.10-0.15 s). The robot keeps 0.1 s (robot.yaml).
+HIL_INPUT_TIMEOUT_S = 0.3
 
 # executable -> topics it publishes (every node also publishes /diagnostics)
 PUBLISHES: Dict[str, Tuple[str, ...]] = {
@@ -139,7 +143,7 @@ def subscriptions(spec: NodeSpec, graph: Sequence[NodeSpec] = ()) -> Tuple[str, 
         if role in ('sim', 'sim_hil') and spec.parameters.get('series_path'):
             subs = subs + SERIES_SUBSCRIPTIONS
         if role in ('sim', 'sim_hil') and spec.parameters.get('weld_cycle'):
-            subs = subs + (T.CYCLE,)
+            subs = subs + (T.CYCLE,) + ((T.WELD_STATE,) if role == 'sim_hil' else ())
     if spec.parameters.get('use_sim_time') and T.CLOCK not in subs:
         subs = subs + (T.CLOCK,)
     return subs
@@ -164,6 +168,8 @@ def _controller_specs(o: SimOptions) -> List[NodeSpec]:
     extra = {'executor': o.controller_executor} if o.controller_executor else {}
     if o.cycle == 'weld':
         extra['require_cycle'] = True
+    if o.hil:
+        extra['input_timeout_s'] = HIL_INPUT_TIMEOUT_S
     return controller_specs(profile=o.profile, trigger='timer' if o.mode == 'realtime' else 'synced',
                             use_sim_time=True, control_rate_hz=float(o.control_rate_hz),
                             extra_parameters=extra or None)
@@ -174,8 +180,11 @@ def _supervisor_spec(o: SimOptions) -> NodeSpec:
     from wmm_sim.seams import make_seam
     # the seam's length from the weld start (s = 0) is known in simulation: the seam-end rule uses it
     length = float(make_seam(o.seam).length)
-    return weld_supervisor_spec(profile=o.profile, use_sim_time=True, seam_length=length, extra_parameters={
-        'trigger': 'synced' if o.mode == 'lockstep' else 'sample'})
+    extra: Dict[str, object] = {'trigger': 'synced' if o.mode == 'lockstep' else 'sample'}
+    if o.hil:
+        extra.update(sensor_timeout_s=HIL_INPUT_TIMEOUT_S, command_timeout_s=HIL_INPUT_TIMEOUT_S,
+                     weld_state_timeout_s=HIL_INPUT_TIMEOUT_S)
+    return weld_supervisor_spec(profile=o.profile, use_sim_time=True, seam_length=length, extra_parameters=extra)
 
 
 def _driver_specs(o: SimOptions) -> List[NodeSpec]:

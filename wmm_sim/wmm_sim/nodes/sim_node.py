@@ -217,6 +217,8 @@ class SimNode(Node):
                                      self._on_goal_status, qos_profile_action_status_default)
             if not self.weld_in_step:
                 sub(CycleCommand, topics.CYCLE, self._on_cycle, q)
+            if self.hil:               # the weld board is the emulator's: its state, as the weld driver reads it
+                sub(WeldState, topics.WELD_STATE, lambda m: setattr(self, '_weld_state_now', m), q)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._init_messages()
 
@@ -736,7 +738,8 @@ class SimNode(Node):
         if not (self.weld_cycle and self.core.record):
             return
         c = getattr(self, '_cycle_now', None)
-        r = self.weld.sample(self._weld_clock(), self.core.t_ns / NS) if self.weld is not None else None
+        r = self.weld.sample(self._weld_clock(), self.core.t_ns / NS) if self.weld is not None else \
+            getattr(self, '_weld_state_now', None)
         rows = self._cycle_rows
         rows['v_r'].append(float(c.v_r) if c is not None else 0.0)
         rows['cycle_enable'].append(bool(c.enable) if c is not None else False)
