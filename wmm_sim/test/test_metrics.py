@@ -131,3 +131,50 @@ def test_bad_series_is_refused():
         validate_series(s)
     with pytest.raises(ValueError, match='empty'):
         compute_metrics({k: np.array([]) for k in SIGNALS}, SC)
+
+
+def _cycle_series():
+    """A weld cycle: acquire to 3 s (E_T converging, standing), arc at 3.5 s, travel 4..8 s (v_R ramped
+    to 7.5 mm/s at 5 mm/s^2), crater fill 8..9 s, then the roller leaves the seam (its end)."""
+    from wmm_control.weld_cycle import PHASES
+    s = synthetic()
+    t = s['t']
+    s['phase_index'] = np.select([t < 0.5, t < 3.0, t < 3.5, t < 4.0, t < 8.0, t < 9.0],
+                                 [PHASES.index(p) for p in ('idle', 'acquire', 'pre_flow', 'arc_start',
+                                                            'travel', 'crater_fill')],
+                                 PHASES.index('done')).astype(float)
+    travel = (t >= 4.0) & (t < 8.0)
+    s['v_r'] = np.where(travel, np.minimum(0.005 * (t - 4.0), 0.0075), 0.0)
+    s['arc_established'] = (t >= 3.5) & (t < 9.0)
+    s['v_E'] = np.where(travel, s['v_r'], 0.0)
+    s['s_R'] = 0.1 + np.cumsum(s['v_E']) / RATE
+    s['in_contact'][t >= 9.5] = False                 # past the seam's end
+    s['e2_true'][t >= 9.5] = 0.01
+    return s
+
+
+def test_a_weld_cycle_converges_in_acquire_and_its_speed_is_over_travel_at_speed():
+    s = _cycle_series()
+    m = compute_metrics(s, SC)
+    assert m['converge_time_s'] == pytest.approx(4.01)       # held to the end of travel, not to the seam end
+    sp = m['ee_speed_mm_s']
+    assert sp['p5'] == pytest.approx(7.5, abs=0.01) and sp['p95'] == pytest.approx(7.5)   # the ramp is left out
+
+
+def test_weld_metrics_and_rows():
+    from wmm_sim.metrics import weld_metrics, weld_rows
+    s = _cycle_series()
+    w = weld_metrics(s, {'outcome': 'COMPLETED', 'reason': 'completed: seam end', 'distance': 0.026,
+                         'duration': 8.5, 'e2_rms': 0.0002})
+    assert w['outcome'] == 'COMPLETED' and w['e2_rms_mm'] == pytest.approx(0.2)
+    assert w['arc_on_s'] == pytest.approx(5.5, abs=0.011)
+    assert w['speed_at_arc_on_mm_s'] == 0.0 and w['arc_on_at_m'] == pytest.approx(0.1)
+    assert w['arc_off_at_m'] > w['arc_on_at_m']
+    assert w['ramp']['goal_speed_mm_s'] == pytest.approx(7.5)
+    assert w['ramp']['time_to_speed_s'] == pytest.approx(1.49, abs=0.011)
+    assert w['ramp']['max_accel_mm_s2'] == pytest.approx(5.0, rel=0.01)
+    assert list(w['phases']) == ['idle', 'acquire', 'pre_flow', 'arc_start', 'travel', 'crater_fill', 'done']
+    rows = weld_rows(w)
+    assert all(r['pass'] for r in rows), [r for r in rows if not r['pass']]
+    failed = weld_rows(dict(w, outcome='ABORTED', phases={'idle': 0.0, 'acquire': 0.5}))
+    assert [r['claim'] for r in failed if not r['pass']] == ['weld outcome', 'phases in order']

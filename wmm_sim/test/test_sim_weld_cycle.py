@@ -25,10 +25,10 @@ pytestmark = pytest.mark.graph
 LENGTH = 0.03      # [m]: 4 s of travel at 7.5 mm/s, after about 5 s of acquire and flows
 
 
-def _run(tmp_path, *extra):
+def _run(tmp_path, *extra, length=LENGTH, duration=40):
     env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
-    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'weld', '--length', str(LENGTH),
-                           '--duration', '40', '--out', str(tmp_path), *extra],
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'weld', '--length', str(length),
+                           '--duration', str(duration), '--out', str(tmp_path), *extra],
                           capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()
@@ -129,3 +129,18 @@ def test_hil_welds_through_the_weld_driver_and_its_emulated_board(tmp_path):
     assert arc.any() and weld['arc_on_s'] > 0
     travel = _phase(s, 'travel')
     assert travel.any() and arc[travel].mean() > 0.9      # real time: a row may see the state a period late
+
+
+def test_the_weld_stops_at_the_seams_end_with_crater_fill(tmp_path):
+    """A goal to the seam's end (length 0) on the shortest seam, at 20 mm/s: the roller reaching the end
+    is detected as the seam's end (not a lost contact), travel stops, the crater is filled, COMPLETED."""
+    from wmm_sim import graph as G
+    proc, metrics, s = _run(tmp_path, '--seam', 'arc_0p5m', '--speed', '20mm/s', length=0, duration=200)
+    weld = metrics['weld']
+    assert weld['outcome'] == 'COMPLETED' and 'seam end' in weld['reason'], weld
+    expected = G.seam_length_from_start(G.SimOptions(seam='arc_0p5m'))
+    assert weld['distance_m'] == pytest.approx(expected, abs=0.01)
+    fill = _phase(s, 'crater_fill')
+    assert fill.any() and np.asarray(s['arc_established'], bool)[fill].any()
+    assert np.all(np.asarray(s['v_r'])[fill] == 0)
+    assert metrics['converge_time_s'] is not None       # measured up to the end of travel

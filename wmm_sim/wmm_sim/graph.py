@@ -175,11 +175,20 @@ def _controller_specs(o: SimOptions) -> List[NodeSpec]:
                             extra_parameters=extra or None)
 
 
+def seam_length_from_start(o: SimOptions) -> float:
+    """[m] from the touch sensor's contact point at t_0 to the end of the seam of ``o``."""
+    from wmm_sim.sim_core import SimCore
+    core = SimCore(Scenario(**o.scenario_parameters()), record=False)
+    core.sample()
+    return float(core.seam.length - core.sensors.last_contact.s)
+
+
 def _supervisor_spec(o: SimOptions) -> NodeSpec:
     from wmm_control.nodes.specs import weld_supervisor_spec
-    from wmm_sim.seams import make_seam
-    # the seam's length from the weld start (s = 0) is known in simulation: the seam-end rule uses it
-    length = float(make_seam(o.seam).length)
+    # the distance from the weld's start to the seam's end is known in simulation (the seam-end rule
+    # uses it): the seam's length minus the arc length of the touch sensor's contact point at t_0
+    # (the initial condition puts the robot some way along the seam)
+    length = seam_length_from_start(o)
     extra: Dict[str, object] = {'trigger': 'synced' if o.mode == 'lockstep' else 'sample'}
     if o.hil:
         extra.update(sensor_timeout_s=HIL_INPUT_TIMEOUT_S, command_timeout_s=HIL_INPUT_TIMEOUT_S,

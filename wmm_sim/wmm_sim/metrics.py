@@ -4,7 +4,8 @@
 post-convergence figures of a run that never converged):
 
 - converge_time_s: first time T after which |e1| <= 0.5 mm, |e2| <= 0.5 mm and |e3| <= 1 deg hold at
-  every sample to the end (true E_T w.r.t. the seam, and the roller in contact); None if never;
+  every sample to the end (true E_T w.r.t. the seam, and the roller in contact; with the weld cycle: to
+  the end of travel); None if never;
 - ee_speed_mm_s {mean, p5, p95}: torch speed along the seam v_E averaged over consecutive 0.2 s
   windows after T; statistics over the window means;
 - e1_rms_mm, e2_rms_mm, e3_rms_deg: RMS of the true E_T after T;
@@ -76,7 +77,14 @@ def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, obj
     t = np.asarray(series['t'], float)
     if len(t) == 0:
         raise ValueError('empty series')
-    k = convergence_index(series)
+    if 'phase_index' in series and _phase_rows(series, 'travel').any():
+        # the weld cycle: E_T converges in acquire and holds over travel; after it the torch stops on
+        # purpose and, at the seam's end, the roller leaves the seam
+        end = int(np.flatnonzero(_phase_rows(series, 'travel'))[-1]) + 1
+        k = convergence_index({key: np.asarray(series[key])[:end] for key in
+                               ('e1_true', 'e2_true', 'e3_true', 'in_contact') if key in series})
+    else:
+        k = convergence_index(series)
     out: Dict[str, object] = {key: None for key in METRIC_KEYS}
     out['ee_speed_mm_s'] = {'mean': None, 'p5': None, 'p95': None}
     if k is not None:
@@ -90,9 +98,10 @@ def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, obj
         if len(w):
             out['ee_speed_mm_s'] = {'mean': _f(np.mean(w)), 'p5': _f(np.percentile(w, 5)),
                                     'p95': _f(np.percentile(w, 95))}
+        rms_end = end if 'phase_index' in series and _phase_rows(series, 'travel').any() else len(t)
         for key, name, scale in (('e1_rms_mm', 'e1_true', 1e3), ('e2_rms_mm', 'e2_true', 1e3),
                                  ('e3_rms_deg', 'e3_true', 180.0 / math.pi)):
-            x = np.asarray(series[name], float)[k:]
+            x = np.asarray(series[name], float)[k:rms_end]
             out[key] = _f(np.sqrt(np.mean(x * x)) * scale)
     th = np.stack([np.asarray(series[f'th{i}'], float) for i in (1, 2, 3)])
     # final E_mb from the TRUE joint angles (the series' e4..e6 are what the controller measured); with
@@ -137,7 +146,7 @@ def weld_metrics(series: Mapping[str, np.ndarray], result: Optional[Mapping[str,
     outcome, reason, distance_m, duration_s, e2_rms_mm (the result's); arc_on_s (time with the arc
     established); speed_at_arc_on_mm_s (torch speed v_E when the arc was established: a strike at
     standstill is ~0); arc_on_at_m / arc_off_at_m (s_R where the arc was established / went out);
-    ramp (time from 0 to the goal's speed, the largest |dv_R/dt|); phases (first time of each)."""
+    ramp (time from 0 to the goal's speed, the largest dv_R/dt up and down); phases (first time of each)."""
     from wmm_control.weld_cycle import PHASES
     t = np.asarray(series['t'], float)
     res = dict(result or {})
@@ -153,13 +162,16 @@ def weld_metrics(series: Mapping[str, np.ndarray], result: Optional[Mapping[str,
     out['arc_on_at_m'] = _f(s_r[on[0]]) if len(on) else None
     out['arc_off_at_m'] = _f(s_r[on[-1]]) if len(on) else None
     v_r = np.asarray(series['v_r'], float)
-    ramp: Dict[str, object] = {'goal_speed_mm_s': None, 'time_to_speed_s': None, 'max_accel_mm_s2': None}
-    if len(v_r) > 1 and np.max(v_r) > 0:
+    ramp: Dict[str, object] = {'goal_speed_mm_s': None, 'time_to_speed_s': None, 'max_accel_mm_s2': None,
+                               'max_decel_mm_s2': None}
+    if len(v_r) > 1 and np.max(v_r) > 0 and dt > 0:
         top = float(np.max(v_r))
         start = int(np.flatnonzero(v_r > 0)[0])
         reach = int(np.flatnonzero(v_r >= 0.99 * top)[0])
+        dv = np.diff(v_r) / dt * 1e3
+        # the decel of a seam end or an abort is a step on purpose (the roller is off the seam)
         ramp = {'goal_speed_mm_s': top * 1e3, 'time_to_speed_s': _f(t[reach] - t[start]),
-                'max_accel_mm_s2': _f(np.max(np.abs(np.diff(v_r))) / dt * 1e3) if dt > 0 else None}
+                'max_accel_mm_s2': _f(max(float(np.max(dv)), 0.0)), 'max_decel_mm_s2': _f(max(float(-np.min(dv)), 0.0))}
     out['ramp'] = ramp
     idx = np.asarray(series['phase_index'], float)
     out['phases'] = {name: _f(t[np.flatnonzero(idx == i)[0]]) for i, name in enumerate(PHASES)

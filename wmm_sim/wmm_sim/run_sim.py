@@ -74,7 +74,7 @@ def _sentence(message: str) -> str:
     if m.startswith('unrecognized arguments:'):
         return (f'unknown option {m.split(":", 1)[1].strip()}; valid options: --duration, --seam, --profile, '
                 '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --processes, --out, --sweep, --namespace, '
-                '--view, --view-port, --cycle, --length, --schedule')
+                '--view, --view-port, --cycle, --length, --schedule, --speed')
     if m.startswith('argument '):
         opt, _, why = m[len('argument '):].partition(': ')
         opt = opt.split('/')[-1]
@@ -116,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--length', type=float, default=0.0, metavar='M',
                    help='--cycle weld: the goal\'s length [m] (default 0: to the seam\'s end)')
     p.add_argument('--schedule', default='', metavar='NAME', help='--cycle weld: the weld schedule (default: default)')
+    p.add_argument('--speed', default=None, metavar='SPEED',
+                   help="--cycle weld: the goal's travel speed, mm/s or m/s as the weld client takes it "
+                        "(7.5mm/s, 0.0075m/s; default: the schedule's, else the profile's v_R)")
     return p
 
 
@@ -144,6 +147,11 @@ def parse_args(argv: Sequence[str]):
     from wmm_sim.graph import CYCLES
     if a.cycle not in CYCLES:
         raise UsageError(f'--cycle {a.cycle!r} is not valid; valid values: {", ".join(CYCLES)}')
+    from wmm_control.weld_cli import UsageError as WeldUsage, parse_speed
+    try:
+        a.speed = parse_speed(a.speed) if a.speed is not None else 0.0
+    except WeldUsage as exc:
+        raise UsageError(str(exc)) from None
     if not (math.isfinite(a.length) and a.length >= 0):
         raise UsageError(f'--length {a.length:g} is not valid; valid values: metres >= 0 (0: to the seam\'s end)')
     if not 1 <= a.view_port <= 65535:
@@ -279,7 +287,7 @@ class _Operator:
             return True
         from wmm_control.nodes.weld_client import send_goal
         a = self.a
-        goal = self.Weld.Goal(travel_speed=0.0, length=float(a.length), schedule=a.schedule)
+        goal = self.Weld.Goal(travel_speed=float(a.speed), length=float(a.length), schedule=a.schedule)
         deadline = time.monotonic() + 30.0
         self.out(f'\nrun_sim: weld goal to {self.action_name}: schedule {a.schedule or "default"}, '
                  + (f'{a.length:g} m' if a.length > 0 else "to the seam's end"))
