@@ -12,6 +12,7 @@ install. Needs launch / launch_ros; on machines without them the file still impo
 generate_launch_description() says what is missing.
 """
 from wmm_control.graph_spec import launch_description
+from wmm_sim.graph import MAIN_JOB_CYCLE
 
 # (name, default, description): the options of make sim
 ARGUMENTS = (
@@ -29,7 +30,7 @@ ARGUMENTS = (
     ('bag', '', 'record a rosbag2 MCAP bag into this (new) directory; empty: no recorder'),
     ('exit_on_done', 'true', 'the sim exits at the end of the weld (false: stays up)'),
     ('namespace', '', "the simulated robot's namespace (empty: root); with one, /clock is /NAME/clock"),
-    ('cycle', 'none', 'weld: the weld supervisor in the graph (the Weld action /wmm/weld gates the run: '
+    ('cycle', MAIN_JOB_CYCLE, 'weld: the weld supervisor in the graph (the Weld action /wmm/weld gates the run: '
      'the robot stands still until a goal; e.g. ros2 run wmm_control weld --length 0.3); none: the reference '
      'moves from t_0'),
     ('composed', 'true', 'lockstep: every node in one process (wmm_sim.composed, the default of make sim); '

@@ -64,14 +64,18 @@ def test_launch_file_offers_the_composed_deployment():
     from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH_FILE)
     assert ('composed' in [name for name, _, _ in mod.ARGUMENTS])
-    graph = G.sim_graph(G.SimOptions())
+    weld = G.MAIN_JOB_CYCLE
+    graph = G.sim_graph(G.SimOptions(cycle=weld))
+    # the weld supervisor is not composable: it runs beside the composed process (C.deploy)
     assert_launch_file_starts(mod, (
-        ({}, [C.composed_spec(graph)]),
+        ({}, C.deploy(graph, True)),
+        ({'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions()))]),
         ({'composed': 'false'}, graph),
-        ({'bag': '/tmp/wmm_bag'}, [C.composed_spec(G.sim_graph(G.SimOptions(bag_dir='/tmp/wmm_bag')))]),
+        ({'bag': '/tmp/wmm_bag', 'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions(bag_dir='/tmp/wmm_bag')))]),
         # real time and --hil are one process per node whatever 'composed' says
-        ({'realtime': 'true'}, G.sim_graph(G.SimOptions(realtime=True))),
-        ({'hil': 'true', 'composed': 'true'}, G.sim_graph(G.SimOptions(hil=True)))))
+        ({'realtime': 'true'}, G.sim_graph(G.SimOptions(realtime=True, cycle=weld))),
+        ({'hil': 'true', 'composed': 'true'}, G.sim_graph(G.SimOptions(hil=True, cycle=weld)))))
+    assert [s.executable for s in C.deploy(graph, True)] == [C.EXECUTABLE, 'weld_supervisor']
 
 
 # ---------------------------------------------------------------------------------------------- graph

@@ -97,16 +97,18 @@ def test_launch_file_starts_the_graph_make_sim_starts():
     from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH_FILE)
     values = {name: default for name, default, _ in mod.ARGUMENTS}
-    assert G.sim_graph(mod.options_from(values)) == G.sim_graph(G.SimOptions())
+    main = G.SimOptions(cycle=G.MAIN_JOB_CYCLE)          # the launch file's defaults are make sim's
+    assert G.sim_graph(mod.options_from(values)) == G.sim_graph(main)
     o = mod.options_from(dict(values, realtime='true', rate='200', bag='/tmp/bag'))
     assert o.mode == 'realtime' and o.control_rate_hz == 200.0 and o.bag_dir == '/tmp/bag'
     with pytest.raises(ValueError, match='bad argument'):
         mod.options_from(dict(values, rate='fast'))
     assert_launch_file_starts(mod, (
-        ({'composed': 'false'}, G.sim_graph(G.SimOptions())),     # composed (default): test_composed.py
+        ({'composed': 'false'}, G.sim_graph(main)),     # composed (default): test_composed.py
         ({'realtime': 'true', 'rate': '200', 'bag': '/tmp/wmm_bag', 'seam': 'arc_0p5m'},
-         G.sim_graph(G.SimOptions(realtime=True, control_rate_hz=200.0, bag_dir='/tmp/wmm_bag', seam='arc_0p5m'))),
-        ({'hil': 'true'}, G.sim_graph(G.SimOptions(hil=True)))))
+         G.sim_graph(G.SimOptions(realtime=True, control_rate_hz=200.0, bag_dir='/tmp/wmm_bag', seam='arc_0p5m',
+                                  cycle=G.MAIN_JOB_CYCLE))),
+        ({'hil': 'true', 'cycle': 'none'}, G.sim_graph(G.SimOptions(hil=True)))))
 
 
 # ---------------------------------------------------------------------------------------------- e2e
@@ -202,7 +204,7 @@ def test_make_sim_cli_completes_and_repeats_the_metrics(tmp_path, request):
     first = getattr(request.config, 'cache_metrics', None)
     env = dict(os.environ)
     env['WMM_SIM_STARTUP_TIMEOUT_S'] = '60'
-    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', str(DURATION), '--out',
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'none', '--duration', str(DURATION), '--out',
                            str(tmp_path)], capture_output=True, text=True, timeout=240, env=env)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()
@@ -225,7 +227,7 @@ def test_real_time_and_hil_graphs_close_the_loop(tmp_path, mode):
     import numpy as np
     from wmm_sim.sim_core import load_series
     env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
-    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', '3', f'--{mode}', '--out',
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'none', '--duration', '3', f'--{mode}', '--out',
                            str(tmp_path)], capture_output=True, text=True, timeout=240, env=env)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()

@@ -66,7 +66,7 @@ def test_robot_and_controller_graphs_take_a_namespace():
 
 
 @pytest.mark.parametrize('launch, expected', [
-    ('wmm_sim/launch/sim.launch.py', lambda: G.sim_graph(G.SimOptions(namespace='r1'))),   # composed:=false
+    ('wmm_sim/launch/sim.launch.py', lambda: G.sim_graph(G.SimOptions(namespace='r1', cycle=G.MAIN_JOB_CYCLE))),
     ('wmm_drivers/launch/robot.launch.py', lambda: __import__('wmm_drivers.robot_graph', fromlist=['x']).robot_specs(namespace='r1', control_rate_hz=100.0)),
 ])
 def test_launch_files_take_namespace(launch, expected):

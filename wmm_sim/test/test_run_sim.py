@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -21,7 +22,9 @@ from wmm_sim import run_sim
     (['--rate', 'fast'], ['--rate', "invalid float value: 'fast'"]),
     (['--duration', '-1'], ['--duration', '0.1']),
     (['--duration'], ['--duration needs a value']),
-    (['--speed', '3'], ['unknown option --speed 3', '--duration', '--sweep']),
+    (['--velocity', '3'], ['unknown option --velocity 3', '--duration', '--sweep', '--cycle']),
+    (['--cycle', 'tig'], ['--cycle', "'tig'", 'weld, none']),
+    (['--speed', '3'], ['--speed', 'above the largest travel speed']),
     (['--sweep', '--realtime'], ['--sweep', '--realtime']),
 ])
 def test_bad_option_is_one_sentence_with_the_valid_values(argv, words):
@@ -37,6 +40,8 @@ def test_defaults_are_the_documented_ones():
     a = run_sim.parse_args([])
     assert (a.profile, a.ic, a.rate, a.sensors, a.duration, a.realtime, a.hil, a.sweep) == \
         ('production', 'table2', 100.0, 'quantised', 60.0, False, False, False)
+    # the main job welds through the action: one goal of 0.35 m (about a minute of simulated time)
+    assert (a.cycle, a.length, a.schedule, a.speed) == ('weld', 0.35, '', 0.0)
     assert a.scenario.control_rate_hz == 100.0 and a.scenario.disturbance == 'none'
 
 
@@ -121,7 +126,9 @@ def _start_long_run(tmp_path, processes: bool = True):
         if not line:
             break
         lines.append(line)
-        if 'RTF' in line:
+        # the weld is running: sim time has moved (the default run holds at t_1 until its goal executes)
+        m = re.search(r't = +([0-9.]+) /', line)
+        if 'RTF' in line and m and float(m.group(1)) >= 0.5:
             return proc, lines
     proc.kill()
     raise AssertionError('run_sim did not start the weld:\n' + ''.join(lines))
@@ -133,8 +140,9 @@ def test_interrupt_shuts_the_graph_down(tmp_path, processes):
     import signal
     proc, _ = _start_long_run(tmp_path, processes)
     kids = [pid for pid, _ in _children(proc.pid)]
-    # sim, both controllers, recorder: one process each, or the one composed process
-    assert (len(kids) >= 4) if processes else (len(kids) == 1), kids
+    # sim, both controllers, recorder, weld supervisor: one process each, or the one composed process
+    # with the weld supervisor beside it (not composable: wmm_sim.composed.deploy)
+    assert (len(kids) >= 5) if processes else (len(kids) == 2), kids
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out          # a requested, clean shutdown (issue 16)

@@ -40,6 +40,10 @@ SIM_ONLY_TOPICS = (T.CLOCK, T.SIM_GROUND_TRUTH, T.SIM_TRUE_TRACKING_ERROR, T.SIM
 EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP)          # published outside the graph (the operator, the shop)
 CYCLE_INPUTS = (T.WELD_COMMAND, T.CYCLE)            # the weld supervisor's: external in a graph without it
 CYCLES = ('weld', 'none')
+# the main job's cycle (make sim, sim.launch.py): it welds through the action; SimOptions' own default
+# stays 'none' (the paper's simulation, the reference moving from t_0), which the graph tests compare
+# sample for sample with the in-process loop
+MAIN_JOB_CYCLE = 'weld'
 BOARD_EMULATORS = 'board_emulators'
 # --hil runs eleven Python processes on the 2-core CI machine: a sensor stream pausing 0.1-0.2 s
 # there is load, not a fault (measured: the controllers' input_timeout_s 0.1 latched a safe stop in
@@ -296,4 +300,4 @@ def check_graph(graph: Sequence[NodeSpec]) -> List[str]:
 
 
 __all__ = ['SimOptions', 'sim_graph', 'graph_topics', 'check_graph', 'publications', 'subscriptions',
-           'hil_paths', 'PUBLISHES', 'SUBSCRIBES', 'EXTERNAL_INPUTS', 'CYCLE_INPUTS', 'CYCLES']
+           'hil_paths', 'PUBLISHES', 'SUBSCRIBES', 'EXTERNAL_INPUTS', 'CYCLE_INPUTS', 'CYCLES', 'MAIN_JOB_CYCLE']

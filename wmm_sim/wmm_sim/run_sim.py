@@ -47,6 +47,7 @@ SWEEP_SENSORS = ('ideal', 'quantised', 'delayed')
 SWEEP_PROFILES = ('paper', 'production')
 EXIT_OK, EXIT_BROKEN, EXIT_USAGE = 0, 1, 2
 EXIT_INTERRUPTED = 0     # a requested, clean shutdown (issue 16); the last line says what was written
+DEFAULT_LENGTH_M = 0.35  # 47 s of travel at 7.5 mm/s + acquire and flows: the default run stays within its 60 s
 
 
 class UsageError(Exception):
@@ -109,12 +110,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help='serve the graph to Foxglove over WebSocket on 127.0.0.1 (foxglove_view)')
     p.add_argument('--view-port', type=int, default=8765, metavar='PORT',
                    help='port of --view on the host\'s 127.0.0.1 (default 8765)')
-    p.add_argument('--cycle', default='none', metavar='weld|none',
-                   help='weld: the weld supervisor in the graph, the run welds through one Weld goal '
-                        '(the run ends when the cycle is done; --duration caps it); none (default for now): '
-                        'the reference moves from t_0, as in the paper\'s simulation')
-    p.add_argument('--length', type=float, default=0.0, metavar='M',
-                   help='--cycle weld: the goal\'s length [m] (default 0: to the seam\'s end)')
+    from wmm_sim.graph import MAIN_JOB_CYCLE
+    p.add_argument('--cycle', default=MAIN_JOB_CYCLE, metavar='weld|none',
+                   help='weld (default): the weld supervisor in the graph, the run welds through one Weld goal '
+                        '(the run ends when the cycle is done; --duration caps it); none: the reference moves '
+                        'from t_0, as in the paper\'s simulation (its figures)')
+    p.add_argument('--length', type=float, default=DEFAULT_LENGTH_M, metavar='M',
+                   help=f'--cycle weld: the goal\'s length [m] (default {DEFAULT_LENGTH_M:g}: about a minute of '
+                        f'simulated time at 7.5 mm/s; 0: to the seam\'s end)')
     p.add_argument('--schedule', default='', metavar='NAME', help='--cycle weld: the weld schedule (default: default)')
     p.add_argument('--speed', default=None, metavar='SPEED',
                    help="--cycle weld: the goal's travel speed, mm/s or m/s as the weld client takes it "
@@ -491,7 +494,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                     out(line)
                 last_line = line
         wall = (time.monotonic() - (started_at or t0))
-        if operator is not None and code == EXIT_OK:
+        if operator is not None and code == EXIT_OK and not interrupted:   # (an interrupt exits 0 too)
             operator.wait_result(lambda dt: rclpy.spin_once(node, timeout_sec=dt), 10.0)
     finally:
         exit_codes = graph.stop_all(timeout=10.0)

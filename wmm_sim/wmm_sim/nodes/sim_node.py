@@ -858,7 +858,7 @@ class SimNode(Node):
         self._t_end_wall = time.monotonic()
         st = self.stats()
         rtf = st['real_time_factor']
-        self._set_status(OK, f'weld complete: {self.core.n_steps} steps, t = {st["sim_time_s"]:.3f} s, '
+        self._set_status(OK, f'weld complete: {min(self.core.k, self.core.n_steps + 1)} steps, t = {st["sim_time_s"]:.3f} s, '
                          f'real-time factor {rtf:.2f}' if rtf else 'weld complete')
         self.get_logger().info(self._message)
         # the last step's PLATFORM_ERROR may still be on its way (it is published after the torque)
