@@ -66,16 +66,15 @@ def test_launch_file_offers_the_composed_deployment():
     assert ('composed' in [name for name, _, _ in mod.ARGUMENTS])
     weld = G.MAIN_JOB_CYCLE
     graph = G.sim_graph(G.SimOptions(cycle=weld))
-    # the weld supervisor is not composable: it runs beside the composed process (C.deploy)
     assert_launch_file_starts(mod, (
-        ({}, C.deploy(graph, True)),
+        ({}, [C.composed_spec(graph)]),      # the weld supervisor in the process too
         ({'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions()))]),
         ({'composed': 'false'}, graph),
         ({'bag': '/tmp/wmm_bag', 'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions(bag_dir='/tmp/wmm_bag')))]),
         # real time and --hil are one process per node whatever 'composed' says
         ({'realtime': 'true'}, G.sim_graph(G.SimOptions(realtime=True, cycle=weld))),
         ({'hil': 'true', 'composed': 'true'}, G.sim_graph(G.SimOptions(hil=True, cycle=weld)))))
-    assert [s.executable for s in C.deploy(graph, True)] == [C.EXECUTABLE, 'weld_supervisor']
+    assert [s.executable for s in C.deploy(graph, True)] == [C.EXECUTABLE]
 
 
 # ---------------------------------------------------------------------------------------------- graph

@@ -141,8 +141,7 @@ def test_interrupt_shuts_the_graph_down(tmp_path, processes):
     proc, _ = _start_long_run(tmp_path, processes)
     kids = [pid for pid, _ in _children(proc.pid)]
     # sim, both controllers, recorder, weld supervisor: one process each, or the one composed process
-    # with the weld supervisor beside it (not composable: wmm_sim.composed.deploy)
-    assert (len(kids) >= 5) if processes else (len(kids) == 2), kids
+    assert (len(kids) >= 5) if processes else (len(kids) == 1), kids
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out          # a requested, clean shutdown (issue 16)

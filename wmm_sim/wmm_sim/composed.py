@@ -1,7 +1,8 @@
 """Composed lockstep: the sim graph's nodes in ONE process, stepped by one loop (issue 15).
 
 Executable ``composed_sim`` (node-free itself). It runs the very :class:`~wmm_control.graph_spec.NodeSpec` s
-of :func:`wmm_sim.graph.sim_graph` - the sim, both controllers and the recorder - as separate rclpy
+of :func:`wmm_sim.graph.sim_graph` - the sim, both controllers, the weld supervisor and the recorder - as
+separate rclpy
 ``Node`` s with their own names, parameters (each node gets its spec's ``--ros-args`` as node-local
 ``cli_args``: the same ``-r __node:=``, ``-p`` and ``--params-file`` a process would get), services
 and topics. Nothing of the nodes changes; only the deployment does. ``make sim`` uses it by default
@@ -46,7 +47,7 @@ SPIN_EVERY_S = 0.02
 SERVICE_EVERY = 2
 # (package, executable) of the nodes the composed process can hold
 COMPOSABLE = (('wmm_sim', 'sim'), ('wmm_control', 'manipulator_controller'),
-              ('wmm_control', 'platform_controller'), ('wmm_sim', 'recorder'))
+              ('wmm_control', 'platform_controller'), ('wmm_sim', 'recorder'), ('wmm_control', 'weld_supervisor'))
 LOOPS = ('wait', 'single', 'events')
 
 
@@ -126,6 +127,11 @@ def _factory(spec: NodeSpec) -> Callable:
     if key == ('wmm_sim', 'recorder'):
         from wmm_sim.nodes.recorder import Recorder
         return Recorder
+    if key == ('wmm_control', 'weld_supervisor'):
+        # a lockstep participant like the controllers (trigger synced: its step subscriptions go through
+        # the loop's wait set); its action server and the goal's task run in the executor's turns
+        from wmm_control.nodes.weld_supervisor import WeldSupervisorNode
+        return WeldSupervisorNode
     raise ComposeError(f'{key} is not composable')
 
 
