@@ -144,3 +144,56 @@ def test_the_weld_stops_at_the_seams_end_with_crater_fill(tmp_path):
     assert fill.any() and np.asarray(s['arc_established'], bool)[fill].any()
     assert np.all(np.asarray(s['v_r'])[fill] == 0)
     assert metrics['converge_time_s'] is not None       # measured up to the end of travel
+
+
+def test_the_main_job_welds_and_meets_every_target(tmp_path):
+    """`make sim` with no options (the README's main job): one Weld goal through the action, COMPLETED,
+    and every row of its results table passes: the paper's claims and the production targets measured
+    as the cycle runs (convergence in acquire, speed at the goal's speed, E_mb at the end of travel) and
+    the cycle's rows."""
+    env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--out', str(tmp_path)],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+    run = (tmp_path / 'latest').resolve()
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['cycle'] == 'weld' and metrics['weld']['outcome'] == 'COMPLETED'
+    assert metrics['weld']['distance_m'] == pytest.approx(0.35, abs=1e-3)
+    assert metrics['sim_time_s'] < 60.0                     # about a minute of simulated time
+    failed = [r['claim'] for r in metrics['claims'] if not r['pass']]
+    assert not failed, (failed, proc.stdout[-3000:])
+    assert {'fig16_torch_velocity.png', 'fig17_errors_e1_e3_run.png'} <= {p.name for p in (run / 'plots').iterdir()}
+
+
+def test_the_operator_client_welds_on_the_launch_files_sim_graph(ros_graph, ros_node, tmp_path):
+    """`ros2 launch wmm_sim sim.launch.py` (its defaults: lockstep, the weld cycle; one process per node
+    here) stands still until `ros2 run wmm_control weld --length 0.02` welds: exit 0, COMPLETED."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from wmm_control import topics
+    from wmm_sim import graph as G
+    from wmm_test_support.fake_launch import load_launch_file
+    from wmm_test_support.graph_probe import wait_until
+    from pathlib import Path
+    mod = load_launch_file(Path(__file__).resolve().parents[1] / 'launch' / 'sim.launch.py')
+    values = {name: default for name, default, _ in mod.ARGUMENTS}
+    values.update(composed='false', duration='120')
+    specs = mod.specs_from(values)
+    assert any(s.executable == topics.WELD_SUPERVISOR for s in specs) and specs == G.sim_graph(
+        G.SimOptions(cycle=G.MAIN_JOB_CYCLE, duration_s=120.0))
+    diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
+    for s in specs:
+        ros_graph.start_spec(s)
+
+    def holding():
+        return any(st.name == topics.SIM and st.message.startswith('lockstep: holding') for a in diags for st in a.status)
+    wait_until(holding, 60, ros_node.spin, 'the sim holding at t_1 for a goal', on_timeout=ros_graph.report)
+    # held for a goal (here beyond the controllers' 1 s no-step check), the controllers are idle, not in error
+    def ctrl():
+        return [st for a in diags for st in a.status if st.name == topics.MANIPULATOR_CONTROLLER]
+    wait_until(lambda: any('idle: no control step' in st.message for st in ctrl()), 30, ros_node.spin,
+               'the controller idle while the sim holds', on_timeout=ros_graph.report)
+    assert not any(st.level == DiagnosticStatus.ERROR for st in ctrl()), [st.message for st in ctrl()]
+    client = ros_graph.start('wmm_control', 'weld', extra_args=['--length', '0.02'], label='weld')
+    wait_until(lambda: not client.alive(), 120, ros_node.spin, 'the weld client to exit', on_timeout=ros_graph.report)
+    assert client.popen.returncode == 0, client.log()
+    assert client.log().splitlines()[-1].startswith('COMPLETED: '), client.log()

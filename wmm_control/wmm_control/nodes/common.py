@@ -878,8 +878,15 @@ class ControllerNode(Node):
               and time.monotonic() - self._last_step_wall > max(self.input_timeout_s, 1.0)):
             # the inputs (sensors, sim, /clock) stopped altogether: nothing is pending, so nothing
             # above would notice. Say so; the next step (good input) clears it by itself.
-            self._set_status(ERROR, f'no control step for {time.monotonic() - self._last_step_wall:.1f} s '
-                                    '(wall): sensor input stopped (drivers or sim gone?)')
+            gap = time.monotonic() - self._last_step_wall
+            if (self._control_timer is None and self.require_cycle and not self._cycle_enabled
+                    and not self._level == WARN):
+                # lockstep with the weld cycle, idle: the sim holds sim time until a weld goal executes
+                self._set_status(WARN, f'idle: no control step for {gap:.1f} s (wall): the lockstep sim holds '
+                                       f'until a weld goal (or the sim is gone)')
+            elif not (self._control_timer is None and self.require_cycle and not self._cycle_enabled):
+                self._set_status(ERROR, f'no control step for {gap:.1f} s (wall): sensor input stopped '
+                                        '(drivers or sim gone?)')
         if self._supervisor_ticks % 5 == 0 or self._diag_dirty:
             self._publish_status()
 
