@@ -200,6 +200,33 @@ def test_a_missing_input_waits_until_a_later_stamp_then_gives_up_safely(rclpy_se
         node.destroy_node()
 
 
+def test_an_inputs_first_message_arriving_late_is_taken_without_a_crash(rclpy_session):
+    """The encoders are silent while the other sensors go on: the controller gives up on them (safe stop)
+    and steps on; then the encoders' FIRST message arrives, stamped before the last step. It is a late
+    message of a live input, not a crash (seen once in a fresh-clone make test: TypeError comparing the
+    stamp with the None of a never-seen input, the platform controller died)."""
+    node, caps, cb = make(PlatformControllerNode, 'p')
+    try:
+        for k in range(15):                          # > input_timeout_s (0.1 s) of stamps without encoders
+            t, te, js, _ = sensors(k)
+            cb[topics.JOINT_STATES](js)
+            cb[topics.TRACKING_ERROR](te)
+            cb[topics.ARM_JOINT_VELOCITY_CMD](arm_feedback(k))
+        tau = caps['_tau_pub'].msgs
+        assert tau and all(m[4] is True for m in tau)          # given up on: safe stops
+        prev = node._prev
+        assert prev is not None and prev >= 1000 * NS + 13 * DT
+        _, _, _, enc = sensors(12)               # the encoders' first message, late (within input_timeout_s)
+        cb[topics.WHEEL_ENCODERS](enc)
+        n = len(tau)
+        t, te, js, enc = sensors(15)
+        for topic, msg in ((topics.JOINT_STATES, js), (topics.WHEEL_ENCODERS, enc), (topics.TRACKING_ERROR, te)):
+            cb[topic](msg)
+        assert len(tau) > n and tau[-1][:2] == divmod(t, NS)   # and it goes on stepping
+    finally:
+        node.destroy_node()
+
+
 def test_joint_states_are_read_by_name(rclpy_session):
     """JointState in another order (or with extra joints) gives the same command; a missing joint is a
     fault with a safe stop that names it."""

@@ -449,7 +449,8 @@ class ControllerNode(Node):
         prev = self._prev
         if prev is not None and t <= prev:
             if t == prev or (t > self._epoch and prev - t <= self.input_timeout_s * NS):
-                if t > self._last_sensor[i]:
+                last = self._last_sensor[i]
+                if last is None or t > last:   # (None: this input's first message came late)
                     self._last_sensor[i] = t   # late, but the input is alive
                 if t == prev and self._last_step_wall is not None and (
                         time.monotonic() - self._last_step_wall > self.input_timeout_s):
