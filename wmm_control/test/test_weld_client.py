@@ -29,8 +29,11 @@ def _start_supervisor(ros_graph, ros_node, tmp_path, ns=''):
     f = tmp_path / 'schedules.yaml'
     f.write_text(FAST)
     from wmm_control.nodes.specs import weld_supervisor_spec
+    # The World publishes only while this test process spins; starting a client process between spins
+    # took > 0.5 s under load and the running weld aborted "weld board lost" (a fresh-clone make test).
+    # No test here is about stale streams (test_weld_fault_matrix.py is): 2 s.
     spec = weld_supervisor_spec(schedule_file=str(f), extra_parameters={
-        'sensor_timeout_s': 0.5, 'command_timeout_s': 0.5, 'weld_state_timeout_s': 0.5})
+        'sensor_timeout_s': 2.0, 'command_timeout_s': 2.0, 'weld_state_timeout_s': 2.0})
     ros_graph.start(spec.package, spec.executable, spec.name, params=spec.parameters,
                     remaps={'__ns': ns} if ns else None)
     world = World(ros_node, ns=ns)

@@ -572,7 +572,17 @@ def test_board_fault_at_a_sensor_driver_stops_both_controllers_at_its_stamp(ros_
     def live_from(after):
         ts = [t for t in answered() if t > after]
         return len(ts) >= 3 and all(not out[F.ARM][t].safe_stop and not out[F.TAU][t].safe_stop for t in ts[-3:])
-    probe.spin_until(lambda: live_from(0), 60.0, 'live commands on the driver\'s stamps', ros_graph.report)
+    # The driver streams as soon as it is active; its first samples can reach the test's relay (which
+    # then sends the rest of the set) before its writer has matched a controller's reader, and a
+    # controller that gives up on them latches a stale-input fault (seen in a fresh-clone make test).
+    # That start-up is not what this test is about: once the set flows, clear any latch as an
+    # operator would (~/estop_reset) and start from live commands after it.
+    probe.spin_until(lambda: len(answered()) >= 3, 60.0, 'the driver\'s stamps answered', ros_graph.report)
+    for ctrl in (F.MANIP, F.PLAT):
+        client = node.create_client(Trigger, topics.estop_reset_service(ctrl))
+        assert call_idempotent(client, Trigger.Request(), 20, ros_node.spin, ctrl, ros_graph.report).success
+    reset_at = max(samples)
+    probe.spin_until(lambda: live_from(reset_at), 60.0, 'live commands on the driver\'s stamps', ros_graph.report)
 
     since = len(probe.diagnostics)
     emu.set_board_fault(code)
