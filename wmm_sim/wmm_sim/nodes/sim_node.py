@@ -165,6 +165,8 @@ class SimNode(Node):
         self._held: Optional[Command] = None   # lockstep: t_1's answers, held until a goal executes
         self._cycle_over = False
         self._cycle_seen = False
+        self._cycle_now: Optional[CycleCommand] = None     # the cycle's state at t_k (series)
+        self._weld_state_now: Optional[WeldState] = None   # hil: the emulated weld board's last state
         rate = self.scenario.control_rate_hz
         self.marker_every = max(1, int(round(rate / float(p('marker_rate_hz')))))
         self.done_future = Future()
@@ -675,12 +677,16 @@ class SimNode(Node):
                 self._advance(cmd)
         self._goal_running = running
 
+    def _take_answer(self, attr: str, m) -> None:
+        """Lockstep: hold the supervisor's answer stamped t_k; the complete set steps."""
+        if self._stamped_now(m):
+            setattr(self, attr, m)
+            if self._answered():
+                self._lockstep_complete(time.monotonic())
+
     def _on_cycle(self, m: CycleCommand) -> None:
         if self.weld_in_step:
-            if self._stamped_now(m):
-                self._cycle_cmd = m
-                if self._answered():
-                    self._lockstep_complete(time.monotonic())
+            self._take_answer('_cycle_cmd', m)
             return
         self._note_cycle(m)
 
@@ -699,10 +705,7 @@ class SimNode(Node):
 
     def _on_weld_command(self, m: WeldCommand) -> None:
         if self.weld_in_step:
-            if self._stamped_now(m):
-                self._weld_cmd = m
-                if self._answered():
-                    self._lockstep_complete(time.monotonic())
+            self._take_answer('_weld_cmd', m)
             return
         self.weld.command(bool(m.gas_on), bool(m.arc_on), time.monotonic(), self.core.t_ns / NS)
 
@@ -737,9 +740,8 @@ class SimNode(Node):
         """The row of t_k of the cycle signals (:data:`CYCLE_SIGNALS`), beside the series row apply() records."""
         if not (self.weld_cycle and self.core.record):
             return
-        c = getattr(self, '_cycle_now', None)
-        r = self.weld.sample(self._weld_clock(), self.core.t_ns / NS) if self.weld is not None else \
-            getattr(self, '_weld_state_now', None)
+        c = self._cycle_now
+        r = self.weld.sample(self._weld_clock(), self.core.t_ns / NS) if self.weld is not None else self._weld_state_now
         rows = self._cycle_rows
         rows['v_r'].append(float(c.v_r) if c is not None else 0.0)
         rows['cycle_enable'].append(bool(c.enable) if c is not None else False)
