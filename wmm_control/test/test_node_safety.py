@@ -488,30 +488,77 @@ class _Info:
         self.node_name = node_name
 
 
-def test_t0_waits_until_its_feedback_reaches_the_other_controller(rclpy_session, monkeypatch):
-    """A t_0 feedback published before the other controller's reader had matched was lost and made t_1
-    a safe stop (a fresh-clone make test, test_lockstep_weld_of_the_whole_graph): t_0 is answered only
-    once the other controller's subscription is discovered and every discovered reader is matched, or
-    after FEEDBACK_MATCH_WAIT_S; the answer is the same either way (deterministic)."""
+def _writers(node, caps, names):
+    """Each of ``names`` (a node's output publishers) replaced by a _FeedbackWriter on its topic."""
+    topic_of = {'_tau_pub': topics.BASE_WHEEL_TORQUE_CMD, '_motion_pub': topics.PLATFORM_MOTION,
+                '_err_pub': topics.PLATFORM_ERROR, '_pub': topics.ARM_JOINT_VELOCITY_CMD}
+    out = {}
+    for n in names:
+        cap = caps.get(n) or Capture()
+        out[n] = _FeedbackWriter(cap, topic_of[n])
+        setattr(node, n, out[n])
+    return out
+
+
+def test_t0_waits_until_its_answers_reach_their_readers(rclpy_session, monkeypatch):
+    """t_0 answers lost to pairwise discovery, each seen in a fresh-clone make test: the feedback (t_1 a
+    safe stop), the platform's motion to the sim's series (row 0 NaN). t_0 is answered only once, on
+    every output topic, the expected readers are discovered (the other controller on the feedback, the
+    node that sent the sensors on the command) and every discovered reader is matched, or after
+    T0_MATCH_WAIT_S; the answer is the same either way (deterministic)."""
     node, caps, cb = make(PlatformControllerNode, 'p')
     try:
-        writer = _FeedbackWriter(caps['_motion_pub'], topics.PLATFORM_MOTION)
-        node._motion_pub = writer
-        discovered = []
-        monkeypatch.setattr(node, 'get_subscriptions_info_by_topic', lambda topic: list(discovered))
-        monkeypatch.setattr(node, 'FEEDBACK_MATCH_WAIT_S', 60.0)
+        w = _writers(node, caps, ('_tau_pub', '_motion_pub', '_err_pub'))
+        discovered = {topics.BASE_WHEEL_TORQUE_CMD: [], topics.PLATFORM_MOTION: [], topics.PLATFORM_ERROR: []}
+        monkeypatch.setattr(node, 'get_subscriptions_info_by_topic',
+                            lambda topic: list(discovered[next(k for k in discovered if topic.endswith(k))]))
+        monkeypatch.setattr(node, 'get_publishers_info_by_topic', lambda topic: [_Info('the_sim')])
+        monkeypatch.setattr(node, 'T0_MATCH_WAIT_S', 60.0)
         platform_step(cb, 0)
         node._supervise()
-        assert caps['_tau_pub'].msgs == [], 'answered t_0 before its feedback could arrive'
-        discovered[:] = [_Info(topics.MANIPULATOR_CONTROLLER), _Info(topics.RECORDER)]
-        writer.matched = 1                      # the recorder matched, the manipulator not yet
+        assert w['_tau_pub'].capture.msgs == [], 'answered t_0 before its feedback could arrive'
+        discovered[topics.PLATFORM_MOTION][:] = [_Info(topics.MANIPULATOR_CONTROLLER), _Info(topics.RECORDER)]
+        w['_motion_pub'].matched = 2
         node._supervise()
-        assert caps['_tau_pub'].msgs == []
-        writer.matched = 2
+        assert w['_tau_pub'].capture.msgs == [], 'answered t_0 before the sensors\' sender read its torque'
+        discovered[topics.BASE_WHEEL_TORQUE_CMD][:] = [_Info('the_sim')]
+        discovered[topics.PLATFORM_ERROR][:] = [_Info('the_sim')]
+        w['_tau_pub'].matched = 1
+        node._supervise()
+        assert w['_tau_pub'].capture.msgs == [], 'answered t_0 before the sim\'s error reader matched'
+        w['_err_pub'].matched = 1
         node._supervise()                       # the supervisor tick retries the waiting t_0
-        assert len(caps['_tau_pub'].msgs) == 1 and len(writer.capture.msgs) == 1
+        assert len(w['_tau_pub'].capture.msgs) == 1 and len(w['_motion_pub'].capture.msgs) == 1
         platform_step(cb, 1, fb=arm_cmd(0))     # later steps are not gated
-        assert len(caps['_tau_pub'].msgs) == 2
+        assert len(w['_tau_pub'].capture.msgs) == 2
+    finally:
+        node.destroy_node()
+
+
+def test_t0_waits_for_the_weld_supervisor_when_the_cycle_gates(rclpy_session, monkeypatch):
+    """require_cycle: the weld supervisor reads both commands ("controllers alive"); a t_0 command lost
+    to it left its checks failing while the lockstep sim held sim time for a goal (no goal in 120 s)."""
+    node = ManipulatorControllerNode(parameter_overrides=[
+        Parameter('trigger', value='synced'), Parameter('require_cycle', value=True)])
+    try:
+        cap = Capture()
+        w = _FeedbackWriter(cap, topics.ARM_JOINT_VELOCITY_CMD)
+        node._pub = w
+        cb = {s.topic_name: s.callback for s in node.subscriptions}
+        readers = [_Info(topics.PLATFORM_CONTROLLER), _Info('the_sim')]
+        monkeypatch.setattr(node, 'get_subscriptions_info_by_topic', lambda topic: list(readers))
+        monkeypatch.setattr(node, 'get_publishers_info_by_topic', lambda topic: [_Info('the_sim')])
+        monkeypatch.setattr(node, 'T0_MATCH_WAIT_S', 60.0)
+        w.matched = 2
+        manip_step(cb, 0)
+        node._supervise()
+        assert cap.msgs == [], 'answered t_0 before the weld supervisor could read it'
+        readers.append(_Info(topics.WELD_SUPERVISOR))
+        node._supervise()
+        assert cap.msgs == [], 'answered t_0 before the weld supervisor\'s reader matched'
+        w.matched = 3
+        node._supervise()
+        assert len(cap.msgs) == 1
     finally:
         node.destroy_node()
 
@@ -521,7 +568,8 @@ def test_t0_does_not_wait_forever_for_a_feedback_reader(rclpy_session, monkeypat
     try:
         node._pub = _FeedbackWriter(caps['_pub'], topics.ARM_JOINT_VELOCITY_CMD)
         monkeypatch.setattr(node, 'get_subscriptions_info_by_topic', lambda topic: [])   # never discovered
-        monkeypatch.setattr(node, 'FEEDBACK_MATCH_WAIT_S', 0.05)
+        monkeypatch.setattr(node, 'get_publishers_info_by_topic', lambda topic: [])
+        monkeypatch.setattr(node, 'T0_MATCH_WAIT_S', 0.05)
         manip_step(cb, 0)
         assert node._pub.capture.msgs == []
         time.sleep(0.06)                         # the bound is wall time by design

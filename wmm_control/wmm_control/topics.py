@@ -207,7 +207,8 @@ TOPICS: Tuple[Topic, ...] = (
           'board fault / watchdog, whether the driver holds the outputs off and why'),
     Topic(CYCLE, 'wmm_msgs/msg/CycleCommand', WELD_SUPERVISOR, (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
           'control rate', 'm/s', 'Weld-cycle gating: enable, cycle_id (a new one re-arms a latched '
-          'controller), ramped v_r; read only with require_cycle = true'),
+          'controller), ramped v_r; read only with require_cycle = true. checks: idle, \'\' when a goal '
+          'would be accepted, else the failing check (the lockstep sim holds sim time for a goal from there)'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',

@@ -4,3 +4,5 @@ uint32 cycle_id          # increments with every accepted weld goal; a NEW cycle
                          # controller latched by a fault (like an explicit reset)
 float64 v_r              # [m/s] reference speed along the seam at t_k (ramped by the supervisor)
 string phase             # weld-cycle phase name (diagnostics only)
+string checks            # idle: '' = every check passes (a goal sent now is accepted), else the failing
+                         # check; the lockstep sim holds sim time for a goal only from a step with ''

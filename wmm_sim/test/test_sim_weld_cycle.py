@@ -180,3 +180,54 @@ def test_the_operator_client_welds_on_the_launch_files_sim_graph(ros_graph, ros_
     wait_until(lambda: not client.alive(), 120, ros_node.spin, 'the weld client to exit', on_timeout=ros_graph.report)
     assert client.popen.returncode == 0, client.log()
     assert client.log().splitlines()[-1].startswith('COMPLETED: '), client.log()
+
+
+def test_the_lockstep_sim_steps_idle_until_a_goal_would_be_accepted(ros_graph, ros_node):
+    """The sim holds sim time for a goal only from a step whose checks pass: held at t_1 with a check
+    failing (once: a t_0 command lost to discovery, so "controllers alive" never came) it waited
+    forever. Here the e-stop is pressed (latched) before the graph starts: sim time runs on, idle,
+    with the failing check named; released and reset, the sim holds, and a goal welds COMPLETED."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Bool
+    from wmm_control import topics
+    from wmm_sim import graph as G
+    from wmm_test_support.graph_probe import wait_until
+    estop = ros_node.node.create_publisher(Bool, topics.ESTOP, QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    estop.publish(Bool(data=True))
+    diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
+    specs = G.sim_graph(G.SimOptions(cycle='weld', duration_s=3600.0))
+    # the supervisor first, until it reports the e-stop: pressed before t_0 of the run, whatever the
+    # discovery order of the rest
+    ros_graph.start_spec(next(s for s in specs if s.executable == topics.WELD_SUPERVISOR))
+
+    def supervisor_checks():
+        return [kv.value for a in diags for st in a.status if st.name.startswith(topics.WELD_SUPERVISOR)
+                for kv in st.values if kv.key == 'checks']
+    wait_until(lambda: any('no e-stop' in c for c in supervisor_checks()), 60, ros_node.spin,
+               "the supervisor's checks naming the pressed e-stop", on_timeout=ros_graph.report)
+    for s in specs:
+        if s.executable != topics.WELD_SUPERVISOR:
+            ros_graph.start_spec(s)
+
+    def sim_says(prefix):
+        return [st.message for a in diags for st in a.status if st.name == topics.SIM and st.message.startswith(prefix)]
+
+    def held_at():
+        said = sim_says('lockstep: holding at t = ')
+        return float(said[-1].split('t = ')[1].split(' s')[0]) if said else None
+    wait_until(lambda: any('no e-stop' in m for m in sim_says('lockstep: stepping idle until')), 60, ros_node.spin,
+               "the sim stepping idle on the supervisor's failing check 'no e-stop'", on_timeout=ros_graph.report)
+    assert held_at() is None, 'held for a goal while a check failed'
+    estop.publish(Bool(data=False))
+    reset = ros_graph.start('wmm_control', 'estop_reset', label='estop_reset')
+    wait_until(lambda: not reset.alive(), 60, ros_node.spin, 'estop_reset to exit', on_timeout=ros_graph.report)
+    assert reset.popen.returncode == 0, reset.log()
+    wait_until(lambda: held_at() is not None, 60, ros_node.spin, 'the sim holding once the checks pass',
+               on_timeout=ros_graph.report)
+    assert held_at() > 2 * 0.01, 'sim time did not run on while the check failed'
+    client = ros_graph.start('wmm_control', 'weld', extra_args=['--length', '0.02'], label='weld')
+    wait_until(lambda: not client.alive(), 120, ros_node.spin, 'the weld client to exit', on_timeout=ros_graph.report)
+    assert client.popen.returncode == 0, client.log()
+    assert client.log().splitlines()[-1].startswith('COMPLETED: '), client.log()

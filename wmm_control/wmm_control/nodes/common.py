@@ -38,7 +38,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException, \
     ParameterException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from wmm_msgs.msg import CycleCommand
@@ -46,6 +45,7 @@ from wmm_msgs.msg import CycleCommand
 from wmm_control import params as wparams
 from wmm_control import topics
 from wmm_control.nodes.specs import EXECUTORS, TRIGGERS
+from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.resume import ResumeRamp
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -201,7 +201,6 @@ class ControllerNode(Node):
         self._n = len(self.SENSORS)
         self._estop = False
         self._estop_pressed = False              # the newest /wmm/estop or /shop/estop said true
-        self._estop_sources = {topics.ESTOP: False, topics.SHOP_ESTOP: False}
         self._estop_heard: Optional[float] = None   # steady time of the newest /wmm/estop message
         self._estop_since = time.monotonic()
         self._latched: Optional[str] = None      # the fault that latched the commands at zero
@@ -242,16 +241,7 @@ class ControllerNode(Node):
         fb_topic, fb_cls = self.FEEDBACK
         self.create_subscription(fb_cls, topics.local(fb_topic), self._on_feedback, qos)
         # the robot's own e-stop and the shop-wide one (global): either latches
-        self.create_subscription(Bool, topics.local(topics.ESTOP), self._on_estop, qos)
-        self.create_subscription(Bool, topics.local(topics.SHOP_ESTOP), self._on_shop_estop, qos)
-        # a second, transient-local subscription: a transient-local e-stop publisher (recommended) hands a
-        # controller started after the press the latched state. The volatile one above matches every
-        # publisher (a transient-local reader does not match a volatile writer).
-        latched_qos = QoSProfile(depth=topics.ESTOP_LATCHED_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                                 reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(Bool, topics.local(topics.ESTOP), self._on_estop, latched_qos)
-        self.create_subscription(Bool, topics.local(topics.SHOP_ESTOP), self._on_shop_estop, latched_qos)
+        self._estops = EstopInputs(self, self._on_estop)
         self.create_subscription(CycleCommand, topics.local(topics.CYCLE), self._on_cycle, qos)
         self.create_service(Trigger, topics.ESTOP_RESET, self._on_estop_reset)
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), qos)
@@ -561,8 +551,8 @@ class ControllerNode(Node):
         wall-clock supervisor.)
         """
         prev = self._prev
-        if prev is None and p.count == self._n and force_fault is None and not self._feedback_link_matched(p):
-            return False                   # t_0 of a run: its feedback must reach the other node (below)
+        if prev is None and p.count == self._n and force_fault is None and not self._t0_links_matched(p):
+            return False                   # t_0 of a run: its answers must reach their readers (below)
         fb = None if prev is None else self._fb.get(prev)
         newest = self._newest
         cycle_wait = self._cycle_wait(prev, newest, force_fault is not None)
@@ -783,16 +773,12 @@ class ControllerNode(Node):
         self.reset_maths()
 
     # ------------------------------------------------------------------ e-stop
-    def _on_shop_estop(self, msg: Bool) -> None:
-        self._on_estop(msg, topics.SHOP_ESTOP)
-
     def _on_estop(self, msg: Bool, source: str = topics.ESTOP) -> None:
         # pressed while the robot's OR the shop's e-stop says so: a release of one never clears the
         # other; the heartbeat (require_estop_heartbeat) is the robot's own e-stop source
         if source == topics.ESTOP:
             self._estop_heard = time.monotonic()
-        self._estop_sources[source] = bool(msg.data)
-        self._estop_pressed = any(self._estop_sources.values())
+        self._estop_pressed = self._estops.pressed
         if msg.data and not self._estop:
             self._estop = True
             self.get_logger().error('e-stop: zero commands until ' + self.resolve_service_name(topics.ESTOP_RESET)
@@ -805,7 +791,7 @@ class ControllerNode(Node):
         if self._estop_pressed or silent:
             response.success = False
             response.message = ('refused: the e-stop is still pressed (newest ' + ', '.join(
-                t for t, v in self._estop_sources.items() if v) + ' = true); release it first') if self._estop_pressed else f'refused: {silent}'
+                t for t, v in self._estops.pressed_by.items() if v) + ' = true); release it first') if self._estop_pressed else f'refused: {silent}'
             self.get_logger().warning('reset ' + response.message)
             return response
         cleared = []
@@ -825,41 +811,52 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------ diagnostics
     #: the other controller, the consumer of this node's feedback output (FEEDBACK of the other node)
     FEEDBACK_CONSUMER = ''
-    #: longest wall time t_0 of a lockstep run waits for its feedback link to match (a ghost subscriber
-    #: of a killed process never matches; the other node absent: nothing to wait for)
-    FEEDBACK_MATCH_WAIT_S = 0.5
+    #: longest wall time t_0 of a lockstep run waits for its output links to match (a ghost subscriber
+    #: of a killed process never matches; a consumer absent from this graph: nothing to wait for)
+    T0_MATCH_WAIT_S = 0.5
 
-    def feedback_publisher(self):
-        """The publisher whose messages the other controller reads as its FEEDBACK (None: none)."""
-        return None
+    def output_links(self) -> List[Tuple[object, Tuple[str, ...]]]:
+        """Each output publisher and the nodes that must get its t_0 message in a lockstep run
+        (the topic table's readers): the other controller (feedback), the sim (commands, series) and,
+        with require_cycle, the weld supervisor ("controllers alive" and the platform's motion)."""
+        return []
 
-    def _feedback_link_matched(self, p: '_Pending') -> bool:
-        """Whether t_0's answer will reach the other controller as its t_1 feedback.
+    def _consumers(self, *names: str, driver: bool = False) -> Tuple[str, ...]:
+        """``names``, the weld supervisor when the cycle gates this node (it reads every output) and,
+        with ``driver``, the node whose sensor set we answer (the lockstep sim, a probe, a replay: it
+        waits for our command)."""
+        out = names + ((topics.WELD_SUPERVISOR,) if self.require_cycle else ())
+        if driver:
+            topic = self.resolve_topic_name(topics.local(self.SENSORS[0][0]))
+            out += tuple(i.node_name for i in self.get_publishers_info_by_topic(topic))
+        return out
 
-        Why: in lockstep the feedback stamped t_{k-1} is required at t_k, and a reliable volatile writer
-        drops what it publishes before a reader has matched. Discovery is pairwise: the sim seeing every
-        endpoint (its start-up wait) does not mean that this writer has matched that reader, and a t_0
-        feedback lost that way made one step a safe stop (seen once in a fresh-clone make test:
-        test_lockstep_weld_of_the_whole_graph, safe_stop at row 1). So t_0 waits until the other
-        controller's subscription is discovered and every discovered subscriber of our feedback topic
-        is matched to our writer, for at most FEEDBACK_MATCH_WAIT_S of wall time. The answer does not
+    def _t0_links_matched(self, p: '_Pending') -> bool:
+        """Whether t_0's answers will reach every node that reads them.
+
+        Why: a reliable volatile writer drops what it publishes before a reader has matched, and
+        discovery is pairwise: the sim seeing every endpoint (its start-up wait) does not mean that this
+        writer has matched that reader. Lost at t_0 that way (each seen in a fresh-clone make test):
+        the feedback (t_1 a safe stop), the platform's motion to the sim's series (row 0 NaN), a command
+        to the weld supervisor ("controllers alive" never true while the sim held sim time). So t_0
+        waits until, on each output topic, the expected readers are discovered and every discovered
+        reader is matched to our writer, for at most T0_MATCH_WAIT_S of wall time. The answer does not
         depend on when it is computed, so the run stays deterministic."""
-        pub = self.feedback_publisher()
-        if pub is None or not self.FEEDBACK_CONSUMER:
-            return True
         try:
-            subs = self.get_subscriptions_info_by_topic(pub.topic_name)
-            ready = (any(i.node_name == self.FEEDBACK_CONSUMER for i in subs)
-                     and pub.get_subscription_count() >= len(subs))
+            for pub, consumers in self.output_links():
+                subs = self.get_subscriptions_info_by_topic(pub.topic_name)
+                names = {i.node_name for i in subs}
+                if not set(consumers) <= names or pub.get_subscription_count() < len(subs):
+                    return time.monotonic() - p.since > self.T0_MATCH_WAIT_S
         except Exception:  # noqa: BLE001 - a graph query failing must not stall the lockstep
-            ready = True
-        return ready or time.monotonic() - p.since > self.FEEDBACK_MATCH_WAIT_S
+            return True
+        return True
 
     def _supervise(self) -> None:
         """Steady-clock supervisor: 1 Hz diagnostics; synced mode: break a wait for lost feedback."""
         self._supervisor_ticks += 1
         if self._control_timer is None and self._pending and self._prev is None:
-            self._drain()                  # t_0 waiting for its feedback link (_feedback_link_matched)
+            self._drain()                  # t_0 waiting for its output links (_t0_links_matched)
         if self._control_timer is None and self._pending:
             t = min(self._pending)
             p = self._pending[t]

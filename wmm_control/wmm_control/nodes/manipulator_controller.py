@@ -146,8 +146,8 @@ class ManipulatorControllerNode(ControllerNode):
 
     FEEDBACK_CONSUMER = topics.PLATFORM_CONTROLLER
 
-    def feedback_publisher(self):
-        return self._pub
+    def output_links(self):
+        return [(self._pub, self._consumers(self.FEEDBACK_CONSUMER, driver=True))]
 
     def republish_last(self) -> None:
         self._pub.publish(self._cmd)

@@ -175,8 +175,12 @@ class PlatformControllerNode(ControllerNode):
 
     FEEDBACK_CONSUMER = topics.MANIPULATOR_CONTROLLER
 
-    def feedback_publisher(self):
-        return self._motion_pub
+    def output_links(self):
+        # the sim's series readers of motion and error come with its torque reader (one participant's
+        # endpoints are announced together); every discovered reader must be matched on each
+        return [(self._tau_pub, self._consumers(driver=True)),
+                (self._motion_pub, self._consumers(self.FEEDBACK_CONSUMER)),
+                (self._err_pub, ())]
 
     def republish_last(self) -> None:
         self._tau_pub.publish(self._tau)

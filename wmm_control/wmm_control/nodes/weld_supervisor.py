@@ -42,7 +42,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
 from wmm_msgs.action import Weld
 from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformMotion, TouchSensorRaw, TrackingError,
                           WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
@@ -51,6 +50,7 @@ from wmm_control import params as wparams
 from wmm_control import topics
 from wmm_control import weld_schedule as ws
 from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descriptor_for, joint_positions, run
+from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES, GoalError, WeldCycle, \
     check_reason, feedback_fields, resolve_goal
 from wmm_control.step_sync import StepSync
@@ -171,8 +171,8 @@ class WeldSupervisorNode(Node):
         sub(PlatformMotion, topics.PLATFORM_MOTION, 'motion', lambda msg: m.motion(_sec(msg.header.stamp), msg.v))
         sub(WeldState, topics.WELD_STATE, 'weld_state',
             lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault, msg.arc_established))
-        # the e-stop is never held back for a step
-        self.create_subscription(Bool, topics.local(topics.ESTOP), lambda msg: m.estop(msg.data), q)
+        # the robot's and the shop's e-stop (either; latched for a late joiner), never held back for a step
+        self._estops = EstopInputs(self, lambda msg, source: m.estop(self._estops.pressed))
         self.action_name = self.resolve_topic_name(topics.local(topics.WELD_ACTION))
         self._server = ActionServer(self, Weld, topics.local(topics.WELD_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel)
@@ -249,7 +249,7 @@ class WeldSupervisorNode(Node):
         self._last_t = t
         self._last_step_wall = time.monotonic()
         c = self.cycle
-        enable, v_r, phase, gas, arc = False, 0.0, 'idle', False, False
+        enable, v_r, phase, gas, arc, checks = False, 0.0, 'idle', False, False, ''
         if c is not None and c.phase not in ('idle',) and not (c.done and self._done is None):
             self.monitor.reference_distance = c.s_ref      # the torch tracks the reference along the seam
             inputs = self.monitor.inputs(t, self._cancel)
@@ -259,7 +259,9 @@ class WeldSupervisorNode(Node):
             self._feedback(t, inputs)
             if out.done and self._done is not None and not self._done.done():
                 self._finish()
-        cmd = CycleCommand(enable=enable, cycle_id=self.cycle_id, v_r=float(v_r), phase=phase)
+        else:     # idle: what a goal's checks would say now (the lockstep sim holds only once they pass)
+            checks = check_reason(self.monitor.inputs(t))
+        cmd = CycleCommand(enable=enable, cycle_id=self.cycle_id, v_r=float(v_r), phase=phase, checks=checks)
         cmd.header.stamp = stamp
         wc = WeldCommand(gas_on=gas, arc_on=arc)
         wc.header.stamp = stamp
@@ -367,8 +369,9 @@ class WeldSupervisorNode(Node):
                                            if self.last_outcome else '')
         st = DiagnosticStatus(level=level, name=f'{self.get_name()}: weld cycle', message=message,
                               hardware_id='wmm')
-        checks = check_reason(self.monitor.inputs(max(self._now(), self._last_t))) \
-            if self._last_t is not None else 'check failed: no touch-sensor sample yet'
+        # before any sample too: the sensors are stale then, and an e-stop already pressed shows
+        checks = check_reason(self.monitor.inputs(max(self._now(), self._last_t if self._last_t is not None
+                                                      else -math.inf)))
         values = [('phase', phase), ('checks', checks or 'pass'), ('cycle_id', str(self.cycle_id)),
                   ('last_outcome', self.last_outcome),
                   ('last_reason', self.last_reason), ('last_rejection', self.last_rejection),

@@ -67,18 +67,12 @@ class MotorCommandForwarder:
         name = node.p('expected_publisher')
         self.expected = name if name.startswith('/') else full_node_name(node.get_namespace(), name)
         self.estop_pressed = False
-        from std_msgs.msg import Bool
-        from wmm_control import topics
-        # the robot's e-stop and the shop-wide one: pressed while either is (a release of one never
-        # clears the other)
-        self._pressed_by = {topics.ESTOP: False, topics.SHOP_ESTOP: False}
-        for t in self._pressed_by:
-            node.create_subscription(Bool, topics.local(t), lambda msg, t=t: self._on_estop(msg, t), topics.QOS_DEPTH)
+        from wmm_control.nodes.estop_inputs import EstopInputs
+        self._estops = EstopInputs(node, self._on_estop)     # the robot's and the shop's: either
         self.timer = node.create_timer(0.02, self._check_timeout)
 
-    def _on_estop(self, msg, source: str = '/wmm/estop') -> None:
-        self._pressed_by[source] = bool(msg.data)
-        pressed = any(self._pressed_by.values())
+    def _on_estop(self, msg, source: str) -> None:
+        pressed = self._estops.pressed
         if pressed and not self.estop_pressed:
             self.estop_pressed = True
             self.zero()                    # at the press, not at the next command

@@ -20,6 +20,7 @@ from std_msgs.msg import Bool
 from wmm_msgs.msg import WeldCommand, WeldState
 
 from wmm_control import topics
+from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
 from wmm_drivers.nodes.driver_base import ERROR, OK, WARN, BoardDriver, run
@@ -70,11 +71,7 @@ class WeldDriver(BoardDriver):
     def create_interfaces(self):
         self.state_pub = self.create_publisher(WeldState, topics.local(topics.WELD_STATE), topics.QOS_DEPTH)
         self.create_subscription(WeldCommand, topics.local(topics.WELD_COMMAND), self._on_command, topics.QOS_DEPTH)
-        # the robot's e-stop and the shop-wide one: pressed while either is (a release of one never
-        # clears the other)
-        self._pressed = {topics.ESTOP: False, topics.SHOP_ESTOP: False}
-        for t in self._pressed:
-            self.create_subscription(Bool, topics.local(t), lambda msg, t=t: self._on_estop(msg, t), topics.QOS_DEPTH)
+        self._estops = EstopInputs(self, self._on_estop)     # the robot's and the shop's: either
         steady = Clock(clock_type=ClockType.STEADY_TIME)      # wall time: the robot has no sim time
         self.create_timer(self.p('refresh_period_s'), self._refresh, clock=steady)
 
@@ -88,11 +85,10 @@ class WeldDriver(BoardDriver):
             self.gate.command(bool(msg.gas_on), bool(msg.arc_on), time.monotonic())
         self._apply()
 
-    def _on_estop(self, msg: Bool, source: str = topics.ESTOP):
+    def _on_estop(self, msg: Bool, source: str):
         with self._lock:
             was = self.gate.estop
-            self._pressed[source] = bool(msg.data)
-            self.gate.set_estop(any(self._pressed.values()))
+            self.gate.set_estop(self._estops.pressed)
         if self.gate.estop and not was:
             self.get_logger().error('e-stop: arc and gas off')
         self._apply()

@@ -67,6 +67,7 @@ from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformError, Pla
 
 from wmm_control import topics
 from wmm_control.nodes.common import shutdown_in_progress
+from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.nodes.direct_wait import DirectWait
 from wmm_control.nodes.listeners import listened
 from wmm_control.weld_cycle import PHASES
@@ -82,7 +83,7 @@ DEFAULT_EXECUTOR = 'single'
 # while running: how often (wall) the executor runs the timers and services between the direct waits of pump()
 SPIN_EVERY_S = 0.02
 MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
-HOLD_STEP = 1              # weld_cycle lockstep: hold here until a goal executes (the supervisor has seen t_0's answers)
+HOLD_STEP = 1              # weld_cycle lockstep: hold from here (and once the supervisor's checks pass) until a goal executes
 
 # what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
 DEFAULT_EXPECT_SUBSCRIBERS = (f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2',
@@ -208,9 +209,7 @@ class SimNode(Node):
             weld_sub = sub(WeldCommand, topics.WELD_COMMAND, self._on_weld_command, q)
             if self.weld_in_step:                # the supervisor answers every step: wait on it directly
                 self._step_subs += [weld_sub, sub(CycleCommand, topics.CYCLE, self._on_cycle, q)]
-            self._pressed = {topics.ESTOP: False, topics.SHOP_ESTOP: False}   # either pressed = pressed
-            for t in self._pressed:
-                sub(Bool, t, lambda m, t=t: self._on_estop(m, t), q)
+            self._estops = EstopInputs(self, self._on_estop)     # the robot's and the shop's: either
             self._m_weld = WeldState()
         if self.weld_cycle:
             from action_msgs.msg import GoalStatusArray
@@ -653,9 +652,12 @@ class SimNode(Node):
             self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t)
             self._note_cycle(self._cycle_cmd)
         cmd = command_from_messages(self._arm, self._base)
-        if self.weld_cycle and not self._goal_running and not self._cycle_seen and self.core.k >= HOLD_STEP:
-            # nothing moves before a goal, and sim time stands still: the goal starts at t_1 whenever
-            # the operator sends it (t_1: the supervisor has seen both controllers answer t_0)
+        if self.weld_cycle and not self._goal_running and not self._cycle_seen and self.core.k >= HOLD_STEP \
+                and self._checks_pass():
+            # nothing moves before a goal, and sim time stands still: the goal starts at the first step
+            # whose checks pass (t_1 normally: the supervisor has seen both controllers answer t_0)
+            # whenever the operator sends it. Holding before they pass would wait forever: a check that
+            # fails on what was lost (a t_0 command) only passes on what later steps bring.
             if self._held is None:
                 self._set_status(OK, f'lockstep: holding at t = {self.core.t_ns / NS:.3f} s until a weld goal '
                                      f'executes ({topics.WELD_ACTION})')
@@ -663,6 +665,18 @@ class SimNode(Node):
             self._held = cmd
             return
         self._advance(cmd)
+
+    def _checks_pass(self) -> bool:
+        """The supervisor's answer to t_k says a goal sent now would be accepted; else the sim steps on
+        (idle: the controllers hold everything still) and says why."""
+        c = self._cycle_cmd
+        if c is None or not c.checks:
+            return True
+        msg = f'lockstep: stepping idle until the weld supervisor\'s checks pass ({c.checks})'
+        if msg != self._message:
+            self._set_status(WARN, msg)
+            self.get_logger().warn(msg)
+        return False
 
     def _on_goal_status(self, arr) -> None:
         from action_msgs.msg import GoalStatus
@@ -709,9 +723,8 @@ class SimNode(Node):
             return
         self.weld.command(bool(m.gas_on), bool(m.arc_on), time.monotonic(), self.core.t_ns / NS)
 
-    def _on_estop(self, m: Bool, source: str = topics.ESTOP) -> None:
-        self._pressed[source] = bool(m.data)
-        self.weld.estop(any(self._pressed.values()), self._weld_clock(), self.core.t_ns / NS)
+    def _on_estop(self, m: Bool, source: str) -> None:
+        self.weld.estop(self._estops.pressed, self._weld_clock(), self.core.t_ns / NS)
 
     def _publish_weld(self, s, stamp) -> None:
         """WeldState of t_k: the power source read as the weld board would, converted as weld_driver does."""
