@@ -114,6 +114,26 @@ def test_before_a_goal_the_running_graph_moves_nothing_and_strikes_no_arc(ros_gr
     ros_graph.assert_alive()
 
 
+def test_hil_welds_through_the_weld_driver_and_its_emulated_board(tmp_path):
+    """--hil --cycle weld: the five drivers against emulated boards, the real weld_driver switching
+    the emulated weld board's relays (board_emulators), in real time: COMPLETED with the arc seen
+    established on the board, and the run ends with the cycle. At 50 Hz: eleven Python processes in
+    real time need ~164 % of this 2-core machine during a 100 Hz weld (bench_hil: 189 % before the
+    supervisor and the recorder drained their inputs directly), and on a saturated machine a sensor
+    stream paused past its 0.3 s timeout; at 50 Hz they need ~99 %. The path under test (boards, frames,
+    drivers, the weld driver's relays) is the same at either rate."""
+    proc, metrics, s = _run(tmp_path, '--hil', '--rate', '50')
+    weld = metrics['weld']
+    assert weld['outcome'] == 'COMPLETED', (weld, proc.stdout[-3000:])
+    arc = np.asarray(s['arc_established'], bool)
+    assert arc.any() and weld['arc_on_s'] > 0
+    travel = _phase(s, 'travel')
+    assert travel.any() and arc[travel].mean() > 0.9      # real time: a row may see the state a period late
+    idx = np.asarray(s['phase_index'])
+    assert idx[-1] == PHASES.index('done'), 'the run did not end with the cycle'
+    assert metrics['sim_time_s'] < 30, 'the run went on after the weld was done'
+
+
 def test_the_weld_stops_at_the_seams_end_with_crater_fill(tmp_path):
     """A goal to the seam's end (length 0) on the shortest seam, at 20 mm/s: the roller reaching the end
     is detected as the seam's end (not a lost contact), travel stops, the crater is filled, COMPLETED."""

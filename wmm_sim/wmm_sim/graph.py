@@ -47,7 +47,9 @@ MAIN_JOB_CYCLE = 'weld'
 BOARD_EMULATORS = 'board_emulators'
 # --hil runs eleven Python processes on the 2-core CI machine: a sensor stream pausing 0.1-0.2 s
 # there is load, not a fault (measured: the controllers' input_timeout_s 0.1 latched a safe stop in
-# the travel of a --hil weld, ages 0.10-0.15 s). The robot keeps 0.1 s (robot.yaml).
+# the travel of a --hil weld, ages 0.10-0.15 s). The robot keeps 0.1 s (robot.yaml). bench_hil: a
+# 100 Hz --hil weld needs ~164 % of the two cores (189 % before the supervisor and the recorder drained
+# their inputs directly), a 50 Hz one ~99 %; the suite's --hil weld runs at 50 Hz.
 HIL_INPUT_TIMEOUT_S = 0.3
 
 # executable -> topics it publishes (every node also publishes /diagnostics)

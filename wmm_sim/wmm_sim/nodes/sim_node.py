@@ -206,9 +206,10 @@ class SimNode(Node):
             self.weld = WeldIO(timeout_s=float(p('weld_command_timeout_s')))
             self._weld_pub = pub(WeldState, topics.WELD_STATE, q)
             self._publishers_all.append(self._weld_pub)
-            weld_sub = sub(WeldCommand, topics.WELD_COMMAND, self._on_weld_command, q)
-            if self.weld_in_step:                # the supervisor answers every step: wait on it directly
-                self._step_subs += [weld_sub, sub(CycleCommand, topics.CYCLE, self._on_cycle, q)]
+            # in the loop's own wait set in every mode: the executor turn between pumps runs one callback
+            # per SPIN_EVERY_S, so 100 Hz streams left to it fell behind and lost messages (keep-last):
+            # in real time the weld board's commands went stale and the cycle's 'done' was missed
+            self._step_subs.append(sub(WeldCommand, topics.WELD_COMMAND, self._on_weld_command, q))
             self._estops = EstopInputs(self, self._on_estop)     # the robot's and the shop's: either
             self._m_weld = WeldState()
         if self.weld_cycle:
@@ -216,10 +217,12 @@ class SimNode(Node):
             from rclpy.qos import qos_profile_action_status_default
             self.create_subscription(GoalStatusArray, topics.local(topics.WELD_ACTION) + '/_action/status',
                                      self._on_goal_status, qos_profile_action_status_default)
-            if not self.weld_in_step:
-                sub(CycleCommand, topics.CYCLE, self._on_cycle, q)
+            # lockstep: the supervisor answers every step (waited on directly); real time: the cycle's
+            # state per step for the series and the end of the run (one 'done' message)
+            self._step_subs.append(sub(CycleCommand, topics.CYCLE, self._on_cycle, q))
             if self.hil:               # the weld board is the emulator's: its state, as the weld driver reads it
-                sub(WeldState, topics.WELD_STATE, lambda m: setattr(self, '_weld_state_now', m), q)
+                self._step_subs.append(sub(WeldState, topics.WELD_STATE,
+                                           lambda m: setattr(self, '_weld_state_now', m), q))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._init_messages()
 
@@ -604,27 +607,19 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ commands
     def _on_arm(self, msg: JointVelocityCommand) -> None:
-        self._on_command('_arm', '_base', msg)
+        self._on_command('_arm', msg)
 
     def _on_base(self, msg: WheelTorqueCommand) -> None:
-        self._on_command('_base', '_arm', msg)
+        self._on_command('_base', msg)
 
-    def _on_command(self, mine: str, other: str, msg) -> None:
+    def _on_command(self, mine: str, msg) -> None:
         """Hold a controller's command; in lockstep only the one stamped t_k, and the set completes the step."""
         now = time.monotonic()
         self._latencies.append(now - self._published_wall)
         if self.mode != 'lockstep':
             setattr(self, mine, msg)
             return
-        if self._wait_t is None or self.finished:
-            return
-        st = msg.header.stamp
-        if st.sec * NS + st.nanosec != self._wait_t:
-            self.ignored_commands += 1
-            return
-        setattr(self, mine, msg)
-        if self._answered():
-            self._lockstep_complete(now)
+        self._take_answer(mine, msg, now)
 
     def _answered(self) -> bool:
         """Lockstep: every answer stamped t_k is in (both commands; with the weld cycle, the supervisor's too)."""
@@ -691,12 +686,13 @@ class SimNode(Node):
                 self._advance(cmd)
         self._goal_running = running
 
-    def _take_answer(self, attr: str, m) -> None:
-        """Lockstep: hold the supervisor's answer stamped t_k; the complete set steps."""
+    def _take_answer(self, attr: str, m, now: Optional[float] = None) -> None:
+        """Lockstep: hold an answer stamped t_k (a controller's command, the supervisor's two); the
+        complete set steps. ``now``: when it arrived (the round trip), default now."""
         if self._stamped_now(m):
             setattr(self, attr, m)
             if self._answered():
-                self._lockstep_complete(time.monotonic())
+                self._lockstep_complete(time.monotonic() if now is None else now)
 
     def _on_cycle(self, m: CycleCommand) -> None:
         if self.weld_in_step:
@@ -706,6 +702,8 @@ class SimNode(Node):
 
     def _note_cycle(self, m: CycleCommand) -> None:
         """The cycle's state at t_k for the series, and the end of the run once the cycle is done."""
+        if self._cycle_over:
+            return          # real time: the 'idle' after 'done' may come before the last tick records 'done'
         self._cycle_now = m
         if m.cycle_id > 0 and m.phase not in ('idle', 'checks'):
             self._cycle_seen = True
