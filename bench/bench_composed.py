@@ -9,7 +9,9 @@ composed sim graph (``wmm_sim.composed``) at 100 and 500 Hz, with the accounting
   ``rclpy.experimental.EventsExecutor`` or one wait set of our own (``wait``: what the composed
   graph uses, wmm_control/nodes/direct_wait.py);
 - ``composed_lockstep_rtf``: the composed graph (sim + both controllers, no recorder) at 100 and 500 Hz,
-  ``composed_with_recorder``: at 100 Hz with the recorder in the process, as ``make sim`` runs it;
+  ``composed_with_recorder``: at 100 Hz with the recorder in the process (``--cycle none``, 60 s);
+- ``make_sim_default``: ``make sim`` itself, the README's main job (the weld cycle: the weld supervisor
+  composed with the rest, the recorder, one 0.35 m goal), run as a command;
 - ``step_accounting_us``: where a 100 Hz composed step's wall time goes, each part measured in one
   instrumented run (wrappers around the plant, the sensor model, the controllers' maths, every publish,
   every subscription callback, the wait set and the executor turns): plant, sensors, controller maths,
@@ -155,6 +157,24 @@ def process_weld(tmp: Path, duration_s: float, rate_hz: float, composed: bool, r
     return json.loads((tmp / f'stats-{tag}.json').read_text())
 
 
+def make_sim_default(tmp: Path, timeout_s: float = 900.0) -> dict:
+    """``make sim`` as the README runs it (run_sim with no options: the weld cycle, composed with the
+    weld supervisor, the recorder, one Weld goal of 0.35 m): its metrics' real-time factor (sim time
+    over the sim's wall time from t_0) and the whole command's wall time (start-up and report too)."""
+    import subprocess
+    out = tmp / 'make-sim-default'
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--out', str(out)], capture_output=True,
+                          text=True, timeout=timeout_s)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f'make sim default exited {proc.returncode}: {proc.stdout[-2000:]}{proc.stderr[-2000:]}')
+    m = json.loads(((out / 'latest').resolve() / 'metrics.json').read_text())
+    return {'real_time_factor': m['real_time_factor'], 'sim_time_s': m['sim_time_s'],
+            'sim_wall_time_s': m['wall_time_s'], 'command_wall_time_s': wall,
+            'outcome': (m.get('weld') or {}).get('outcome'), 'cycle': m.get('cycle')}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out', required=True, help='JSON output path')
@@ -201,8 +221,13 @@ def main(argv=None) -> int:
         r = composed_weld(tmp, rd, 100.0, recorder=True)
         out['composed_with_recorder'] = {'100': r['real_time_factor'], 'sim_time_s': rd, 'stalls': r['stalls'],
                                          'cpu_ms_per_step': r['cpu_ms_per_step'], 'cpu_bound_rtf': r['cpu_bound_rtf']}
-        print(f'composed graph  100 Hz + recorder ({rd:g} s, make sim default): RTF {r["real_time_factor"]:6.2f}; CPU '
+        print(f'composed graph  100 Hz + recorder ({rd:g} s, --cycle none): RTF {r["real_time_factor"]:6.2f}; CPU '
               f'{r["cpu_ms_per_step"]:.3f} ms per step = {r["cpu_bound_rtf"]:.1f}x on a free core', flush=True)
+        if not a.quick:
+            d = out['make_sim_default'] = make_sim_default(tmp)
+            print(f'make sim default (weld cycle, composed + supervisor + recorder): RTF {d["real_time_factor"]:6.2f} '
+                  f'({d["sim_time_s"]:.1f} s sim in {d["sim_wall_time_s"]:.1f} s; the command {d["command_wall_time_s"]:.1f} s, '
+                  f'{d["outcome"]})', flush=True)
         # where the recorder pays: inside the composed process (make sim's default) or beside it
         out['recorder_placement_rtf'] = {}
         for key, composed, apart in (('composed_recorder_inside', True, False),
@@ -221,7 +246,8 @@ def main(argv=None) -> int:
     out['notes'] = ('composed_floor: the contract step pattern, three rclpy nodes in one process, per loop '
                     '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
                     'directly). composed_lockstep: wmm_sim.composed (loop wait), sim + 2 controllers; '
-                    'composed_with_recorder: + the recorder in the process (make sim default).')
+                    'composed_with_recorder: + the recorder in the process (--cycle none); make_sim_default: make sim, '
+                    'the weld cycle with the supervisor composed too.')
     out['load_average_at_end'] = os.getloadavg()
     Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
     print(f'bench_composed: {a.out} (load average {out["load_average_at_start"][0]:.1f} at the start, '

@@ -29,6 +29,7 @@ BENCHMARKS = [
     ('composed_stalls', 'bench_composed_stalls.py', []),
     ('decoder', 'bench_decoder.py', []),
     ('recorder', 'bench_recorder.py', []),
+    ('hil', 'bench_hil.py', []),
 ]
 
 
@@ -139,8 +140,10 @@ def flatten_top_level(results: dict) -> dict:
         'composed_floor': ('composed', 'composed_floor'),
         'composed_lockstep': ('composed', 'composed_lockstep'),
         'composed_with_recorder': ('composed', 'composed_with_recorder'),
+        'make_sim_default': ('composed', 'make_sim_default'),
         'composed_step_accounting_us': ('composed', 'step_accounting_us'),
         'composed_stalls': ('composed_stalls', 'summary'),
+        'hil': ('hil', 'hil'),
     }
     for key, (bench, field) in lift.items():
         if bench in b and field in b[bench]:
@@ -214,8 +217,11 @@ TARGETS = [
      lambda r: r['composed_stalls']['stalled_welds'], '0', lambda v: v == 0,
      lambda v: f'{v:g} of the welds', lambda r: f"{r['composed_stalls']['welds']} welds of "
      f"{r['composed_stalls']['sim_s_each']:g} s; see raw.composed_stalls.welds"),
-    ('make sim default (composed + recorder, 100 Hz) [x real time]', lambda r: r['composed_with_recorder']['100'],
-     '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short', lambda r: _composed_why(r, True)),
+    ('composed + recorder, --cycle none, 100 Hz [x real time]', lambda r: r['composed_with_recorder']['100'],
+     '(info)', None, None, lambda r: _composed_why(r, True)),
+    ('make sim default (weld cycle: composed + supervisor + recorder, 100 Hz) [x real time]',
+     lambda r: r['make_sim_default']['real_time_factor'], '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short',
+     lambda r: _make_sim_why(r)),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,
      lambda v: f'{v - 2:.2f} ms over', 'timer-triggered controllers wait up to one period (2 ms) for their '
      'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '
@@ -233,6 +239,15 @@ TARGETS = [
     ('driver latency, board sample -> ROS topic, p99 [ms]', lambda r: r['driver_latency_ms']['p99'], '< 2',
      lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over', lambda r: _driver_latency_why(r)),
 ]
+
+
+def _make_sim_why(r: dict) -> str:
+    d = r['make_sim_default']
+    return (f"{d['sim_time_s']:.1f} s of sim in {d['sim_wall_time_s']:.1f} s ({d['outcome']}); the command took "
+            f"{d['command_wall_time_s']:.1f} s with start-up and report. Beside it in this run: --cycle none with the "
+            f"recorder {r['composed_with_recorder']['100']:.2f}x, without {r['composed_lockstep_rtf']:.2f}x; the weld "
+            f"cycle adds the supervisor's node to every step (its 8 inputs and 2 answers). Where a --cycle none step's "
+            f"time goes: " + _composed_why(r, True))
 
 
 def _composed_why(r: dict, recorder: bool = False) -> str:
@@ -327,6 +342,15 @@ def render_markdown(r: dict) -> str:
                 lines.append(f"| {rate} | {ex} | {_f(lat['p50'])} / {_f(lat['p99'])} / {_f(lat['max'])} | "
                              f"{d['missed_periods']} | {cpu} |")
         lines += ['', executor_verdict(rt)]
+    hil = r.get('hil') or {}
+    if hil:
+        lines += ['', '## --hil weld (eleven processes in real time)', '',
+                  '| rate [Hz] | outcome | CPU, whole run / during the weld [% of one core] | CPU per process during the weld |',
+                  '|---|---|---|---|']
+        for rate, d in hil.items():
+            per = ', '.join(f'{k} {v:g}' for k, v in d['weld_cpu_per_process'].items())
+            lines.append(f"| {rate} | {d['outcome']} {d.get('reason') or ''} | {d['cpu_total_percent']:g} / "
+                         f"{d['weld_cpu_percent']:g} of {100 * d['cores']} | {per} |")
     ls = r.get('lockstep_rtf') or {}
     if ls:
         lines += ['', '## Lockstep real-time factor', '', '| rate [Hz] | RTF (median) | runs | round trip p50 [ms] |',

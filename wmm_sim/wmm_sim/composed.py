@@ -196,22 +196,10 @@ class ComposedGraph:
         return subs
 
     def _run_timers(self) -> int:
-        """Call every ready timer of every node here (what the executor's turn would do for them, without
-        rebuilding a wait set over every entity: the timers are the supervisors and the recorder's
-        discovery/flush, a few per second)."""
-        n = 0
-        for node in self.nodes.values():
-            for tmr in list(node.timers):
-                try:
-                    with tmr.handle:
-                        if not tmr.handle.is_timer_ready():
-                            continue
-                        tmr.handle.call_timer()
-                except Exception:  # noqa: BLE001 - destroyed (InvalidHandle) or cancelled meanwhile
-                    continue
-                tmr.callback()
-                n += 1
-        return n
+        """Every ready timer of every node (the supervisors and the recorder's discovery/flush, a few per
+        second), called here rather than through the executor's wait-set rebuild."""
+        from wmm_control.nodes.direct_wait import call_ready_timers
+        return call_ready_timers(self.nodes.values())
 
     def _turn(self) -> None:
         """Between steps, every SPIN_EVERY_S: the ready timers, then one executor turn (services, /clock,

@@ -964,7 +964,9 @@ def run(node_cls, argv: Optional[Sequence[str]] = None, choose_executor: bool = 
                 node, name = node_cls(), 'single'
             executor = _make_executor(name)
             executor.add_node(node)
-            if name == 'events':
+            if hasattr(node, 'spin_with'):
+                node.spin_with(executor)           # a node with a loop of its own (weld_supervisor)
+            elif name == 'events':
                 # EventsExecutor.spin() of rclpy 7.1.6 stalls here (busy, callbacks starved); spin_once works
                 while rclpy.ok():
                     executor.spin_once(timeout_sec=0.5)

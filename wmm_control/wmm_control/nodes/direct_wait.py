@@ -8,7 +8,16 @@ executor: spin it between waits.
 """
 from __future__ import annotations
 
-from typing import Sequence
+import os
+from typing import Iterable, Sequence
+
+#: WMM_SPIN_LOOP=executor: the processes that drain their inputs through DirectWait (weld_supervisor,
+#: recorder) spin their rclpy executor instead, as before 2026-12-18: bench_hil's baseline in the same run
+BASELINE_ENV = 'WMM_SPIN_LOOP'
+
+
+def executor_baseline() -> bool:
+    return os.environ.get(BASELINE_ENV, '') == 'executor'
 
 
 class DirectWait:
@@ -20,12 +29,17 @@ class DirectWait:
         self._subs = list(subscriptions)
         self._ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, node.context.handle)
 
-    def wait(self, timeout_s: float) -> int:
+    def wait_ready(self, timeout_s: float) -> None:
+        """Block until a message is queued on one of the subscriptions (or timeout); take nothing
+        (for a caller that takes them its own way, e.g. serialized)."""
         ws = self._ws
         ws.clear_entities()
         for s in self._subs:
             ws.add_subscription(s.handle)
         ws.wait(int(timeout_s * 1e9))
+
+    def wait(self, timeout_s: float) -> int:
+        self.wait_ready(timeout_s)
         n = 0
         for s in self._subs:
             while True:
@@ -36,3 +50,21 @@ class DirectWait:
                 n += 1
                 s.callback(taken[0])
         return n
+
+
+def call_ready_timers(nodes: Iterable) -> int:
+    """Call every ready timer of ``nodes`` here (what an executor turn would do for them, without
+    rebuilding a wait set over every entity); how many."""
+    n = 0
+    for node in nodes:
+        for tmr in list(node.timers):
+            try:
+                with tmr.handle:
+                    if not tmr.handle.is_timer_ready():
+                        continue
+                    tmr.handle.call_timer()
+            except Exception:  # noqa: BLE001 - destroyed (InvalidHandle) or cancelled meanwhile
+                continue
+            tmr.callback()
+            n += 1
+    return n

@@ -34,10 +34,9 @@ class EstopInputs:
     def __init__(self, node, on_message: Optional[Callable[[Bool, str], None]] = None):
         self.pressed_by: Dict[str, bool] = dict.fromkeys(SOURCES, False)
         self._on_message = on_message
-        for source in SOURCES:
-            for qos in (topics.QOS_DEPTH, latched_qos()):
-                node.create_subscription(Bool, topics.local(source),
-                                         lambda msg, s=source: self._on(msg, s), qos)
+        self.subscriptions = [node.create_subscription(Bool, topics.local(source),
+                                                       lambda msg, s=source: self._on(msg, s), qos)
+                              for source in SOURCES for qos in (topics.QOS_DEPTH, latched_qos())]
 
     @property
     def pressed(self) -> bool:

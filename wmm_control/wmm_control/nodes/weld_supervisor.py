@@ -73,6 +73,7 @@ PARAMS = {
                   (0.01, 60.0)),
 }
 TRIGGERS = ('sample', 'synced')
+SPIN_EVERY_S = 0.02    # its own process: wall time between executor turns (action server, services, timers)
 # synced: streams stamped t_k by the sim, and the answers to t_{k-1} (StepSync's now / prev)
 NOW_STREAMS = ('tracking_error', 'touch_raw', 'joints', 'encoders', 'weld_state')
 PREV_STREAMS = ('arm', 'platform', 'motion')
@@ -143,6 +144,7 @@ class WeldSupervisorNode(Node):
         self._last_out = None            # (WeldCommand, CycleCommand) of the last step, for a lost answer
         self._last_fb_t = -math.inf
         self._last_fb_phase = ''
+        self._fb_backlog: list = []       # feedback of a started cycle before its execute task ran
         self._joint_index: dict = {}
         self.last_rejection = ''
         self.rejections = 0
@@ -156,8 +158,11 @@ class WeldSupervisorNode(Node):
         m = self.monitor
         inp = self._input
 
+        self._input_subs = []
+
         def sub(cls, topic, stream, fn):
-            self.create_subscription(cls, topics.local(topic), lambda msg: inp(stream, msg, fn), q)
+            self._input_subs.append(
+                self.create_subscription(cls, topics.local(topic), lambda msg: inp(stream, msg, fn), q))
         sub(TrackingError, topics.TRACKING_ERROR, 'tracking_error', self._on_tracking_error)
         sub(TouchSensorRaw, topics.TOUCH_SENSOR_RAW, 'touch_raw',
             lambda msg: m.touch_raw(_sec(msg.header.stamp), _Reading(msg)))
@@ -173,6 +178,7 @@ class WeldSupervisorNode(Node):
             lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault, msg.arc_established))
         # the robot's and the shop's e-stop (either; latched for a late joiner), never held back for a step
         self._estops = EstopInputs(self, lambda msg, source: m.estop(self._estops.pressed))
+        self._input_subs += self._estops.subscriptions
         self.action_name = self.resolve_topic_name(topics.local(topics.WELD_ACTION))
         self._server = ActionServer(self, Weld, topics.local(topics.WELD_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel)
@@ -182,6 +188,28 @@ class WeldSupervisorNode(Node):
         self.create_timer(0.05, self._watchdog if self.sync is None else self._drain, clock=steady)
         self.create_timer(1.0, self._publish_status, clock=steady)
         self.get_logger().info(f'serving {self.action_name}; schedules {", ".join(self.schedules)} from {path}')
+
+    # --- its own process ----------------------------------------------------------------------------
+    def spin_with(self, executor) -> None:
+        """main()'s loop: the input streams (eight at the sensor rate, and the e-stops) from one reused
+        wait set, their callbacks run here; every SPIN_EVERY_S the ready timers, then one executor turn
+        (the action server, services). Why: the executor rebuilds its wait set over every entity (the
+        action server's too) for each callback; for 800 input messages a second that was most of the
+        supervisor's CPU (bench_hil: 39 % of a core in the busiest 3 s of a --hil weld, which saturated
+        the 2-core machine and let a sensor stream pause past its timeout)."""
+        from wmm_control.nodes.direct_wait import DirectWait, call_ready_timers, executor_baseline
+        if executor_baseline():
+            executor.spin()
+            return
+        wait = DirectWait(self, self._input_subs)
+        last = 0.0
+        while rclpy.ok():
+            wait.wait(0.01)
+            now = time.monotonic()
+            if now - last >= SPIN_EVERY_S:
+                last = now
+                call_ready_timers((self,))
+                executor.spin_once(timeout_sec=0.0)
 
     # --- parameters ---------------------------------------------------------------------------------
     def _refuse_changes(self, parameters) -> SetParametersResult:
@@ -271,7 +299,7 @@ class WeldSupervisorNode(Node):
 
     def _feedback(self, t: float, inputs) -> None:
         gh = self._goal_handle
-        if gh is None or not gh.is_active:
+        if gh is not None and not gh.is_active:
             return
         phase = self.cycle.phase
         if phase == self._last_fb_phase and t - self._last_fb_t < self.feedback_period:
@@ -280,7 +308,11 @@ class WeldSupervisorNode(Node):
             self.get_logger().info(f'cycle {self.cycle_id}: {phase}')
             self._set_dirty()
         self._last_fb_t, self._last_fb_phase = t, phase
-        gh.publish_feedback(Weld.Feedback(**feedback_fields(self.cycle, inputs)))
+        fb = Weld.Feedback(**feedback_fields(self.cycle, inputs))
+        if gh is None:           # the cycle started at acceptance; the execute task has not run yet:
+            self._fb_backlog.append(fb)     # _execute sends these first, so no phase is missing
+            return
+        gh.publish_feedback(fb)
 
     def _finish(self) -> None:
         res = self.cycle.result()
@@ -317,9 +349,25 @@ class WeldSupervisorNode(Node):
         if reason:
             return self._reject(reason)
         self.cycle = WeldCycle(schedule, goal)      # reserved now: a second goal is refused at once
-        self._done = None
         self.last_rejection = ''
+        self._begin()
         return GoalResponse.ACCEPT
+
+    def _begin(self) -> None:
+        """Start the accepted goal's cycle at the last step's stamp, here in the goal callback and not in
+        the execute task: the lockstep sim goes on once the status says EXECUTING, and the task may run
+        after the next steps (its own process drains the inputs outside the executor), which made the
+        cycle start a few steps later in one deployment than in the other."""
+        self.cycle_id += 1
+        self._cancel = False
+        self._last_fb_phase = ''
+        self._fb_backlog = []
+        self.monitor.reset()
+        self._done = Future()
+        t0 = self._last_t if self._last_t is not None else self._now()
+        self.cycle.start(t0)
+        self.get_logger().info(f'cycle {self.cycle_id}: accepted (speed {self.cycle.goal.travel_speed * 1e3:g} '
+                               f'mm/s, length {self.cycle.goal.length:g} m, schedule {self.cycle.schedule.name})')
 
     def _on_cancel(self, goal_handle) -> CancelResponse:
         self._cancel = True
@@ -327,16 +375,10 @@ class WeldSupervisorNode(Node):
         return CancelResponse.ACCEPT
 
     async def _execute(self, goal_handle):
-        self.cycle_id += 1
-        self._cancel = False
-        self._goal_handle = goal_handle
-        self._last_fb_phase = ''
-        self.monitor.reset()
-        self._done = Future()
-        t0 = self._last_t if self._last_t is not None else self._now()
-        self.cycle.start(t0)
-        self.get_logger().info(f'cycle {self.cycle_id}: accepted (speed {self.cycle.goal.travel_speed * 1e3:g} '
-                               f'mm/s, length {self.cycle.goal.length:g} m, schedule {self.cycle.schedule.name})')
+        self._goal_handle = goal_handle              # the cycle started at acceptance (_begin)
+        for fb in self._fb_backlog:
+            goal_handle.publish_feedback(fb)
+        self._fb_backlog = []
         res = await self._done
         result = Weld.Result(outcome=int(res.outcome), reason=res.reason, distance=float(res.distance),
                              duration=float(res.duration), e2_rms=float(res.e2_rms))

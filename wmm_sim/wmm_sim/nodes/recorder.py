@@ -319,15 +319,39 @@ class Recorder(Node):
             self._fail(exc)
 
 
-def spin(node: Recorder, executor) -> None:
-    """Spin the recorder: drain the subscriptions in a tight loop, the executor for the rest (timers,
-    parameter services, new subscriptions' first message).
+SPIN_EVERY_S = 0.02     # wall time between executor turns while recording (timers, services, discovery)
 
-    Idle, the executor blocks in its wait set (subscriptions, timers, services), which wakes it as soon
-    as anything arrives: a long timeout costs no latency. (A 2 ms poll here burnt ~half a core idle.)"""
+
+def spin(node: Recorder, executor) -> None:
+    """Spin the recorder: block in one wait set over the recorded subscriptions, drain them directly,
+    and give the executor a turn every SPIN_EVERY_S (timers, parameter services, new topics).
+
+    Why: draining and then spinning the executor after every batch rebuilt the executor's wait set over
+    every entity each time messages came, which at 15 topics x 100 Hz was a busy loop (bench_hil: the
+    recorder 38-51 % of a core in the busiest 3 s of a --hil weld). Before any topic is recorded the
+    executor blocks in its own wait set, which wakes it as soon as anything arrives. (A 2 ms poll here
+    burnt ~half a core idle.)"""
+    from wmm_control.nodes.direct_wait import DirectWait, executor_baseline
+    if executor_baseline():
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.0 if node.drain() else 0.1)
+        return
+    known: List = []
+    waiter = None
+    last = 0.0
     while rclpy.ok():
-        taken = node.drain()
-        executor.spin_once(timeout_sec=0.0 if taken else 0.1)
+        subs = list(node._subs.values())
+        if subs != known:                      # a topic discovered: a new wait set over all of them
+            known, waiter = subs, (DirectWait(node, subs) if subs else None)
+        if waiter is None:
+            executor.spin_once(timeout_sec=0.1)
+            continue
+        waiter.wait_ready(0.05)
+        node.drain()
+        now = time.monotonic()
+        if now - last >= SPIN_EVERY_S:
+            last = now
+            executor.spin_once(timeout_sec=0.0)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
