@@ -96,7 +96,8 @@ def bench_driver_latency(n_samples: int, rate_hz: float = 500.0) -> dict:
 
     tmp = tempfile.mkdtemp(prefix='wmm_bench_decoder_')
     touch = E.TouchBoardEmulator(os.path.join(tmp, 'touch'), rate_hz=rate_hz).start()
-    base = TimedBase(os.path.join(tmp, 'base'), watchdog_s=5.0).start()
+    # the driver refuses a board whose motor watchdog exceeds max_board_watchdog_ms (250 ms)
+    base = TimedBase(os.path.join(tmp, 'base'), watchdog_s=0.2).start()
     rclpy.init()
     node = rclpy.create_node('bench_decoder_probe')
     probe = GraphProbe(node)
@@ -110,18 +111,25 @@ def bench_driver_latency(n_samples: int, rate_hz: float = 500.0) -> dict:
         graph.start('wmm_drivers', 'touch_sensor_driver', name=topics.TOUCH_SENSOR_DRIVER,
                     params={'port': touch.path, 'autostart': True})
         graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
-                    params={'port': base.path, 'autostart': True, 'command_timeout_s': 5.0})
+                    params={'port': base.path, 'autostart': True, 'command_timeout_s': 5.0,
+                            # the driver forwards only its expected publisher's commands: this probe's
+                            'expected_publisher': 'bench_decoder_probe'})
         probe.wait_for_subscribers(topics.BASE_WHEEL_TORQUE_CMD, graph=graph)
         wait_until(lambda: len(sensor_lat) > 20, 30, probe.spin, 'touch samples', on_timeout=graph.report)
         sensor_lat.clear()
         wait_until(lambda: len(sensor_lat) >= n_samples, 60 + n_samples / rate_hz, probe.spin, 'latency samples')
+        def command(tau):
+            """Stamped now: the driver refuses an unstamped (or stale) command."""
+            m = WheelTorqueCommand(right_torque=tau, left_torque=0.0)
+            m.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(m)
+
         # warm-up command until the base driver forwards, then timed ones
-        wait_until(lambda: (pub.publish(WheelTorqueCommand(right_torque=0.0001)), base.applied_at)[1],
-                   30, probe.spin, 'first command')
+        wait_until(lambda: (command(0.0001), base.applied_at)[1], 30, probe.spin, 'first command')
         for k in range(1, n_samples // 4 + 1):
             tau = round(0.001 * k, 4)
             t_pub = time.monotonic()
-            pub.publish(WheelTorqueCommand(right_torque=tau, left_torque=0.0))
+            command(tau)
             wait_until(lambda: tau in base.applied_at, 5, probe.spin, 'command applied')
             cmd_lat.append((base.applied_at[tau] - t_pub) * 1e3)
     finally:
