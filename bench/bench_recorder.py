@@ -88,6 +88,8 @@ def main(argv=None) -> int:
     ap.add_argument('--duration', type=float, default=300.0, help='seconds of publishing (issue: 5 minutes)')
     ap.add_argument('--quick', action='store_true', help='3 s instead of --duration')
     ap.add_argument('--executor', choices=('single',), default='single', help="the recorder's executor")
+    ap.add_argument('--baseline-loop', action='store_true',
+                    help="the recorder's loop before 2026-12-18 (drain, then an executor turn; WMM_SPIN_LOOP=executor)")
     ap.add_argument('--publisher-report', help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     duration = 3.0 if args.quick else args.duration
@@ -103,11 +105,15 @@ def main(argv=None) -> int:
         bag = Path(tmp) / 'bench_bag'
         report = Path(tmp) / 'pub.json'
         topics = '[' + ','.join(TOPIC_TYPES) + ']'
+        from wmm_control.nodes.direct_wait import BASELINE_ENV
+        rec_env = {k: v for k, v in os.environ.items() if k != BASELINE_ENV}
+        if args.baseline_loop:
+            rec_env[BASELINE_ENV] = 'executor'
         rec = subprocess.Popen([str(executable_path('wmm_sim', 'recorder')), '--executor', args.executor,
                                 '--ros-args', '-p',
                                 f'output:={bag}', '-p', f'topics:={topics}', '-p', 'capture_parameters_of:=[""]'],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                               start_new_session=True)
+                               start_new_session=True, env=rec_env)
         t_cpu0 = os.times()
         try:
             pub = subprocess.run([sys.executable, __file__, '--rate', str(args.rate), '--duration', str(duration),
@@ -135,6 +141,8 @@ def main(argv=None) -> int:
         'achieved_step_rate_hz': round(sent['steps'] / sent['elapsed_s'], 1),
         'messages_per_s': round(published / sent['elapsed_s'], 1),
         'bag_bytes': size, 'recorder_exit': rec.returncode, 'executor': args.executor,
+        'loop': 'baseline (executor)' if args.baseline_loop else 'wait set + batch',
+        'recorder_log_tail': rec_log[-600:] if published != received else '',
         'children_cpu_s': round((t_cpu1.children_user + t_cpu1.children_system)
                                 - (t_cpu0.children_user + t_cpu0.children_system), 2),
         'domain_id': domain,

@@ -65,6 +65,10 @@ def test_record_synthetic_graph_read_back_with_rosbags(ros_graph, ros_node, tmp_
     expected = {t: n for t in topics}
     wait_until(lambda: recorder_counts(diag) == expected, 30, ros_node.spin,
                f'recorder to report {expected}', on_timeout=lambda: f'{recorder_counts(diag)}\n{ros_graph.report()}')
+    # the parameter capture is asynchronous (service calls once the node is discovered): wait for it
+    # before stopping, as for the counts (stopped earlier, a fresh clone's bag had no parameters)
+    wait_until(lambda: 'stored the' in rec.log() and 'parameters of wmm_bag_synth' in rec.log(), 30,
+               ros_node.spin, "the recorder storing wmm_bag_synth's parameters", on_timeout=ros_graph.report)
     assert rec.stop() == 0, rec.log()
     assert all(f'{t}: {n}' in rec.log() for t in topics), rec.log()
 

@@ -320,34 +320,45 @@ class Recorder(Node):
 
 
 SPIN_EVERY_S = 0.02     # wall time between executor turns while recording (timers, services, discovery)
+# after the first message, wait this long and drain the batch: a drain tries every topic, so draining
+# after each single message (1 kHz x 12 topics) cost more per message than the executor loop before
+# it (bench_recorder: 4107 of 3.6 M dropped); queue_depth (1000) covers far more than this
+BATCH_S = 0.002
 
 
 def spin(node: Recorder, executor) -> None:
-    """Spin the recorder: block in one wait set over the recorded subscriptions, drain them directly,
-    and give the executor a turn every SPIN_EVERY_S (timers, parameter services, new topics).
+    """Spin the recorder: while messages flow, block in one wait set over the recorded subscriptions,
+    let a batch gather, drain it directly, call the ready timers here and give the executor a turn every
+    SPIN_EVERY_S (service responses of the parameter capture, parameter services, new topics); once the
+    flow stops, block in the executor, which wakes for anything (a message, a response, a timer).
 
     Why: draining and then spinning the executor after every batch rebuilt the executor's wait set over
     every entity each time messages came, which at 15 topics x 100 Hz was a busy loop (bench_hil: the
-    recorder 38-51 % of a core in the busiest 3 s of a --hil weld). Before any topic is recorded the
-    executor blocks in its own wait set, which wakes it as soon as anything arrives. (A 2 ms poll here
-    burnt ~half a core idle.)"""
-    from wmm_control.nodes.direct_wait import DirectWait, executor_baseline
+    recorder 46 % of a core during a --hil weld, 18 % with this loop). The executor's turns alone paced
+    the timers and the capture's responses at one callback per turn, which made the capture miss a
+    publisher that lived only briefly (test_record_synthetic_graph_read_back_with_rosbags in a fresh
+    clone). (A 2 ms poll here burnt ~half a core idle.)"""
+    from wmm_control.nodes.direct_wait import DirectWait, call_ready_timers, executor_baseline
     if executor_baseline():
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.0 if node.drain() else 0.1)
         return
     known: List = []
     waiter = None
+    flowing = False
     last = 0.0
     while rclpy.ok():
         subs = list(node._subs.values())
         if subs != known:                      # a topic discovered: a new wait set over all of them
             known, waiter = subs, (DirectWait(node, subs) if subs else None)
-        if waiter is None:
-            executor.spin_once(timeout_sec=0.1)
+        if waiter is None or not flowing:
+            executor.spin_once(timeout_sec=0.05)
+            flowing = node.drain() > 0
             continue
         waiter.wait_ready(0.05)
-        node.drain()
+        time.sleep(BATCH_S)                    # let a batch gather: one drain per batch, not per message
+        flowing = node.drain() > 0
+        call_ready_timers((node,))
         now = time.monotonic()
         if now - last >= SPIN_EVERY_S:
             last = now
