@@ -200,7 +200,6 @@ class ControllerNode(Node):
         self._declare_all(executor_default)
         self._n = len(self.SENSORS)
         self._estop = False
-        self._estop_pressed = False              # the newest /wmm/estop or /shop/estop said true
         self._estop_heard: Optional[float] = None   # steady time of the newest /wmm/estop message
         self._estop_since = time.monotonic()
         self._latched: Optional[str] = None      # the fault that latched the commands at zero
@@ -773,12 +772,16 @@ class ControllerNode(Node):
         self.reset_maths()
 
     # ------------------------------------------------------------------ e-stop
+    @property
+    def _estop_pressed(self) -> bool:
+        """The newest robot or shop e-stop message said true (read from the one EstopInputs)."""
+        return self._estops.pressed
+
     def _on_estop(self, msg: Bool, source: str = topics.ESTOP) -> None:
         # pressed while the robot's OR the shop's e-stop says so: a release of one never clears the
         # other; the heartbeat (require_estop_heartbeat) is the robot's own e-stop source
         if source == topics.ESTOP:
             self._estop_heard = time.monotonic()
-        self._estop_pressed = self._estops.pressed
         if msg.data and not self._estop:
             self._estop = True
             self.get_logger().error('e-stop: zero commands until ' + self.resolve_service_name(topics.ESTOP_RESET)
