@@ -170,7 +170,10 @@ def make_sim_default(tmp: Path, timeout_s: float = 900.0) -> dict:
     if proc.returncode != 0:
         raise RuntimeError(f'make sim default exited {proc.returncode}: {proc.stdout[-2000:]}{proc.stderr[-2000:]}')
     m = json.loads(((out / 'latest').resolve() / 'metrics.json').read_text())
+    st = m.get('sim_stats') or {}
     return {'real_time_factor': m['real_time_factor'], 'sim_time_s': m['sim_time_s'],
+            # the sim holds at t_1 until the operator's goal executes: that wait is in the RTF's wall time
+            'held_wall_s': st.get('held_wall_s'), 'stepping_real_time_factor': st.get('stepping_real_time_factor'),
             'sim_wall_time_s': m['wall_time_s'], 'command_wall_time_s': wall,
             'outcome': (m.get('weld') or {}).get('outcome'), 'cycle': m.get('cycle')}
 
@@ -226,8 +229,9 @@ def main(argv=None) -> int:
         if not a.quick:
             d = out['make_sim_default'] = make_sim_default(tmp)
             print(f'make sim default (weld cycle, composed + supervisor + recorder): RTF {d["real_time_factor"]:6.2f} '
-                  f'({d["sim_time_s"]:.1f} s sim in {d["sim_wall_time_s"]:.1f} s; the command {d["command_wall_time_s"]:.1f} s, '
-                  f'{d["outcome"]})', flush=True)
+                  f'({d["sim_time_s"]:.1f} s sim in {d["sim_wall_time_s"]:.1f} s, {d["held_wall_s"] or 0:.1f} s of it '
+                  f'held for the goal: {d["stepping_real_time_factor"] or 0:.2f}x stepping; the command '
+                  f'{d["command_wall_time_s"]:.1f} s, {d["outcome"]})', flush=True)
         # where the recorder pays: inside the composed process (make sim's default) or beside it
         out['recorder_placement_rtf'] = {}
         for key, composed, apart in (('composed_recorder_inside', True, False),

@@ -243,7 +243,10 @@ TARGETS = [
 
 def _make_sim_why(r: dict) -> str:
     d = r['make_sim_default']
-    return (f"{d['sim_time_s']:.1f} s of sim in {d['sim_wall_time_s']:.1f} s ({d['outcome']}); the command took "
+    held = d.get('held_wall_s')
+    hold = (f", {held:.1f} s of which the sim held at t_1 for the operator's goal (stepping alone "
+            f"{d['stepping_real_time_factor']:.2f}x)" if held is not None and d.get('stepping_real_time_factor') else '')
+    return (f"{d['sim_time_s']:.1f} s of sim in {d['sim_wall_time_s']:.1f} s{hold} ({d['outcome']}); the command took "
             f"{d['command_wall_time_s']:.1f} s with start-up and report. Beside it in this run: --cycle none with the "
             f"recorder {r['composed_with_recorder']['100']:.2f}x, without {r['composed_lockstep_rtf']:.2f}x; the weld "
             f"cycle adds the supervisor's node to every step (its 8 inputs and 2 answers). Where a --cycle none step's "

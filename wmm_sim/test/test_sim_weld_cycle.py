@@ -73,6 +73,13 @@ def test_a_lockstep_weld_cycle_through_the_action(tmp_path):
     rows = {r['claim']: r for r in metrics['claims'] if r['kind'] == 'cycle'}
     assert rows['weld outcome']['pass'] and rows['phases in order']['pass']
     assert 'weld COMPLETED' in proc.stdout
+    # sim time stood still at t_1 until the goal executed: that wait is in the wall time, and the stepping
+    # real-time factor leaves it out (both in the stats and on the last line)
+    st = metrics['sim_stats']
+    assert 0 < st['held_wall_s'] < st['wall_time_s'], st
+    assert st['stepping_real_time_factor'] == pytest.approx(
+        st['sim_time_s'] / (st['wall_time_s'] - st['held_wall_s'])) and st['stepping_real_time_factor'] > st['real_time_factor']
+    assert f"{st['held_wall_s']:.1f} s of it held for the weld goal" in proc.stdout
 
     # the same run, one process per node: the same series, sample for sample
     _, metrics2, s2 = _run(tmp_path / 'processes', '--processes')

@@ -534,9 +534,12 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         return EXIT_INTERRUPTED
     if not stats.get('completed') and code == EXIT_OK:
         code = EXIT_BROKEN
+    held = float(stats.get('held_wall_s') or 0.0)
     out(f'\nrun_sim: {"completed" if code == EXIT_OK else "NOT completed"}: wall {wall:.1f} s, '
-        f'real-time factor {(stats.get("real_time_factor") or 0):.2f}, stalls {stats.get("stalls", "?")}; '
-        f'results in {run_dir}')
+        f'real-time factor {(stats.get("real_time_factor") or 0):.2f}'
+        + (f' ({held:.1f} s of it held for the weld goal; '
+           f'{(stats.get("stepping_real_time_factor") or 0):.2f} stepping)' if held > 0 else '')
+        + f', stalls {stats.get("stalls", "?")}; results in {run_dir}')
     return code
 
 

@@ -164,6 +164,8 @@ class SimNode(Node):
         self._cycle_cmd: Optional[CycleCommand] = None
         self._goal_running = False     # a Weld goal is executing (the action's status)
         self._held: Optional[Command] = None   # lockstep: t_1's answers, held until a goal executes
+        self._held_since: Optional[float] = None  # steady time the hold began
+        self.held_wall_s = 0.0                 # wall time spent holding for a goal (in wall_time_s, not a stall)
         self._cycle_over = False
         self._cycle_seen = False
         self._cycle_now: Optional[CycleCommand] = None     # the cycle's state at t_k (series)
@@ -654,6 +656,7 @@ class SimNode(Node):
             # whenever the operator sends it. Holding before they pass would wait forever: a check that
             # fails on what was lost (a t_0 command) only passes on what later steps bring.
             if self._held is None:
+                self._held_since = time.monotonic()
                 self._set_status(OK, f'lockstep: holding at t = {self.core.t_ns / NS:.3f} s until a weld goal '
                                      f'executes ({topics.WELD_ACTION})')
                 self.get_logger().info(self._message)
@@ -682,6 +685,9 @@ class SimNode(Node):
             if self._held is not None:
                 cmd, self._held = self._held, None
                 self._wait_since = time.monotonic()
+                if self._held_since is not None:
+                    self.held_wall_s += self._wait_since - self._held_since
+                    self._held_since = None
                 self._set_status(OK, 'lockstep: running (weld goal executing)')
                 self._advance(cmd)
         self._goal_running = running
@@ -839,10 +845,14 @@ class SimNode(Node):
         wall = (end - self._t_start_wall) if self._t_start_wall is not None else 0.0
         steps = self.core.k
         sim_t = max(0, min(steps, self.core.n_steps)) * self.core.period
+        held = self.held_wall_s + ((end - self._held_since) if self._held_since is not None else 0.0)
         return {
             'mode': self.mode, 'scenario': self.scenario.to_dict(), 'steps': steps,
             'n_steps': self.core.n_steps, 'completed': self.core.done or self._cycle_over, 'sim_time_s': sim_t,
             'wall_time_s': wall, 'real_time_factor': (sim_t / wall) if wall > 0 else None,
+            # the wait for the operator's goal (lockstep weld cycle) is in wall_time_s; without it:
+            'held_wall_s': held,
+            'stepping_real_time_factor': (sim_t / (wall - held)) if wall > held else None,
             'stalls': self.stalls, 'resends': self.resends, 'missed_periods': self.missed_periods,
             'ignored_commands': self.ignored_commands, 'command_faults': self.core.input_faults,
             'lockstep_round_trip': _percentiles(self._round_trips),
