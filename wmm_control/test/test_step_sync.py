@@ -88,3 +88,26 @@ def test_a_later_sample_means_the_earlier_one_was_lost():
 def test_give_up_must_be_positive():
     with pytest.raises(ValueError):
         StepSync(NOW, PREV, 0.0)
+
+
+def test_sample_batch_steps_each_touch_sample_after_every_input_stamped_by_then():
+    """A drain takes each subscription's queue in turn, the touch sensor's first; the batch applies
+    them in stamp order, so the step at t sees the weld board's state of t (not the one before the
+    drain), an input stamped later is applied after that step, and equal stamps keep arrival order."""
+    from wmm_control.step_sync import SampleBatch
+    batch, seen, state = SampleBatch(), [], {}
+    for t in (100, 120, 140):        # drained first: the touch samples, each a step
+        batch.add(t * MS, lambda t=t: state.__setitem__('touch', t), step=True)
+    for t in (90, 100, 110, 120, 130, 140, 150):   # then the weld board's queue
+        batch.add(t * MS, lambda t=t: state.__setitem__('weld', t))
+    batch.add(120 * MS, lambda: state.__setitem__('second', 120))
+    assert len(batch) == 11
+    for t, apply, step in batch.drain():
+        apply()
+        if step:
+            seen.append((t // MS, dict(state)))
+    assert [t for t, _ in seen] == [100, 120, 140]
+    assert [s['weld'] for _, s in seen] == [100, 120, 140]     # the state of the step's own stamp
+    assert [s['touch'] for _, s in seen] == [100, 120, 140]
+    assert 'second' not in seen[0][1] and seen[1][1]['second'] == 120
+    assert state['weld'] == 150 and len(batch) == 0           # the later one applied after the last step

@@ -25,7 +25,7 @@ V = 0.0075
 def healthy(t, **kw):
     base = dict(t=t, sensors_fresh=True, stale='', touch_in_contact=True, touch_in_range=True,
                 seam_end_detected=False, e1=0.0, e2=0.0, e3=0.0, arm_in_workspace=True, estop=False,
-                controllers_alive=True, controllers_safe_stop=False, weld_board_ok=True,
+                controllers_alive=True, controllers_safe_stop=False, weld_board_ok=True, weld_board='',
                 arc_established=False, distance=0.0, speed=0.0, cancel_requested=False)
     base.update(kw)
     return CycleInputs(**base)
@@ -277,7 +277,8 @@ def test_arc_drops_mid_travel():
 
 @pytest.mark.parametrize('phase', ['acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill'])
 @pytest.mark.parametrize('fault, words', [
-    (dict(weld_board_ok=False), 'weld board lost'),
+    (dict(weld_board_ok=False, weld_board='state 0.400 s old (timeout 0.3 s)'),
+     'weld board lost in'),
     (dict(sensors_fresh=False, stale='touch sensor'), 'sensor stale'),
     (dict(touch_in_contact=False), 'lost contact mid-seam'),
     (dict(touch_in_range=False), 'reading out of range mid-seam'),

@@ -143,3 +143,19 @@ def test_bad_config_is_refused():
         MonitorConfig(sensor_timeout_s=0.0)
     with pytest.raises(ValueError, match='seam_length'):
         MonitorConfig(seam_length=-1.0)
+
+
+def test_the_weld_board_reason_says_why_it_is_lost():
+    """An abort's reason says what the supervisor saw: silent (the state's age against the timeout),
+    marked invalid, or a board fault; never heard of."""
+    m = fed(weld_state_timeout_s=0.3)
+    assert m.inputs(1.2).weld_board_ok and m.inputs(1.2).weld_board == ''
+    late = m.inputs(1.45)
+    assert not late.weld_board_ok and late.weld_board == 'state 0.450 s old (timeout 0.3 s)'
+    m.weld_state(1.5, False, False, False)
+    assert m.inputs(1.5).weld_board == 'state marked invalid by its driver'
+    m.weld_state(1.6, True, True, False)
+    assert m.inputs(1.6).weld_board == 'board fault'
+    m.weld_state(1.7, True, False, False)
+    assert m.inputs(1.7).weld_board_ok and m.inputs(1.7).weld_board == ''
+    assert CycleMonitor().inputs(0.0).weld_board == 'no state received'

@@ -101,4 +101,34 @@ class StepSync:
         self._waiting = None
 
 
-__all__ = ['StepSync']
+class SampleBatch:
+    """``trigger: sample`` in the supervisor's own process: the messages one drain of its wait set took
+    from every input stream, applied in stamp order, each step (a touch-sensor sample) after every
+    input stamped at or before it.
+
+    Why: the drain takes each subscription's whole queue in turn (the touch sensor's first). Stepping
+    each touch sample as it was taken made every step of a backlog see the other streams as they were
+    before the drain: after a 0.2 s scheduling pause the last step's weld-board state was 0.2 s old
+    though its newer samples sat in the same drain, and a --hil weld aborted "weld board lost in
+    post_flow" (fresh-clone make test, 2026-12-19). Here a step sees what was stamped by then."""
+
+    def __init__(self):
+        self._items: List[Tuple[int, int, int, Callable[[], None], bool]] = []
+
+    def add(self, t: int, apply: Callable[[], None], step: bool = False) -> None:
+        """A message stamped ``t`` [ns]; ``apply()`` feeds it to the monitor; ``step``: step at ``t``
+        after it (the touch sensor's sample)."""
+        self._items.append((int(t), 1 if step else 0, len(self._items), apply, bool(step)))
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def drain(self) -> List[Tuple[int, Callable[[], None], bool]]:
+        """(stamp, apply, step) in stamp order (a step after the other inputs of its stamp; arrival
+        order otherwise); the batch is empty afterwards."""
+        items, self._items = self._items, []
+        items.sort(key=lambda x: (x[0], x[1], x[2]))
+        return [(t, fn, step) for t, _, _, fn, step in items]
+
+
+__all__ = ['SampleBatch', 'StepSync']

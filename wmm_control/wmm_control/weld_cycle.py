@@ -108,6 +108,7 @@ class CycleInputs:
     controllers_alive: bool       # both controllers publishing
     controllers_safe_stop: bool   # either controller holds a latched fault (safe_stop)
     weld_board_ok: bool           # the weld board streams valid state, no board fault
+    weld_board: str               # why it is not ok ('' when ok), for the reason
     arc_established: bool         # the power source's "arc established" input
     distance: float               # [m]   measured distance along the seam since the goal
     speed: float                  # [m/s] measured travel speed along the seam
@@ -328,7 +329,7 @@ class WeldCycle:
         if i.estop:
             return f'e-stop in {ph}'
         if not i.weld_board_ok:
-            return f'weld board lost in {ph}'
+            return f'weld board lost in {ph}' + (f': {i.weld_board}' if i.weld_board else '')
         if ph == 'post_flow':
             return ''                    # arc off, motion disabled: only the gas matters now
         if not i.controllers_alive:

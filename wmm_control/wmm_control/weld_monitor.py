@@ -85,6 +85,7 @@ class CycleMonitor:
         self._estop = False
         self._weld_stamp: Optional[float] = None
         self._weld_ok = False
+        self._weld_why = 'no state received'
         self._arc_established = False
         self._speed = 0.0
         self._motion_stamp: Optional[float] = None
@@ -148,6 +149,8 @@ class CycleMonitor:
     def weld_state(self, stamp: float, valid: bool, board_fault: bool, arc_established: bool) -> None:
         self._weld_stamp = float(stamp)
         self._weld_ok = bool(valid) and not bool(board_fault)
+        self._weld_why = ('' if self._weld_ok else
+                          'board fault' if board_fault else 'state marked invalid by its driver')
         self._arc_established = bool(arc_established) and self._weld_ok
 
     def reset(self) -> None:
@@ -183,7 +186,10 @@ class CycleMonitor:
         stale = [k if not self._fresh(self._stamp[k], t, c.sensor_timeout_s) else f'{k} marked invalid'
                  for k in SENSORS if self._invalid[k] or not self._fresh(self._stamp[k], t, c.sensor_timeout_s)]
         alive = all(self._fresh(self._cmd_stamp[k], t, c.command_timeout_s) for k in COMMANDS)
-        weld_ok = self._weld_ok and self._fresh(self._weld_stamp, t, c.weld_state_timeout_s)
+        weld_fresh = self._fresh(self._weld_stamp, t, c.weld_state_timeout_s)
+        weld_ok = self._weld_ok and weld_fresh
+        weld_why = self._weld_why or ('' if weld_fresh else
+                                      f'state {t - self._weld_stamp:.3f} s old (timeout {c.weld_state_timeout_s:g} s)')
         seam_end = self._touch_status == SEAM_END
         # in contact: the roller on the wall (the raw roller-arm check); in range: E_T valid
         in_contact = self._touch_status == CONTACT and (self._raw_in_range if self._have_raw
@@ -194,7 +200,7 @@ class CycleMonitor:
             touch_in_contact=in_contact, touch_in_range=self._e_valid, seam_end_detected=seam_end,
             e1=e1, e2=e2, e3=e3, arm_in_workspace=self._joints_ok, estop=self._estop,
             controllers_alive=alive, controllers_safe_stop=any(self._safe_stop.values()),
-            weld_board_ok=weld_ok, arc_established=self._arc_established and weld_ok,
+            weld_board_ok=weld_ok, weld_board=weld_why, arc_established=self._arc_established and weld_ok,
             distance=self.distance, speed=self._speed, cancel_requested=bool(cancel_requested))
 
 

@@ -53,7 +53,7 @@ from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descripto
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES, GoalError, WeldCycle, \
     check_reason, feedback_fields, resolve_goal
-from wmm_control.step_sync import StepSync
+from wmm_control.step_sync import SampleBatch, StepSync
 from wmm_control.weld_monitor import CycleMonitor, MonitorConfig
 
 # name -> (default, description, unit, (min, max) or None)
@@ -141,6 +141,7 @@ class WeldSupervisorNode(Node):
         self._last_t: Optional[float] = None
         self._last_step_wall = time.monotonic()
         self._last_inputs = None
+        self._batch: Optional[SampleBatch] = None   # sample trigger, own process: one drain's inputs
         self._last_out = None            # (WeldCommand, CycleCommand) of the last step, for a lost answer
         self._last_fb_t = -math.inf
         self._last_fb_phase = ''
@@ -197,19 +198,39 @@ class WeldSupervisorNode(Node):
         action server's too) for each callback; for 800 input messages a second that was most of the
         supervisor's CPU (bench_hil: 39 % of a core in the busiest 3 s of a --hil weld, which saturated
         the 2-core machine and let a sensor stream pause past its timeout)."""
-        from wmm_control.nodes.direct_wait import DirectWait, call_ready_timers, executor_baseline
+        from wmm_control.nodes.direct_wait import call_ready_timers, executor_baseline
         if executor_baseline():
             executor.spin()
             return
-        wait = DirectWait(self, self._input_subs)
+        wait = self.direct_inputs()
         last = 0.0
         while rclpy.ok():
-            wait.wait(0.01)
+            self.drain_inputs(wait, 0.01)
             now = time.monotonic()
             if now - last >= SPIN_EVERY_S:
                 last = now
                 call_ready_timers((self,))
                 executor.spin_once(timeout_sec=0.0)
+
+    def destroy_node(self):
+        """rclpy's destroy_node leaves the node's waitables: without this the Weld action server stayed
+        discoverable in a process that outlives the node (a test process: the next tests' clients sent
+        their goals to it and waited)."""
+        self._server.destroy()
+        return super().destroy_node()
+
+    def direct_inputs(self):
+        """The input streams' DirectWait; from now on (sample trigger) each drain's messages are
+        applied after it, in stamp order (SampleBatch)."""
+        from wmm_control.nodes.direct_wait import DirectWait
+        if self.sync is None:
+            self._batch = SampleBatch()
+        return DirectWait(self, self._input_subs)
+
+    def drain_inputs(self, wait, timeout_s: float) -> None:
+        """One wait on the input streams: every queued message taken, then applied (and stepped)."""
+        wait.wait(timeout_s)
+        self._apply_batch()
 
     # --- parameters ---------------------------------------------------------------------------------
     def _refuse_changes(self, parameters) -> SetParametersResult:
@@ -221,8 +242,13 @@ class WeldSupervisorNode(Node):
 
     # --- inputs -------------------------------------------------------------------------------------
     def _input(self, stream: str, msg, fn) -> None:
-        """sample: to the monitor at once (tracking_error also steps). synced: queued until its step."""
+        """sample: to the monitor at once (tracking_error also steps), or in its own process queued for
+        the end of the drain (``_apply_batch``). synced: queued until its step."""
         if self.sync is None:
+            if self._batch is not None:    # a drain of the wait set: applied in stamp order after it
+                st = msg.header.stamp
+                self._batch.add(st.sec * NS + st.nanosec, lambda: fn(msg), step=stream == 'tracking_error')
+                return
             fn(msg)
             if stream == 'tracking_error':
                 self._step(_sec(msg.header.stamp), msg.header.stamp)
@@ -238,6 +264,16 @@ class WeldSupervisorNode(Node):
             return
         self.sync.add(stream, t, lambda: fn(msg))
         self._drain()
+
+    def _apply_batch(self) -> None:
+        """sample, own process: the inputs of one drain in stamp order, each touch sample's step after
+        every input stamped by then (SampleBatch says why)."""
+        if self._batch is None or not len(self._batch):
+            return
+        for t, apply, step in self._batch.drain():
+            apply()
+            if step:
+                self._step(t / NS, Time(sec=t // NS, nanosec=t % NS))
 
     def _drain(self) -> None:
         """synced: step every stamp whose inputs are all in (or given up on), in order."""
