@@ -83,3 +83,24 @@ def test_replay_without_recorded_parameters_uses_the_profile_and_the_bag_rate(tm
     assert inp.recorded['th1_dot'][inp.steps[3]] == 3.0  # make_message: velocity[0] = k
     assert load_replay_input(BagReader(bag), profile='production').parameters[T.PLATFORM_CONTROLLER]['profile'] \
         == 'production'
+
+
+@pytest.mark.parametrize('shutting_down', [True, False], ids=['signal_shutdown', 'real_error'])
+def test_a_runtime_error_of_the_signal_shutdown_is_an_interrupt_not_a_crash(monkeypatch, capsys, shutting_down):
+    """rclpy's SIGINT handler shuts the context down under a take: rclpy 7.1.6 raises a pybind11
+    RuntimeError there (a fresh-clone make test: replay_check exited 1 with that traceback on SIGINT).
+    That is the interrupt: exit 0 and say so. The same error with rclpy still up is a real one: raised."""
+    import rclpy
+    from wmm_sim import dds_isolation, replay_check
+
+    def interrupted_replay(*args, **kwargs):
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+    monkeypatch.setattr(replay_check, 'run_replay', interrupted_replay)
+    monkeypatch.setattr(dds_isolation, 'apply_local_dds_env', lambda: 7)
+    monkeypatch.setattr(rclpy, 'ok', lambda *a, **k: not shutting_down)
+    if shutting_down:
+        assert replay_check.main([str(SAMPLE)]) == 0
+        assert 'interrupted after step 0' in capsys.readouterr().out
+    else:
+        with pytest.raises(RuntimeError, match='Unable to convert'):
+            replay_check.main([str(SAMPLE)])

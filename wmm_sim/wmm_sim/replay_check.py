@@ -339,8 +339,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'replay_check: error: {exc}', file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
-        # SIGINT/SIGTERM (rclpy's handler may shut the context down under a wait: an RCLError)
-        if isinstance(exc, RuntimeError) and not signalled:
+        # SIGINT/SIGTERM: rclpy's SIGINT handler shuts the context down under a wait or a take, which
+        # raises a RuntimeError (an RCLError, or rclpy 7.1.6's pybind11 'Unable to convert call
+        # argument'; a SIGINT is not in `signalled`: seen exiting 1 in a fresh-clone make test)
+        from wmm_control.nodes.common import shutdown_in_progress
+        if isinstance(exc, RuntimeError) and not signalled and not shutdown_in_progress():
             raise
         where = f"; controllers' logs and params in {log_dir}" if log_dir is not None else ''
         print(f'replay_check: interrupted after step {done[0]} of {done[1] or "?"}: nothing compared{where}',

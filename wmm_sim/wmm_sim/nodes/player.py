@@ -307,8 +307,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return EXIT_BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
         # SIGTERM: rclpy's handler shuts the context down under publish() (an RCLError): that is the
-        # shutdown asked for; any other RuntimeError is a real error
-        if isinstance(exc, RuntimeError) and rclpy.ok():
+        # shutdown asked for; any other RuntimeError is a real error. The error can come just before
+        # rclpy.ok() turns false: shutdown_in_progress waits for it (as every node's main does)
+        from wmm_control.nodes.common import shutdown_in_progress
+        if isinstance(exc, RuntimeError) and not shutdown_in_progress():
             raise
         if player is not None:
             print(f'player: interrupted after {sum(player.published.values())} message(s)', flush=True)
