@@ -13,6 +13,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Optional
 
 CLK = os.sysconf('SC_CLK_TCK')
 TEST_SUPPORT = Path(__file__).resolve().parents[1] / 'test_support'
@@ -72,18 +73,22 @@ def _instrument(graph, acc: _Acc) -> None:
             pub.publish = acc.wrap('publish', pub.publish)
     for s in graph.step_subscriptions():
         s.callback = acc.wrap('callbacks', s.callback)
+    if graph.bus is not None:         # loop 'bus': the fed subscriptions' callbacks are the bus's to call
+        for cbs in graph.bus._callbacks.values():
+            cbs[:] = [acc.wrap('callbacks', cb) for cb in cbs]
     graph._turn = acc.wrap('executor_turns', graph._turn)
 
 
-def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool = False, loop: str = 'wait',
+def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool = False, loop: Optional[str] = None,
                   account: bool = False, seam: str = 'straight_arc_1m', series: bool = False,
                   stall_warn_s: float = 2.0, deadline_s: float = 600.0) -> dict:
     """One composed lockstep weld in this process; the sim's run statistics (+ accounting). A weld not
     done after ``deadline_s`` (wall) is ended and reported ``hung``."""
     import rclpy
     from dataclasses import replace
-    from wmm_sim.composed import ComposedGraph
+    from wmm_sim.composed import DEFAULT_LOOP, ComposedGraph
     from wmm_sim.graph import SimOptions, sim_graph
+    loop = loop or DEFAULT_LOOP
     tag = f'{seam}-{rate_hz:g}-{time.monotonic_ns()}'
     opts = SimOptions(seam=seam, duration_s=duration_s, control_rate_hz=rate_hz,
                       stats_path=str(tmp / f'stats-{tag}.json'),

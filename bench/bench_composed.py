@@ -6,16 +6,20 @@ composed sim graph (``wmm_sim.composed``) at 100 and 500 Hz, with the accounting
   measured in this run so that every number below has its ceiling beside it;
 - ``composed_floor_rtf``: the same pattern (4 messages out, 3 back, 12 deliveries, no work, reliable
   keep-last-10) by three rclpy nodes in one process, stepped by an rclpy ``SingleThreadedExecutor``,
-  ``rclpy.experimental.EventsExecutor`` or one wait set of our own (``wait``: what the composed
-  graph uses, wmm_control/nodes/direct_wait.py);
-- ``composed_lockstep_rtf``: the composed graph (sim + both controllers, no recorder) at 100 and 500 Hz,
-  ``composed_with_recorder``: at 100 Hz with the recorder in the process (``--cycle none``, 60 s);
+  ``rclpy.experimental.EventsExecutor`` or one wait set of our own (``wait``: the composed graph's
+  loop wait, wmm_control/nodes/direct_wait.py); and with no DDS at all (``bus_*``: every delivery a
+  Python call through a queue, the premise of the in-process bus, with and without its copies);
+- ``composed_lockstep_rtf``: the composed graph (sim + both controllers, no recorder) at 100 and 500 Hz
+  with its default loop (``bus``, wmm_sim.inprocess_bus), beside it ``composed_lockstep_wait`` (every
+  message through DDS); ``composed_with_recorder``: at 100 Hz with the recorder in the process
+  (``--cycle none``, 60 s);
 - ``make_sim_default``: ``make sim`` itself, the README's main job (the weld cycle: the weld supervisor
-  composed with the rest, the recorder, one 0.35 m goal), run as a command;
+  composed with the rest, the recorder, one 0.35 m goal), run as a command; ``make_sim_wait``: with
+  ``--loop wait``;
 - ``step_accounting_us``: where a 100 Hz composed step's wall time goes, each part measured in one
   instrumented run (wrappers around the plant, the sensor model, the controllers' maths, every publish,
   every subscription callback, the wait set and the executor turns): plant, sensors, controller maths,
-  node glue (callbacks minus what they call), messaging (publish + wait/take), executor turns.
+  node glue (callbacks minus what they call), messaging (publish + wait/take), executor turns; per loop.
 
     scripts/localnet.sh python bench/bench_composed.py --out /tmp/composed.json [--quick]
 
@@ -36,6 +40,15 @@ from bench_common import composed_weld
 
 NS = 1_000_000_000
 FLOOR_LOOPS = ('single', 'events', 'wait')
+# The premise of in-process delivery (what rclcpp's intra-process comms does; rclpy has none): the same
+# pattern with every delivery a Python call through a queue, no DDS. 'bus_nocopy': the published object
+# itself (ownership passes to the subscribers; the nodes would have to stop reusing their messages);
+# 'bus_copy': one field-by-field copy per publish, shared by the local subscribers (what a publisher that
+# reuses its message needs); 'bus_copy_cdr': that plus one CDR serialisation per publish, what a recorder
+# in the process needs for the bag (it stores CDR bytes; today it takes them from DDS as they are)
+BUS_LOOPS = ('bus_nocopy', 'bus_copy', 'bus_copy_cdr')
+# the composed graph's loops measured side by side (wmm_sim.composed: bus, the default, and wait)
+COMPOSED_LOOPS = ('bus', 'wait')
 
 
 # ---------------------------------------------------------------------------------- composed floor
@@ -79,10 +92,32 @@ def composed_floor(loop: str, steps: int, warmup: int = 50) -> dict:
                         del got[t]
                         for pub, m in opubs:
                             _set_stamp(m, t // NS, t % NS)
-                            pub.publish(m)
+                            send(pub, m)
                 return cb
             subs += [node.create_subscription(out_cls[t], t, on_input(t), q) for t in need]
             subs += [node.create_subscription(cls, t, lambda m: None, q) for t, cls in others]
+        send = lambda pub, m: pub.publish(m)  # noqa: E731
+        queue = None
+        if loop in BUS_LOOPS:
+            from collections import deque
+            from rclpy.serialization import serialize_message
+            local = {}
+            for s_ in subs:
+                local.setdefault(s_.topic_name, []).append(s_.callback)
+            from wmm_sim.inprocess_bus import copy_message
+            queue = deque()
+            copy, cdr = loop != 'bus_nocopy', loop == 'bus_copy_cdr'
+            bag = []
+
+            def send(pub, m):  # noqa: F811 - the bus's publish: queued for the local subscribers, FIFO
+                if copy:
+                    m = copy_message(m)
+                if cdr:
+                    bag.append(serialize_message(m))
+                    if len(bag) > 1000:
+                        bag.clear()
+                for cb in local.get(pub.topic_name, ()):
+                    queue.append((cb, m))
         if loop == 'events':
             from rclpy.experimental import EventsExecutor
             ex = EventsExecutor()
@@ -108,9 +143,15 @@ def composed_floor(loop: str, steps: int, warmup: int = 50) -> dict:
                 _set_stamp(m, t // NS, t % NS)
             t0 = time.perf_counter()
             for pub, m in pubs:
-                pub.publish(m)
+                send(pub, m)
             while not all(t in answered.get(w, ()) for w in waits):
-                if waiter is not None:
+                if queue is not None:
+                    while queue:
+                        cb, m = queue.popleft()
+                        cb(m)
+                    if not all(t in answered.get(w, ()) for w in waits):
+                        raise RuntimeError(f'composed floor ({loop}): the bus ran dry before step {k} was answered')
+                elif waiter is not None:
                     waiter.wait(0.1)
                 else:
                     ex.spin_once(timeout_sec=0.1)
@@ -157,21 +198,21 @@ def process_weld(tmp: Path, duration_s: float, rate_hz: float, composed: bool, r
     return json.loads((tmp / f'stats-{tag}.json').read_text())
 
 
-def make_sim_default(tmp: Path, timeout_s: float = 900.0) -> dict:
+def make_sim_default(tmp: Path, args=(), timeout_s: float = 900.0) -> dict:
     """``make sim`` as the README runs it (run_sim with no options: the weld cycle, composed with the
     weld supervisor, the recorder, one Weld goal of 0.35 m): its metrics' real-time factor (sim time
     over the sim's wall time from t_0) and the whole command's wall time (start-up and report too)."""
     import subprocess
-    out = tmp / 'make-sim-default'
+    out = tmp / ('make-sim-default' + ''.join(args).replace('-', '_'))
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--out', str(out)], capture_output=True,
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--out', str(out), *args], capture_output=True,
                           text=True, timeout=timeout_s)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f'make sim default exited {proc.returncode}: {proc.stdout[-2000:]}{proc.stderr[-2000:]}')
     m = json.loads(((out / 'latest').resolve() / 'metrics.json').read_text())
     st = m.get('sim_stats') or {}
-    return {'real_time_factor': m['real_time_factor'], 'sim_time_s': m['sim_time_s'],
+    return {'args': list(args), 'real_time_factor': m['real_time_factor'], 'sim_time_s': m['sim_time_s'],
             # the sim holds at t_1 until the operator's goal executes: that wait is in the RTF's wall time
             'held_wall_s': st.get('held_wall_s'), 'stepping_real_time_factor': st.get('stepping_real_time_factor'),
             'sim_wall_time_s': m['wall_time_s'], 'command_wall_time_s': wall,
@@ -200,38 +241,49 @@ def main(argv=None) -> int:
         out['dds_floor'] = f
         print(f'three-process floor (contract)     : {f["rtf_at_100hz"]:6.2f}x at 100 Hz, '
               f'{1e3 / (100 * f["rtf_at_100hz"]):.3f} ms per step', flush=True)
-    for loop in FLOOR_LOOPS:
+    for loop in FLOOR_LOOPS + BUS_LOOPS:
         f = out['composed_floor'][loop] = composed_floor(loop, floor_steps)
         print(f'composed floor, {loop:7s}            : {f["rtf_at_100hz"]:6.2f}x at 100 Hz, '
               f'{f["per_step_ms"]:.3f} ms per step', flush=True)
     out['composed_floor_rtf'] = out['composed_floor']['wait']['rtf_at_100hz']
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
-        for rate, dur in (('100', ls), ('500', ls / 4)):
-            runs = [composed_weld(tmp, dur, float(rate)) for _ in range(reps)]
-            rtfs = [r['real_time_factor'] for r in runs]
-            cpu_rtf = [r['cpu_bound_rtf'] for r in runs]
-            out['composed_lockstep'][rate] = {'median': statistics.median(rtfs), 'runs': rtfs, 'sim_time_s': dur,
-                                              'cpu_ms_per_step': statistics.median(r['cpu_ms_per_step'] for r in runs),
-                                              'cpu_bound_rtf': statistics.median(cpu_rtf),
-                                              'stalls': sum(r['stalls'] for r in runs),
-                                              'round_trip_ms': runs[-1]['lockstep_round_trip']}
-            print(f'composed graph {rate:>4} Hz, no recorder: RTF {statistics.median(rtfs):6.2f} {rtfs}; CPU '
-                  f'{out["composed_lockstep"][rate]["cpu_ms_per_step"]:.3f} ms per step = '
-                  f'{statistics.median(cpu_rtf):.1f}x on a free core', flush=True)
+        from wmm_sim.composed import DEFAULT_LOOP
+        # the default loop (the in-process bus) and, as its baseline in this run, every message through DDS
+        for loop in COMPOSED_LOOPS:
+            key = 'composed_lockstep' if loop == DEFAULT_LOOP else f'composed_lockstep_{loop}'
+            out.setdefault(key, {})
+            for rate, dur in (('100', ls), ('500', ls / 4)):
+                runs = [composed_weld(tmp, dur, float(rate), loop=loop) for _ in range(reps)]
+                rtfs = [r['real_time_factor'] for r in runs]
+                cpu_rtf = [r['cpu_bound_rtf'] for r in runs]
+                out[key][rate] = {'loop': loop, 'median': statistics.median(rtfs), 'runs': rtfs, 'sim_time_s': dur,
+                                  'cpu_ms_per_step': statistics.median(r['cpu_ms_per_step'] for r in runs),
+                                  'cpu_bound_rtf': statistics.median(cpu_rtf),
+                                  'stalls': sum(r['stalls'] for r in runs),
+                                  'round_trip_ms': runs[-1]['lockstep_round_trip']}
+                print(f'composed graph {rate:>4} Hz, loop {loop}, no recorder: RTF {statistics.median(rtfs):6.2f} '
+                      f'{rtfs}; CPU {out[key][rate]["cpu_ms_per_step"]:.3f} ms per step = '
+                      f'{statistics.median(cpu_rtf):.1f}x on a free core', flush=True)
         out['composed_lockstep_rtf'] = out['composed_lockstep']['100']['median']
         rd = 4.0 if a.quick else a.recorder_duration
-        r = composed_weld(tmp, rd, 100.0, recorder=True)
-        out['composed_with_recorder'] = {'100': r['real_time_factor'], 'sim_time_s': rd, 'stalls': r['stalls'],
-                                         'cpu_ms_per_step': r['cpu_ms_per_step'], 'cpu_bound_rtf': r['cpu_bound_rtf']}
-        print(f'composed graph  100 Hz + recorder ({rd:g} s, --cycle none): RTF {r["real_time_factor"]:6.2f}; CPU '
-              f'{r["cpu_ms_per_step"]:.3f} ms per step = {r["cpu_bound_rtf"]:.1f}x on a free core', flush=True)
+        for loop in COMPOSED_LOOPS:
+            key = 'composed_with_recorder' if loop == DEFAULT_LOOP else f'composed_with_recorder_{loop}'
+            r = composed_weld(tmp, rd, 100.0, recorder=True, loop=loop)
+            out[key] = {'loop': loop, '100': r['real_time_factor'], 'sim_time_s': rd, 'stalls': r['stalls'],
+                        'cpu_ms_per_step': r['cpu_ms_per_step'], 'cpu_bound_rtf': r['cpu_bound_rtf']}
+            print(f'composed graph  100 Hz, loop {loop}, + recorder ({rd:g} s, --cycle none): RTF '
+                  f'{r["real_time_factor"]:6.2f}; CPU {r["cpu_ms_per_step"]:.3f} ms per step = '
+                  f'{r["cpu_bound_rtf"]:.1f}x on a free core', flush=True)
         if not a.quick:
-            d = out['make_sim_default'] = make_sim_default(tmp)
-            print(f'make sim default (weld cycle, composed + supervisor + recorder): RTF {d["real_time_factor"]:6.2f} '
-                  f'({d["sim_time_s"]:.1f} s sim in {d["sim_wall_time_s"]:.1f} s, {d["held_wall_s"] or 0:.1f} s of it '
-                  f'held for the goal: {d["stepping_real_time_factor"] or 0:.2f}x stepping; the command '
-                  f'{d["command_wall_time_s"]:.1f} s, {d["outcome"]})', flush=True)
+            for loop in COMPOSED_LOOPS:
+                key = 'make_sim_default' if loop == DEFAULT_LOOP else f'make_sim_{loop}'
+                d = out[key] = make_sim_default(tmp, () if loop == DEFAULT_LOOP else ('--loop', loop))
+                print(f'make sim {"default" if loop == DEFAULT_LOOP else "--loop " + loop} (weld cycle, composed + '
+                      f'supervisor + recorder): RTF {d["real_time_factor"]:6.2f} ({d["sim_time_s"]:.1f} s sim in '
+                      f'{d["sim_wall_time_s"]:.1f} s, {d["held_wall_s"] or 0:.1f} s of it held for the goal: '
+                      f'{d["stepping_real_time_factor"] or 0:.2f}x stepping; the command '
+                      f'{d["command_wall_time_s"]:.1f} s, {d["outcome"]})', flush=True)
         # where the recorder pays: inside the composed process (make sim's default) or beside it
         out['recorder_placement_rtf'] = {}
         for key, composed, apart in (('composed_recorder_inside', True, False),
@@ -239,17 +291,21 @@ def main(argv=None) -> int:
             st = process_weld(tmp, ls, 100.0, composed, apart)
             out['recorder_placement_rtf'][key] = st['real_time_factor']
             print(f'100 Hz + recorder, {key:26s}: RTF {st["real_time_factor"]:6.2f}', flush=True)
-        acc = composed_weld(tmp, ls, 100.0, account=True)['accounting']
-        out['step_accounting_us'] = acc
-        print('accounting of a 100 Hz composed step [us]: ' + ', '.join(
-            f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
-        acc = composed_weld(tmp, ls, 100.0, recorder=True, account=True)['accounting']
-        out['step_accounting_with_recorder_us'] = acc
-        print('... with the recorder [us]: ' + ', '.join(
-            f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
+        for loop in COMPOSED_LOOPS:
+            suffix = '' if loop == DEFAULT_LOOP else f'_{loop}'
+            acc = composed_weld(tmp, ls, 100.0, loop=loop, account=True)['accounting']
+            out[f'step_accounting{suffix}_us'] = acc
+            print(f'accounting of a 100 Hz composed step, loop {loop} [us]: ' + ', '.join(
+                f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
+            acc = composed_weld(tmp, ls, 100.0, recorder=True, loop=loop, account=True)['accounting']
+            out[f'step_accounting_with_recorder{suffix}_us'] = acc
+            print('... with the recorder [us]: ' + ', '.join(
+                f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
     out['notes'] = ('composed_floor: the contract step pattern, three rclpy nodes in one process, per loop '
                     '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
-                    'directly). composed_lockstep: wmm_sim.composed (loop wait), sim + 2 controllers; '
+                    'directly; bus_*: every delivery a Python call through a queue, no DDS). composed_lockstep: '
+                    'wmm_sim.composed with its default loop (bus: wmm_sim.inprocess_bus), sim + 2 controllers; '
+                    '*_wait: the same with every message through DDS (loop wait, the default before the bus); '
                     'composed_with_recorder: + the recorder in the process (--cycle none); make_sim_default: make sim, '
                     'the weld cycle with the supervisor composed too.')
     out['load_average_at_end'] = os.getloadavg()

@@ -4,10 +4,11 @@ sim + both controllers in this process) and counts, per weld, the sim's stalls (
 than ``--stall-s`` wall for its commands), re-sent sensor sets, welds that did not finish (watchdog)
 and the slowest step.
 
-    scripts/localnet.sh python bench/bench_composed_stalls.py --welds 100 --out /tmp/stalls.json [--loop wait]
+    scripts/localnet.sh python bench/bench_composed_stalls.py --welds 100 --out /tmp/stalls.json [--loop bus]
 
-``--loop events|single``: the same with that rclpy executor spinning the three nodes (the comparison
-behind the choice of the wait set: doc/ARCHITECTURE.md "Composed lockstep").
+``--loop wait``: every message through DDS with one wait set (the default before the in-process bus);
+``--loop events|single``: that rclpy executor spinning the three nodes (the comparison behind the choice
+of a wait set: doc/ARCHITECTURE.md "Composed lockstep").
 """
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ def main(argv=None) -> int:
     ap.add_argument('--out', required=True, help='JSON output path')
     ap.add_argument('--welds', type=int, default=100)
     ap.add_argument('--duration', type=float, default=1.0, help='sim seconds of each weld (100 Hz)')
-    ap.add_argument('--loop', choices=('wait', 'single', 'events'), default='wait')
+    from wmm_sim.composed import DEFAULT_LOOP, LOOPS
+    ap.add_argument('--loop', choices=LOOPS, default=DEFAULT_LOOP, help=f'default {DEFAULT_LOOP}, the default of make sim')
     ap.add_argument('--stall-s', type=float, default=0.5, help='a step waiting this long (wall) is a stall')
     ap.add_argument('--deadline-s', type=float, default=60.0, help='a weld not done after this (wall) hung')
     ap.add_argument('--quick', action='store_true', help='10 welds')

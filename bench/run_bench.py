@@ -139,8 +139,11 @@ def flatten_top_level(results: dict) -> dict:
         'composed_lockstep_rtf': ('composed', 'composed_lockstep_rtf'),
         'composed_floor': ('composed', 'composed_floor'),
         'composed_lockstep': ('composed', 'composed_lockstep'),
+        'composed_lockstep_wait': ('composed', 'composed_lockstep_wait'),
         'composed_with_recorder': ('composed', 'composed_with_recorder'),
+        'composed_with_recorder_wait': ('composed', 'composed_with_recorder_wait'),
         'make_sim_default': ('composed', 'make_sim_default'),
+        'make_sim_wait': ('composed', 'make_sim_wait'),
         'composed_step_accounting_us': ('composed', 'step_accounting_us'),
         'composed_stalls': ('composed_stalls', 'summary'),
         'hil': ('hil', 'hil'),
@@ -206,6 +209,12 @@ TARGETS = [
      None, None, ''),
     ('composed floor of a lockstep step (3 nodes, 1 process, own wait set), 100 Hz [x real time]',
      lambda r: r['composed_floor_rtf'], '(info)', None, None, ''),
+    ('composed floor with no DDS: every delivery a Python call, one copy per publish (bus_copy), 100 Hz '
+     '[x real time]', lambda r: r['composed_floor']['bus_copy']['rtf_at_100hz'], '(info)', None, None,
+     lambda r: f"without the copies {r['composed_floor']['bus_nocopy']['rtf_at_100hz']:.3g}x, with a CDR "
+     f"serialisation per publish too (a recorder in the process) {r['composed_floor']['bus_copy_cdr']['rtf_at_100hz']:.3g}x"),
+    ('composed lockstep graph at 100 Hz, no recorder, loop wait (every message through DDS) [x real time]',
+     lambda r: r['composed_lockstep_wait']['100']['median'], '(info)', None, None, 'the baseline of the row below'),
     ('composed lockstep graph at 100 Hz, no recorder [x real time]', lambda r: r['composed_lockstep_rtf'],
      '>= 25', lambda v: v >= 25, lambda v: f'{25 / v:.2f}x short ({10 / v:.2f} ms per step, budget 0.4 ms)',
      lambda r: _composed_why(r)),
@@ -219,6 +228,8 @@ TARGETS = [
      f"{r['composed_stalls']['sim_s_each']:g} s; see raw.composed_stalls.welds"),
     ('composed + recorder, --cycle none, 100 Hz [x real time]', lambda r: r['composed_with_recorder']['100'],
      '(info)', None, None, lambda r: _composed_why(r, True)),
+    ('make sim --loop wait (every message through DDS) [x real time]',
+     lambda r: r['make_sim_wait']['real_time_factor'], '(info)', None, None, 'the baseline of the row below'),
     ('make sim default (weld cycle: composed + supervisor + recorder, 100 Hz) [x real time]',
      lambda r: r['make_sim_default']['real_time_factor'], '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short',
      lambda r: _make_sim_why(r)),
@@ -247,21 +258,36 @@ def _make_sim_why(r: dict) -> str:
     hold = (f", {held:.1f} s of which the sim held at t_1 for the operator's goal (stepping alone "
             f"{d['stepping_real_time_factor']:.2f}x)" if held is not None and d.get('stepping_real_time_factor') else '')
     return (f"{d['sim_time_s']:.1f} s of sim in {d['sim_wall_time_s']:.1f} s{hold} ({d['outcome']}); the command took "
-            f"{d['command_wall_time_s']:.1f} s with start-up and report. Beside it in this run: --cycle none with the "
+            f"{d['command_wall_time_s']:.1f} s with start-up and report. Beside it in this run: "
+            + (f"make sim --loop wait (every message through DDS) {r['make_sim_wait']['real_time_factor']:.2f}x; "
+               if r.get('make_sim_wait') else '') + f"--cycle none with the "
             f"recorder {r['composed_with_recorder']['100']:.2f}x, without {r['composed_lockstep_rtf']:.2f}x; the weld "
             f"cycle adds the supervisor's node to every step (its 8 inputs and 2 answers). Where a --cycle none step's "
             f"time goes: " + _composed_why(r, True))
 
 
 def _composed_why(r: dict, recorder: bool = False) -> str:
-    """Where a composed step's time goes, measured in the same run (bench_composed step accounting)."""
-    acc = r['raw']['composed']['step_accounting_with_recorder_us' if recorder else 'step_accounting_us']
+    """Where a composed step's time goes, measured in the same run (bench_composed step accounting): with
+    the default loop (the in-process bus) and, beside it, with every message through DDS (loop wait)."""
+    raw = r['raw']['composed']
+    key = 'step_accounting_with_recorder' if recorder else 'step_accounting'
+    acc = raw[f'{key}_us']
     parts = ('plant', 'sensors', 'sim_core_other', 'controller_maths', 'node_glue', 'messaging_publish',
              'messaging_wait_take', 'executor_turns')
-    return (f"composed floor of the same run {r['composed_floor_rtf']:.3g}x; a step (instrumented run) takes "
-            f"{acc['wall_per_step']:.0f} us: " + ', '.join(f'{k} {acc[k]:.0f}' for k in parts if k in acc)
-            + ' us (node glue = callbacks minus the maths and publishes they call; messaging = publish + '
-            'wait set, take, deserialisation)' + _load_note(r['raw']['composed']))
+    rest = sum(acc.get(k, 0.0) for k in ('plant', 'sensors', 'sim_core_other', 'controller_maths', 'node_glue',
+                                          'executor_turns'))
+    text = (f"composed floor through DDS of the same run {r['composed_floor_rtf']:.3g}x; a step (instrumented run, "
+            f"loop {(r.get('composed_lockstep') or {}).get('100', {}).get('loop', 'wait')}) takes "
+            f"{acc['wall_per_step']:.0f} us: "
+            + ', '.join(f'{k} {acc[k]:.0f}' for k in parts if k in acc)
+            + ' us (node glue = callbacks minus the maths and publishes they call; messaging = publish, with the '
+            'bus its copy and the recorder\'s CDR + bag write, + the loop\'s waits and takes)'
+            + (f'; the part that is not messaging ({rest:.0f} us) alone allows {1e4 / rest:.3g}x' if rest else ''))
+    w = raw.get(f'{key}_wait_us')
+    if w:
+        text += (f"; every message through DDS (loop wait) the same step took {w['wall_per_step']:.0f} us, "
+                 f"{w['messaging']:.0f} of it messaging")
+    return text + _load_note(raw)
 
 
 def _load_note(raw: dict) -> str:
@@ -323,8 +349,12 @@ def render_markdown(r: dict) -> str:
         except (KeyError, TypeError, ValueError):
             lines.append(f'| {label} | not measured | {target} | - | | |')
             continue
-        if ok is None:
-            lines.append(f'| {label} | {v:.4g} | {target} | | | |')
+        if ok is None:             # information: its note, when it has one
+            try:
+                note = why(r) if callable(why) else why
+            except (KeyError, TypeError):
+                note = ''
+            lines.append(f'| {label} | {v:.4g} | {target} | | | {note} |')
         elif ok(v):
             lines.append(f'| {label} | {v:.4g} | {target} | yes | | |')
         else:

@@ -1,7 +1,7 @@
 """The WMM simulation graph: sim + manipulator/platform controllers (+ recorder, + drivers with hil).
 
     ros2 launch wmm_sim sim.launch.py seam:=straight_arc_1m duration:=60 profile:=production rate:=100 \
-        sensors:=quantised realtime:=false bag:=/tmp/wmm_bag [composed:=false]
+        sensors:=quantised realtime:=false bag:=/tmp/wmm_bag [composed:=false] [loop:=wait]
 
 The nodes come from ``wmm_sim.graph.sim_graph`` (the same NodeSpecs ``make sim`` starts as processes),
 turned into launch_ros actions by ``wmm_control.graph_spec.to_launch_node``; in lockstep by default as
@@ -12,6 +12,7 @@ install. Needs launch / launch_ros; on machines without them the file still impo
 generate_launch_description() says what is missing.
 """
 from wmm_control.graph_spec import launch_description
+from wmm_sim.composed import DEFAULT_LOOP, USER_LOOPS
 from wmm_sim.graph import MAIN_JOB_CYCLE
 
 # (name, default, description): the options of make sim
@@ -35,6 +36,9 @@ ARGUMENTS = (
      'moves from t_0'),
     ('composed', 'true', 'lockstep: every node in one process (wmm_sim.composed, the default of make sim); '
      'false: one process per node. Real time and hil: always one process per node'),
+    ('loop', DEFAULT_LOOP, 'composed: how its nodes talk to each other. bus: node to node in the process, DDS only '
+     'for readers outside it (ros2 topic echo works); wait: every message through DDS (a publisher outside '
+     'the process on the robot\'s own topics is heard)'),
 )
 
 
@@ -62,7 +66,10 @@ def specs_from(values: dict):
     from wmm_sim.composed import deploy
     from wmm_sim.graph import sim_graph
     options = options_from(values)
-    return deploy(sim_graph(options), composed=_true(values['composed']) and options.mode == 'lockstep')
+    loop = values.get('loop', DEFAULT_LOOP).strip()
+    if loop not in USER_LOOPS:
+        raise ValueError(f'sim.launch.py: bad argument: loop {loop!r}: one of {", ".join(USER_LOOPS)}')
+    return deploy(sim_graph(options), composed=_true(values['composed']) and options.mode == 'lockstep', loop=loop)
 
 
 def generate_launch_description():

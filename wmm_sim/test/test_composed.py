@@ -4,8 +4,10 @@
   only lockstep composes (real time / --hil: one process per node), an unknown node is refused;
 - sim.launch.py gives the choice as the launch argument ``composed`` (default true; false and real
   time: one launch_ros Node per node), checked with the launch stand-ins;
-- a short weld of every seam gives the same series composed and as separate processes, every sample
-  equal (lockstep is deterministic whatever the deployment);
+- a short weld of every seam gives the same series composed (its default loop, the in-process bus) and
+  as separate processes, every sample equal (lockstep is deterministic whatever the deployment), and so
+  does the composed loop that sends every message through DDS (``wait``);
+- with the bus, a reader outside the process (``ros2 topic echo``) still gets every sample from t_0;
 - in the composed process each node keeps its name, parameters and services.
 """
 from __future__ import annotations
@@ -63,29 +65,35 @@ def test_composed_sim_refuses_bad_arguments():
 def test_launch_file_offers_the_composed_deployment():
     from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH_FILE)
-    assert ('composed' in [name for name, _, _ in mod.ARGUMENTS])
+    assert {'composed', 'loop'} <= {name for name, _, _ in mod.ARGUMENTS}
     weld = G.MAIN_JOB_CYCLE
     graph = G.sim_graph(G.SimOptions(cycle=weld))
     assert_launch_file_starts(mod, (
         ({}, [C.composed_spec(graph)]),      # the weld supervisor in the process too
         ({'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions()))]),
         ({'composed': 'false'}, graph),
+        ({'loop': 'wait'}, [C.composed_spec(graph, 'wait')]),
         ({'bag': '/tmp/wmm_bag', 'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions(bag_dir='/tmp/wmm_bag')))]),
         # real time and --hil are one process per node whatever 'composed' says
         ({'realtime': 'true'}, G.sim_graph(G.SimOptions(realtime=True, cycle=weld))),
         ({'hil': 'true', 'composed': 'true'}, G.sim_graph(G.SimOptions(hil=True, cycle=weld)))))
     assert [s.executable for s in C.deploy(graph, True)] == [C.EXECUTABLE]
+    assert C.member_specs(C.composed_spec(graph)) == graph and C.DEFAULT_LOOP == 'bus'
+    values = {name: default for name, default, _ in mod.ARGUMENTS}
+    with pytest.raises(ValueError, match="loop 'events'"):
+        mod.specs_from(dict(values, loop='events'))     # the benchmark's loops are not offered
 
 
 # ---------------------------------------------------------------------------------------------- graph
-def _weld(tmp: Path, seam: str, composed: bool, timeout_s: float = 180.0) -> dict:
-    """Run one short lockstep weld of ``seam``; its series (numpy arrays) and run statistics."""
+def _weld(tmp: Path, seam: str, composed: bool, timeout_s: float = 180.0, loop: str = C.DEFAULT_LOOP) -> dict:
+    """Run one short lockstep weld of ``seam`` (composed: with ``loop``); its series (numpy arrays) and
+    run statistics."""
     from wmm_sim.process_graph import RosGraph
     from wmm_sim.sim_core import load_series
     tmp.mkdir(parents=True, exist_ok=True)
     opts = G.SimOptions(seam=seam, duration_s=SHORT_WELD_S, series_path=str(tmp / 'series.npz'),
                         stats_path=str(tmp / 'stats.json'))
-    launch = C.deploy(G.sim_graph(opts), composed)
+    launch = C.deploy(G.sim_graph(opts), composed, loop=loop)
     with RosGraph(tmp / 'logs') as graph:
         procs = [graph.start(s.package, s.executable, name=s.name, params=s.parameters,
                              params_files=s.params_files, remaps=s.remaps, extra_args=s.arguments,
@@ -105,20 +113,57 @@ def _weld(tmp: Path, seam: str, composed: bool, timeout_s: float = 180.0) -> dic
 @pytest.mark.parametrize('seam', ['straight_arc_1m', 'arc_0p5m', 's_curve', 'long_spline'])
 def test_composed_and_per_process_welds_give_the_same_series(tmp_path, seam):
     import numpy as np
-    a = _weld(tmp_path / 'processes', seam, composed=False)
-    b = _weld(tmp_path / 'composed', seam, composed=True)
-    for run in (a, b):
+    runs = {'per process': _weld(tmp_path / 'processes', seam, composed=False),
+            'composed (bus)': _weld(tmp_path / 'composed', seam, composed=True)}
+    if seam == 'straight_arc_1m':       # every message through DDS: the same series too
+        runs['composed (wait)'] = _weld(tmp_path / 'composed_wait', seam, composed=True, loop='wait')
+    for run in runs.values():
         assert run['stats']['completed'] and run['stats']['steps'] == int(SHORT_WELD_S * 100) + 1
         assert run['stats']['stalls'] == 0 and run['stats']['command_faults'] == 0
-    assert set(a['series']) == set(b['series'])
-    differ = {}
-    for k in sorted(a['series']):
-        x, y = np.asarray(a['series'][k]), np.asarray(b['series'][k])
-        if x.shape != y.shape or not np.array_equal(x, y, equal_nan=True):
-            i = int(np.argmax(x != y)) if x.shape == y.shape else -1
-            differ[k] = f'shape {x.shape} vs {y.shape}' if i < 0 else f'row {i}: {x[i]!r} vs {y[i]!r}'
-    assert not differ, f'{seam}: composed and per-process series differ: {differ}'
-    assert np.abs(np.asarray(b['series']['tau_rw'])).max() > 0, 'no command reached the plant'
+    a = runs['per process']
+    for name, b in runs.items():
+        assert set(a['series']) == set(b['series'])
+        differ = {}
+        for k in sorted(a['series']):
+            x, y = np.asarray(a['series'][k]), np.asarray(b['series'][k])
+            if x.shape != y.shape or not np.array_equal(x, y, equal_nan=True):
+                i = int(np.argmax(x != y)) if x.shape == y.shape else -1
+                differ[k] = f'shape {x.shape} vs {y.shape}' if i < 0 else f'row {i}: {x[i]!r} vs {y[i]!r}'
+        assert not differ, f'{seam}: {name} and per-process series differ: {differ}'
+        assert np.abs(np.asarray(b['series']['tau_rw'])).max() > 0, f'{name}: no command reached the plant'
+
+
+@pytest.mark.graph
+def test_a_reader_outside_the_composed_process_gets_every_sample_of_a_bus_fed_topic(ros_graph, ros_node, tmp_path):
+    """With the in-process bus the controllers get /wmm/tracking_error from the bus, and the sim still writes
+    it to DDS for a reader outside the process (here the test's probe, as ``ros2 topic echo``): every step's
+    sample, from t_0 to the last, in order. The sim waits for the probe as a third subscriber before t_0."""
+    from dataclasses import replace
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from wmm_msgs.msg import TrackingError
+    from wmm_test_support.graph_probe import wait_until
+    got = []
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)   # holds the whole weld
+    ros_node.node.create_subscription(TrackingError, topics.TRACKING_ERROR,
+                                      lambda m: got.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec), qos)
+    specs = G.sim_graph(G.SimOptions(duration_s=SHORT_WELD_S, stats_path=str(tmp_path / 'stats.json')))
+    sim = specs[0]
+    expect = [e if not e.startswith(topics.TRACKING_ERROR + '=') else f'{topics.TRACKING_ERROR}=3'
+              for e in sim.parameters['expect_subscribers']]
+    assert expect != list(sim.parameters['expect_subscribers'])
+    specs[0] = replace(sim, parameters=dict(sim.parameters, expect_subscribers=expect))
+    one = C.composed_spec(specs)
+    assert one.arguments[one.arguments.index('--loop') + 1] == 'bus'
+    proc = ros_graph.start(one.package, one.executable, extra_args=one.arguments, label='composed')
+    steps = int(SHORT_WELD_S * 100) + 1
+    wait_until(lambda: len(got) >= steps or not proc.alive(), 120, ros_node.spin, f'{steps} tracking errors',
+               on_timeout=lambda: f'{len(got)} received\n' + ros_graph.report())
+    ros_node.spin_for(0.2)                      # anything after the last step would show here
+    stats = json.loads((tmp_path / 'stats.json').read_text())
+    assert stats['completed'] and stats['steps'] == steps, ros_graph.report()
+    period = 10**9 // 100
+    assert got == [k * period for k in range(steps)], (f'{len(got)} samples: first {got[:3]}, last {got[-3:]}\n'
+                                                        + ros_graph.report())
 
 
 @pytest.mark.graph

@@ -14,18 +14,28 @@ intra-process and the cost left is rclpy's dispatch. rclpy's executors rebuild t
 every entity of every node for each callback (``SingleThreadedExecutor``: slower composed than as
 three processes), and ``rclpy.experimental.EventsExecutor`` (7.1.6) stops delivering callbacks in a
 loop that mixes ``spin_once`` with work done outside it (doc/ARCHITECTURE.md "Composed lockstep").
-So the loop here does what the sim node already does for its own commands
-(:class:`wmm_control.nodes.direct_wait.DirectWait`): ONE wait set over the subscriptions of the
-step (the sim's commands and series, the controllers' sensors, feedback and e-stop), whose callbacks
-it runs itself, plus the recorder's direct drain; an ordinary executor runs the timers and the
-services (and /clock) every ``SPIN_EVERY_S`` of wall time in between, and everything before t_0
-and after the weld.
+So the loops here run the nodes' callbacks themselves:
+
+- ``bus`` (the default): a message from one node to another node of this process goes through the
+  in-process bus (:mod:`wmm_sim.inprocess_bus`: one copy per publish, delivered in publish order, the
+  recorder handed the CDR bytes), and to DDS only when a reader outside the process is matched
+  (``ros2 topic echo``, a recorder of its own); the subscriptions without a publisher in the process (the
+  e-stops) are waited on with one wait set. rclpy has no intra-process delivery, and through DDS each
+  message costs its conversion, serialisation, the write, a wake-up and a take: ~0.9 ms of a 1.4 ms
+  step (``bench/bench_composed.py`` step accounting);
+- ``wait``: every message through DDS, what the sim node already does for its own commands
+  (:class:`wmm_control.nodes.direct_wait.DirectWait`): ONE wait set over the subscriptions of the step
+  (the sim's commands and series, the controllers' sensors, feedback and e-stop), plus the recorder's
+  direct drain.
+
+In both, an ordinary executor runs the timers and the services (and /clock) every ``SPIN_EVERY_S`` of
+wall time in between, and everything before t_0 and after the weld.
 
 Determinism: the controllers' synced trigger depends on the stamps only (never on arrival order), so
 the composed run produces the same series as the per-process one, sample for sample
 (``wmm_sim/test/test_composed.py``).
 
-Command line: ``composed_sim --specs-json '<json list of NodeSpec fields>' [--ros-args ...]``; the
+Command line: ``composed_sim --specs-json '<json list of NodeSpec fields>' [--loop LOOP] [--ros-args ...]``; the
 JSON is what :func:`composed_spec` writes from ``sim_graph`` (``run_sim``, the launch file).
 """
 from __future__ import annotations
@@ -45,10 +55,23 @@ EXECUTABLE = 'composed_sim'
 SPIN_EVERY_S = 0.02
 # one executor turn (services, /clock; it rebuilds a wait set over every entity) every this many turns
 SERVICE_EVERY = 2
+# loop 'bus': deliveries per turn before the loop looks at the clock (a lockstep weld never empties
+# the queue while it steps: each answer's delivery publishes the next step)
+BUS_BATCH = 64
 # (package, executable) of the nodes the composed process can hold
 COMPOSABLE = (('wmm_sim', 'sim'), ('wmm_control', 'manipulator_controller'),
               ('wmm_control', 'platform_controller'), ('wmm_sim', 'recorder'), ('wmm_control', 'weld_supervisor'))
-LOOPS = ('wait', 'single', 'events')
+# how the composed nodes are stepped. 'bus' (default): node-to-node messages go through the in-process bus
+# (wmm_sim.inprocess_bus), DDS only for readers outside the process; 'wait': every message through DDS,
+# one wait set over the step's subscriptions; 'single' / 'events': that rclpy executor spins every node
+# (the benchmark's comparison only)
+LOOPS = ('bus', 'wait', 'single', 'events')
+DEFAULT_LOOP = 'bus'
+#: the loops offered to users (make sim --loop, sim.launch.py loop:=)
+USER_LOOPS = ('bus', 'wait')
+# loop 'bus': how often [s of wall time] the composed graph looks for publishers outside the process on
+# the topics its in-process bus feeds (they are not heard there: see wmm_sim.inprocess_bus)
+OUTSIDE_CHECK_S = 1.0
 
 
 class ComposeError(ValueError):
@@ -81,7 +104,7 @@ def check_composable(specs: Sequence[NodeSpec]) -> None:
                                'per node)')
 
 
-def composed_spec(specs: Sequence[NodeSpec], loop: str = 'wait') -> NodeSpec:
+def composed_spec(specs: Sequence[NodeSpec], loop: str = DEFAULT_LOOP) -> NodeSpec:
     """The one NodeSpec (process) that runs ``specs`` composed. No node name and no parameters of its
     own (a process-wide ``__node:=`` / parameter file would apply to every node in it): the member
     specs travel as JSON in its arguments."""
@@ -92,7 +115,7 @@ def composed_spec(specs: Sequence[NodeSpec], loop: str = 'wait') -> NodeSpec:
     return NodeSpec(PACKAGE, EXECUTABLE, '', arguments=args, required=True)
 
 
-def deploy(specs: Sequence[NodeSpec], composed: bool, loop: str = 'wait',
+def deploy(specs: Sequence[NodeSpec], composed: bool, loop: str = DEFAULT_LOOP,
            recorder_apart: bool = False) -> List[NodeSpec]:
     """What to start for the graph ``specs``: with ``composed`` (lockstep only) the one composed
     process (``recorder_apart``: the recorder as a process of its own beside it; a node it cannot hold:
@@ -138,11 +161,11 @@ def _factory(spec: NodeSpec) -> Callable:
 class ComposedGraph:
     """The nodes of ``specs`` in this process (rclpy initialised by the caller) and the one loop.
 
-    ``run()`` returns the sim's exit code. ``loop``: 'wait' (default: one wait set over the step's
-    subscriptions, see the module docstring), 'single' / 'events' (that rclpy executor spins every node:
-    for the benchmark's comparison)."""
+    ``run()`` returns the sim's exit code. ``loop``: 'bus' (default: the in-process bus, see the module
+    docstring), 'wait' (every message through DDS, one wait set over the step's subscriptions),
+    'single' / 'events' (that rclpy executor spins every node: for the benchmark's comparison)."""
 
-    def __init__(self, specs: Sequence[NodeSpec], loop: str = 'wait', context=None):
+    def __init__(self, specs: Sequence[NodeSpec], loop: str = DEFAULT_LOOP, context=None):
         check_composable(specs)
         self.loop = loop
         self.nodes: Dict[str, object] = {}
@@ -173,7 +196,18 @@ class ComposedGraph:
         self.executor = self._make_executor('events' if loop == 'events' else 'single')
         for n in self.nodes.values():
             self.executor.add_node(n)
-        self._wait = None
+        self._wait = None    # loop 'wait': over the step's subscriptions; 'bus': over those DDS still feeds
+        self.bus = None
+        if loop == 'bus':
+            # before anything publishes: from here on, node-to-node messages in this process go through it
+            from wmm_sim.inprocess_bus import InProcessBus
+            self.bus = InProcessBus([p for n in self.nodes.values() for p in n.publishers],
+                                    self.step_subscriptions(), recorder=self.recorder)
+            if self.bus.rest:     # the e-stops: no publisher in the process, still DDS
+                from wmm_control.nodes.direct_wait import DirectWait
+                self._wait = DirectWait(self.sim, self.bus.rest)
+        self._outside_warned: set = set()
+        self._outside_checked = 0.0
         self.spins = 0
         self.cpu_at_start: Optional[float] = None   # process CPU time [s] at t_0 and at the end of the weld
         self.cpu_at_end: Optional[float] = None
@@ -209,6 +243,46 @@ class ComposedGraph:
         if self.spins % SERVICE_EVERY == 0:
             self.executor.spin_once(timeout_sec=0.0)
 
+    def _check_outside(self, now: float) -> None:
+        """Loop 'bus': say so (once per topic) when a publisher outside the process writes to a topic the
+        bus feeds; the composed lockstep does not hear it (``--processes`` does)."""
+        if now - self._outside_checked < OUTSIDE_CHECK_S:
+            return
+        self._outside_checked = now
+        for topic, n in self.bus.outside_publishers().items():
+            if topic not in self._outside_warned:
+                self._outside_warned.add(topic)
+                self.sim.get_logger().warn(
+                    f'{n} publisher(s) outside the composed process on {topic}: the in-process bus feeds its '
+                    f'subscribers from the process\'s own publisher only, so they are not heard (run with '
+                    f'--processes, or --loop wait, to hear them)')
+
+    def _run_bus(self, last_spin: float) -> float:
+        """One turn of loop 'bus': the queued deliveries (a bounded batch, so that timers and services
+        keep their turns), else a short wait on the subscriptions DDS still feeds; returns last_spin."""
+        bus = self.bus
+        n = bus.run(limit=BUS_BATCH)
+        if self.sim.stepping:
+            if n == 0:
+                if self._wait is not None:
+                    self._wait.wait(0.005)
+                else:
+                    self.executor.spin_once(timeout_sec=0.005)
+            elif self._wait is not None:
+                self._wait.wait(0.0)
+            if self.recorder is not None:
+                self.recorder.drain()
+            now = time.monotonic()
+            if now - last_spin >= SPIN_EVERY_S:
+                last_spin = now
+                self._turn()
+                self._check_outside(now)
+            return last_spin
+        if self.recorder is not None:
+            self.recorder.drain()
+        self.executor.spin_once(timeout_sec=0.0 if bus.queue or n else 0.05)
+        return last_spin
+
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> int:
         import rclpy
         from wmm_control.nodes.common import shutdown_in_progress
@@ -224,6 +298,9 @@ class ComposedGraph:
                     self.cpu_at_start = time.process_time()     # CPU of the weld itself (bench)
                 if self.cpu_at_end is None and sim.finished:
                     self.cpu_at_end = time.process_time()
+                if self.bus is not None:
+                    last_spin = self._run_bus(last_spin)
+                    continue
                 if self.loop == 'wait' and sim.stepping:
                     if self._wait is None:
                         self._wait = DirectWait(sim, self.step_subscriptions())
@@ -243,6 +320,8 @@ class ComposedGraph:
                 if not shutdown_in_progress():
                     raise
         if done.done():
+            if self.bus is not None:
+                self.bus.run()
             if rec is not None:
                 rec.drain()
             sim.flush()
@@ -268,7 +347,8 @@ def parse_argv(argv: Sequence[str]) -> Tuple[List[NodeSpec], str]:
     from rclpy.utilities import remove_ros_args
     p = argparse.ArgumentParser(prog=EXECUTABLE, description='the lockstep sim graph composed in one process')
     p.add_argument('--specs-json', required=True, help='JSON list of NodeSpec fields (wmm_sim.composed)')
-    p.add_argument('--loop', choices=LOOPS, default='wait', help='how the nodes are stepped (default wait)')
+    p.add_argument('--loop', choices=LOOPS, default=DEFAULT_LOOP,
+                   help=f'how the nodes are stepped (default {DEFAULT_LOOP})')
     a = p.parse_args(remove_ros_args(list(argv))[1:])
     try:
         specs = [spec_from_dict(d) for d in json.loads(a.specs_json)]

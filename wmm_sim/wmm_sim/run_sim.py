@@ -102,6 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--processes', action='store_true',
                    help='lockstep: one process per node (default: the nodes composed in one process, '
                         'wmm_sim.composed; real time and --hil are always one process per node)')
+    from wmm_sim.composed import DEFAULT_LOOP, USER_LOOPS
+    p.add_argument('--loop', default=DEFAULT_LOOP, choices=USER_LOOPS,
+                   help=f"composed lockstep: how its nodes talk to each other (default {DEFAULT_LOOP}: node to "
+                        "node in the process, DDS only for readers outside it, wmm_sim.inprocess_bus; wait: "
+                        "every message through DDS, one wait set, for a publisher outside the process on the "
+                        "robot's own topics)")
     p.add_argument('--out', default='runs', metavar='DIR', help='output directory (default runs)')
     p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
     p.add_argument('--namespace', default='', metavar='NAME',
@@ -412,9 +418,9 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         return EXIT_BROKEN
     from wmm_sim.composed import deploy
     composed = opts.mode == 'lockstep' and not getattr(a, 'processes', False)
-    launch = deploy(specs, composed)
+    launch = deploy(specs, composed, loop=a.loop)
     where = f', namespace {a.namespace}' if a.namespace else ''
-    out(f'run_sim: {a.scenario.name}, {opts.mode}{where}' + (', composed in one process' if composed else '')
+    out(f'run_sim: {a.scenario.name}, {opts.mode}{where}' + (f', composed in one process (loop {a.loop})' if composed else '')
         + f', ROS_DOMAIN_ID {domain}, output {run_dir}')
     from wmm_sim.attach import write_record
     write_record(run_dir, domain)

@@ -1,0 +1,195 @@
+"""The composed process's in-process bus (wmm_sim.inprocess_bus), with stand-ins for rclpy's publishers,
+subscriptions and the recorder (no DDS): the rules of its module docstring, one test each."""
+from __future__ import annotations
+
+import pytest
+
+from wmm_sim.inprocess_bus import InProcessBus, copy_message, is_message
+
+
+class Pub:
+    """rclpy Publisher stand-in: ``sent`` is what reached DDS; ``readers`` its matched subscriptions."""
+
+    def __init__(self, topic, msg_type, readers=0):
+        self.topic_name, self.msg_type, self.readers, self.sent = topic, msg_type, readers, []
+
+    def publish(self, msg):
+        if not isinstance(msg, (self.msg_type, bytes)):
+            raise TypeError(f'Expected {self.msg_type}, got {type(msg)}')
+        self.sent.append(msg)
+
+    def get_subscription_count(self):
+        return self.readers
+
+
+class Sub:
+    def __init__(self, topic, callback, publishers=1):
+        self.topic_name, self.callback, self.publishers = topic, callback, publishers
+
+    def get_publisher_count(self):
+        return self.publishers
+
+
+class Recorder:
+    """The recorder's two dicts the bus takes over: topic -> subscription, topic -> store(data, info)."""
+
+    def __init__(self):
+        self._subs, self._stores, self.stored = {}, {}, []
+
+    def record(self, topic):
+        def store(data, info):
+            self.stored.append((topic, data, info))
+        self._stores[topic] = store
+        self._subs[topic] = Sub(topic, store)
+
+
+def _error(e1=0.0, sec=0):
+    from wmm_msgs.msg import TrackingError
+    m = TrackingError(e1=e1)
+    m.header.stamp.sec = sec
+    return m
+
+
+# ---------------------------------------------------------------------------------------------- copies
+def test_copy_message_copies_nested_messages_and_sequences_and_shares_nothing_mutable():
+    from sensor_msgs.msg import CameraInfo, JointState
+    from visualization_msgs.msg import Marker, MarkerArray
+    js = JointState(name=['joint_1', 'joint_2'], position=[0.1, 0.2], velocity=[0.0, 0.0])
+    js.header.stamp.sec = 7
+    c = copy_message(js)
+    assert c == js and c is not js and c.header is not js.header and c.position is not js.position
+    c.position[0] = 9.0
+    c.header.stamp.sec = 8
+    c.name.append('joint_3')
+    assert js.position[0] == 0.1 and js.header.stamp.sec == 7 and js.name == ['joint_1', 'joint_2']
+    ma = MarkerArray(markers=[Marker(id=3)])
+    cm = copy_message(ma)
+    assert cm == ma and cm.markers[0] is not ma.markers[0]
+    ci = CameraInfo()
+    ci.k[0] = 1.0                        # float64[9]: a numpy array
+    cc = copy_message(ci)
+    cc.k[0] = 2.0
+    assert ci.k[0] == 1.0 and cc.k[0] == 2.0
+    assert is_message(js) and not is_message(js.position) and not is_message(3)
+
+
+# ---------------------------------------------------------------------------------------------- delivery
+def test_deliveries_run_in_publish_order_from_run_never_inside_publish():
+    from wmm_msgs.msg import JointVelocityCommand, TrackingError
+    got = []
+    err_pub = Pub('/wmm/tracking_error', TrackingError, readers=2)
+    cmd_pub = Pub('/wmm/arm/joint_velocity_cmd', JointVelocityCommand, readers=1)
+
+    def controller(msg):                  # answers each sample: queued behind what is already queued
+        got.append(('controller', msg.header.stamp.sec))
+        cmd = JointVelocityCommand()
+        cmd.header.stamp = msg.header.stamp
+        cmd_pub.publish(cmd)
+    subs = [Sub('/wmm/tracking_error', controller), Sub('/wmm/tracking_error', lambda m: got.append(('other', m.header.stamp.sec))),
+            Sub('/wmm/arm/joint_velocity_cmd', lambda m: got.append(('sim', m.header.stamp.sec)))]
+    bus = InProcessBus([err_pub, cmd_pub], subs)
+    err_pub.publish(_error(sec=1))
+    err_pub.publish(_error(sec=2))
+    assert got == [] and len(bus.queue) == 4          # nothing runs inside publish
+    assert bus.run() == 6
+    assert got == [('controller', 1), ('other', 1), ('controller', 2), ('other', 2), ('sim', 1), ('sim', 2)]
+    assert bus.run() == 0 and bus.delivered == 6
+
+
+def test_run_stops_at_its_limit_and_the_rest_stays_queued():
+    from wmm_msgs.msg import TrackingError
+    got = []
+    pub = Pub('/t', TrackingError, readers=1)
+    bus = InProcessBus([pub], [Sub('/t', lambda m: got.append(m.header.stamp.sec))])
+    for k in range(5):
+        pub.publish(_error(sec=k))
+    assert bus.run(limit=2) == 2 and got == [0, 1] and len(bus.queue) == 3
+    assert bus.run() == 3 and got == [0, 1, 2, 3, 4]
+
+
+def test_a_reused_message_mutated_after_publish_does_not_change_what_was_delivered():
+    from wmm_msgs.msg import TrackingError
+    got = []
+    pub = Pub('/t', TrackingError, readers=1)
+    bus = InProcessBus([pub], [Sub('/t', got.append)])
+    m = _error(e1=1.0, sec=1)            # the nodes keep one message object and refill it per step
+    pub.publish(m)
+    m.e1, m.header.stamp.sec = 2.0, 2
+    pub.publish(m)
+    bus.run()
+    assert [(x.e1, x.header.stamp.sec) for x in got] == [(1.0, 1), (2.0, 2)]
+
+
+# ---------------------------------------------------------------------------------------------- DDS
+def test_dds_is_written_only_for_a_reader_the_bus_does_not_feed():
+    from wmm_msgs.msg import TrackingError
+    alone = Pub('/alone', TrackingError, readers=1)        # its one reader is the bus's subscription
+    watched = Pub('/watched', TrackingError, readers=2)    # + an outside reader (ros2 topic echo)
+    nobody = Pub('/nobody', TrackingError, readers=0)
+    outside = Pub('/outside', TrackingError, readers=1)    # no subscription in the process: DDS only
+    bus = InProcessBus([alone, watched, nobody, outside], [Sub('/alone', lambda m: None),
+                                                            Sub('/watched', lambda m: None)])
+    for p in (alone, watched, nobody, outside):
+        p.publish(_error(sec=3))
+    assert (len(alone.sent), len(watched.sent), len(nobody.sent), len(outside.sent)) == (0, 1, 0, 1)
+    assert bus.dds_publishes == 2
+    assert watched.sent[0].header.stamp.sec == 3
+    alone.readers = 0            # a local reader not matched yet: the counts differ, DDS too (harmless)
+    alone.publish(_error())
+    assert len(alone.sent) == 1
+
+
+def test_wrong_types_and_serialized_bytes_take_rclpys_own_path():
+    from wmm_msgs.msg import JointVelocityCommand, TrackingError
+    pub = Pub('/t', TrackingError, readers=1)
+    bus = InProcessBus([pub], [Sub('/t', lambda m: None)])
+    with pytest.raises(TypeError, match='Expected'):
+        pub.publish(JointVelocityCommand())
+    pub.publish(b'\x00\x01\x00\x00')
+    assert pub.sent == [b'\x00\x01\x00\x00'] and not bus.queue
+
+
+def test_fed_subscriptions_ignore_what_dds_brings_and_the_rest_stay_on_dds():
+    from wmm_msgs.msg import TrackingError
+    got = []
+    fed = Sub('/t', got.append)
+    estop = Sub('/wmm/estop', got.append)                  # published from outside only
+    bus = InProcessBus([Pub('/t', TrackingError, readers=1)], [fed, estop])
+    assert bus.fed == [fed] and bus.rest == [estop]
+    fed.callback(_error())           # what an executor turn would do with a DDS copy: nothing
+    assert got == [] and estop.callback == got.append
+
+
+def test_outside_publishers_on_a_fed_topic_are_reported():
+    from wmm_msgs.msg import TrackingError
+    fed = Sub('/t', lambda m: None, publishers=1)
+    bus = InProcessBus([Pub('/t', TrackingError, readers=1)], [fed])
+    assert bus.outside_publishers() == {}
+    fed.publishers = 3
+    assert bus.outside_publishers() == {'/t': 2}
+
+
+# ---------------------------------------------------------------------------------------------- recorder
+def test_the_recorder_gets_each_publish_as_cdr_once_and_its_dds_side_is_dropped():
+    from rclpy.serialization import deserialize_message
+    from wmm_msgs.msg import TrackingError
+    rec = Recorder()
+    pub = Pub('/t', TrackingError, readers=2)       # the controller's subscription and the recorder's
+    bus = InProcessBus([pub, Pub('/other', TrackingError)], [Sub('/t', lambda m: None)], recorder=rec,
+                       clock_ns=lambda: 123)
+    pub.publish(_error(e1=0.5, sec=1))            # the recorder has not discovered /t yet
+    assert rec.stored == [] and len(pub.sent) == 1
+    rec.record('/t')                                # ... now it has (its discovery timer)
+    dds_store = rec._stores['/t']
+    pub.publish(_error(e1=0.25, sec=2))
+    assert len(pub.sent) == 1, 'both readers are the bus\'s now: no DDS write'
+    (topic, data, info), = rec.stored
+    assert topic == '/t' and info == {'source_timestamp': 123, 'received_timestamp': 123}
+    m = deserialize_message(data, TrackingError)
+    assert (m.e1, m.header.stamp.sec) == (0.25, 2)
+    assert rec._stores['/t'] is not dds_store and rec._subs['/t'].callback is rec._stores['/t']
+    rec._stores['/t'](b'dds copy', {})             # the recorder's drain of a DDS copy: dropped
+    assert len(rec.stored) == 1
+    rec.record('/from_outside')                    # no publisher in the process: stays the recorder's own
+    pub.publish(_error(sec=3))                      # (the bus looks at the recorder's new topics here)
+    assert rec._stores['/from_outside'].__name__ == 'store' and len(rec.stored) == 2

@@ -1,0 +1,172 @@
+"""In-process delivery for the composed lockstep (issue 15): rclcpp's intra-process comms, for rclpy.
+
+In the composed process (``wmm_sim.composed``, loop ``bus``) a message from one node to another node of
+the same process need not go through DDS at all: rclpy has no intra-process path, so every delivery
+there is a Python -> C conversion, a CDR serialisation, a DDS write, a wait-set wake-up, a take and a
+C -> Python conversion (``bench_composed``: ~0.9 ms of a 100 Hz step's ~1.4 ms). The bus hands the
+message to the local subscribers' callbacks through one FIFO queue instead.
+
+What stays as it was:
+- every node, publisher and subscription is still created (names, topics, QoS, ``ros2 topic info``);
+- a publisher still writes to DDS whenever a reader outside the bus is matched (``ros2 topic echo``, a
+  recorder in a process of its own): :meth:`InProcessBus.wrap` compares its matched readers with the
+  readers the bus feeds;
+- topics without a publisher in the process (the e-stops, the operator's) stay on DDS.
+
+Rules (the same as rclcpp's intra-process delivery, checked in ``test_inprocess_bus``):
+- one copy per publish (:func:`copy_message`), shared by the local subscribers: the nodes reuse their
+  message objects (``self._m_err``), so the object published cannot be the one delivered;
+- deliveries run in publish order (FIFO), from :meth:`InProcessBus.run`, never inside ``publish``: a
+  callback that publishes does not recurse;
+- a subscription the bus feeds ignores what DDS brings it (a copy of a local publish that went out for
+  an outside reader); a publisher OUTSIDE the process on such a topic is not heard in the composed
+  lockstep, so the bus counts it (:attr:`outside_publishers`) and the composed graph reports it;
+- the recorder in the process gets the CDR bytes of each publish on a topic it records (it records
+  CDR), serialised once, with the publish time as both stamps.
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Callable, Dict, Iterable, List, Optional
+
+__all__ = ['copy_message', 'is_message', 'InProcessBus']
+
+
+def is_message(v) -> bool:
+    """A rosidl-generated message instance."""
+    return hasattr(type(v), 'get_fields_and_field_types')
+
+
+def copy_message(m):
+    """A field-by-field copy of a rosidl message: nested messages and sequences are copied, strings
+    and numbers shared (immutable). ~5x cheaper than a CDR round trip or ``copy.deepcopy`` (bench)."""
+    cls = type(m)
+    new = cls.__new__(cls)
+    for slot in cls.__slots__:
+        v = getattr(m, slot)
+        if is_message(v):
+            v = copy_message(v)
+        elif isinstance(v, list):
+            v = [copy_message(x) if is_message(x) else x for x in v]
+        elif hasattr(v, 'typecode'):      # array.array (numeric sequences)
+            v = v[:]
+        elif hasattr(v, 'copy'):          # numpy arrays (fixed-size numeric fields)
+            v = v.copy()
+        object.__setattr__(new, slot, v)
+    return new
+
+
+def _drop(*_args) -> None:
+    """The DDS-side callback of a bus-fed subscription (its messages come through the bus)."""
+
+
+class InProcessBus:
+    """Feeds ``subscriptions`` (the step subscriptions of the composed nodes) from the ``publishers`` of
+    the same process; ``recorder``: the process's recorder node or None.
+
+    ``fed``: the subscriptions the bus feeds (a local publisher on their topic); ``rest``: the others,
+    still fed by DDS (the composed loop waits on them). ``run()`` delivers what is queued."""
+
+    def __init__(self, publishers: Iterable, subscriptions: Iterable, recorder=None,
+                 clock_ns: Callable[[], int] = time.time_ns):
+        self.queue: deque = deque()
+        self._clock_ns = clock_ns
+        self._recorder = recorder
+        self._rec_seen = 0                       # len(recorder._subs) when the record map was built
+        self._record: Dict[str, Callable] = {}   # resolved topic -> the recorder's store (bus-fed)
+        self._readers: Dict[str, int] = {}       # resolved topic -> DDS readers in the process the bus feeds
+        self._callbacks: Dict[str, List[Callable]] = {}
+        publishers = list(publishers)
+        published = {p.topic_name for p in publishers}
+        self.fed: List = []
+        self.rest: List = []
+        for s in subscriptions:
+            topic = s.topic_name
+            if topic not in published:
+                self.rest.append(s)
+                continue
+            self._callbacks.setdefault(topic, []).append(s.callback)
+            self._readers[topic] = self._readers.get(topic, 0) + 1
+            s.callback = _drop       # the executor's turns: a DDS copy of a local publish, ignored
+            self.fed.append(s)
+        self._local_publishers: Dict[str, int] = {}
+        for p in publishers:
+            self._local_publishers[p.topic_name] = self._local_publishers.get(p.topic_name, 0) + 1
+        self.delivered = 0       # callbacks run from the queue
+        self.dds_publishes = 0   # publishes that also went to DDS (a reader outside the bus)
+        for p in publishers:
+            self.wrap(p)
+
+    # ------------------------------------------------------------------------------ the recorder
+    def _refresh_record(self) -> None:
+        """The recorder subscribes as it discovers topics: take over each new one it records that a local
+        publisher writes (its DDS side then ignores what comes, as for the fed subscriptions)."""
+        rec = self._recorder
+        self._rec_seen = len(rec._subs)
+        for topic, sub in list(rec._subs.items()):
+            resolved = sub.topic_name
+            if resolved in self._record or resolved not in self._local_publishers:
+                continue
+            self._record[resolved] = rec._stores[topic]
+            rec._stores[topic] = _drop
+            sub.callback = _drop
+            self._readers[resolved] = self._readers.get(resolved, 0) + 1
+
+    # ------------------------------------------------------------------------------ publishing
+    def wrap(self, pub) -> None:
+        """Make ``pub.publish`` the bus's: one copy queued for the local subscribers, the CDR bytes to
+        the recorder, and the DDS write only when a reader outside the bus is matched."""
+        from rclpy.serialization import serialize_message
+        topic = pub.topic_name
+        dds_publish = pub.publish
+        msg_type = pub.msg_type
+        callbacks = self._callbacks.setdefault(topic, [])
+        queue = self.queue
+        bus = self
+
+        def publish(msg) -> None:
+            if not isinstance(msg, msg_type):       # bytes, or the wrong type: rclpy's own path (and error)
+                dds_publish(msg)
+                return
+            rec = bus._recorder
+            if rec is not None and len(rec._subs) != bus._rec_seen:
+                bus._refresh_record()
+            if callbacks:
+                m = copy_message(msg)
+                for cb in callbacks:
+                    queue.append((cb, m))
+            store = bus._record.get(topic)
+            if store is not None:
+                t = bus._clock_ns()
+                store(serialize_message(msg), {'source_timestamp': t, 'received_timestamp': t})
+            # a matched reader the bus does not feed (an outside echo or recorder; a local subscription
+            # not yet counted): DDS too. The bus-fed readers ignore that copy.
+            if pub.get_subscription_count() != bus._readers.get(topic, 0):
+                bus.dds_publishes += 1
+                dds_publish(msg)
+
+        pub.publish = publish
+
+    # ------------------------------------------------------------------------------ delivering
+    def run(self, limit: Optional[int] = None) -> int:
+        """Run the queued deliveries in publish order (what they publish is queued behind them) until the
+        queue is empty (or ``limit``); how many."""
+        n = 0
+        q = self.queue
+        while q and (limit is None or n < limit):
+            cb, m = q.popleft()
+            cb(m)
+            n += 1
+        self.delivered += n
+        return n
+
+    def outside_publishers(self) -> Dict[str, int]:
+        """Bus-fed topics that also have publishers outside the process (not heard in the composed
+        lockstep): topic -> how many."""
+        out = {}
+        for s in self.fed:
+            extra = s.get_publisher_count() - self._local_publishers.get(s.topic_name, 0)
+            if extra > 0:
+                out[s.topic_name] = extra
+        return out
