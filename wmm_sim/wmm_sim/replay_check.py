@@ -206,8 +206,13 @@ class _Replayer:
 
 
 def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: float = 60.0,
-               log_dir: Optional[Path] = None, progress=None) -> Dict[str, Dict[int, float]]:
-    """Start the controllers, replay every step, return the replayed signals (signal -> t_k -> value)."""
+               log_dir: Optional[Path] = None, progress=None, spinning=None) -> Dict[str, Dict[int, float]]:
+    """Start the controllers, replay every step, return the replayed signals (signal -> t_k -> value).
+
+    ``spinning``: a context manager around each executor turn (main: the signals' deferral,
+    wmm_control.interrupts)."""
+    from contextlib import nullcontext
+    spinning = spinning or nullcontext
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from wmm_sim.process_graph import RosGraph
@@ -232,7 +237,8 @@ def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: floa
                     raise BagError(f'controller process died while waiting for {what}:\n' + graph.report(15))
                 if time.monotonic() > end:
                     raise BagError(f'timed out after {timeout:g} s waiting for {what}\n' + graph.report(15))
-                executor.spin_once(timeout_sec=0.002)
+                with spinning():
+                    executor.spin_once(timeout_sec=0.002)
 
         need_subs = {T.TRACKING_ERROR: 2, T.JOINT_STATES: 2, T.WHEEL_ENCODERS: 1, T.CLOCK: 2}
         spin_until(lambda: all(rep.pubs[t].get_subscription_count() >= n for t, n in need_subs.items()
@@ -305,12 +311,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     opts = ap.parse_args(argv)
     import signal
     from rclpy.executors import ExternalShutdownException
-    signalled: List[int] = []
-
-    def on_signal(signum, frame):
-        signalled.append(signum)
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, on_signal)    # as SIGINT: unwind, stopping the controllers
+    from wmm_control.interrupts import DeferredInterrupt
+    # SIGINT and SIGTERM unwind, stopping the controllers; never inside an executor turn (the module's why)
+    interrupts = DeferredInterrupt()
+    signalled = interrupts.signalled
+    signal.signal(signal.SIGTERM, interrupts.handler)
+    signal.signal(signal.SIGINT, interrupts.handler)
     done = [0, 0]                               # steps replayed, of
     log_dir = None
 
@@ -334,14 +340,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         t_start = time.monotonic()
         log_dir = Path(opts.logs) if opts.logs else Path(tempfile.mkdtemp(prefix='wmm-replay-'))
         done[1] = len(inp.steps)
-        replayed = run_replay(inp, step_timeout=opts.step_timeout, log_dir=log_dir, progress=progress)
+        replayed = run_replay(inp, step_timeout=opts.step_timeout, log_dir=log_dir, progress=progress,
+                              spinning=interrupts.deferred)
     except (BagError, OSError) as exc:
         print(f'replay_check: error: {exc}', file=sys.stderr, flush=True)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
-        # SIGINT/SIGTERM: rclpy's SIGINT handler shuts the context down under a wait or a take, which
-        # raises a RuntimeError (an RCLError, or rclpy 7.1.6's pybind11 'Unable to convert call
-        # argument'; a SIGINT is not in `signalled`: seen exiting 1 in a fresh-clone make test)
+        # SIGINT/SIGTERM: rclpy's handler (installed by rclpy.init, it chains to ours) shuts the context
+        # down under a wait or a take, which raises a RuntimeError (an RCLError, or rclpy 7.1.6's
+        # pybind11 'Unable to convert call argument': seen exiting 1 in a fresh-clone make test)
         from wmm_control.nodes.common import shutdown_in_progress
         if isinstance(exc, RuntimeError) and not signalled and not shutdown_in_progress():
             raise
