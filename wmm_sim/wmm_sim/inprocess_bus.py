@@ -78,21 +78,20 @@ class InProcessBus:
         self._readers: Dict[str, int] = {}       # resolved topic -> DDS readers in the process the bus feeds
         self._callbacks: Dict[str, List[Callable]] = {}
         publishers = list(publishers)
-        published = {p.topic_name for p in publishers}
+        self._local_publishers: Dict[str, int] = {}      # resolved topic -> publishers in the process
+        for p in publishers:
+            self._local_publishers[p.topic_name] = self._local_publishers.get(p.topic_name, 0) + 1
         self.fed: List = []
         self.rest: List = []
         for s in subscriptions:
             topic = s.topic_name
-            if topic not in published:
+            if topic not in self._local_publishers:
                 self.rest.append(s)
                 continue
             self._callbacks.setdefault(topic, []).append(s.callback)
             self._readers[topic] = self._readers.get(topic, 0) + 1
             s.callback = _drop       # the executor's turns: a DDS copy of a local publish, ignored
             self.fed.append(s)
-        self._local_publishers: Dict[str, int] = {}
-        for p in publishers:
-            self._local_publishers[p.topic_name] = self._local_publishers.get(p.topic_name, 0) + 1
         self.delivered = 0       # callbacks run from the queue
         self.dds_publishes = 0   # publishes that also went to DDS (a reader outside the bus)
         for p in publishers:
