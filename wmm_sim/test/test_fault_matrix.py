@@ -437,7 +437,12 @@ def test_recorder_sigkill(rig):
     n_killed = F.read_bag_everything(rig.bags[-1], rig.tmp)
     assert n_killed > 0
     out = rig.run_good(runs[10:15])
-    assert F.is_live(out[ARM]) and F.is_live(out[TAU])
+    # (seen once in ~10 suites: the restarted platform_controller got every /wmm/wheel_encoders up to
+    # the kill, then none stamped runs[10] for its 1.2 s wall wait, while /wmm/joint_states of that
+    # stamp came; cause not found: say which node stopped and why)
+    assert F.is_live(out[ARM]) and F.is_live(out[TAU]), (
+        f'not live after the recorder was killed: arm {out[ARM]}, torque {out[TAU]}; newest statuses: '
+        f'{rig.probe.latest_status(MANIP)}; {rig.probe.latest_status(PLAT)}\n' + rig.graph.report())
     since = rig.mark()
     rig.recorder = rig.start_recorder()
     # keep the loop running until the new recorder reports controller commands it wrote

@@ -227,8 +227,13 @@ def test_real_time_and_hil_graphs_close_the_loop(tmp_path, mode):
     import numpy as np
     from wmm_sim.sim_core import load_series
     env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
-    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'none', '--duration', '3', f'--{mode}', '--out',
-                           str(tmp_path)], capture_output=True, text=True, timeout=240, env=env)
+    # --hil at 50 Hz, as the suite's --hil weld (wmm_sim.graph, HIL_INPUT_TIMEOUT_S): ten processes at
+    # 100 Hz need more than the two cores at t_0 (measured: the controllers first stepped 0.3 s late
+    # and one run in eight latched 'stale feedback /wmm/platform/motion (age 0.310 s)'; at 50 Hz the
+    # wheels got their first torque 0.12-0.22 s after t_0 in ten of ten runs)
+    rate = 50 if mode == 'hil' else 100
+    proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'none', '--duration', '3', f'--{mode}',
+                           '--rate', str(rate), '--out', str(tmp_path)], capture_output=True, text=True, timeout=240, env=env)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()
     metrics = json.loads((run / 'metrics.json').read_text())
@@ -236,7 +241,7 @@ def test_real_time_and_hil_graphs_close_the_loop(tmp_path, mode):
     stats = metrics['sim_stats']
     assert stats['command_latency']['n'] > 0
     series = load_series(run / 'series.npz')
-    assert len(series['t']) == 301
+    assert len(series['t']) == 3 * rate + 1
     moving = np.abs(series['th1_dot']) > 0
     assert moving.any() and np.abs(series['tau_rw']).max() > 0, 'no command reached the plant'
     # the arm corrects the initial e1 = 4 mm
