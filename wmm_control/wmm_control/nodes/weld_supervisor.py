@@ -73,6 +73,9 @@ PARAMS = {
                   (0.01, 60.0)),
 }
 TRIGGERS = ('sample', 'synced')
+# idle: a change of the goal checks is published at once (an operator waits for 'pass'), but a check
+# flapping at the sensor rate must not flood /diagnostics: at most one such status per this (wall)
+STATUS_ON_CHANGE_MIN_S = 0.1
 SPIN_EVERY_S = 0.02    # its own process: wall time between executor turns (action server, services, timers)
 # synced: streams stamped t_k by the sim, and the answers to t_{k-1} (StepSync's now / prev)
 NOW_STREAMS = ('tracking_error', 'touch_raw', 'joints', 'encoders', 'weld_state')
@@ -149,6 +152,9 @@ class WeldSupervisorNode(Node):
         self._joint_index: dict = {}
         self.last_rejection = ''
         self.rejections = 0
+        self._checks_now: Optional[str] = None        # idle: 'checks' of the latest step
+        self._checks_changed = False                  # ... changed since the status said it
+        self._status_wall = -math.inf                 # when it was published (steady)
         self.last_outcome = ''
         self.last_reason = ''
 
@@ -188,6 +194,7 @@ class WeldSupervisorNode(Node):
         # sim is silent, and StepSync gives up on a lost input of t_k (a watchdog step would race it)
         self.create_timer(0.05, self._watchdog if self.sync is None else self._drain, clock=steady)
         self.create_timer(1.0, self._publish_status, clock=steady)
+        self.create_timer(STATUS_ON_CHANGE_MIN_S, self._flush_status, clock=steady)
         self.get_logger().info(f'serving {self.action_name}; schedules {", ".join(self.schedules)} from {path}')
 
     # --- its own process ----------------------------------------------------------------------------
@@ -321,10 +328,14 @@ class WeldSupervisorNode(Node):
             self._last_inputs = inputs
             enable, v_r, phase, gas, arc = out.enable, out.v_r, out.phase, out.gas_on, out.arc_on
             self._feedback(t, inputs)
+            self._checks_now, self._checks_changed = None, False   # a goal's status says its phase
             if out.done and self._done is not None and not self._done.done():
                 self._finish()
         else:     # idle: what a goal's checks would say now (the lockstep sim holds only once they pass)
             checks = check_reason(self.monitor.inputs(t))
+            if (checks or 'pass') != self._checks_now:
+                self._checks_now, self._checks_changed = checks or 'pass', True
+            self._flush_status()
         cmd = CycleCommand(enable=enable, cycle_id=self.cycle_id, v_r=float(v_r), phase=phase, checks=checks)
         cmd.header.stamp = stamp
         wc = WeldCommand(gas_on=gas, arc_on=arc)
@@ -432,7 +443,17 @@ class WeldSupervisorNode(Node):
     def _set_dirty(self) -> None:
         self._publish_status()
 
-    def _publish_status(self) -> None:
+    def _flush_status(self) -> None:
+        """Idle: publish the status as soon as the goal checks changed (an operator, run_sim's too, waits
+        for 'checks: pass'; the lockstep sim holds at t_1 meanwhile), not at the next 1 Hz one. Called
+        by each step and by a timer, since a held sim steps no more."""
+        if self._checks_changed and time.monotonic() - self._status_wall >= STATUS_ON_CHANGE_MIN_S:
+            self._checks_changed = False
+            self._publish_status('' if self._checks_now == 'pass' else self._checks_now)
+
+    def _publish_status(self, checks: Optional[str] = None) -> None:
+        """The weld cycle's status on /diagnostics (1 Hz, and at once on a phase or checks change);
+        ``checks``: the step's own check_reason (None: evaluated here)."""
         c = self.cycle
         phase = c.phase if c is not None else 'idle'
         running = c is not None and not c.done and phase != 'idle'
@@ -448,8 +469,9 @@ class WeldSupervisorNode(Node):
         st = DiagnosticStatus(level=level, name=f'{self.get_name()}: weld cycle', message=message,
                               hardware_id='wmm')
         # before any sample too: the sensors are stale then, and an e-stop already pressed shows
-        checks = check_reason(self.monitor.inputs(max(self._now(), self._last_t if self._last_t is not None
-                                                      else -math.inf)))
+        if checks is None:
+            checks = check_reason(self.monitor.inputs(max(self._now(), self._last_t if self._last_t is not None
+                                                          else -math.inf)))
         values = [('phase', phase), ('checks', checks or 'pass'), ('cycle_id', str(self.cycle_id)),
                   ('last_outcome', self.last_outcome),
                   ('last_reason', self.last_reason), ('last_rejection', self.last_rejection),
@@ -457,6 +479,7 @@ class WeldSupervisorNode(Node):
         if self.sync is not None:       # synced: steps taken with an input given up on (lost or late)
             values.append(('inputs_given_up', str(self.sync.gave_up)))
         st.values = [KeyValue(key=k, value=v) for k, v in values]
+        self._status_wall = time.monotonic()
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
