@@ -7,10 +7,12 @@ therefore leaves a bag readable up to its last flushed chunk (no summary section
 """
 from __future__ import annotations
 
+import struct
 import threading
 from pathlib import Path
 from typing import Dict, Iterable, List, Optional
 
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from . import metadata as md
@@ -29,6 +31,51 @@ class BagWriteError(RuntimeError):
     pass
 
 
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')   # MCAP Message record: opcode, length, channel, sequence, 2 times
+_MESSAGE_OPCODE = 0x05
+
+
+class _ChunkAppender:
+    """``mcap.writer.Writer.add_message`` (mcap 1.6.0) for a chunked writer, without its per-message
+    record objects and 7 small writes: ~25 us a message there, the largest part of the composed recorder's
+    cost after serialisation (issue 15). It keeps the Writer's own state - statistics, the open chunk's
+    times and message index, its chunk finalisation - through the Writer's private attributes, so
+    ``test_bag_writer_fast_path`` checks that both paths write the same file byte for byte; with another
+    mcap version (attributes missing) BagWriter uses ``add_message``."""
+
+    def __init__(self, w: Writer) -> None:
+        self._stats = w._Writer__statistics
+        self._chunk = w._Writer__chunk_builder
+        self._chunk_size = w._Writer__chunk_size
+        self._finalize = w._Writer__maybe_finalize_chunk
+        if self._chunk is None:
+            raise AttributeError('unchunked writer')
+
+    def add(self, channel: int, log_time: int, data, publish_time: int) -> None:
+        st = self._stats
+        if st.message_count == 0 or log_time < st.message_start_time:
+            st.message_start_time = log_time
+        if log_time > st.message_end_time:
+            st.message_end_time = log_time
+        st.channel_message_counts[channel] += 1
+        st.message_count += 1
+        cb = self._chunk
+        if cb.num_messages == 0 or log_time < cb.message_start_time:
+            cb.message_start_time = log_time
+        if log_time > cb.message_end_time:
+            cb.message_end_time = log_time
+        buf = cb.record_writer._buffer        # replaced when a chunk ends: fetched per message
+        index = cb.message_indices.get(channel)
+        if index is None:
+            index = cb.message_indices[channel] = MessageIndex(channel_id=channel, records=[])
+        index.records.append((log_time, buf.tell()))
+        cb.num_messages += 1
+        buf.write(_MESSAGE_HEAD.pack(_MESSAGE_OPCODE, 22 + len(data), channel, 0, log_time, publish_time))
+        buf.write(data)
+        if buf.tell() > self._chunk_size:
+            self._finalize()
+
+
 class BagWriter:
     """Write a rosbag2 MCAP bag directory.
 
@@ -37,7 +84,8 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 custom_data: Optional[Dict[str, str]] = None, ros_distro: str = 'jazzy'):
+                 custom_data: Optional[Dict[str, str]] = None, ros_distro: str = 'jazzy',
+                 fast_path: bool = True):
         self.path = Path(bag_dir)
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise BagWriteError(f'bag directory {self.path} already exists and is not empty')
@@ -48,6 +96,12 @@ class BagWriter:
         self._mcap = Writer(self._file, chunk_size=int(chunk_size), compression=CompressionType.NONE)
         self._mcap.start(profile='ros2', library=_LIBRARY)
         self._mcap.add_metadata('rosbag2', {'ROS_DISTRO': ros_distro})
+        self._append = None
+        if fast_path:
+            try:
+                self._append = _ChunkAppender(self._mcap).add
+            except AttributeError:       # another mcap version: its own add_message
+                self._append = None
         self._schemas: Dict[str, int] = {}
         self._channels: Dict[str, int] = {}
         self._topics: Dict[str, md.TopicInfo] = {}
@@ -103,8 +157,11 @@ class BagWriter:
             if channel is None:
                 raise BagWriteError(f'topic {topic} was not added to bag {self.path}')
             t = int(log_time_ns)
-            self._mcap.add_message(channel, log_time=t, data=bytes(data),
-                                   publish_time=t if publish_time_ns is None else int(publish_time_ns))
+            pt = t if publish_time_ns is None else int(publish_time_ns)
+            if self._append is not None:
+                self._append(channel, t, data, pt)
+            else:
+                self._mcap.add_message(channel, log_time=t, data=bytes(data), publish_time=pt)
             self._topics[topic].message_count += 1
             self._count += 1
             self._t_min = t if self._t_min is None else min(self._t_min, t)
