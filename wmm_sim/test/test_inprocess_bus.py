@@ -129,14 +129,27 @@ def test_dds_is_written_only_for_a_reader_the_bus_does_not_feed():
     outside = Pub('/outside', TrackingError, readers=1)    # no subscription in the process: DDS only
     bus = InProcessBus([alone, watched, nobody, outside], [Sub('/alone', lambda m: None),
                                                             Sub('/watched', lambda m: None)])
+    assert bus.match_each_publish
+    bus.match_each_publish = False       # as while the lockstep steps
     for p in (alone, watched, nobody, outside):
         p.publish(_error(sec=3))
     assert (len(alone.sent), len(watched.sent), len(nobody.sent), len(outside.sent)) == (0, 1, 0, 1)
     assert bus.dds_publishes == 2
     assert watched.sent[0].header.stamp.sec == 3
+    # the matches are looked up by refresh() (the composed loop's, between steps), not per publish
     alone.readers = 0            # a local reader not matched yet: the counts differ, DDS too (harmless)
+    watched.readers = 1          # the echo went away
     alone.publish(_error())
-    assert len(alone.sent) == 1
+    watched.publish(_error())
+    assert (len(alone.sent), len(watched.sent)) == (0, 2)
+    bus.refresh()
+    alone.publish(_error())
+    watched.publish(_error())
+    assert (len(alone.sent), len(watched.sent)) == (1, 2)
+    bus.match_each_publish = True        # before t_0: every publish looks
+    watched.readers = 2
+    watched.publish(_error())
+    assert len(watched.sent) == 3
 
 
 def test_wrong_types_and_serialized_bytes_take_rclpys_own_path():

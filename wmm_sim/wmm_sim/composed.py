@@ -202,7 +202,7 @@ class ComposedGraph:
             # before anything publishes: from here on, node-to-node messages in this process go through it
             from wmm_sim.inprocess_bus import InProcessBus
             self.bus = InProcessBus([p for n in self.nodes.values() for p in n.publishers],
-                                    self.step_subscriptions(), recorder=self.recorder)
+                                    self.step_subscriptions() + self.clock_subscriptions(), recorder=self.recorder)
             if self.bus.rest:     # the e-stops: no publisher in the process, still DDS
                 from wmm_control.nodes.direct_wait import DirectWait
                 self._wait = DirectWait(self.sim, self.bus.rest)
@@ -229,6 +229,20 @@ class ComposedGraph:
             subs += [s for s in c.subscriptions if s is not ts]
         return subs
 
+    def clock_subscriptions(self) -> list:
+        """The /clock subscriptions of the nodes' TimeSources (use_sim_time). Loop 'bus' feeds them from
+        the sim's /clock publish, so every node's clock is the step's time when its step callbacks run
+        (through DDS they were taken at the executor's turns, up to ``SERVICE_EVERY * SPIN_EVERY_S`` of
+        wall time late) and /clock goes to DDS only for a reader outside the process."""
+        subs = []
+        for n in self.nodes.values():
+            if n is self.sim:
+                continue
+            ts = getattr(getattr(n, '_time_source', None), '_clock_sub', None)
+            if ts is not None:
+                subs.append(ts)
+        return subs
+
     def _run_timers(self) -> int:
         """Every ready timer of every node (the supervisors and the recorder's discovery/flush, a few per
         second), called here rather than through the executor's wait-set rebuild."""
@@ -239,6 +253,8 @@ class ComposedGraph:
         """Between steps, every SPIN_EVERY_S: the ready timers, then one executor turn (services, /clock,
         the recorder's newly discovered topics), which rebuilds its wait set once."""
         self._run_timers()
+        if self.bus is not None:
+            self.bus.refresh()      # readers outside the process that discovery found since
         self.spins += 1
         if self.spins % SERVICE_EVERY == 0:
             self.executor.spin_once(timeout_sec=0.0)
@@ -261,6 +277,9 @@ class ComposedGraph:
         """One turn of loop 'bus': the queued deliveries (a bounded batch, so that timers and services
         keep their turns), else a short wait on the subscriptions DDS still feeds; returns last_spin."""
         bus = self.bus
+        if bus.match_each_publish == self.sim.stepping:   # the lookups cached while stepping (refreshed by _turn)
+            bus.match_each_publish = not self.sim.stepping
+            bus.refresh()
         n = bus.run(limit=BUS_BATCH)
         if self.sim.stepping:
             if n == 0:

@@ -40,21 +40,62 @@ def is_message(v) -> bool:
 
 def copy_message(m):
     """A field-by-field copy of a rosidl message: nested messages and sequences are copied, strings
-    and numbers shared (immutable). ~5x cheaper than a CDR round trip or ``copy.deepcopy`` (bench)."""
+    and numbers shared (immutable). The copier of each message class is generated once
+    (:func:`_copier`): ~8x cheaper than walking the slots generically, which was ~40 us of a 100 Hz
+    composed step's ~7 copies (bench_composed step accounting)."""
     cls = type(m)
-    new = cls.__new__(cls)
-    for slot in cls.__slots__:
-        v = getattr(m, slot)
-        if is_message(v):
-            v = copy_message(v)
-        elif isinstance(v, list):
-            v = [copy_message(x) if is_message(x) else x for x in v]
-        elif hasattr(v, 'typecode'):      # array.array (numeric sequences)
-            v = v[:]
-        elif hasattr(v, 'copy'):          # numpy arrays (fixed-size numeric fields)
-            v = v.copy()
-        object.__setattr__(new, slot, v)
-    return new
+    f = _COPIERS.get(cls)
+    if f is None:
+        f = _copier(cls)
+    return f(m)
+
+
+_COPIERS: Dict[type, Callable] = {}
+
+
+def _copier(cls: type) -> Callable:
+    """Compile ``copy(m)`` for message class ``cls`` from its slot types: a nested message gets its
+    class's copier; a fixed numeric array (numpy) ``.copy()``; any other array or sequence (array.array,
+    lists of strings or bools) a slice; a sequence of messages a list of copies; the rest is shared."""
+    import importlib
+    from rosidl_parser import definition as d
+    env: Dict[str, object] = {'_new': object.__new__, '_cls': cls}
+    lines = ['def copy(m):', '    n = _new(_cls)']
+    types = dict(zip(cls.__slots__, cls.SLOT_TYPES))
+    for k, slot in enumerate(cls.__slots__):
+        t = types.get(slot)          # '_check_fields' has no slot type: a flag, shared
+        inner = t.value_type if isinstance(t, (d.Array, d.AbstractSequence)) else t
+        sub = None
+        if isinstance(inner, d.NamespacedType):
+            sub = f'_c{k}'
+            env[sub] = _lazy_copier(getattr(importlib.import_module('.'.join(inner.namespaces)), inner.name))
+        if t is None or isinstance(t, (d.BasicType, d.AbstractGenericString)):
+            expr = f'm.{slot}'
+        elif isinstance(t, d.NamespacedType):
+            expr = f'{sub}(m.{slot})'
+        elif sub is not None:
+            expr = f'[{sub}(e) for e in m.{slot}]'
+        elif isinstance(t, d.Array) and isinstance(inner, d.BasicType) and inner.typename != 'boolean':
+            expr = f'm.{slot}.copy()'     # numpy: a slice would be a view
+        else:
+            expr = f'm.{slot}[:]'
+        lines.append(f'    n.{slot} = {expr}')
+    lines.append('    return n')
+    exec(compile('\n'.join(lines) + '\n', f'<copy {cls.__module__}.{cls.__name__}>', 'exec'), env)  # noqa: S102
+    f = _COPIERS[cls] = env['copy']
+    return f
+
+
+def _lazy_copier(cls: type) -> Callable:
+    """The copier of ``cls``, compiled on its first use (a recursive type cannot be compiled eagerly)."""
+    f = _COPIERS.get(cls)
+    if f is not None:
+        return f
+
+    def first(m):
+        g = _COPIERS.get(cls) or _copier(cls)
+        return g(m)
+    return first
 
 
 def _drop(*_args) -> None:
@@ -94,6 +135,10 @@ class InProcessBus:
             self.fed.append(s)
         self.delivered = 0       # callbacks run from the queue
         self.dds_publishes = 0   # publishes that also went to DDS (a reader outside the bus)
+        self._refreshers: List[Callable[[], None]] = []
+        # True: every publish looks up its matched readers (before t_0: a reader the sim waits for is
+        # matched just before the first step's publishes); False: the lookups of the last refresh()
+        self.match_each_publish = True
         for p in publishers:
             self.wrap(p)
 
@@ -111,21 +156,29 @@ class InProcessBus:
             rec._stores[topic] = _drop
             sub.callback = _drop
             self._readers[resolved] = self._readers.get(resolved, 0) + 1
+        self.refresh()
 
     # ------------------------------------------------------------------------------ publishing
     def wrap(self, pub) -> None:
         """Make ``pub.publish`` the bus's: one copy queued for the local subscribers, the CDR bytes to
-        the recorder, and the DDS write only when a reader outside the bus is matched."""
-        from rclpy.serialization import serialize_message
+        the recorder, and the DDS write only when a reader outside the bus is matched (looked up by
+        :meth:`refresh`, not per publish: ``get_subscription_count`` is a graph query)."""
+        from wmm_sim.bag.cdr import serialize
         topic = pub.topic_name
         dds_publish = pub.publish
         msg_type = pub.msg_type
         callbacks = self._callbacks.setdefault(topic, [])
         queue = self.queue
         bus = self
+        need_dds = [True]     # until the first refresh: a DDS copy more is harmless, a lost one is not
+
+        def refresh() -> None:
+            # a matched reader the bus does not feed (an outside echo or recorder; a local subscription
+            # not yet counted): DDS too. The bus-fed readers ignore that copy.
+            need_dds[0] = pub.get_subscription_count() != bus._readers.get(topic, 0)
 
         def publish(msg) -> None:
-            if not isinstance(msg, msg_type):       # bytes, or the wrong type: rclpy's own path (and error)
+            if not isinstance(msg, msg_type):     # bytes, or the wrong type: rclpy's own path (and error)
                 dds_publish(msg)
                 return
             rec = bus._recorder
@@ -138,14 +191,24 @@ class InProcessBus:
             store = bus._record.get(topic)
             if store is not None:
                 t = bus._clock_ns()
-                store(serialize_message(msg), {'source_timestamp': t, 'received_timestamp': t})
-            # a matched reader the bus does not feed (an outside echo or recorder; a local subscription
-            # not yet counted): DDS too. The bus-fed readers ignore that copy.
-            if pub.get_subscription_count() != bus._readers.get(topic, 0):
+                store(serialize(msg), {'source_timestamp': t, 'received_timestamp': t})
+            if bus.match_each_publish:
+                refresh()
+            if need_dds[0]:
                 bus.dds_publishes += 1
                 dds_publish(msg)
 
         pub.publish = publish
+        self._refreshers.append(refresh)
+        refresh()
+
+    def refresh(self) -> None:
+        """Look again which publishers have readers outside the bus. While the lockstep steps, the composed
+        loop sets ``match_each_publish`` False and calls this between steps, every ``SPIN_EVERY_S``: a
+        reader found by discovery seconds after it started gets the next messages (it got none through DDS
+        until then anyway)."""
+        for r in self._refreshers:
+            r()
 
     # ------------------------------------------------------------------------------ delivering
     def run(self, limit: Optional[int] = None) -> int:
