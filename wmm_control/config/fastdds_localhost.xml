@@ -28,6 +28,18 @@
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
+        <!-- Participant announcements every 0.5 s (Fast DDS default 3 s) and 10 initial ones at 100 ms
+             (default 5): a participant that missed another's initial announcements found it only at the
+             next periodic one, up to 3 s later. make sim's operator waits for the composed process's
+             weld action server while the lockstep sim holds at t_1: held 2.6-2.7 s in 5 of 8 runs with
+             the defaults, 0.3-0.5 s in 8 of 8 with these (interleaved, one machine, issue 15 notes). -->
+        <discovery_config>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          <initialAnnouncements>
+            <count>10</count>
+            <period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
         <initialPeersList>
           <locator>
             <udpv4>
