@@ -31,7 +31,8 @@ class Sub:
 
 
 class Recorder:
-    """The recorder's two dicts the bus takes over: topic -> subscription, topic -> store(data, info)."""
+    """The recorder's two dicts the bus takes over: topic -> subscription, topic -> store(data, info);
+    and its direct_store(topic) -> f(data, publish_time_ns), which the bus calls instead."""
 
     def __init__(self):
         self._subs, self._stores, self.stored = {}, {}, []
@@ -41,6 +42,9 @@ class Recorder:
             self.stored.append((topic, data, info))
         self._stores[topic] = store
         self._subs[topic] = Sub(topic, store)
+
+    def direct_store(self, topic):
+        return lambda data, t: self.stored.append((topic, data, t))
 
 
 def _error(e1=0.0, sec=0):
@@ -196,8 +200,8 @@ def test_the_recorder_gets_each_publish_as_cdr_once_and_its_dds_side_is_dropped(
     dds_store = rec._stores['/t']
     pub.publish(_error(e1=0.25, sec=2))
     assert len(pub.sent) == 1, 'both readers are the bus\'s now: no DDS write'
-    (topic, data, info), = rec.stored
-    assert topic == '/t' and info == {'source_timestamp': 123, 'received_timestamp': 123}
+    (topic, data, t), = rec.stored
+    assert topic == '/t' and t == 123
     m = deserialize_message(data, TrackingError)
     assert (m.e1, m.header.stamp.sec) == (0.25, 2)
     assert rec._stores['/t'] is not dds_store and rec._subs['/t'].callback is rec._stores['/t']

@@ -152,7 +152,7 @@ class InProcessBus:
             resolved = sub.topic_name
             if resolved in self._record or resolved not in self._local_publishers:
                 continue
-            self._record[resolved] = rec._stores[topic]
+            self._record[resolved] = rec.direct_store(topic)
             rec._stores[topic] = _drop
             sub.callback = _drop
             self._readers[resolved] = self._readers.get(resolved, 0) + 1
@@ -190,8 +190,7 @@ class InProcessBus:
                     queue.append((cb, m))
             store = bus._record.get(topic)
             if store is not None:
-                t = bus._clock_ns()
-                store(serialize(msg), {'source_timestamp': t, 'received_timestamp': t})
+                store(serialize(msg), bus._clock_ns())
             if bus.match_each_publish:
                 refresh()
             if need_dds[0]:

@@ -167,6 +167,32 @@ class BagWriter:
             self._t_min = t if self._t_min is None else min(self._t_min, t)
             self._t_max = t if self._t_max is None else max(self._t_max, t)
 
+    def writer_for(self, topic: str):
+        """``write`` bound to one added topic: ``f(log_time_ns, data, publish_time_ns)`` with the same
+        checks and bookkeeping, its channel and counters looked up once (the composed recorder's path,
+        13 messages a step)."""
+        with self._lock:
+            channel = self._channels.get(topic)
+            if channel is None:
+                raise BagWriteError(f'topic {topic} was not added to bag {self.path}')
+            info = self._topics[topic]
+        if self._append is None:
+            return lambda t, data, pt: self.write(topic, t, data, publish_time_ns=pt)
+        append, lock = self._append, self._lock
+
+        def write(t: int, data, pt: int) -> None:
+            with lock:
+                if self._closed:
+                    raise BagWriteError(f'bag {self.path} is closed')
+                append(channel, t, data, pt)
+                info.message_count += 1
+                self._count += 1
+                if self._t_min is None or t < self._t_min:
+                    self._t_min = t
+                if self._t_max is None or t > self._t_max:
+                    self._t_max = t
+        return write
+
     def set_custom_data(self, key: str, value: str) -> None:
         with self._lock:
             self._meta.custom_data[str(key)] = str(value)

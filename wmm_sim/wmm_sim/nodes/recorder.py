@@ -91,6 +91,7 @@ class Recorder(Node):
         self.writer = BagWriter(self.bag_path, chunk_size=p('chunk_size'), custom_data=extra)
         self._depth = int(p('queue_depth'))
         self._stores = {}
+        self._bag_topics: Dict[str, str] = {}
         self._use_receive_stamp = not p('use_sim_time')
         self._subs = {}
         self._received: Dict[str, int] = {}
@@ -192,6 +193,7 @@ class Recorder(Node):
                 self._fail(exc)
 
         self._stores[topic] = store
+        self._bag_topics[topic] = bag_topic
         self._subs[topic] = self.create_subscription(msg_cls, topic, store,
                                                      subscription_qos(offered, self._depth), raw=True)
         self.get_logger().info(f'recording {topic} [{type_name}]')
@@ -255,6 +257,26 @@ class Recorder(Node):
             self.writer.flush()
         except (OSError, BagWriteError) as exc:
             self._fail(exc)
+
+    def direct_store(self, topic: str):
+        """What ``store`` does for a message handed over in the process (the composed sim's in-process
+        bus): ``f(cdr, publish_time_ns)``, the publish time also the log time unless the recorder runs
+        on sim time (then its clock's now, as for a message from DDS). One call and no info dict."""
+        write = self.writer.writer_for(self._bag_topics[topic])
+        received = self._received
+        clock = self.get_clock()
+        use_publish_time = self._use_receive_stamp
+
+        def store(data, t_pub: int) -> None:
+            received[topic] += 1
+            if self._write_error:
+                return
+            t = t_pub if use_publish_time else clock.now().nanoseconds
+            try:
+                write(t, data, t_pub)
+            except (OSError, BagWriteError) as exc:  # disk full, bag removed: say so, stop writing
+                self._fail(exc)
+        return store
 
     def drain(self, limit: int = 10000) -> int:
         """Take every queued message of every subscription directly (no executor dispatch, which costs
