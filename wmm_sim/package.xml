@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosidl_parser</exec_depend>
   <exec_depend>wmm_msgs</exec_depend>
   <exec_depend>wmm_control</exec_depend>
   <exec_depend>wmm_drivers</exec_depend>
