@@ -64,6 +64,9 @@ def _instrument(graph, acc: _Acc) -> None:
     core.sample = acc.wrap('sim_core_sample', core.sample)
     core.apply = acc.wrap('sim_core_apply', core.apply)
     for c in graph.controllers:
+        if hasattr(c, 'monitor'):          # the weld supervisor: its monitor and cycle are its maths
+            c.monitor.inputs = acc.wrap('supervisor_logic', c.monitor.inputs)
+            continue
         c.controller.step = acc.wrap('controller_maths', c.controller.step)
         if hasattr(c, 'estimator'):
             est = c.estimator
@@ -81,9 +84,11 @@ def _instrument(graph, acc: _Acc) -> None:
 
 def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool = False, loop: Optional[str] = None,
                   account: bool = False, seam: str = 'straight_arc_1m', series: bool = False,
-                  stall_warn_s: float = 2.0, deadline_s: float = 600.0) -> dict:
+                  stall_warn_s: float = 2.0, deadline_s: float = 600.0, weld_length_m: Optional[float] = None) -> dict:
     """One composed lockstep weld in this process; the sim's run statistics (+ accounting). A weld not
-    done after ``deadline_s`` (wall) is ended and reported ``hung``."""
+    done after ``deadline_s`` (wall) is ended and reported ``hung``. ``weld_length_m``: the weld cycle
+    (the supervisor composed too, as make sim runs it), one Weld goal of that length sent by an operator
+    node in this process (run_sim's) once the checks pass."""
     import rclpy
     from dataclasses import replace
     from wmm_sim.composed import DEFAULT_LOOP, ComposedGraph
@@ -93,21 +98,31 @@ def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool =
     opts = SimOptions(seam=seam, duration_s=duration_s, control_rate_hz=rate_hz,
                       stats_path=str(tmp / f'stats-{tag}.json'),
                       series_path=str(tmp / f'series-{tag}.npz') if series else '',
-                      bag_dir=str(tmp / f'bag-{tag}') if recorder else None)
+                      bag_dir=str(tmp / f'bag-{tag}') if recorder else None,
+                      cycle='weld' if weld_length_m is not None else 'none')
     specs = sim_graph(opts)
     specs[0] = replace(specs[0], parameters=dict(specs[0].parameters, stall_warn_s=stall_warn_s))
     rclpy.init()
     graph = None
+    unwrap = None
     try:
         graph = ComposedGraph(specs, loop=loop)
         acc = None
         if account:
             acc = _Acc()
             _instrument(graph, acc)
+            if weld_length_m is not None:      # a goal's WeldCycle is made at acceptance: wrap the class
+                from wmm_control.weld_cycle import WeldCycle
+                step = WeldCycle.step
+                WeldCycle.step = acc.wrap('supervisor_logic', step)
+                unwrap = lambda: setattr(WeldCycle, 'step', step)  # noqa: E731
         wall0 = time.perf_counter()
         cpu0 = time.process_time()
         deadline = time.monotonic() + deadline_s
-        code = graph.run(should_stop=lambda: time.monotonic() > deadline)
+        stop = lambda: time.monotonic() > deadline  # noqa: E731
+        if weld_length_m is not None:
+            stop = _operator(graph, weld_length_m, stop)
+        code = graph.run(should_stop=stop)
         st = graph.sim.stats()
         st['exit_code'] = code
         st['hung'] = not graph.sim.done_future.done()      # the watchdog ended it, not the weld
@@ -125,26 +140,49 @@ def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool =
             st['accounting'] = _accounting(st, acc)
         return st
     finally:
+        if unwrap is not None:
+            unwrap()
         if graph is not None:
             graph.destroy()
         rclpy.try_shutdown()
 
 
+def _operator(graph, length_m: float, stop):
+    """run_sim's operator (wmm_sim.run_sim._Operator) as a node of this process, on the graph's executor:
+    it sends the Weld goal once the supervisor's checks pass. Returns the graph loop's should_stop."""
+    import types
+    import rclpy
+    from wmm_sim.run_sim import _Operator
+    node = rclpy.create_node('wmm_bench_operator')
+    graph.executor.add_node(node)
+    graph.nodes['wmm_bench_operator'] = node            # destroyed with the graph
+    op = _Operator(node, types.SimpleNamespace(speed=0.0, length=float(length_m), schedule=''), out=lambda *_: None)
+    spin = lambda dt: graph.executor.spin_once(timeout_sec=dt)  # noqa: E731
+
+    def should_stop() -> bool:
+        if not op.step(spin):
+            raise RuntimeError(f'the bench operator could not start the weld (checks: {op.checks})')
+        return stop()
+    return should_stop
+
+
 def _accounting(st: dict, acc: _Acc) -> dict:
     steps = max(1, st['steps'])
     us = lambda k: 1e6 * acc.t.get(k, 0.0) / steps  # noqa: E731
-    wall = 1e6 * st['wall_time_s'] / steps
+    # a weld cycle's hold at t_1 for the goal is in wall_time_s but is no step's time
+    wall = 1e6 * (st['wall_time_s'] - (st.get('held_wall_s') or 0.0)) / steps
     plant, sensors = us('plant'), us('sensors')
     core_other = us('sim_core_sample') + us('sim_core_apply') - plant - sensors
     maths = us('controller_maths')
+    supervisor = us('supervisor_logic')
     publish = us('publish')
     callbacks = us('callbacks')
     turns = us('executor_turns')
     # callbacks contain: sim advance (apply + sample + publishes), the controllers' maths + publishes
-    glue = callbacks - (us('sim_core_sample') + us('sim_core_apply') + maths) - publish
+    glue = callbacks - (us('sim_core_sample') + us('sim_core_apply') + maths + supervisor) - publish
     wait_take = wall - callbacks - turns
     return {'wall_per_step': wall, 'plant': plant, 'sensors': sensors, 'sim_core_other': core_other,
-            'controller_maths': maths, 'node_glue': glue, 'messaging_publish': publish,
+            'controller_maths': maths, 'supervisor_logic': supervisor, 'node_glue': glue, 'messaging_publish': publish,
             'messaging_wait_take': wait_take, 'messaging': publish + wait_take, 'executor_turns': turns,
             'publish_calls_per_step': acc.n.get('publish', 0) / steps,
             'callbacks_per_step': acc.n.get('callbacks', 0) / steps,

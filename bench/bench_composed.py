@@ -49,6 +49,7 @@ FLOOR_LOOPS = ('single', 'events', 'wait')
 BUS_LOOPS = ('bus_nocopy', 'bus_copy', 'bus_copy_cdr')
 # the composed graph's loops measured side by side (wmm_sim.composed: bus, the default, and wait)
 COMPOSED_LOOPS = ('bus', 'wait')
+MAKE_SIM_RUNS = 3      # make sim default, median of
 
 
 # ---------------------------------------------------------------------------------- composed floor
@@ -278,7 +279,12 @@ def main(argv=None) -> int:
         if not a.quick:
             for loop in COMPOSED_LOOPS:
                 key = 'make_sim_default' if loop == DEFAULT_LOOP else f'make_sim_{loop}'
-                d = out[key] = make_sim_default(tmp, () if loop == DEFAULT_LOOP else ('--loop', loop))
+                # the default three times: its hold at t_1 is a discovery wait, which varies run to run
+                runs = [make_sim_default(tmp, () if loop == DEFAULT_LOOP else ('--loop', loop))
+                        for _ in range(MAKE_SIM_RUNS if loop == DEFAULT_LOOP else 1)]
+                d = out[key] = dict(sorted(runs, key=lambda x: x['real_time_factor'])[len(runs) // 2])
+                d['runs'] = [{k: x[k] for k in ('real_time_factor', 'held_wall_s', 'stepping_real_time_factor')}
+                             for x in runs]
                 print(f'make sim {"default" if loop == DEFAULT_LOOP else "--loop " + loop} (weld cycle, composed + '
                       f'supervisor + recorder): RTF {d["real_time_factor"]:6.2f} ({d["sim_time_s"]:.1f} s sim in '
                       f'{d["sim_wall_time_s"]:.1f} s, {d["held_wall_s"] or 0:.1f} s of it held for the goal: '
@@ -301,13 +307,22 @@ def main(argv=None) -> int:
             out[f'step_accounting_with_recorder{suffix}_us'] = acc
             print('... with the recorder [us]: ' + ', '.join(
                 f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
+        # make sim's own step: the weld cycle (supervisor + operator's goal) and the recorder, default loop
+        from wmm_sim.run_sim import DEFAULT_LENGTH_M
+        st = composed_weld(tmp, 60.0 if not a.quick else 10.0, 100.0, recorder=True, account=True,
+                           weld_length_m=DEFAULT_LENGTH_M if not a.quick else 0.03)
+        out['step_accounting_weld_cycle_us'] = acc = st['accounting']
+        print('accounting of a make sim step (weld cycle + recorder, loop bus) [us]: ' + ', '.join(
+            f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
     out['notes'] = ('composed_floor: the contract step pattern, three rclpy nodes in one process, per loop '
                     '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
                     'directly; bus_*: every delivery a Python call through a queue, no DDS). composed_lockstep: '
                     'wmm_sim.composed with its default loop (bus: wmm_sim.inprocess_bus), sim + 2 controllers; '
                     '*_wait: the same with every message through DDS (loop wait, the default before the bus); '
                     'composed_with_recorder: + the recorder in the process (--cycle none); make_sim_default: make sim, '
-                    'the weld cycle with the supervisor composed too.')
+                    'the weld cycle with the supervisor composed too (median of 3, each in runs); '
+                    'step_accounting_weld_cycle_us: a make sim step (weld cycle, recorder) in this process, '
+                    'the goal sent by run_sim\'s operator as a node of it; the hold at t_1 is not in it.')
     out['load_average_at_end'] = os.getloadavg()
     Path(a.out).write_text(json.dumps(out, indent=2) + '\n')
     print(f'bench_composed: {a.out} (load average {out["load_average_at_start"][0]:.1f} at the start, '

@@ -145,6 +145,7 @@ def flatten_top_level(results: dict) -> dict:
         'make_sim_default': ('composed', 'make_sim_default'),
         'make_sim_wait': ('composed', 'make_sim_wait'),
         'composed_step_accounting_us': ('composed', 'step_accounting_us'),
+        'make_sim_step_accounting_us': ('composed', 'step_accounting_weld_cycle_us'),
         'composed_stalls': ('composed_stalls', 'summary'),
         'hil': ('hil', 'hil'),
     }
@@ -257,13 +258,30 @@ def _make_sim_why(r: dict) -> str:
     held = d.get('held_wall_s')
     hold = (f", {held:.1f} s of which the sim held at t_1 for the operator's goal (stepping alone "
             f"{d['stepping_real_time_factor']:.2f}x)" if held is not None and d.get('stepping_real_time_factor') else '')
-    return (f"{d['sim_time_s']:.1f} s of sim in {d['sim_wall_time_s']:.1f} s{hold} ({d['outcome']}); the command took "
-            f"{d['command_wall_time_s']:.1f} s with start-up and report. Beside it in this run: "
+    runs = d.get('runs') or []
+    each = ('; the runs (RTF / held / stepping): ' + ', '.join(
+        f"{x['real_time_factor']:.2f}x / {x['held_wall_s'] or 0:.1f} s / {x['stepping_real_time_factor'] or 0:.2f}x"
+        for x in runs) if len(runs) > 1 else '')
+    text = (f"median of {len(runs) or 1}: {d['sim_time_s']:.1f} s of sim in {d['sim_wall_time_s']:.1f} s{hold} "
+            f"({d['outcome']}){each}; the command took {d['command_wall_time_s']:.1f} s with start-up and report. "
+            "Beside it in this run: "
             + (f"make sim --loop wait (every message through DDS) {r['make_sim_wait']['real_time_factor']:.2f}x; "
                if r.get('make_sim_wait') else '') + f"--cycle none with the "
-            f"recorder {r['composed_with_recorder']['100']:.2f}x, without {r['composed_lockstep_rtf']:.2f}x; the weld "
-            f"cycle adds the supervisor's node to every step (its 8 inputs and 2 answers). Where a --cycle none step's "
-            f"time goes: " + _composed_why(r, True))
+            f"recorder {r['composed_with_recorder']['100']:.2f}x, without {r['composed_lockstep_rtf']:.2f}x. ")
+    acc = r['raw']['composed'].get('step_accounting_weld_cycle_us')
+    if not acc:
+        return text + "Where a --cycle none step's time goes: " + _composed_why(r, True)
+    parts = ('plant', 'sensors', 'sim_core_other', 'controller_maths', 'supervisor_logic', 'node_glue',
+             'messaging_publish', 'messaging_wait_take', 'executor_turns')
+    budget = 1e4 / 20
+    return (text + f"Where a make sim step's time goes (instrumented weld cycle in one process, recorder on, hold "
+            f"excluded): {acc['wall_per_step']:.0f} us against a budget of {budget:.0f} us: "
+            + ', '.join(f'{k} {acc[k]:.0f}' for k in parts if k in acc)
+            + f" us, {acc['publish_calls_per_step']:.0f} publishes (each copied for the bus and serialised for "
+            f"the bag) and {acc['callbacks_per_step']:.0f} callbacks per step (the weld cycle adds the supervisor's 8 "
+            f"inputs and 2 answers and the sim's weld board); node glue, the nodes' Python around the maths (input "
+            f"checks, stamp matching, message building), is the largest part, then messaging"
+            + _load_note(r['raw']['composed']))
 
 
 def _composed_why(r: dict, recorder: bool = False) -> str:
