@@ -220,6 +220,72 @@ def make_sim_default(tmp: Path, args=(), timeout_s: float = 900.0) -> dict:
             'outcome': (m.get('weld') or {}).get('outcome'), 'cycle': m.get('cycle')}
 
 
+PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+GOAL_WAIT_RUNS = 5
+
+
+def stock_announcements_profile(tmp: Path) -> Path:
+    """The repo's loopback Fast DDS profile without its <discovery_config> (Fast DDS's default participant
+    announcements: 5 initial ones, then one every 3 s): the baseline of :func:`goal_accept_wait`."""
+    import re
+    from wmm_sim.dds_isolation import profile_path
+    text = profile_path().read_text()
+    stock, n = re.subn(r'\s*<!--[^>]*?announcements.*?-->\s*<discovery_config>.*?</discovery_config>', '',
+                       text, flags=re.S)
+    if n != 1:
+        stock, n = re.subn(r'\s*<discovery_config>.*?</discovery_config>', '', text, flags=re.S)
+    if n != 1:
+        raise RuntimeError('the loopback profile has no <discovery_config> to take out')
+    path = tmp / 'fastdds_stock_announcements.xml'
+    path.write_text(stock)
+    return path
+
+
+def goal_accept_wait(tmp: Path, profile: Path, runs: int = GOAL_WAIT_RUNS) -> dict:
+    """The start of make sim's weld, as run_sim does it, with the Fast DDS profile ``profile`` in this
+    process and the composed one: this process's node and run_sim's operator first, then the composed
+    process (weld cycle); per run the wall time from starting the composed process to the Weld goal
+    accepted. The lockstep sim holds at t_1 meanwhile: what varies is how soon the operator's action
+    client discovers the composed process's action server."""
+    import types
+    import rclpy
+    from wmm_sim.composed import deploy
+    from wmm_sim.graph import SimOptions, sim_graph
+    from wmm_sim.process_graph import RosGraph
+    from wmm_sim.run_sim import _Operator
+    old = {k: os.environ.get(k) for k in PROFILE_VARS}
+    os.environ.update({k: str(profile) for k in PROFILE_VARS})
+    waits = []
+    try:
+        for i in range(runs):
+            tag = f'goal-{profile.stem}-{i}-{time.monotonic_ns()}'
+            rclpy.init()
+            try:
+                node = rclpy.create_node('wmm_run_sim')
+                op = _Operator(node, types.SimpleNamespace(speed=0.0, length=0.35, schedule=''), out=lambda *_: None)
+                spec, = deploy(sim_graph(SimOptions(cycle='weld', bag_dir=str(tmp / f'bag-{tag}'))), composed=True)
+                with RosGraph(tmp / f'logs-{tag}') as graph:
+                    t0 = time.monotonic()
+                    proc = graph.start_spec(spec, label='composed')
+                    spin = lambda dt: rclpy.spin_once(node, timeout_sec=dt)  # noqa: E731
+                    while op.handle is None:
+                        if not proc.alive() or time.monotonic() - t0 > 60 or not op.step(spin):
+                            raise RuntimeError('the goal was not accepted\n' + graph.report(20))
+                        spin(0.01)
+                    waits.append(time.monotonic() - t0)
+                node.destroy_node()
+            finally:
+                rclpy.try_shutdown()
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return {'profile': profile.name, 'start_to_accepted_s': waits, 'median_s': statistics.median(waits),
+            'max_s': max(waits)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--out', required=True, help='JSON output path')
@@ -290,6 +356,18 @@ def main(argv=None) -> int:
                       f'{d["sim_wall_time_s"]:.1f} s, {d["held_wall_s"] or 0:.1f} s of it held for the goal: '
                       f'{d["stepping_real_time_factor"] or 0:.2f}x stepping; the command '
                       f'{d["command_wall_time_s"]:.1f} s, {d["outcome"]})', flush=True)
+        # the repo profile's participant announcements against Fast DDS's defaults, alternating
+        from wmm_sim.dds_isolation import profile_path
+        stock = stock_announcements_profile(tmp)
+        n = 2 if a.quick else GOAL_WAIT_RUNS
+        per = {'repo': [], 'stock': []}
+        for _ in range(n):
+            for key, prof in (('stock', stock), ('repo', profile_path())):
+                per[key] += goal_accept_wait(tmp, prof, 1)['start_to_accepted_s']
+        out['goal_accept_wait_s'] = {k: {'runs': v, 'median': statistics.median(v), 'max': max(v)} for k, v in per.items()}
+        print('make sim weld start -> goal accepted [s]: ' + '; '.join(
+            f"{k} announcements median {d['median']:.2f}, max {d['max']:.2f} ({', '.join(f'{x:.2f}' for x in d['runs'])})"
+            for k, d in out['goal_accept_wait_s'].items()), flush=True)
         # where the recorder pays: inside the composed process (make sim's default) or beside it
         out['recorder_placement_rtf'] = {}
         for key, composed, apart in (('composed_recorder_inside', True, False),
@@ -314,6 +392,14 @@ def main(argv=None) -> int:
         out['step_accounting_weld_cycle_us'] = acc = st['accounting']
         print('accounting of a make sim step (weld cycle + recorder, loop bus) [us]: ' + ', '.join(
             f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
+        # the same weld in this process, not instrumented, with and without the recorder: its share
+        out['weld_cycle_stepping_rtf'] = {}
+        for rec in (True, False):
+            st = composed_weld(tmp, 60.0 if not a.quick else 10.0, 100.0, recorder=rec,
+                               weld_length_m=DEFAULT_LENGTH_M if not a.quick else 0.03)
+            out['weld_cycle_stepping_rtf']['recorder' if rec else 'no_recorder'] = st['stepping_real_time_factor']
+        print('weld cycle in this process, stepping RTF: ' + ', '.join(
+            f'{k} {v:.2f}x' for k, v in out['weld_cycle_stepping_rtf'].items()), flush=True)
     out['notes'] = ('composed_floor: the contract step pattern, three rclpy nodes in one process, per loop '
                     '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
                     'directly; bus_*: every delivery a Python call through a queue, no DDS). composed_lockstep: '

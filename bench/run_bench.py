@@ -146,6 +146,7 @@ def flatten_top_level(results: dict) -> dict:
         'make_sim_wait': ('composed', 'make_sim_wait'),
         'composed_step_accounting_us': ('composed', 'step_accounting_us'),
         'make_sim_step_accounting_us': ('composed', 'step_accounting_weld_cycle_us'),
+        'goal_accept_wait_s': ('composed', 'goal_accept_wait_s'),
         'composed_stalls': ('composed_stalls', 'summary'),
         'hil': ('hil', 'hil'),
     }
@@ -234,6 +235,15 @@ TARGETS = [
     ('make sim default (weld cycle: composed + supervisor + recorder, 100 Hz) [x real time]',
      lambda r: r['make_sim_default']['real_time_factor'], '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short',
      lambda r: _make_sim_why(r)),
+    ("make sim's weld start: composed process started -> Weld goal accepted, Fast DDS's default "
+     "participant announcements [s] (median)", lambda r: r['goal_accept_wait_s']['stock']['median'], '(info)', None,
+     None, lambda r: 'the baseline of the row below; runs ' + ', '.join(
+         f'{x:.2f}' for x in r['goal_accept_wait_s']['stock']['runs'])),
+    ("make sim's weld start: composed process started -> Weld goal accepted, the repo's loopback profile "
+     "(announcements every 0.5 s, 10 initial ones) [s] (median)", lambda r: r['goal_accept_wait_s']['repo']['median'],
+     '(info)', None, None, lambda r: 'runs ' + ', '.join(f'{x:.2f}' for x in r['goal_accept_wait_s']['repo']['runs'])
+     + f" (max {r['goal_accept_wait_s']['repo']['max']:.2f} s against {r['goal_accept_wait_s']['stock']['max']:.2f} s "
+     "with the defaults); the lockstep sim holds at t_1 while run_sim's operator waits for the action server"),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,
      lambda v: f'{v - 2:.2f} ms over', 'timer-triggered controllers wait up to one period (2 ms) for their '
      'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '
@@ -281,6 +291,8 @@ def _make_sim_why(r: dict) -> str:
             f"the bag) and {acc['callbacks_per_step']:.0f} callbacks per step (the weld cycle adds the supervisor's 8 "
             f"inputs and 2 answers and the sim's weld board); node glue, the nodes' Python around the maths (input "
             f"checks, stamp matching, message building), is the largest part, then messaging"
+            + (lambda w: f"; the same weld in the bench process steps at {w['recorder']:.2f}x with the recorder and "
+               f"{w['no_recorder']:.2f}x without it" if w else '')(r['raw']['composed'].get('weld_cycle_stepping_rtf'))
             + _load_note(r['raw']['composed']))
 
 
