@@ -32,7 +32,7 @@ class Sub:
 
 class Recorder:
     """The recorder's two dicts the bus takes over: topic -> subscription, topic -> store(data, info);
-    and its direct_store(topic) -> f(data, publish_time_ns), which the bus calls instead."""
+    and its direct_store(topic) -> f(data, received_ns, source_ns), which the bus calls instead."""
 
     def __init__(self):
         self._subs, self._stores, self.stored = {}, {}, []
@@ -44,7 +44,7 @@ class Recorder:
         self._subs[topic] = Sub(topic, store)
 
     def direct_store(self, topic):
-        return lambda data, t: self.stored.append((topic, data, t))
+        return lambda data, t_recv, t_src: self.stored.append((topic, data, (t_recv, t_src)))
 
 
 def _error(e1=0.0, sec=0):
@@ -201,7 +201,7 @@ def test_the_recorder_gets_each_publish_as_cdr_once_and_its_dds_side_is_dropped(
     pub.publish(_error(e1=0.25, sec=2))
     assert len(pub.sent) == 1, 'both readers are the bus\'s now: no DDS write'
     (topic, data, t), = rec.stored
-    assert topic == '/t' and t == 123
+    assert topic == '/t' and t == (123, 123)
     m = deserialize_message(data, TrackingError)
     assert (m.e1, m.header.stamp.sec) == (0.25, 2)
     assert rec._stores['/t'] is not dds_store and rec._subs['/t'].callback is rec._stores['/t']

@@ -57,8 +57,8 @@ def _copier(cls: type) -> Callable:
     """Compile ``copy(m)`` for message class ``cls`` from its slot types: a nested message gets its
     class's copier; a fixed numeric array (numpy) ``.copy()``; any other array or sequence (array.array,
     lists of strings or bools) a slice; a sequence of messages a list of copies; the rest is shared."""
-    import importlib
     from rosidl_parser import definition as d
+    from wmm_sim.bag.cdr import message_class_of
     env: Dict[str, object] = {'_new': object.__new__, '_cls': cls}
     lines = ['def copy(m):', '    n = _new(_cls)']
     types = dict(zip(cls.__slots__, cls.SLOT_TYPES))
@@ -68,7 +68,8 @@ def _copier(cls: type) -> Callable:
         sub = None
         if isinstance(inner, d.NamespacedType):
             sub = f'_c{k}'
-            env[sub] = _lazy_copier(getattr(importlib.import_module('.'.join(inner.namespaces)), inner.name))
+            nested = message_class_of(inner)     # compiled now: an IDL type cannot contain itself
+            env[sub] = _COPIERS.get(nested) or _copier(nested)
         if t is None or isinstance(t, (d.BasicType, d.AbstractGenericString)):
             expr = f'm.{slot}'
         elif isinstance(t, d.NamespacedType):
@@ -84,18 +85,6 @@ def _copier(cls: type) -> Callable:
     exec(compile('\n'.join(lines) + '\n', f'<copy {cls.__module__}.{cls.__name__}>', 'exec'), env)  # noqa: S102
     f = _COPIERS[cls] = env['copy']
     return f
-
-
-def _lazy_copier(cls: type) -> Callable:
-    """The copier of ``cls``, compiled on its first use (a recursive type cannot be compiled eagerly)."""
-    f = _COPIERS.get(cls)
-    if f is not None:
-        return f
-
-    def first(m):
-        g = _COPIERS.get(cls) or _copier(cls)
-        return g(m)
-    return first
 
 
 def _drop(*_args) -> None:
@@ -190,7 +179,8 @@ class InProcessBus:
                     queue.append((cb, m))
             store = bus._record.get(topic)
             if store is not None:
-                store(serialize(msg), bus._clock_ns())
+                t = bus._clock_ns()
+                store(serialize(msg), t, t)
             if bus.match_each_publish:
                 refresh()
             if need_dds[0]:

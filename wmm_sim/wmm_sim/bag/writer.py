@@ -157,15 +157,20 @@ class BagWriter:
             if channel is None:
                 raise BagWriteError(f'topic {topic} was not added to bag {self.path}')
             t = int(log_time_ns)
-            pt = t if publish_time_ns is None else int(publish_time_ns)
-            if self._append is not None:
-                self._append(channel, t, data, pt)
-            else:
-                self._mcap.add_message(channel, log_time=t, data=bytes(data), publish_time=pt)
-            self._topics[topic].message_count += 1
-            self._count += 1
-            self._t_min = t if self._t_min is None else min(self._t_min, t)
-            self._t_max = t if self._t_max is None else max(self._t_max, t)
+            self._add(channel, self._topics[topic], t, data, t if publish_time_ns is None else int(publish_time_ns))
+
+    def _add(self, channel: int, info: md.TopicInfo, t: int, data, pt: int) -> None:
+        """One message into the MCAP and the bag's counters (the caller holds the lock, checked open)."""
+        if self._append is not None:
+            self._append(channel, t, data, pt)
+        else:
+            self._mcap.add_message(channel, log_time=t, data=bytes(data), publish_time=pt)
+        info.message_count += 1
+        self._count += 1
+        if self._t_min is None or t < self._t_min:
+            self._t_min = t
+        if self._t_max is None or t > self._t_max:
+            self._t_max = t
 
     def writer_for(self, topic: str):
         """``write`` bound to one added topic: ``f(log_time_ns, data, publish_time_ns)`` with the same
@@ -176,21 +181,13 @@ class BagWriter:
             if channel is None:
                 raise BagWriteError(f'topic {topic} was not added to bag {self.path}')
             info = self._topics[topic]
-        if self._append is None:
-            return lambda t, data, pt: self.write(topic, t, data, publish_time_ns=pt)
-        append, lock = self._append, self._lock
+        add, lock = self._add, self._lock
 
         def write(t: int, data, pt: int) -> None:
             with lock:
                 if self._closed:
                     raise BagWriteError(f'bag {self.path} is closed')
-                append(channel, t, data, pt)
-                info.message_count += 1
-                self._count += 1
-                if self._t_min is None or t < self._t_min:
-                    self._t_min = t
-                if self._t_max is None or t > self._t_max:
-                    self._t_max = t
+                add(channel, info, t, data, pt)
         return write
 
     def set_custom_data(self, key: str, value: str) -> None:

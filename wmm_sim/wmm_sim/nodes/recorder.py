@@ -26,7 +26,7 @@ import threading
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
@@ -91,7 +91,7 @@ class Recorder(Node):
         self.writer = BagWriter(self.bag_path, chunk_size=p('chunk_size'), custom_data=extra)
         self._depth = int(p('queue_depth'))
         self._stores = {}
-        self._bag_topics: Dict[str, str] = {}
+        self._stamped: Dict[str, Callable] = {}     # topic -> f(cdr, received_ns, source_ns)
         self._use_receive_stamp = not p('use_sim_time')
         self._subs = {}
         self._received: Dict[str, int] = {}
@@ -178,22 +178,15 @@ class Recorder(Node):
         self.writer.add_topic(bag_topic, type_name, offered, type_description_hash=digest, definition=definition)
         self._received[topic] = 0
 
+        stamped = self._stamped[topic] = self._stamped_store(topic, bag_topic)
+
         def store(data, info):
-            self._received[topic] += 1
-            if self._write_error:
-                return
-            if self._use_receive_stamp and info and info.get('received_timestamp'):
-                t = int(info['received_timestamp'])
+            if info:
+                stamped(data, info.get('received_timestamp'), info.get('source_timestamp'))
             else:
-                t = self.get_clock().now().nanoseconds
-            src = info.get('source_timestamp') if info else None
-            try:
-                self.writer.write(bag_topic, t, data, publish_time_ns=int(src) if src else t)
-            except (OSError, BagWriteError) as exc:  # disk full, bag removed: say so, stop writing
-                self._fail(exc)
+                stamped(data, None, None)
 
         self._stores[topic] = store
-        self._bag_topics[topic] = bag_topic
         self._subs[topic] = self.create_subscription(msg_cls, topic, store,
                                                      subscription_qos(offered, self._depth), raw=True)
         self.get_logger().info(f'recording {topic} [{type_name}]')
@@ -258,25 +251,31 @@ class Recorder(Node):
         except (OSError, BagWriteError) as exc:
             self._fail(exc)
 
-    def direct_store(self, topic: str):
-        """What ``store`` does for a message handed over in the process (the composed sim's in-process
-        bus): ``f(cdr, publish_time_ns)``, the publish time also the log time unless the recorder runs
-        on sim time (then its clock's now, as for a message from DDS). One call and no info dict."""
-        write = self.writer.writer_for(self._bag_topics[topic])
+    def _stamped_store(self, topic: str, bag_topic: str):
+        """``f(cdr, received_ns, source_ns)``: count the message and write it to ``bag_topic``. Log time:
+        the receive stamp, or the recorder's clock when it runs on sim time or has none; publish time:
+        the source stamp, else the log time. A failed write stops the recording (``_fail``)."""
+        write = self.writer.writer_for(bag_topic)
         received = self._received
         clock = self.get_clock()
-        use_publish_time = self._use_receive_stamp
+        use_receive_stamp = self._use_receive_stamp
 
-        def store(data, t_pub: int) -> None:
+        def stamped(data, t_recv, t_src) -> None:
             received[topic] += 1
             if self._write_error:
                 return
-            t = t_pub if use_publish_time else clock.now().nanoseconds
+            t = int(t_recv) if use_receive_stamp and t_recv else clock.now().nanoseconds
             try:
-                write(t, data, t_pub)
+                write(t, data, int(t_src) if t_src else t)
             except (OSError, BagWriteError) as exc:  # disk full, bag removed: say so, stop writing
                 self._fail(exc)
-        return store
+        return stamped
+
+    def direct_store(self, topic: str):
+        """What ``store`` does, for a message handed over in the process (the composed sim's in-process
+        bus, which calls it with its publish time as both stamps): ``f(cdr, received_ns, source_ns)``,
+        no info dict."""
+        return self._stamped[topic]
 
     def drain(self, limit: int = 10000) -> int:
         """Take every queued message of every subscription directly (no executor dispatch, which costs
