@@ -1,5 +1,4 @@
 """The generated CDR serialisers (wmm_sim.bag.cdr) against rclpy's, for every type the stack records."""
-import importlib
 import math
 import random
 import struct
@@ -20,10 +19,6 @@ INT_RANGE = {'int8': (-128, 127), 'uint8': (0, 255), 'int16': (-2**15, 2**15 - 1
 TEXT = ['', 'a', 'bc', 'seam', 'torch ✓', 'naïve-ünïcode', 'x' * 13]
 
 
-def _cls(t):
-    return getattr(importlib.import_module('.'.join(t.namespaces)), t.name)
-
-
 def _basic(rng, name):
     if name == 'boolean':
         return rng.random() < 0.5
@@ -42,7 +37,7 @@ def _value(rng, t, depth):
     if isinstance(t, d.AbstractString):
         return rng.choice(TEXT)
     if isinstance(t, d.NamespacedType):
-        return random_message(rng, _cls(t), depth + 1)
+        return random_message(rng, cdr.message_class_of(t), depth + 1)
     if isinstance(t, d.Array):
         return [_value(rng, t.value_type, depth) for _ in range(t.size)]
     if isinstance(t, d.AbstractSequence):

@@ -158,6 +158,11 @@ def _factory(spec: NodeSpec) -> Callable:
     raise ComposeError(f'{key} is not composable')
 
 
+def _clock_sub(node):
+    """The /clock subscription of ``node``'s TimeSource (use_sim_time), or None."""
+    return getattr(getattr(node, '_time_source', None), '_clock_sub', None)
+
+
 class ComposedGraph:
     """The nodes of ``specs`` in this process (rclpy initialised by the caller) and the one loop.
 
@@ -225,7 +230,7 @@ class ComposedGraph:
         subscription except its TimeSource's /clock (best effort, depth 1: the executor's turn)."""
         subs = list(self.sim._step_subs)
         for c in self.controllers:
-            ts = getattr(getattr(c, '_time_source', None), '_clock_sub', None)
+            ts = _clock_sub(c)
             subs += [s for s in c.subscriptions if s is not ts]
         return subs
 
@@ -234,14 +239,7 @@ class ComposedGraph:
         the sim's /clock publish, so every node's clock is the step's time when its step callbacks run
         (through DDS they were taken at the executor's turns, up to ``SERVICE_EVERY * SPIN_EVERY_S`` of
         wall time late) and /clock goes to DDS only for a reader outside the process."""
-        subs = []
-        for n in self.nodes.values():
-            if n is self.sim:
-                continue
-            ts = getattr(getattr(n, '_time_source', None), '_clock_sub', None)
-            if ts is not None:
-                subs.append(ts)
-        return subs
+        return [ts for n in self.nodes.values() if n is not self.sim for ts in (_clock_sub(n),) if ts is not None]
 
     def _run_timers(self) -> int:
         """Every ready timer of every node (the supervisors and the recorder's discovery/flush, a few per

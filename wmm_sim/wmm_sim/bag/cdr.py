@@ -25,12 +25,11 @@ rclpy's conversion would abort the process on an assertion.
 """
 from __future__ import annotations
 
-import importlib
 import struct
 from array import array
 from typing import Callable, Dict, List, Optional, Tuple
 
-__all__ = ['serializer', 'serialize', 'ENCAPSULATION', 'Unsupported']
+__all__ = ['serializer', 'serialize', 'message_class_of', 'ENCAPSULATION', 'Unsupported']
 
 ENCAPSULATION = b'\x00\x01\x00\x00'      # CDR, little endian
 # struct code and size of each rosidl basic type this encoder packs
@@ -61,8 +60,10 @@ def _struct_by_residue(fields: List[Tuple[str, int]]) -> Tuple[struct.Struct, ..
     return tuple(out)
 
 
-def _message_class(t) -> type:
-    return getattr(importlib.import_module('.'.join(t.namespaces)), t.name)
+def message_class_of(t) -> type:
+    """The Python class of a rosidl ``NamespacedType`` (``pkg/msg/Name``)."""
+    from wmm_control.topics import message_class
+    return message_class('/'.join([*t.namespaces, t.name]))
 
 
 class _Gen:
@@ -121,7 +122,7 @@ class _Gen:
                 self.flush()
                 self.string(a)
             elif isinstance(t, d.NamespacedType):
-                self.members(_message_class(t), a)
+                self.members(message_class_of(t), a)
             elif isinstance(t, d.Array):
                 self.flush()
                 self.array(t.value_type, a, t.size)
@@ -156,7 +157,7 @@ class _Gen:
             self.emit(f'for {e} in {acc}:')
             self.string(e, 2)
         elif isinstance(vt, d.NamespacedType):
-            sub = self.name('_enc', _body(_message_class(vt)))
+            sub = self.name('_enc', _body(message_class_of(vt)))
             self.n += 1
             e = f'e{self.n}'
             self.emit(f'for {e} in {acc}:')
