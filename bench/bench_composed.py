@@ -252,17 +252,16 @@ def goal_accept_wait(tmp: Path, profile: Path, runs: int = GOAL_WAIT_RUNS) -> di
     from wmm_sim.composed import deploy
     from wmm_sim.graph import SimOptions, sim_graph
     from wmm_sim.process_graph import RosGraph
-    from wmm_sim.run_sim import _Operator
-    old = {k: os.environ.get(k) for k in PROFILE_VARS}
-    os.environ.update({k: str(profile) for k in PROFILE_VARS})
+    from unittest import mock
+    from wmm_sim.run_sim import DEFAULT_LENGTH_M, _Operator
     waits = []
-    try:
+    with mock.patch.dict(os.environ, {k: str(profile) for k in PROFILE_VARS}):
         for i in range(runs):
             tag = f'goal-{profile.stem}-{i}-{time.monotonic_ns()}'
             rclpy.init()
             try:
                 node = rclpy.create_node('wmm_run_sim')
-                op = _Operator(node, types.SimpleNamespace(speed=0.0, length=0.35, schedule=''), out=lambda *_: None)
+                op = _Operator(node, types.SimpleNamespace(speed=0.0, length=DEFAULT_LENGTH_M, schedule=''), out=lambda *_: None)
                 spec, = deploy(sim_graph(SimOptions(cycle='weld', bag_dir=str(tmp / f'bag-{tag}'))), composed=True)
                 with RosGraph(tmp / f'logs-{tag}') as graph:
                     t0 = time.monotonic()
@@ -276,12 +275,6 @@ def goal_accept_wait(tmp: Path, profile: Path, runs: int = GOAL_WAIT_RUNS) -> di
                 node.destroy_node()
             finally:
                 rclpy.try_shutdown()
-    finally:
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     return {'profile': profile.name, 'start_to_accepted_s': waits, 'median_s': statistics.median(waits),
             'max_s': max(waits)}
 
@@ -387,16 +380,15 @@ def main(argv=None) -> int:
                 f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
         # make sim's own step: the weld cycle (supervisor + operator's goal) and the recorder, default loop
         from wmm_sim.run_sim import DEFAULT_LENGTH_M
-        st = composed_weld(tmp, 60.0 if not a.quick else 10.0, 100.0, recorder=True, account=True,
-                           weld_length_m=DEFAULT_LENGTH_M if not a.quick else 0.03)
+        weld_s, weld_m = (10.0, 0.03) if a.quick else (60.0, DEFAULT_LENGTH_M)
+        st = composed_weld(tmp, weld_s, 100.0, recorder=True, account=True, weld_length_m=weld_m)
         out['step_accounting_weld_cycle_us'] = acc = st['accounting']
         print('accounting of a make sim step (weld cycle + recorder, loop bus) [us]: ' + ', '.join(
             f'{k} {v:.1f}' for k, v in acc.items() if isinstance(v, float)), flush=True)
         # the same weld in this process, not instrumented, with and without the recorder: its share
         out['weld_cycle_stepping_rtf'] = {}
         for rec in (True, False):
-            st = composed_weld(tmp, 60.0 if not a.quick else 10.0, 100.0, recorder=rec,
-                               weld_length_m=DEFAULT_LENGTH_M if not a.quick else 0.03)
+            st = composed_weld(tmp, weld_s, 100.0, recorder=rec, weld_length_m=weld_m)
             out['weld_cycle_stepping_rtf']['recorder' if rec else 'no_recorder'] = st['stepping_real_time_factor']
         print('weld cycle in this process, stepping RTF: ' + ', '.join(
             f'{k} {v:.2f}x' for k, v in out['weld_cycle_stepping_rtf'].items()), flush=True)
