@@ -199,3 +199,40 @@ def test_composed_nodes_keep_their_names_parameters_and_services(ros_graph, ros_
         finally:
             ros_node.node.destroy_client(client)
         assert resp.success and 'not latched' in resp.message
+
+
+@pytest.mark.graph
+def test_a_destroyed_composed_graph_leaves_no_endpoint_behind(ros_node, tmp_path):
+    """Destroying a ComposedGraph ends its nodes' DDS endpoints, also when the executor's last turn ran a
+    waitable (here the Weld action client's goal response): rclpy 7.1 then holds every entity handle in a
+    suspended wait-set generator, and without the executor's shutdown the publishers stayed alive, heard
+    by the next composed graph of the process (the bench runs several welds in one process)."""
+    import rclpy
+    from rclpy.action import ActionClient
+    from rclpy.context import Context
+    from wmm_msgs.action import Weld
+    from wmm_test_support.graph_probe import wait_until
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        specs = G.sim_graph(G.SimOptions(duration_s=SHORT_WELD_S, cycle='weld',
+                                         stats_path=str(tmp_path / 'stats.json')))
+        graph = C.ComposedGraph(specs, context=ctx)
+        try:
+            node = rclpy.create_node('wmm_test_weld_client', context=ctx)
+            graph.executor.add_node(node)
+            graph.nodes[node.get_name()] = node           # destroyed with the graph
+            client = ActionClient(node, Weld, topics.WELD_ACTION)
+            spin = lambda dt: graph.executor.spin_once(timeout_sec=dt)  # noqa: E731
+            wait_until(client.server_is_ready, 30, spin, f'{topics.WELD_ACTION} server')
+            answer = client.send_goal_async(Weld.Goal(length=0.01))
+            wait_until(answer.done, 30, spin, 'the goal response')    # the executor's last turn: the waitable
+            wait_until(lambda: ros_node.node.count_publishers(topics.CYCLE) >= 1, 30, ros_node.spin,
+                       f'the composed publisher of {topics.CYCLE} seen from outside')
+        finally:
+            graph.destroy()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    wait_until(lambda: ros_node.node.count_publishers(topics.CYCLE) == 0, 20, ros_node.spin,
+               f'no publisher left on {topics.CYCLE} after destroy',
+               on_timeout=lambda: f'{ros_node.node.count_publishers(topics.CYCLE)} left')

@@ -346,6 +346,15 @@ class ComposedGraph:
         return sim.interrupted()
 
     def destroy(self) -> None:
+        """Close the recorder, then shut the executor down BEFORE destroying the nodes: an rclpy 7.1
+        executor whose last turn ran a waitable (the Weld action's server or client) keeps its wait-set
+        generator suspended inside the ``with`` over every entity handle, so ``destroy_node`` only marks
+        the handles and the DDS endpoints stay alive, seen by every later participant, until that
+        generator is collected (measured: a second composed weld in the same process heard the first
+        one's publishers and sent to its readers). ``Executor.shutdown`` drops the generator."""
+        executor = getattr(self, 'executor', None)      # none yet when a node's constructor failed
+        if executor is not None:
+            executor.shutdown(timeout_sec=0)
         if self.recorder is not None:
             try:
                 self.recorder.drain()
