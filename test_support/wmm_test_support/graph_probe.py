@@ -98,6 +98,26 @@ class GraphProbe:
         self.executor = executor
         self.received: Dict[str, list] = {}
 
+    @classmethod
+    def own(cls, node) -> 'GraphProbe':
+        """A probe that spins ``node`` with an executor of its own (not rclpy's global one), so that
+        :meth:`close` can release it: see there."""
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(node)
+        probe = cls(node, executor)
+        probe._owns_executor = True
+        return probe
+
+    def close(self) -> None:
+        """Destroy the node, its own executor shut down first: an rclpy 7.1 executor whose last turn ran a
+        waitable (an action client's answer) holds every entity handle in a suspended wait-set generator,
+        and destroy_node then leaves the node's DDS endpoints alive for the later tests of the session
+        (the same cause as wmm_sim.composed.ComposedGraph.destroy, test_composed)."""
+        if getattr(self, '_owns_executor', False):
+            self.executor.shutdown(timeout_sec=0)
+        self.node.destroy_node()
+
     def spin(self, seconds: float) -> None:
         if self.executor is not None:
             self.executor.spin_once(timeout_sec=seconds)

@@ -38,10 +38,9 @@ def rclpy_session():
 def ros_node(rclpy_session, request):
     """A probe node in the test process, destroyed after the test."""
     name = 'wmm_test_probe_' + ''.join(c if c.isalnum() else '_' for c in request.node.name)[:40]
-    node = rclpy_session.create_node(name)
-    probe = GraphProbe(node)
+    probe = GraphProbe.own(rclpy_session.create_node(name))
     yield probe
-    node.destroy_node()
+    probe.close()
 
 
 @pytest.fixture

@@ -60,7 +60,7 @@ class Rig:
             'sensor_timeout_s': SENSOR_TIMEOUT_S, 'command_timeout_s': 0.5,
             'weld_state_timeout_s': WELD_STATE_TIMEOUT_S})
         self.proc = self.graph.start(spec.package, spec.executable, spec.name, params=spec.parameters)
-        self.probe = GraphProbe(rclpy_session.create_node('wmm_test_weld_fault_matrix'))
+        self.probe = GraphProbe.own(rclpy_session.create_node('wmm_test_weld_fault_matrix'))
         self.world = World(self.probe)
         self.world.board = True
         self.diag = DiagnosticsWatch(self.probe, topics.WELD_SUPERVISOR)
@@ -106,7 +106,7 @@ class Rig:
     def close(self):
         self.client.destroy()
         self.graph.stop_all()
-        self.probe.node.destroy_node()
+        self.probe.close()
 
 
 @pytest.fixture(scope='module')
