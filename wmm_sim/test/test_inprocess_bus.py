@@ -146,12 +146,16 @@ def test_dds_is_written_only_for_a_reader_the_bus_does_not_feed():
     alone.publish(_error())
     watched.publish(_error())
     assert (len(alone.sent), len(watched.sent)) == (0, 2)
+    # the nodes' listened() asks the publisher: while stepping it answers the count of the last refresh
+    assert (alone.get_subscription_count(), watched.get_subscription_count()) == (1, 2)
     bus.refresh()
+    assert (alone.get_subscription_count(), watched.get_subscription_count()) == (0, 1)
     alone.publish(_error())
     watched.publish(_error())
     assert (len(alone.sent), len(watched.sent)) == (1, 2)
-    bus.match_each_publish = True        # before t_0: every publish looks
+    bus.match_each_publish = True        # before t_0: every publish looks, and so does the count
     watched.readers = 2
+    assert watched.get_subscription_count() == 2
     watched.publish(_error())
     assert len(watched.sent) == 3
 

@@ -10,7 +10,10 @@ What stays as it was:
 - every node, publisher and subscription is still created (names, topics, QoS, ``ros2 topic info``);
 - a publisher still writes to DDS whenever a reader outside the bus is matched (``ros2 topic echo``, a
   recorder in a process of its own): :meth:`InProcessBus.wrap` compares its matched readers with the
-  readers the bus feeds;
+  readers the bus feeds. While the lockstep steps, that count (also what the publisher's
+  ``get_subscription_count`` answers, for the nodes' ``listened`` checks) is the one looked up at the
+  loop's last turn, at most ``SPIN_EVERY_S`` of wall time old: a reader discovered meanwhile gets the
+  messages from the next turn on;
 - topics without a publisher in the process (the e-stops, the operator's) stay on DDS.
 
 Rules (the same as rclcpp's intra-process delivery, checked in ``test_inprocess_bus``):
@@ -160,11 +163,20 @@ class InProcessBus:
         queue = self.queue
         bus = self
         need_dds = [True]     # until the first refresh: a DDS copy more is harmless, a lost one is not
+        live_count = pub.get_subscription_count
+        count = [0]
 
         def refresh() -> None:
             # a matched reader the bus does not feed (an outside echo or recorder; a local subscription
             # not yet counted): DDS too. The bus-fed readers ignore that copy.
-            need_dds[0] = pub.get_subscription_count() != bus._readers.get(topic, 0)
+            count[0] = n = live_count()
+            need_dds[0] = n != bus._readers.get(topic, 0)
+
+        def subscription_count() -> int:
+            # the nodes' listened() checks (nodes/listeners.py) ask this for their tools-only topics at
+            # every step: while stepping, the count looked up by the last refresh (at most one loop turn
+            # old, like need_dds) instead of a graph query per publish
+            return live_count() if bus.match_each_publish else count[0]
 
         def publish(msg) -> None:
             if not isinstance(msg, msg_type):     # bytes, or the wrong type: rclpy's own path (and error)
@@ -188,6 +200,7 @@ class InProcessBus:
                 dds_publish(msg)
 
         pub.publish = publish
+        pub.get_subscription_count = subscription_count
         self._refreshers.append(refresh)
         refresh()
 

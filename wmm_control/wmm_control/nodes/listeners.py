@@ -7,7 +7,8 @@ simulation every step is on the critical path, and topics such as the ground tru
 sliding surfaces often have no subscriber (no recorder, no RViz). The check asks the writer for its
 matched readers at publish time (under 1 us), so it is exact: with the volatile QoS of every data
 topic, a publish with no matched reader would have reached no one, and a ``ros2 topic echo`` gets the
-next message as soon as it is matched.
+next message as soon as it is matched. (In the composed lockstep the in-process bus answers for the
+publisher while the sim steps: the count of the loop's last turn, see ``wmm_sim.inprocess_bus``.)
 """
 from __future__ import annotations
 
