@@ -161,6 +161,9 @@ class WeldSupervisorNode(Node):
         q = topics.QOS_DEPTH
         self._cycle_pub = self.create_publisher(CycleCommand, topics.local(topics.CYCLE), q)
         self._weld_pub = self.create_publisher(WeldCommand, topics.local(topics.WELD_COMMAND), q)
+        # one message of each, refilled every step (a rosidl constructor costs ~8 us, a field set ~0.1):
+        # publish serialises (DDS) or copies (the composed process's bus) at once
+        self._m_cycle, self._m_weld = CycleCommand(), WeldCommand()
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), q)
         m = self.monitor
         inp = self._input
@@ -336,9 +339,10 @@ class WeldSupervisorNode(Node):
             if (checks or 'pass') != self._checks_now:
                 self._checks_now, self._checks_changed = checks or 'pass', True
             self._flush_status()
-        cmd = CycleCommand(enable=enable, cycle_id=self.cycle_id, v_r=float(v_r), phase=phase, checks=checks)
+        cmd, wc = self._m_cycle, self._m_weld
+        cmd.enable, cmd.cycle_id, cmd.v_r, cmd.phase, cmd.checks = enable, self.cycle_id, float(v_r), phase, checks
         cmd.header.stamp = stamp
-        wc = WeldCommand(gas_on=gas, arc_on=arc)
+        wc.gas_on, wc.arc_on = gas, arc
         wc.header.stamp = stamp
         self._weld_pub.publish(wc)
         self._cycle_pub.publish(cmd)
