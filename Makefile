@@ -14,7 +14,8 @@ sim: setup
 	@$(ENV) && scripts/sim.sh $(ARGS)
 
 bench: setup
-	@$(ENV) && scripts/localnet.sh python bench/run_bench.py $(ARGS)
+	@$(ENV) && python -m pip install --disable-pip-version-check -q -r requirements/bench.txt \
+	  && scripts/localnet.sh python bench/run_bench.py $(ARGS)
 
 replay: setup
 	@test -n "$(BAG)" || { echo "usage: make replay BAG=path/to/bag_dir"; exit 2; }

@@ -30,7 +30,10 @@ BENCHMARKS = [
     ('decoder', 'bench_decoder.py', []),
     ('recorder', 'bench_recorder.py', []),
     ('hil', 'bench_hil.py', []),
+    ('compiled', 'bench_compiled.py', []),
 ]
+# run only when named in --only (they install or build something first: minutes before the first figure)
+OPT_IN = {'compiled'}
 
 
 def machine_info() -> dict:
@@ -56,6 +59,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--quick', action='store_true', help='fewer repetitions / shorter runs (smoke test)')
     parser.add_argument('--only', nargs='*', help='run only these benchmarks: ' + ', '.join(b[0] for b in BENCHMARKS))
+    parser.add_argument('--with', dest='with_', nargs='*', default=[],
+                        help='also run these opt-in benchmarks (not run by default): ' + ', '.join(sorted(OPT_IN)))
     parser.add_argument('--out-dir', default=str(HERE), help='where results.json / results.md go')
     parser.add_argument('--rt-duration', type=float, default=60.0,
                         help='seconds of each real-time graph run, per rate (100/200/500 Hz) and executor')
@@ -76,7 +81,7 @@ def main(argv=None) -> int:
     results = {'machine': machine_info(), 'benchmarks': {}, 'errors': {}}
     with tempfile.TemporaryDirectory() as tmp:
         for key, script, extra in BENCHMARKS:
-            if args.only and key not in args.only:
+            if (args.only and key not in args.only) or (key in OPT_IN and key not in (args.only or []) + args.with_):
                 continue
             path = HERE / script
             if not path.is_file():
@@ -149,6 +154,7 @@ def flatten_top_level(results: dict) -> dict:
         'goal_accept_wait_s': ('composed', 'goal_accept_wait_s'),
         'composed_stalls': ('composed_stalls', 'summary'),
         'hil': ('hil', 'hil'),
+        'compiled': ('compiled', 'median'),
     }
     for key, (bench, field) in lift.items():
         if bench in b and field in b[bench]:
@@ -244,6 +250,10 @@ TARGETS = [
      '(info)', None, None, lambda r: 'runs ' + ', '.join(f'{x:.2f}' for x in r['goal_accept_wait_s']['repo']['runs'])
      + f" (max {r['goal_accept_wait_s']['repo']['max']:.2f} s against {r['goal_accept_wait_s']['stock']['max']:.2f} s "
      "with the defaults); the lockstep sim holds at t_1 while run_sim's operator waits for the action server"),
+    ('composed graph at 100 Hz, no recorder, its modules compiled with Cython [x real time] (median)',
+     lambda r: r['compiled']['compiled']['composed'], '(info)', None, None, lambda r: _compiled_why(r, 'composed')),
+    ("make sim's weld cycle (in-process, recorder), its modules compiled with Cython, stepping [x real time] "
+     "(median)", lambda r: r['compiled']['compiled']['weld'], '(info)', None, None, lambda r: _compiled_why(r, 'weld')),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,
      lambda v: f'{v - 2:.2f} ms over', 'timer-triggered controllers wait up to one period (2 ms) for their '
      'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '
@@ -361,6 +371,17 @@ def executor_verdict(rt: dict) -> str:
             'spin() stalls in rclpy 7.1.6); the sim node keeps SingleThreadedExecutor because the '
             'EventsExecutor occasionally stopped delivering its callbacks in the lockstep loop (a hung '
             'weld is worse than a few per cent of speed; see lockstep RTF per sim executor in results.json).')
+
+
+def _compiled_why(r: dict, key: str) -> str:
+    c = r['raw']['compiled']
+    m = c['median']
+    return (f"another library (bench_compiled, opt-in): the {len(c['modules'])} modules of a step compiled by "
+            f"{c['cython']} as they are (pure-Python mode, no type declarations), against the same sources "
+            f"interpreted in the same run, {c['pairs']} interleaved pairs: {m['interpreted'][key]:.3g}x interpreted, "
+            f"ratio {c['compiled_over_interpreted'][key]:.2f}; runs compiled "
+            + ', '.join(f"{x[key]:.3g}" for x in c['runs']['compiled']) + ' / interpreted '
+            + ', '.join(f"{x[key]:.3g}" for x in c['runs']['interpreted']))
 
 
 def render_markdown(r: dict) -> str:
