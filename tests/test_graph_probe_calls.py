@@ -127,3 +127,25 @@ def test_a_lost_reply_of_a_transition_that_did_not_happen_times_out_naming_the_s
         lifecycle_transition(change, get, Transition.TRANSITION_CONFIGURE, State.PRIMARY_STATE_INACTIVE,
                              10.0, clock.spin)
     assert len(change.requests) == 1
+
+
+def test_a_probe_with_its_own_executor_still_spins_its_node_after_rclpy_spin_once_took_it(rclpy_session):
+    """GraphProbe.own: rclpy.spin_once(node) elsewhere (LockstepProbe on the ros_node fixture's node) moves
+    the node to the global executor and then out of it; the probe's next spin must still run the node's
+    callbacks (it did not, and two fault tests timed out waiting for a service response)."""
+    from std_msgs.msg import Empty
+    from wmm_test_support.graph_probe import GraphProbe, wait_until
+    node = rclpy_session.create_node('wmm_test_probe_own_executor')
+    probe = GraphProbe.own(node)
+    try:
+        got = []
+        node.create_subscription(Empty, 'wmm_test_probe_own_executor', got.append, 10)
+        pub = node.create_publisher(Empty, 'wmm_test_probe_own_executor', 10)
+        rclpy_session.spin_once(node, timeout_sec=0.0)          # as LockstepProbe spins the same node
+        assert node.executor is not probe.executor
+        wait_until(lambda: pub.get_subscription_count() > 0, 10, probe.spin, 'the local match')
+        pub.publish(Empty())
+        wait_until(lambda: got, 10, probe.spin, 'the message through the probe\'s own executor')
+        assert node.executor is probe.executor
+    finally:
+        probe.close()

@@ -120,6 +120,11 @@ class GraphProbe:
 
     def spin(self, seconds: float) -> None:
         if self.executor is not None:
+            if getattr(self, '_owns_executor', False) and self.node.executor is not self.executor:
+                # rclpy.spin_once(node) elsewhere (LockstepProbe on the same node) adds the node to the
+                # global executor, which takes it out of this one (Node.executor's setter), and removes it
+                # from that one afterwards: the node is in no executor until it is added back
+                self.executor.add_node(self.node)
             self.executor.spin_once(timeout_sec=seconds)
         else:
             self._rclpy.spin_once(self.node, timeout_sec=seconds)
