@@ -292,6 +292,7 @@ def main(argv=None) -> int:
     apply_local_dds_env()
     ls = 4.0 if a.quick else a.duration
     reps = 1 if a.quick else 2
+    reps_100 = 1 if a.quick else 5
     floor_steps = 500 if a.quick else a.floor_steps
     out = {'composed_floor': {}, 'composed_lockstep': {}, 'load_average_at_start': os.getloadavg()}
     if not a.skip_dds_floor:
@@ -309,12 +310,17 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
         from wmm_sim.composed import DEFAULT_LOOP
-        # the default loop (the in-process bus) and, as its baseline in this run, every message through DDS
-        for loop in COMPOSED_LOOPS:
-            key = 'composed_lockstep' if loop == DEFAULT_LOOP else f'composed_lockstep_{loop}'
-            out.setdefault(key, {})
-            for rate, dur in (('100', ls), ('500', ls / 4)):
-                runs = [composed_weld(tmp, dur, float(rate), loop=loop) for _ in range(reps)]
+        # the default loop (the in-process bus) and, as its baseline in this run, every message through DDS,
+        # interleaved run by run (the machine's speed drifts by 10-20 % within minutes); the 100 Hz figure
+        # is the issue's target: more runs for its median
+        for rate, dur, n in (('100', ls, reps_100), ('500', ls / 4, reps)):
+            by_loop = {loop: [] for loop in COMPOSED_LOOPS}
+            for _ in range(n):
+                for loop in COMPOSED_LOOPS:
+                    by_loop[loop].append(composed_weld(tmp, dur, float(rate), loop=loop))
+            for loop, runs in by_loop.items():
+                key = 'composed_lockstep' if loop == DEFAULT_LOOP else f'composed_lockstep_{loop}'
+                out.setdefault(key, {})
                 rtfs = [r['real_time_factor'] for r in runs]
                 cpu_rtf = [r['cpu_bound_rtf'] for r in runs]
                 out[key][rate] = {'loop': loop, 'median': statistics.median(rtfs), 'runs': rtfs, 'sim_time_s': dur,
@@ -396,7 +402,8 @@ def main(argv=None) -> int:
                     '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
                     'directly; bus_*: every delivery a Python call through a queue, no DDS). composed_lockstep: '
                     'wmm_sim.composed with its default loop (bus: wmm_sim.inprocess_bus), sim + 2 controllers; '
-                    '*_wait: the same with every message through DDS (loop wait, the default before the bus); '
+                    '*_wait: the same with every message through DDS (loop wait, the default before the bus), '
+                    'run by run interleaved with it (5 runs each at 100 Hz, 2 at 500 Hz); '
                     'composed_with_recorder: + the recorder in the process (--cycle none); make_sim_default: make sim, '
                     'the weld cycle with the supervisor composed too (median of 3, each in runs); '
                     'step_accounting_weld_cycle_us: a make sim step (weld cycle, recorder) in this process, '
