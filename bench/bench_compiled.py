@@ -41,6 +41,7 @@ MODULES = (
     'wmm_sim/nodes/recorder.py', 'wmm_sim/composed.py')
 
 SETUP = """
+import os
 import sys
 from setuptools import setup
 from Cython.Build import cythonize
@@ -81,7 +82,7 @@ def copy_sources(dst: Path) -> None:
 
 def compile_copy(dst: Path) -> float:
     t0 = time.monotonic()
-    (dst / 'setup_cython.py').write_text('import os\n' + SETUP)
+    (dst / 'setup_cython.py').write_text(SETUP)
     subprocess.run([sys.executable, 'setup_cython.py', 'build_ext', '--inplace', ','.join(MODULES)], cwd=dst,
                    check=True, stdout=subprocess.DEVNULL)
     missing = [m for m in MODULES if not list((dst / m).parent.glob(Path(m).stem + '.*.so'))]

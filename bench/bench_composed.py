@@ -253,27 +253,36 @@ def goal_accept_wait(tmp: Path, profile: Path, runs: int = GOAL_WAIT_RUNS) -> di
     from wmm_sim.graph import SimOptions, sim_graph
     from wmm_sim.process_graph import RosGraph
     from unittest import mock
+    from rclpy.executors import SingleThreadedExecutor
     from wmm_sim.run_sim import DEFAULT_LENGTH_M, _Operator
     waits = []
     with mock.patch.dict(os.environ, {k: str(profile) for k in PROFILE_VARS}):
         for i in range(runs):
             tag = f'goal-{profile.stem}-{i}-{time.monotonic_ns()}'
             rclpy.init()
+            # an executor of this run's own, shut down before the node is destroyed: after the goal
+            # response (a waitable) rclpy 7.1 keeps the node's handles, and the next run would meet this
+            # run's operator still in the graph (see wmm_sim.composed.ComposedGraph.destroy)
+            executor = SingleThreadedExecutor()
+            node = None
             try:
                 node = rclpy.create_node('wmm_run_sim')
+                executor.add_node(node)
                 op = _Operator(node, types.SimpleNamespace(speed=0.0, length=DEFAULT_LENGTH_M, schedule=''), out=lambda *_: None)
                 spec, = deploy(sim_graph(SimOptions(cycle='weld', bag_dir=str(tmp / f'bag-{tag}'))), composed=True)
                 with RosGraph(tmp / f'logs-{tag}') as graph:
                     t0 = time.monotonic()
                     proc = graph.start_spec(spec, label='composed')
-                    spin = lambda dt: rclpy.spin_once(node, timeout_sec=dt)  # noqa: E731
+                    spin = lambda dt: executor.spin_once(timeout_sec=dt)  # noqa: E731
                     while op.handle is None:
                         if not proc.alive() or time.monotonic() - t0 > 60 or not op.step(spin):
                             raise RuntimeError('the goal was not accepted\n' + graph.report(20))
                         spin(0.01)
                     waits.append(time.monotonic() - t0)
-                node.destroy_node()
             finally:
+                executor.shutdown(timeout_sec=0)
+                if node is not None:
+                    node.destroy_node()
                 rclpy.try_shutdown()
     return {'profile': profile.name, 'start_to_accepted_s': waits, 'median_s': statistics.median(waits),
             'max_s': max(waits)}

@@ -32,7 +32,7 @@ BENCHMARKS = [
     ('hil', 'bench_hil.py', []),
     ('compiled', 'bench_compiled.py', []),
 ]
-# run only when named in --only (they install or build something first: minutes before the first figure)
+# run only when named in --only or --with (they build something first: minutes before the first figure)
 OPT_IN = {'compiled'}
 
 

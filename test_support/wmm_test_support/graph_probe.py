@@ -96,6 +96,7 @@ class GraphProbe:
         self.node = node
         self._rclpy = rclpy
         self.executor = executor
+        self._owns_executor = False      # GraphProbe.own: the executor is this probe's, closed with it
         self.received: Dict[str, list] = {}
 
     @classmethod
@@ -114,13 +115,13 @@ class GraphProbe:
         waitable (an action client's answer) holds every entity handle in a suspended wait-set generator,
         and destroy_node then leaves the node's DDS endpoints alive for the later tests of the session
         (the same cause as wmm_sim.composed.ComposedGraph.destroy, test_composed)."""
-        if getattr(self, '_owns_executor', False):
+        if self._owns_executor:
             self.executor.shutdown(timeout_sec=0)
         self.node.destroy_node()
 
     def spin(self, seconds: float) -> None:
         if self.executor is not None:
-            if getattr(self, '_owns_executor', False) and self.node.executor is not self.executor:
+            if self._owns_executor and self.node.executor is not self.executor:
                 # rclpy.spin_once(node) elsewhere (LockstepProbe on the same node) adds the node to the
                 # global executor, which takes it out of this one (Node.executor's setter), and removes it
                 # from that one afterwards: the node is in no executor until it is added back
