@@ -286,7 +286,7 @@ class ComposedGraph:
                 else:
                     self.executor.spin_once(timeout_sec=0.005)
             elif self._wait is not None:
-                self._wait.wait(0.0)
+                self._wait.take_all()     # the e-stops: what DDS has brought (no wait: see take_all)
             if self.recorder is not None:
                 self.recorder.drain()
             now = time.monotonic()

@@ -40,6 +40,12 @@ class DirectWait:
 
     def wait(self, timeout_s: float) -> int:
         self.wait_ready(timeout_s)
+        return self.take_all()
+
+    def take_all(self) -> int:
+        """Take every queued message and call its subscription's callback with it, without waiting; how
+        many. For a caller that only needs what is already there: an rcl wait with a zero timeout on an
+        empty wait set costs ~60 us here (Fast DDS, measured), a take on an empty subscription ~1.5 us."""
         n = 0
         for s in self._subs:
             while True:
