@@ -33,7 +33,13 @@
              next periodic one, up to 3 s later. make sim's operator waits for the composed process's
              weld action server while the lockstep sim holds at t_1: held 2.6-2.7 s in 5 of 8 runs with
              the defaults, 0.3-0.5 s in 8 of 8 with these (interleaved, one machine, issue 15 notes). -->
+        <!-- Lease 5 s (Fast DDS default 20 s): a participant that died without saying so (SIGKILL, a
+             crash, a cut cable) leaves every other participant's graph 5 s later, not 20: until then its
+             endpoints count as matched (`ros2 node list`, a node waiting for its subscribers, the fault
+             matrix's wait for killed nodes to leave: 15 s of the suite). Still 10 announcement periods:
+             only a participant starved of CPU for 5 s would be dropped, and it rejoins at its next one. -->
         <discovery_config>
+          <leaseDuration><sec>5</sec><nanosec>0</nanosec></leaseDuration>
           <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
           <initialAnnouncements>
             <count>10</count>

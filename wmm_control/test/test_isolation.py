@@ -73,3 +73,25 @@ def test_a_live_participants_segment_is_never_removed(tmp_path: Path):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_the_profile_drops_a_dead_participant_sooner_but_never_within_ten_announcements():
+    """The loopback profile's lease (how long a silent participant counts as alive) is shorter than Fast
+    DDS's 20 s default, so a SIGKILLed node leaves the graph sooner, and at least 10 of its announcement
+    periods, so a participant starved for a moment is not dropped."""
+    import xml.etree.ElementTree as ET
+    from wmm_sim.dds_isolation import profile_path
+    ns = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    disc = ET.parse(profile_path()).getroot().find('.//f:participant/f:rtps/f:builtin/f:discovery_config', ns)
+    assert disc is not None
+
+    def seconds(tag):
+        d = disc.find(f'f:{tag}', ns)
+        assert d is not None, tag
+        return int(d.find('f:sec', ns).text) + int(d.find('f:nanosec', ns).text) * 1e-9
+    lease, announce = seconds('leaseDuration'), seconds('leaseAnnouncement')
+    assert lease < 20.0
+    assert lease >= 10 * announce
+    # the order of Fast DDS's schema (discoverySettingsType): leaseDuration, leaseAnnouncement, initialAnnouncements
+    tags = [c.tag.split('}')[1] for c in disc]
+    assert tags.index('leaseDuration') < tags.index('leaseAnnouncement') < tags.index('initialAnnouncements')
