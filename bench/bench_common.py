@@ -84,11 +84,13 @@ def _instrument(graph, acc: _Acc) -> None:
 
 def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool = False, loop: Optional[str] = None,
                   account: bool = False, seam: str = 'straight_arc_1m', series: bool = False,
-                  stall_warn_s: float = 2.0, deadline_s: float = 600.0, weld_length_m: Optional[float] = None) -> dict:
+                  stall_warn_s: float = 2.0, deadline_s: float = 600.0, weld_length_m: Optional[float] = None,
+                  writer_process: Optional[bool] = None) -> dict:
     """One composed lockstep weld in this process; the sim's run statistics (+ accounting). A weld not
     done after ``deadline_s`` (wall) is ended and reported ``hung``. ``weld_length_m``: the weld cycle
     (the supervisor composed too, as make sim runs it), one Weld goal of that length sent by an operator
-    node in this process (run_sim's) once the checks pass."""
+    node in this process (run_sim's) once the checks pass. ``writer_process``: the recorder's bag writer in
+    a child process or not (None: the composed graph's default, wmm_sim.composed.IN_PROCESS_PARAMETERS)."""
     import rclpy
     from dataclasses import replace
     from wmm_sim.composed import DEFAULT_LOOP, ComposedGraph
@@ -102,6 +104,9 @@ def composed_weld(tmp: Path, duration_s: float, rate_hz: float, recorder: bool =
                       cycle='weld' if weld_length_m is not None else 'none')
     specs = sim_graph(opts)
     specs[0] = replace(specs[0], parameters=dict(specs[0].parameters, stall_warn_s=stall_warn_s))
+    if writer_process is not None:
+        specs = [replace(s, parameters=dict(s.parameters, writer_process=writer_process))
+                 if s.executable == 'recorder' else s for s in specs]
     rclpy.init()
     graph = None
     unwrap = None

@@ -50,6 +50,7 @@ BUS_LOOPS = ('bus_nocopy', 'bus_copy', 'bus_copy_cdr')
 # the composed graph's loops measured side by side (wmm_sim.composed: bus, the default, and wait)
 COMPOSED_LOOPS = ('bus', 'wait')
 MAKE_SIM_RUNS = 3      # make sim default, median of
+WRITER_PAIRS = 3       # the weld cycle with the bag written in this process / in a child process
 
 
 # ---------------------------------------------------------------------------------- composed floor
@@ -407,6 +408,17 @@ def main(argv=None) -> int:
             out['weld_cycle_stepping_rtf']['recorder' if rec else 'no_recorder'] = st['stepping_real_time_factor']
         print('weld cycle in this process, stepping RTF: ' + ', '.join(
             f'{k} {v:.2f}x' for k, v in out['weld_cycle_stepping_rtf'].items()), flush=True)
+        # where the recorder's bag writing runs: in this process (BagWriter) or in a child process
+        # (wmm_sim.bag.writer_process, the composed default), interleaved pair by pair
+        by = {'in_process': [], 'child_process': []}
+        for _ in range(1 if a.quick else WRITER_PAIRS):
+            for key, wp in (('in_process', False), ('child_process', True)):
+                st = composed_weld(tmp, weld_s, 100.0, recorder=True, weld_length_m=weld_m, writer_process=wp)
+                by[key].append(st['stepping_real_time_factor'])
+        out['weld_cycle_writer_rtf'] = {k: {'median': statistics.median(v), 'runs': v} for k, v in by.items()}
+        print('weld cycle in this process, stepping RTF, the bag written ' + '; '.join(
+            f'{k.replace("_", " ")}: median {d["median"]:.2f}x {[round(x, 2) for x in d["runs"]]}'
+            for k, d in out['weld_cycle_writer_rtf'].items()), flush=True)
     out['notes'] = ('composed_floor: the contract step pattern, three rclpy nodes in one process, per loop '
                     '(single/events: that rclpy executor spins all three; wait: one wait set, callbacks run '
                     'directly; bus_*: every delivery a Python call through a queue, no DDS). composed_lockstep: '

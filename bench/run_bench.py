@@ -241,6 +241,16 @@ TARGETS = [
     ('make sim default (weld cycle: composed + supervisor + recorder, 100 Hz) [x real time]',
      lambda r: r['make_sim_default']['real_time_factor'], '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short',
      lambda r: _make_sim_why(r)),
+    ("make sim's weld cycle (in-process, recorder), the bag written in this process, stepping [x real time] "
+     "(median)", lambda r: r['raw']['composed']['weld_cycle_writer_rtf']['in_process']['median'], '(info)', None, None,
+     lambda r: 'the baseline of the row below; runs ' + ', '.join(
+         f'{x:.2f}' for x in r['raw']['composed']['weld_cycle_writer_rtf']['in_process']['runs'])),
+    ("make sim's weld cycle (in-process, recorder), the bag written by a child process (the composed default), "
+     "stepping [x real time] (median)", lambda r: r['raw']['composed']['weld_cycle_writer_rtf']['child_process']['median'],
+     '(info)', None, None, lambda r: (lambda w: f"another deployment of the recorder's writing "
+     f"(wmm_sim.bag.writer_process): the node serialises and pipes, the MCAP is written on the second core; "
+     f"{w['child_process']['median'] / w['in_process']['median']:.2f}x the row above, interleaved pair by pair; runs "
+     + ', '.join(f'{x:.2f}' for x in w['child_process']['runs']))(r['raw']['composed']['weld_cycle_writer_rtf'])),
     ("make sim's weld start: composed process started -> Weld goal accepted, Fast DDS's default "
      "participant announcements [s] (median)", lambda r: r['goal_accept_wait_s']['stock']['median'], '(info)', None,
      None, lambda r: 'the baseline of the row below; runs ' + ', '.join(

@@ -169,11 +169,15 @@ def test_a_reader_outside_the_composed_process_gets_every_sample_of_a_bus_fed_to
 @pytest.mark.graph
 def test_composed_nodes_keep_their_names_parameters_and_services(ros_graph, ros_node, tmp_path):
     """The composed process, kept up after a short weld: every node of the graph is there under its own
-    name, with its own parameters (the controllers' trigger, the sim's seam) and its e-stop service."""
+    name, with its own parameters (the controllers' trigger, the sim's seam, the recorder's bag writer in a
+    child process: composed.IN_PROCESS_PARAMETERS) and its e-stop service."""
     from rcl_interfaces.srv import GetParameters
     from std_srvs.srv import Trigger
     from wmm_test_support.graph_probe import call_idempotent, wait_until
-    specs = G.sim_graph(G.SimOptions(duration_s=0.5, seam='arc_0p5m', exit_on_done=False))
+    specs = G.sim_graph(G.SimOptions(duration_s=0.5, seam='arc_0p5m', exit_on_done=False,
+                                     bag_dir=str(tmp_path / 'bag')))
+    rec = next(s for s in specs if s.executable == 'recorder')
+    assert 'writer_process' not in rec.parameters        # one process per node: the recorder writes itself
     one = C.composed_spec(specs)
     ros_graph.start(one.package, one.executable, extra_args=one.arguments, label='composed')
     names = {s.name for s in specs}
@@ -191,6 +195,7 @@ def test_composed_nodes_keep_their_names_parameters_and_services(ros_graph, ros_
     assert param(topics.MANIPULATOR_CONTROLLER, 'trigger').string_value == 'synced'
     assert param(topics.PLATFORM_CONTROLLER, 'profile').string_value == 'production'
     assert param(topics.SIM, 'seam').string_value == 'arc_0p5m'
+    assert param(topics.RECORDER, 'writer_process').bool_value is True
     for node in (topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER):
         client = ros_node.node.create_client(Trigger, f'/{node}/' + topics.ESTOP_RESET.split('/', 1)[1])
         try:

@@ -44,7 +44,7 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from wmm_control.graph_spec import NodeSpec
@@ -72,6 +72,11 @@ USER_LOOPS = ('bus', 'wait')
 # loop 'bus': how often [s of wall time] the composed graph looks for publishers outside the process on
 # the topics its in-process bus feeds (they are not heard there: see wmm_sim.inprocess_bus)
 OUTSIDE_CHECK_S = 1.0
+# parameters a node gets in the composed process unless its spec sets them: the recorder writes its bag
+# from a child process (wmm_sim.bag.writer_process), since here its MCAP writing would be on the step's
+# path while the second core idles (bench_composed: make sim's weld cycle stepping, writer in the process
+# vs in a child, same run)
+IN_PROCESS_PARAMETERS: Dict[Tuple[str, str], Dict[str, object]] = {('wmm_sim', 'recorder'): {'writer_process': True}}
 
 
 class ComposeError(ValueError):
@@ -181,6 +186,9 @@ class ComposedGraph:
         try:
             for s in specs:
                 cls = _factory(s)
+                extra = IN_PROCESS_PARAMETERS.get((s.package, s.executable))
+                if extra:
+                    s = replace(s, parameters={**extra, **s.parameters})
                 kwargs = dict(cli_args=s.ros_arguments())
                 if context is not None:
                     kwargs['context'] = context

@@ -36,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from wmm_control import topics as T
 from wmm_sim.bag import BagWriteError, BagWriter, DefinitionError, qos_profile_dict
+from wmm_sim.bag.writer_process import BagWriterProcess
 from wmm_sim.bag.definitions import full_message_definition, type_hash
 from wmm_sim.graph import RECORDED_TOPICS
 
@@ -88,7 +89,8 @@ class Recorder(Node):
         extra.update(custom_data or {})
         out = p('output') or default_bag_name()
         self.bag_path = Path(out)
-        self.writer = BagWriter(self.bag_path, chunk_size=p('chunk_size'), custom_data=extra)
+        writer = BagWriterProcess if p('writer_process') else BagWriter
+        self.writer = writer(self.bag_path, chunk_size=p('chunk_size'), custom_data=extra)
         self._depth = int(p('queue_depth'))
         self._stores = {}
         self._stamped: Dict[str, Callable] = {}     # topic -> f(cdr, received_ns, source_ns)
@@ -133,6 +135,9 @@ class Recorder(Node):
         d('capture_parameters_of', [T.MANIPULATOR_CONTROLLER, T.PLATFORM_CONTROLLER],
           'nodes whose parameters are stored in custom_data (wmm.parameters.<node>, YAML) once they appear',
           SA)
+        d('writer_process', False, 'write the bag from a child process (wmm_sim.bag.writer_process): this node '
+          'only serialises and pipes, the MCAP is written on another core (the composed sim process sets it)',
+          ParameterType.PARAMETER_BOOL)
 
     def _refuse_changes(self, params) -> SetParametersResult:
         if getattr(self, 'writer', None) is not None:
@@ -175,7 +180,12 @@ class Recorder(Node):
         except DefinitionError:
             digest = ''
         bag_topic = self.resolve_topic_name(topic)    # relative names: under the recorder's namespace
-        self.writer.add_topic(bag_topic, type_name, offered, type_description_hash=digest, definition=definition)
+        try:
+            self.writer.add_topic(bag_topic, type_name, offered, type_description_hash=digest, definition=definition)
+        except (OSError, BagWriteError) as exc:     # the writer process gone, the bag's disk full
+            if not self._write_error:
+                self._fail(exc)
+            return
         self._received[topic] = 0
 
         stamped = self._stamped[topic] = self._stamped_store(topic, bag_topic)
@@ -231,7 +241,12 @@ class Recorder(Node):
             if value is not None:  # array parameters come as array.array / tuples: plain lists for YAML
                 params[n] = value.tolist() if hasattr(value, 'tolist') else (
                     list(value) if isinstance(value, tuple) else value)
-        self.writer.set_custom_data(f'wmm.parameters.{name}', yaml.safe_dump(params, sort_keys=True))
+        try:
+            self.writer.set_custom_data(f'wmm.parameters.{name}', yaml.safe_dump(params, sort_keys=True))
+        except (OSError, BagWriteError) as exc:
+            if not self._write_error:
+                self._fail(exc)
+            return
         self._capture[name] = 'done'
         self.get_logger().info(f'stored the {len(params)} parameters of {name} in the bag')
 
