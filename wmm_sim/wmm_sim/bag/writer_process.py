@@ -4,7 +4,7 @@ Why (issue 15): in the composed lockstep (``make sim``) the recorder runs in the
 putting each message into the MCAP chunk (:class:`~wmm_sim.bag.writer.BagWriter`, ~5 us of Python a
 message, 15 messages a step) sits on the step's path while the machine's second core idles. Here the
 recorder's side only appends each message's frame (one ``struct.pack``) to a buffer and writes the
-buffer to the child's stdin once it passes :data:`PIPE_BATCH` bytes (and before every other request);
+buffer to the child's stdin once it passes :data:`PIPE_BATCH` bytes (and at every flush, add_topic, close);
 the child (``python -m wmm_sim.bag.writer_process``) writes the same bag with a BagWriter, so the file
 is byte for byte what the in-process writer writes (``test_bag_writer_process``).
 
@@ -42,9 +42,9 @@ PIPE_BATCH = 32768
 #: how long close() waits for the child to write the summary and exit
 CLOSE_TIMEOUT_S = 60.0
 
-_HEAD = struct.Struct('<BI')
-_MESSAGE = struct.Struct('<BIHQQ')      # head + channel, log time, publish time
-_MESSAGE_FIELDS = _MESSAGE.size - _HEAD.size
+_HEAD = struct.Struct('<BI')                 # op, payload length
+_MESSAGE_BODY = struct.Struct('<HQQ')        # a MESSAGE payload before its CDR: channel, log time, publish time
+_MESSAGE = struct.Struct('<' + _HEAD.format[1:] + _MESSAGE_BODY.format[1:])   # both in one pack
 OP_MESSAGE, OP_ADD_TOPIC, OP_CUSTOM_DATA, OP_FLUSH, OP_CLOSE = 1, 2, 3, 4, 5
 
 
@@ -79,24 +79,20 @@ class BagWriterProcess:
 
     def _send(self) -> None:
         """Write the buffered frames to the child (blocks while it catches up)."""
-        if self._error:
-            self._buf.clear()       # the recording has stopped: nothing more is kept
-            self._fail(self._error)
-        try:
+        try:                        # sent or not, the buffer is emptied: after a failure nothing is kept
+            if self._error:
+                self._fail(self._error)
             self._poll()
-        except BagWriteError:
-            self._buf.clear()
-            raise
-        if not self._buf:
-            return
-        try:
             view = memoryview(self._buf)
-            while view:
-                view = view[os.write(self._fd, view):]
-        except OSError as exc:      # BrokenPipeError: the child is gone
-            self._fail(f'the bag writer process for {self.path} is gone ({exc}; exit code {self._proc.poll()})')
+            try:
+                while view:
+                    view = view[os.write(self._fd, view):]
+            except OSError as exc:      # BrokenPipeError: the child is gone
+                self._fail(f'the bag writer process for {self.path} is gone ({exc}; exit code '
+                           f'{self._proc.poll()})')
+            finally:
+                view.release()
         finally:
-            del view
             self._buf.clear()
 
     def _line(self) -> dict:
@@ -149,7 +145,7 @@ class BagWriterProcess:
         def write(t: int, data, pt: int) -> None:
             if self._closed:
                 raise BagWriteError(f'bag {self.path} is closed')
-            buf.extend(pack(OP_MESSAGE, _MESSAGE_FIELDS + len(data), channel, t, pt))
+            buf.extend(pack(OP_MESSAGE, _MESSAGE_BODY.size + len(data), channel, t, pt))
             buf.extend(data)
             if len(buf) >= PIPE_BATCH:
                 send()
@@ -199,11 +195,6 @@ class BagWriterProcess:
 
 
 # ---------------------------------------------------------------------------------- the child
-def _read(inp, n: int) -> bytes:
-    b = inp.read(n)
-    return b if b is not None else b''
-
-
 def serve(cfg: dict, inp, out) -> int:
     """The child's loop: frames from ``inp`` into a BagWriter; answers on ``out``. 0 when closed cleanly."""
     from .writer import BagWriter
@@ -220,13 +211,13 @@ def serve(cfg: dict, inp, out) -> int:
     answer(ok=True)
     writers = []               # channel number -> writer_for(topic)
     error = None
-    head, msg = _HEAD.size, struct.Struct('<HQQ')
+    head, msg = _HEAD.size, _MESSAGE_BODY
     while True:
-        h = _read(inp, head)
+        h = inp.read(head)            # a blocking buffered read: all n bytes, or fewer at the end
         if len(h) < head:                  # end of input (the parent closed it, or died): close the bag
             break
         op, n = _HEAD.unpack(h)
-        payload = _read(inp, n)
+        payload = inp.read(n)
         if len(payload) < n:
             break
         if op == OP_CLOSE:
