@@ -138,3 +138,24 @@ def test_ctrl_c_to_the_child_does_not_stop_it_before_the_bag_is_closed(tmp_path)
     assert md.load(tmp_path / 'bag' / 'metadata.yaml').message_count == 1
     with pytest.raises(BagWriteError, match='closed'):
         w.write('/clock', 6, bytes(8))
+
+
+def test_a_tool_that_reads_the_frames_locals_does_not_break_the_pipe(tmp_path):
+    """A profiler (pyinstrument), a debugger or a traceback with locals reads ``frame.f_locals``: in
+    CPython 3.11 that snapshot keeps the frame's local objects alive after they were rebound. A view of
+    the shared frame buffer pinned that way made its ``clear()`` raise BufferError (seen under
+    pyinstrument in the composed recorder's first add_topic). Nothing of the buffer may be exported."""
+    def read_locals(frame, event, arg):
+        # a sampling profiler's snapshot falls anywhere and its next one much later: here, at each call
+        # of os.write and at no event after it
+        if event == 'c_call' and arg is os.write:
+            frame.f_locals      # noqa: B018 - the snapshot is the point
+
+    messages = _messages(7, n=200)
+    sys.setprofile(read_locals)
+    try:
+        child = _write(BagWriterProcess, tmp_path / 'child', 512, messages)
+    finally:
+        sys.setprofile(None)
+    here = _write(BagWriter, tmp_path / 'here', 512, messages)
+    assert child[0] == here[0]

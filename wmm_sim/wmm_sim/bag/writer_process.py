@@ -79,21 +79,21 @@ class BagWriterProcess:
 
     def _send(self) -> None:
         """Write the buffered frames to the child (blocks while it catches up)."""
-        try:                        # sent or not, the buffer is emptied: after a failure nothing is kept
-            if self._error:
-                self._fail(self._error)
-            self._poll()
-            view = memoryview(self._buf)
-            try:
-                while view:
-                    view = view[os.write(self._fd, view):]
-            except OSError as exc:      # BrokenPipeError: the child is gone
-                self._fail(f'the bag writer process for {self.path} is gone ({exc}; exit code '
-                           f'{self._proc.poll()})')
-            finally:
-                view.release()
-        finally:
-            self._buf.clear()
+        # Sent or not, the buffer is emptied first (after a failure nothing is kept), from a copy: a view
+        # of the shared buffer that a profiler or debugger kept alive (CPython's frame.f_locals snapshot)
+        # would make clear() raise BufferError; the copy is ~1 us for PIPE_BATCH bytes
+        data = bytes(self._buf)
+        self._buf.clear()
+        if self._error:
+            self._fail(self._error)
+        self._poll()
+        view = memoryview(data)
+        try:
+            while view:
+                view = view[os.write(self._fd, view):]
+        except OSError as exc:      # BrokenPipeError: the child is gone
+            self._fail(f'the bag writer process for {self.path} is gone ({exc}; exit code '
+                       f'{self._proc.poll()})')
 
     def _line(self) -> dict:
         raw = self._proc.stdout.readline()
