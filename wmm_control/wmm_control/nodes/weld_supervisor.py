@@ -76,6 +76,7 @@ TRIGGERS = ('sample', 'synced')
 # idle: a change of the goal checks is published at once (an operator waits for 'pass'), but a check
 # flapping at the sensor rate must not flood /diagnostics: at most one such status per this (wall)
 STATUS_ON_CHANGE_MIN_S = 0.1
+FLUSH_EVERY_S = 0.02   # the timer that sends a change held back by that limit: sent <= this after it
 SPIN_EVERY_S = 0.02    # its own process: wall time between executor turns (action server, services, timers)
 # synced: streams stamped t_k by the sim, and the answers to t_{k-1} (StepSync's now / prev)
 NOW_STREAMS = ('tracking_error', 'touch_raw', 'joints', 'encoders', 'weld_state')
@@ -197,7 +198,7 @@ class WeldSupervisorNode(Node):
         # sim is silent, and StepSync gives up on a lost input of t_k (a watchdog step would race it)
         self.create_timer(0.05, self._watchdog if self.sync is None else self._drain, clock=steady)
         self.create_timer(1.0, self._publish_status, clock=steady)
-        self.create_timer(STATUS_ON_CHANGE_MIN_S, self._flush_status, clock=steady)
+        self.create_timer(FLUSH_EVERY_S, self._flush_status, clock=steady)
         self.get_logger().info(f'serving {self.action_name}; schedules {", ".join(self.schedules)} from {path}')
 
     # --- its own process ----------------------------------------------------------------------------

@@ -566,8 +566,11 @@ class SimNode(Node):
     # ------------------------------------------------------------------ lockstep fast path
     @property
     def stepping(self) -> bool:
-        """Running: the main loop calls :meth:`pump` instead of spinning the executor."""
-        return self.started and not self.finished
+        """Running: the main loop calls :meth:`pump` instead of spinning the executor. Not while held at
+        t_1 for a weld goal: the hold ends on the action's status, which the executor brings, and
+        everything of a goal's start (the operator's /diagnostics, the goal request, the status) goes
+        through executor turns; taken one per SPIN_EVERY_S turn they made the hold 0.4-0.9 s."""
+        return self.started and not self.finished and self._held is None
 
     def pump(self) -> None:
         """One turn of the main loop while running. Lockstep: wait for the commands (their callbacks
