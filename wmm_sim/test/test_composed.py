@@ -164,6 +164,15 @@ def test_a_reader_outside_the_composed_process_gets_every_sample_of_a_bus_fed_to
     period = 10**9 // 100
     assert got == [k * period for k in range(steps)], (f'{len(got)} samples: first {got[:3]}, last {got[-3:]}\n'
                                                         + ros_graph.report())
+    # the copies DDS brought the process's own (bus-fed) readers of that topic were taken off their queues,
+    # where each would have cost an executor turn ahead of the services
+    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'the composed process to exit')
+    import re
+    line = re.search(r'in-process bus: (\d+) deliveries, (\d+) publishes also written to DDS .*?, '
+                     r'(\d+) DDS copies discarded', proc.log())
+    assert line, proc.log()
+    delivered, to_dds, discarded = map(int, line.groups())
+    assert to_dds >= steps and 0 < discarded <= 2 * to_dds and delivered > 0, line.group(0)
 
 
 @pytest.mark.graph

@@ -22,28 +22,43 @@ class Pub:
         return self.readers
 
 
+class Handle:
+    """A subscription handle: ``queue`` is what DDS brought it (``take_message`` takes from it)."""
+
+    def __init__(self):
+        self.queue = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def take_message(self, msg_type, raw):
+        return (self.queue.pop(0), {}) if self.queue else None
+
+
 class Sub:
-    def __init__(self, topic, callback, publishers=1):
+    def __init__(self, topic, callback, publishers=1, raw=False):
         self.topic_name, self.callback, self.publishers = topic, callback, publishers
+        self.msg_type, self.raw, self.handle = None, raw, Handle()
 
     def get_publisher_count(self):
         return self.publishers
 
 
 class Recorder:
-    """The recorder's two dicts the bus takes over: topic -> subscription, topic -> store(data, info);
-    and its direct_store(topic) -> f(data, received_ns, source_ns), which the bus calls instead."""
+    """The recorder's topic -> subscription dict the bus reads, and its direct_store(topic) -> f(data,
+    received_ns, source_ns), which hands the topic over to the bus (its drain skips it from then on)."""
 
     def __init__(self):
-        self._subs, self._stores, self.stored = {}, {}, []
+        self._subs, self.stored, self.handed_over = {}, [], set()
 
     def record(self, topic):
-        def store(data, info):
-            self.stored.append((topic, data, info))
-        self._stores[topic] = store
-        self._subs[topic] = Sub(topic, store)
+        self._subs[topic] = Sub(topic, lambda data: self.stored.append((topic, data, None)), raw=True)
 
     def direct_store(self, topic):
+        self.handed_over.add(topic)
         return lambda data, t_recv, t_src: self.stored.append((topic, data, (t_recv, t_src)))
 
 
@@ -181,6 +196,32 @@ def test_fed_subscriptions_ignore_what_dds_brings_and_the_rest_stay_on_dds():
     assert got == [] and estop.callback == got.append
 
 
+def test_dds_copies_on_the_fed_subscriptions_are_taken_off_after_a_dds_write_only():
+    from wmm_msgs.msg import TrackingError
+    rec = Recorder()
+    rec.record('/t')
+    watched = Pub('/t', TrackingError, readers=3)          # the fed one, the recorder's, an echo outside
+    fed = Sub('/t', lambda m: None)
+    bus = InProcessBus([watched], [fed], recorder=rec)
+    bus.match_each_publish = False
+    watched.publish(_error())                              # hands the recorder's /t over, then DDS
+    assert rec.handed_over == {'/t'} and len(watched.sent) == 1
+    fed.handle.queue += ['copy 1', 'copy 2']                 # what DDS brought the two bus-fed readers
+    rec._subs['/t'].handle.queue += ['copy 1', 'copy 2']
+    assert bus.discard_dds_copies() == 4 and bus.discarded == 4
+    assert fed.handle.queue == [] and rec._subs['/t'].handle.queue == []
+    fed.handle.queue.append('late copy')     # arrived after: taken after the next DDS write, not before
+    assert bus.discard_dds_copies() == 0 and fed.handle.queue == ['late copy']
+    watched.readers = 2                      # the echo went away: no DDS write, nothing to look at
+    bus.refresh()
+    watched.publish(_error())
+    assert len(watched.sent) == 1 and bus.discard_dds_copies() == 0
+    watched.readers = 3
+    bus.refresh()
+    watched.publish(_error())
+    assert bus.discard_dds_copies() == 1 and fed.handle.queue == []
+
+
 def test_outside_publishers_on_a_fed_topic_are_reported():
     from wmm_msgs.msg import TrackingError
     fed = Sub('/t', lambda m: None, publishers=1)
@@ -201,16 +242,17 @@ def test_the_recorder_gets_each_publish_as_cdr_once_and_its_dds_side_is_dropped(
     pub.publish(_error(e1=0.5, sec=1))            # the recorder has not discovered /t yet
     assert rec.stored == [] and len(pub.sent) == 1
     rec.record('/t')                                # ... now it has (its discovery timer)
-    dds_store = rec._stores['/t']
     pub.publish(_error(e1=0.25, sec=2))
     assert len(pub.sent) == 1, 'both readers are the bus\'s now: no DDS write'
     (topic, data, t), = rec.stored
     assert topic == '/t' and t == (123, 123)
     m = deserialize_message(data, TrackingError)
     assert (m.e1, m.header.stamp.sec) == (0.25, 2)
-    assert rec._stores['/t'] is not dds_store and rec._subs['/t'].callback is rec._stores['/t']
-    rec._stores['/t'](b'dds copy', {})             # the recorder's drain of a DDS copy: dropped
+    assert rec.handed_over == {'/t'}
+    rec._subs['/t'].callback(b'dds copy')          # an executor turn on a DDS copy: dropped
     assert len(rec.stored) == 1
     rec.record('/from_outside')                    # no publisher in the process: stays the recorder's own
     pub.publish(_error(sec=3))                      # (the bus looks at the recorder's new topics here)
-    assert rec._stores['/from_outside'].__name__ == 'store' and len(rec.stored) == 2
+    assert rec.handed_over == {'/t'} and len(rec.stored) == 2
+    rec._subs['/from_outside'].callback(b'cdr')
+    assert rec.stored[-1] == ('/from_outside', b'cdr', None)

@@ -261,9 +261,18 @@ class ComposedGraph:
         self._run_timers()
         if self.bus is not None:
             self.bus.refresh()      # readers outside the process that discovery found since
+            self.bus.discard_dds_copies()     # before the executor's turn would spend itself on them
         self.spins += 1
         if self.spins % SERVICE_EVERY == 0:
             self.executor.spin_once(timeout_sec=0.0)
+
+    def bus_report(self) -> str:
+        """Loop 'bus': one line of what the in-process bus did (printed at the end of the process)."""
+        b = self.bus
+        if b is None:
+            return ''
+        return (f'{EXECUTABLE}: in-process bus: {b.delivered} deliveries, {b.dds_publishes} publishes also '
+                f'written to DDS (readers outside the process), {b.discarded} DDS copies discarded')
 
     def _check_outside(self, now: float) -> None:
         """Loop 'bus': say so (once per topic) when a publisher outside the process writes to a topic the
@@ -305,6 +314,7 @@ class ComposedGraph:
             return last_spin
         if self.recorder is not None:
             self.recorder.drain()
+        bus.discard_dds_copies()
         self.executor.spin_once(timeout_sec=0.0 if bus.queue or n else 0.05)
         return last_spin
 
@@ -418,6 +428,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         code = graph.sim.interrupted() if graph is not None and graph.sim is not None else 0
     finally:
         if graph is not None:
+            if graph.bus is not None:
+                print(graph.bus_report(), flush=True)
             if graph.recorder is not None:
                 print(graph.recorder.report_text(), flush=True)
             graph.destroy()

@@ -22,8 +22,10 @@ Rules (the same as rclcpp's intra-process delivery, checked in ``test_inprocess_
 - deliveries run in publish order (FIFO), from :meth:`InProcessBus.run`, never inside ``publish``: a
   callback that publishes does not recurse;
 - a subscription the bus feeds ignores what DDS brings it (a copy of a local publish that went out for
-  an outside reader); a publisher OUTSIDE the process on such a topic is not heard in the composed
-  lockstep, so the bus counts it (:attr:`outside_publishers`) and the composed graph reports it;
+  an outside reader), and :meth:`InProcessBus.discard_dds_copies` takes those copies off its queue (left
+  there, each would take an executor turn ahead of the services and the action); a publisher OUTSIDE the
+  process on such a topic is not heard in the composed lockstep, so the bus counts it
+  (:attr:`outside_publishers`) and the composed graph reports it;
 - the recorder in the process gets the CDR bytes of each publish on a topic it records (it records
   CDR), serialised once, with the publish time as both stamps.
 """
@@ -116,17 +118,19 @@ class InProcessBus:
             self._local_publishers[p.topic_name] = self._local_publishers.get(p.topic_name, 0) + 1
         self.fed: List = []
         self.rest: List = []
+        self._dds_side: Dict[str, List] = {}    # resolved topic -> the bus-fed subscriptions (theirs, DDS copies)
+        self._dds_sent: set = set()             # topics written to DDS since discard_dds_copies
         for s in subscriptions:
             topic = s.topic_name
             if topic not in self._local_publishers:
                 self.rest.append(s)
                 continue
             self._callbacks.setdefault(topic, []).append(s.callback)
-            self._readers[topic] = self._readers.get(topic, 0) + 1
-            s.callback = _drop       # the executor's turns: a DDS copy of a local publish, ignored
+            self._take_over(s)
             self.fed.append(s)
         self.delivered = 0       # callbacks run from the queue
         self.dds_publishes = 0   # publishes that also went to DDS (a reader outside the bus)
+        self.discarded = 0       # DDS copies taken off the bus-fed subscriptions
         self._refreshers: List[Callable[[], None]] = []
         # True: every publish looks up its matched readers (before t_0: a reader the sim waits for is
         # matched just before the first step's publishes); False: the lookups of the last refresh()
@@ -145,10 +149,16 @@ class InProcessBus:
             if resolved in self._record or resolved not in self._local_publishers:
                 continue
             self._record[resolved] = rec.direct_store(topic)
-            rec._stores[topic] = _drop
-            sub.callback = _drop
-            self._readers[resolved] = self._readers.get(resolved, 0) + 1
+            self._take_over(sub)
         self.refresh()
+
+    def _take_over(self, sub) -> None:
+        """``sub`` is fed by the bus from now on: what DDS brings it is a copy of a local publish, ignored
+        by the executor's turns and taken off by :meth:`discard_dds_copies`."""
+        topic = sub.topic_name
+        sub.callback = _drop
+        self._readers[topic] = self._readers.get(topic, 0) + 1
+        self._dds_side.setdefault(topic, []).append(sub)
 
     # ------------------------------------------------------------------------------ publishing
     def wrap(self, pub) -> None:
@@ -165,6 +175,7 @@ class InProcessBus:
         need_dds = [True]     # until the first refresh: a DDS copy more is harmless, a lost one is not
         live_count = pub.get_subscription_count
         count = [0]
+        sent = self._dds_sent
 
         def refresh() -> None:
             # a matched reader the bus does not feed (an outside echo or recorder; a local subscription
@@ -197,6 +208,7 @@ class InProcessBus:
                 refresh()
             if need_dds[0]:
                 bus.dds_publishes += 1
+                sent.add(topic)
                 dds_publish(msg)
 
         pub.publish = publish
@@ -211,6 +223,26 @@ class InProcessBus:
         until then anyway)."""
         for r in self._refreshers:
             r()
+
+    def discard_dds_copies(self) -> int:
+        """Take off the bus-fed subscriptions what DDS brought them since the last call: the copies of
+        local publishes that went out for a reader outside the process (``ros2 topic echo``). Left
+        queued, every one of them would take one executor turn (a turn runs one callback, every
+        ``SERVICE_EVERY * SPIN_EVERY_S`` while stepping) ahead of the services and the weld action. Only
+        the topics written to DDS since are looked at: nothing to do without an outside reader. How many."""
+        n = 0
+        sent = self._dds_sent
+        while sent:
+            for s in self._dds_side.get(sent.pop(), ()):
+                raw = getattr(s, 'raw', False)       # a raw (recorder's) subscription: no deserialising
+                while True:
+                    with s.handle:
+                        taken = s.handle.take_message(s.msg_type, raw)
+                    if taken is None:
+                        break
+                    n += 1
+        self.discarded += n
+        return n
 
     # ------------------------------------------------------------------------------ delivering
     def run(self, limit: Optional[int] = None) -> int:
