@@ -35,6 +35,8 @@ import time
 from collections import deque
 from typing import Callable, Dict, Iterable, List, Optional
 
+from wmm_control.nodes.direct_wait import take_queued
+
 __all__ = ['copy_message', 'is_message', 'InProcessBus']
 
 
@@ -234,13 +236,8 @@ class InProcessBus:
         sent = self._dds_sent
         while sent:
             for s in self._dds_side.get(sent.pop(), ()):
-                raw = getattr(s, 'raw', False)       # a raw (recorder's) subscription: no deserialising
-                while True:
-                    with s.handle:
-                        taken = s.handle.take_message(s.msg_type, raw)
-                    if taken is None:
-                        break
-                    n += 1
+                # a raw (the recorder's) subscription: not deserialised
+                n += sum(1 for _ in take_queued(s, raw=getattr(s, 'raw', False)))
         self.discarded += n
         return n
 

@@ -48,14 +48,21 @@ class DirectWait:
         empty wait set costs ~60 us here (Fast DDS, measured), a take on an empty subscription ~1.5 us."""
         n = 0
         for s in self._subs:
-            while True:
-                with s.handle:
-                    taken = s.handle.take_message(s.msg_type, False)
-                if taken is None:
-                    break
+            for msg in take_queued(s):
                 n += 1
-                s.callback(taken[0])
+                s.callback(msg)
         return n
+
+
+def take_queued(sub, raw: bool = False):
+    """The messages queued on subscription ``sub`` now, taken one at a time without a wait (the handle is
+    not held while the caller handles one); ``raw``: CDR bytes, not deserialised."""
+    while True:
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, raw)
+        if taken is None:
+            return
+        yield taken[0]
 
 
 def call_ready_timers(nodes: Iterable) -> int:
