@@ -49,8 +49,11 @@ FLOOR_LOOPS = ('single', 'events', 'wait')
 BUS_LOOPS = ('bus_nocopy', 'bus_copy', 'bus_copy_cdr')
 # the composed graph's loops measured side by side (wmm_sim.composed: bus, the default, and wait)
 COMPOSED_LOOPS = ('bus', 'wait')
-MAKE_SIM_RUNS = 3      # make sim default, median of
-WRITER_PAIRS = 3       # the weld cycle with the bag written in this process / in a child process
+# make sim default, median of; and the pairs of the weld cycle with the bag written in this process / in a
+# child process. 5, not 3: within one hour this machine's runs of the same code spread 11-14x, and 3
+# pairs gave the child writer 1.10x in one run and 0.90x in the next (2026-12-22)
+MAKE_SIM_RUNS = 5
+WRITER_PAIRS = 5
 
 
 # ---------------------------------------------------------------------------------- composed floor
@@ -354,7 +357,7 @@ def main(argv=None) -> int:
         if not a.quick:
             for loop in COMPOSED_LOOPS:
                 key = 'make_sim_default' if loop == DEFAULT_LOOP else f'make_sim_{loop}'
-                # the default three times: its hold at t_1 is a discovery wait, which varies run to run
+                # the default MAKE_SIM_RUNS times: its runs spread with the machine's load
                 runs = [make_sim_default(tmp, () if loop == DEFAULT_LOOP else ('--loop', loop))
                         for _ in range(MAKE_SIM_RUNS if loop == DEFAULT_LOOP else 1)]
                 d = out[key] = dict(sorted(runs, key=lambda x: x['real_time_factor'])[len(runs) // 2])
@@ -426,7 +429,7 @@ def main(argv=None) -> int:
                     '*_wait: the same with every message through DDS (loop wait, the default before the bus), '
                     'run by run interleaved with it (5 runs each at 100 Hz, 2 at 500 Hz); '
                     'composed_with_recorder: + the recorder in the process (--cycle none); make_sim_default: make sim, '
-                    'the weld cycle with the supervisor composed too (median of 3, each in runs); '
+                    f'the weld cycle with the supervisor composed too (median of {MAKE_SIM_RUNS}, each in runs); '
                     'step_accounting_weld_cycle_us: a make sim step (weld cycle, recorder) in this process, '
                     'the goal sent by run_sim\'s operator as a node of it; the hold at t_1 is not in it.')
     out['load_average_at_end'] = os.getloadavg()
