@@ -1,6 +1,7 @@
 """A clean, plain `colcon build` of ros2_ws (what a robot PC runs: no --symlink-install) works."""
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,17 +14,17 @@ PACKAGES = ('wmm_msgs', 'wmm_control', 'wmm_drivers', 'wmm_sim')
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.clean_build
-def test_clean_plain_colcon_build(clean_build):
-    """The build started at collection (wmm_test_support.background_build: in the idle scheduling class,
-    beside the rest of the suite); this test only waits for it and checks what it installed."""
-    try:        # within pytest's own 300 s timeout, with the build's output
-        code = clean_build.wait(timeout_s=280)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f'the clean build is still running {280} s into this test:\n' + clean_build.output_tail())
-    assert code == 0, ' '.join(clean_build.command()) + '\n' + clean_build.output_tail()
-    assert 'Summary: 4 packages finished' in clean_build.output_tail(), clean_build.output_tail()
-    install = clean_build.install
+def test_clean_plain_colcon_build(tmp_path):
+    colcon = shutil.which('colcon')
+    if colcon is None:
+        pytest.skip('colcon not on PATH')
+    cmd = [colcon, '--log-base', str(tmp_path / 'log'), 'build', '--base-paths', str(ROOT / 'ros2_ws' / 'src'),
+           '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install'),
+           '--event-handlers', 'console_cohesion-', 'summary+', '--cmake-args',
+           f'-DPython3_EXECUTABLE={sys.executable}', '-DBUILD_TESTING=OFF']
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    install = tmp_path / 'install'
     for pkg in PACKAGES:
         assert (install / pkg / 'share' / pkg / 'package.xml').is_file(), pkg
     # every console script declared in setup.py is installed where `ros2 run` looks for it

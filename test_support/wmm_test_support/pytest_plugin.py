@@ -5,23 +5,16 @@
 - ``ros_node``: an rclpy probe (``GraphProbe``) in the test process.
 - ``ros_graph``: a ``RosGraph`` whose processes are always torn down; on failure the tail of every
   process log is appended to the report.
-- ``clean_build``: the clean colcon build of ros2_ws, started in the background at collection.
 """
 from __future__ import annotations
 
-import shutil
-import tempfile
-from pathlib import Path
-
 import pytest
 
-from wmm_test_support.background_build import CleanBuild
 from wmm_test_support.graph_probe import GraphProbe
 from wmm_sim.process_graph import RosGraph
 from wmm_sim.dds_isolation import apply_local_dds_env, remove_zombie_shm_segments
 
 DOMAIN_ID = apply_local_dds_env()
-REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -92,31 +85,6 @@ def pytest_configure(config):
     # the fault tests SIGKILL nodes on purpose: their Fast DDS segments would pile up in /dev/shm
     remove_zombie_shm_segments()
     config.addinivalue_line('markers', f'{FAULT_MATRIX_MARK}(fault, checked): one row of the fault matrix')
-    config.addinivalue_line('markers', f'{CLEAN_BUILD_MARK}: checks the clean colcon build (fixture '
-                                       'clean_build), which starts in the background once collected')
-
-
-# ============================================================================ the clean colcon build
-# tests/test_colcon_build.py checks a clean, plain colcon build (wmm_test_support.background_build says
-# why it starts at collection, in the idle scheduling class, and the test only waits for it)
-CLEAN_BUILD_MARK = 'clean_build'
-_CLEAN_BUILD = []       # the session's CleanBuild, once started
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_collection_modifyitems(session, config, items):
-    if config.option.collectonly or _CLEAN_BUILD or shutil.which('colcon') is None:
-        return
-    if any(item.get_closest_marker(CLEAN_BUILD_MARK) for item in items):
-        _CLEAN_BUILD.append(CleanBuild(REPO_ROOT, Path(tempfile.mkdtemp(prefix='wmm-clean-build-'))).start())
-
-
-@pytest.fixture
-def clean_build():
-    """The session's clean colcon build (started at collection), not necessarily finished yet."""
-    if not _CLEAN_BUILD:
-        pytest.skip('colcon not on PATH')
-    return _CLEAN_BUILD[0]
 
 
 @pytest.hookimpl(hookwrapper=True, specname='pytest_runtest_makereport')
@@ -147,8 +115,6 @@ def pytest_runtest_makereport_fault_matrix(item, call):
 
 def pytest_sessionfinish(session, exitstatus):
     remove_zombie_shm_segments()
-    while _CLEAN_BUILD:
-        _CLEAN_BUILD.pop().stop()
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
