@@ -74,7 +74,9 @@ PARAMS = {
 }
 TRIGGERS = ('sample', 'synced')
 # idle: a change of the goal checks is published at once (an operator waits for 'pass'), but a check
-# flapping at the sensor rate must not flood /diagnostics: at most one such status per this (wall)
+# flapping at the sensor rate must not flood /diagnostics: at most one such status per this (wall),
+# except the first 'pass' since start-up or the last goal (one a goal: what the operator waits for; the
+# lockstep sim's t_0 status says 'controllers alive' failing, and its t_1 'pass' waited out the limit)
 STATUS_ON_CHANGE_MIN_S = 0.1
 FLUSH_EVERY_S = 0.02   # the timer that sends a change held back by that limit: sent <= this after it
 SPIN_EVERY_S = 0.02    # its own process: wall time between executor turns (action server, services, timers)
@@ -156,6 +158,7 @@ class WeldSupervisorNode(Node):
         self._checks_now: Optional[str] = None        # idle: 'checks' of the latest step
         self._checks_changed = False                  # ... changed since the status said it
         self._status_wall = -math.inf                 # when it was published (steady)
+        self._pass_said = False                       # a 'pass' published since start-up / the last goal
         self.last_outcome = ''
         self.last_reason = ''
 
@@ -412,6 +415,7 @@ class WeldSupervisorNode(Node):
         cycle start a few steps later in one deployment than in the other."""
         self.cycle_id += 1
         self._cancel = False
+        self._pass_said = False          # the pass after this goal is said at once too
         self._last_fb_phase = ''
         self._fb_backlog = []
         self.monitor.reset()
@@ -452,9 +456,13 @@ class WeldSupervisorNode(Node):
         """Idle: publish the status as soon as the goal checks changed (an operator, run_sim's too, waits
         for 'checks: pass'; the lockstep sim holds at t_1 meanwhile), not at the next 1 Hz one. Called
         by each step and by a timer, since a held sim steps no more."""
-        if self._checks_changed and time.monotonic() - self._status_wall >= STATUS_ON_CHANGE_MIN_S:
+        if not self._checks_changed:
+            return
+        passed = self._checks_now == 'pass'
+        if (passed and not self._pass_said) or time.monotonic() - self._status_wall >= STATUS_ON_CHANGE_MIN_S:
             self._checks_changed = False
-            self._publish_status('' if self._checks_now == 'pass' else self._checks_now)
+            self._pass_said = self._pass_said or passed
+            self._publish_status('' if passed else self._checks_now)
 
     def _publish_status(self, checks: Optional[str] = None) -> None:
         """The weld cycle's status on /diagnostics (1 Hz, and at once on a phase or checks change);
