@@ -97,7 +97,6 @@ class Recorder(Node):
         self._use_receive_stamp = not p('use_sim_time')
         self._subs = {}
         self._handed_over: set = set()              # topics the composed process's bus feeds (direct_store)
-        self._drained: Optional[list] = None        # (subscription, store) that drain() takes from
         self._received: Dict[str, int] = {}
         self._problems: Dict[str, str] = {}
         self._write_error: Optional[str] = None
@@ -201,7 +200,6 @@ class Recorder(Node):
         self._stores[topic] = store
         self._subs[topic] = self.create_subscription(msg_cls, topic, store,
                                                      subscription_qos(offered, self._depth), raw=True)
-        self._drained = None
         self.get_logger().info(f'recording {topic} [{type_name}]')
 
     # -- parameters of other nodes (replay_check restarts the controllers with them) ------------
@@ -295,18 +293,16 @@ class Recorder(Node):
         then on :meth:`drain` no longer takes from the topic's subscription (what DDS brings it is a copy
         of a local publish; the bus discards those): ~1.5 us an empty take, 17 topics, every loop turn."""
         self._handed_over.add(topic)
-        self._drained = None
         return self._stamped[topic]
 
     def drain(self, limit: int = 10000) -> int:
         """Take every queued message of every subscription not handed over (:meth:`direct_store`) directly
         (no executor dispatch, which costs several times the write itself in rclpy); how many."""
         n = 0
-        drained = self._drained
-        if drained is None:
-            drained = self._drained = [(sub, self._stores[t]) for t, sub in self._subs.items()
-                                       if t not in self._handed_over]
-        for sub, store in drained:
+        for topic, sub in list(self._subs.items()):
+            if topic in self._handed_over:
+                continue
+            store = self._stores[topic]
             with sub.handle:
                 while n < limit:
                     taken = sub.handle.take_message(sub.msg_type, True)

@@ -569,7 +569,7 @@ class SimNode(Node):
         """Running: the main loop calls :meth:`pump` instead of spinning the executor. Not while held at
         t_1 for a weld goal: the hold ends on the action's status, which the executor brings, and
         everything of a goal's start (the operator's /diagnostics, the goal request, the status) goes
-        through executor turns; taken one per SPIN_EVERY_S turn they made the hold 0.4-0.9 s."""
+        through executor turns; taken one callback per turn between steps they made the hold 0.4-0.9 s."""
         return self.started and not self.finished and self._held is None
 
     def pump(self) -> None:
