@@ -111,3 +111,48 @@ def test_sample_batch_steps_each_touch_sample_after_every_input_stamped_by_then(
     assert [s['touch'] for _, s in seen] == [100, 120, 140]
     assert 'second' not in seen[0][1] and seen[1][1]['second'] == 120
     assert state['weld'] == 150 and len(batch) == 0           # the later one applied after the last step
+
+
+class _Rescanning(StepSync):
+    """The candidate as first written: every now-stream queue rescanned at each next_step."""
+
+    def _candidate(self):
+        return self._scan_candidate()
+
+    def next_step(self, wall):
+        self._cand = self._scan_candidate()
+        return super().next_step(wall)
+
+
+def test_the_kept_candidate_is_the_rescanned_one_for_any_arrivals():
+    """StepSync keeps its candidate stamp up to date instead of rescanning the queues at each of the
+    supervisor's next_step calls: the same steps, inputs, give-ups and waits for random arrivals that
+    include repeats, late (out-of-order) stamps, losses, resets and the give-up clock."""
+    import random
+    rng = random.Random(11)
+    for trial in range(300):
+        a, b = StepSync(NOW, PREV, 0.3), _Rescanning(NOW, PREV, 0.3)
+        wall, log_a, log_b = 0.0, [], []
+        for _ in range(rng.randint(1, 60)):
+            r = rng.random()
+            if r < 0.03:
+                a.reset()
+                b.reset()
+                continue
+            stream = rng.choice(NOW + PREV)
+            t = rng.randint(0, 12) * 10 * MS
+            a.add(stream, t, lambda s=stream, t=t: log_a.append((s, t)))
+            b.add(stream, t, lambda s=stream, t=t: log_b.append((s, t)))
+            wall += rng.choice((0.0, 0.1, 0.4))
+            while True:
+                ka, kb = a.next_step(wall), b.next_step(wall)
+                assert ka == kb, trial
+                if ka is None:
+                    break
+                for fn in a.take(ka):
+                    fn()
+                for fn in b.take(kb):
+                    fn()
+                log_a.append(('step', ka))
+                log_b.append(('step', kb))
+        assert log_a == log_b and a.gave_up == b.gave_up and a._waiting == b._waiting, trial

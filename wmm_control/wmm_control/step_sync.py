@@ -39,34 +39,50 @@ class StepSync:
         self.last_step: Optional[int] = None
         self.gave_up = 0                       # steps taken with an input missing (lost or late)
         self._waiting: Optional[Tuple[int, float]] = None    # (stamp, wall time it became the next step)
+        # the candidate stamp (the oldest now-stream stamp after the last step), kept up to date by add()
+        # and recomputed once per take(): the supervisor asks next_step after each of its 8 inputs a
+        # step, and rescanning every queue each time was ~30 us of a 100 Hz composed step
+        self._is_now = {s: s in self.now for s in self.order}
+        self._now_queues = tuple(self.queues[s] for s in self.now)
+        self._cand: Optional[int] = None
 
     def add(self, stream: str, t: int, apply: Callable[[], None]) -> None:
         """A message of ``stream`` stamped ``t`` [ns]; ``apply()`` feeds it to the monitor. A stamp at or
         before the last step (a repeat of a set already stepped) is applied at the next step."""
         self.queues[stream].append((t, apply))
-        if self.newest[stream] is None or t > self.newest[stream]:
+        n = self.newest[stream]
+        if n is None or t > n:
             self.newest[stream] = t
+        if self._is_now[stream] and (self.last_step is None or t > self.last_step) and (
+                self._cand is None or t < self._cand):
+            self._cand = t
 
     def _candidate(self) -> Optional[int]:
-        stamps = [t for s in self.now for t, _ in self.queues[s]
-                  if self.last_step is None or t > self.last_step]
+        return self._cand
+
+    def _scan_candidate(self) -> Optional[int]:
+        """The oldest now-stream stamp after the last step, from the queues (after a take or reset)."""
+        last = self.last_step
+        stamps = [t for q in self._now_queues for t, _ in q if last is None or t > last]
         return min(stamps) if stamps else None
 
     def _complete(self, t: int) -> bool:
+        newest = self.newest
         for s in self.now:
-            n = self.newest[s]
+            n = newest[s]
             if n is None or n < t:
                 return False
-        if self.last_step is not None:
+        last = self.last_step
+        if last is not None:
             for s in self.prev:
-                n = self.newest[s]
-                if n is None or n < self.last_step:
+                n = newest[s]
+                if n is None or n < last:
                     return False
         return True
 
     def next_step(self, wall: float) -> Optional[int]:
         """The stamp to step now, or None (nothing new yet, or an input of it may still be in flight)."""
-        t = self._candidate()
+        t = self._cand
         if t is None:
             self._waiting = None
             return None
@@ -83,14 +99,24 @@ class StepSync:
     def take(self, t: int) -> List[Callable[[], None]]:
         """Mark ``t`` stepped; the inputs it sees: now streams stamped <= t, prev streams stamped < t."""
         out = []
+        order, is_now = self.order, self._is_now
         for s, q in self.queues.items():
-            limit_ok = (lambda x: x <= t) if s in self.now else (lambda x: x < t)
-            while q and limit_ok(q[0][0]):
-                stamp, fn = q.popleft()
-                out.append((stamp, self.order[s], fn))
-        out.sort(key=lambda x: (x[0], x[1]))
+            if not q:
+                continue
+            k = order[s]
+            if is_now[s]:
+                while q and q[0][0] <= t:
+                    stamp, fn = q.popleft()
+                    out.append((stamp, k, fn))
+            else:
+                while q and q[0][0] < t:
+                    stamp, fn = q.popleft()
+                    out.append((stamp, k, fn))
+        if len(out) > 1:
+            out.sort(key=_by_stamp_then_stream)
         self.last_step = t
         self._waiting = None
+        self._cand = self._scan_candidate()
         return [fn for _, _, fn in out]
 
     def reset(self) -> None:
@@ -99,6 +125,11 @@ class StepSync:
         self.newest = {s: None for s in self.order}
         self.last_step = None
         self._waiting = None
+        self._cand = None
+
+
+def _by_stamp_then_stream(item):
+    return item[0], item[1]
 
 
 class SampleBatch:
