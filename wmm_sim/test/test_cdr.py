@@ -55,13 +55,14 @@ def random_message(rng, cls, depth=0):
     return m
 
 
+@pytest.mark.parametrize('one_pack', [True, False], ids=['one_pack', 'runs'])
 @pytest.mark.parametrize('type_name', TYPES)
-def test_generated_serialiser_decodes_to_the_message_and_matches_rclpy(type_name):
+def test_generated_serialiser_decodes_to_the_message_and_matches_rclpy(type_name, one_pack):
     cls = T.message_class(type_name)
-    f = cdr.serializer(cls)
+    f = cdr.serializer(cls, one_pack=one_pack)
     assert f is not None, f'{type_name}: no generated serialiser (a field type the module should cover)'
     rng = random.Random(type_name)
-    for k in range(60):
+    for k in range(150):
         m = cls() if k == 0 else random_message(rng, cls)
         ours, theirs = f(m), serialize_message(m)
         assert ours[:4] == cdr.ENCAPSULATION
@@ -105,3 +106,29 @@ def test_a_value_struct_cannot_pack_is_a_type_error():
     object.__setattr__(m, '_e1', 'not a number')
     with pytest.raises(TypeError, match='TrackingError: a field value cannot be serialised'):
         cdr.serialize(m)
+
+
+def test_one_pack_covers_every_step_topic_and_leaves_message_sequences_to_the_runs():
+    """Every type of a lockstep step is encoded by one Struct.pack; the markers and the diagnostics
+    (sequences of messages) by the run-by-run encoder; both give the same bytes."""
+    one = {t for t in TYPES if getattr(cdr.serializer(T.message_class(t)), 'source', '').startswith('def serialize_cdr')}
+    assert {'wmm_msgs/msg/TrackingError', 'sensor_msgs/msg/JointState', 'nav_msgs/msg/Odometry',
+            'rosgraph_msgs/msg/Clock', 'wmm_msgs/msg/WeldState', 'wmm_msgs/msg/CycleCommand'} <= one
+    assert 'visualization_msgs/msg/MarkerArray' not in one and 'diagnostic_msgs/msg/DiagnosticArray' not in one
+    rng = random.Random(3)
+    for t in sorted(one):
+        cls = T.message_class(t)
+        for _ in range(20):
+            m = random_message(rng, cls)
+            assert cdr.serializer(cls)(m) == cdr.serializer(cls, one_pack=False)(m), t
+
+
+def test_one_pack_shapes_are_bounded():
+    """A string whose length keeps changing makes a new Struct per length: the cache is bounded."""
+    from wmm_msgs.msg import WeldState
+    f = cdr.serializer(WeldState)
+    for n in range(cdr._SHAPES_MAX + 40):
+        m = WeldState(reason='r' * n)
+        assert deserialize_message(f(m), WeldState) == m
+    structs = f.__globals__['_structs']
+    assert 0 < len(structs) <= cdr._SHAPES_MAX

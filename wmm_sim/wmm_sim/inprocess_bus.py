@@ -167,10 +167,13 @@ class InProcessBus:
         """Make ``pub.publish`` the bus's: one copy queued for the local subscribers, the CDR bytes to
         the recorder, and the DDS write only when a reader outside the bus is matched (looked up by
         :meth:`refresh`, not per publish: ``get_subscription_count`` is a graph query)."""
-        from wmm_sim.bag.cdr import serialize
+        from wmm_sim.bag.cdr import serialize, serializer
         topic = pub.topic_name
         dds_publish = pub.publish
         msg_type = pub.msg_type
+        # this publisher's copier and CDR encoder, looked up once (a message type's are compiled once)
+        copy = _COPIERS.get(msg_type) or _copier(msg_type)
+        encode = serializer(msg_type) or serialize
         callbacks = self._callbacks.setdefault(topic, [])
         queue = self.queue
         bus = self
@@ -199,13 +202,17 @@ class InProcessBus:
             if rec is not None and len(rec._subs) != bus._rec_seen:
                 bus._refresh_record()
             if callbacks:
-                m = copy_message(msg)
+                m = copy(msg)
                 for cb in callbacks:
                     queue.append((cb, m))
             store = bus._record.get(topic)
             if store is not None:
+                try:
+                    data = encode(msg)
+                except Exception:  # noqa: BLE001 - serialize() says which value cannot be encoded
+                    data = serialize(msg)
                 t = bus._clock_ns()
-                store(serialize(msg), t, t)
+                store(data, t, t)
             if bus.match_each_publish:
                 refresh()
             if need_dds[0]:

@@ -3,9 +3,14 @@
 The composed sim's recorder stores the CDR bytes of every message the in-process bus delivers (a bag holds
 CDR, as ``ros2 bag record`` does). ``rclpy.serialization.serialize_message`` costs ~20-30 us a message (the
 Python -> C conversion of every field, then Fast CDR); a 100 Hz composed step records 13 messages, so it was
-a third of a recorded step. :func:`serializer` compiles, once per message class, one Python function
-that packs the fields with precompiled ``struct.Struct`` s: consecutive fixed-size fields (nested messages
-flattened) are one ``pack`` each, for the 8 possible alignments of the run's start.
+a third of a recorded step. :func:`serializer` compiles, once per message class, one Python function:
+- where the message's variable parts are strings and sequences of basic types or strings (every topic of a
+  step), ONE ``Struct.pack`` of the whole message, the Struct looked up by the message's shape (its
+  strings' byte lengths and its sequences' counts) (:func:`_one_pack`; 0.2-2.3 us a message, ~2.3x less
+  than the encoder below for a step's 13 types);
+- else (sequences of messages: markers, diagnostics) precompiled ``struct.Struct`` s run by run:
+  consecutive fixed-size fields (nested messages flattened) are one ``pack`` each, for the 8 possible
+  alignments of the run's start.
 
 The encoding is plain CDR (XCDR1, little endian), what rmw_fastrtps_cpp writes on Jazzy:
 - a 4-byte encapsulation header ``00 01 00 00`` (CDR_LE); alignment is relative to the byte after it;
@@ -167,7 +172,7 @@ class _Gen:
 
 
 _BODIES: Dict[type, Callable] = {}
-_SERIALIZERS: Dict[type, Optional[Callable]] = {}
+_SERIALIZERS: Dict[Tuple[type, bool], Optional[Callable]] = {}
 
 
 def _body(cls: type) -> Callable:
@@ -184,15 +189,178 @@ def _body(cls: type) -> Callable:
     return fn
 
 
-def serializer(cls: type) -> Optional[Callable[[object], bytes]]:
+# ---------------------------------------------------------------------------------- one pack a message
+# A message whose variable parts are only strings and sequences of basic types or strings (every topic of
+# the step but the markers and diagnostics, which hold sequences of messages) is encoded by ONE
+# ``Struct.pack``: the generated function reads its strings and sequences, looks up the Struct of that
+# shape (the byte length of each string, the count of each sequence: the offsets and so the padding
+# depend on nothing else) and packs the header, every field, the padding and the bytes of every string
+# and sequence at once. ~2x cheaper than the run-by-run encoder above (bytearray appends, a pack per
+# run), which still encodes the rest.
+_SHAPES_MAX = 512       # Structs kept per message class (a string of changing length makes new shapes)
+
+
+def _plan(cls: type, acc: str, out: list) -> None:
+    """The fields of ``cls`` reached through ``acc``, nested messages inlined, as (kind, ...) items:
+    ('basic', code, size, acc), ('string', acc), ('seq', code, size, acc, fixed_size_or_None),
+    ('strings', acc, fixed_size_or_None). Unsupported: a sequence or array of messages, wide strings,
+    octet arrays."""
+    from rosidl_parser import definition as d
+    for slot, t in zip(cls.__slots__, cls.SLOT_TYPES):
+        a = f'{acc}.{slot}'
+        if isinstance(t, d.BasicType):
+            if t.typename not in _BASIC:
+                raise Unsupported(t.typename)
+            out.append(('basic', *_BASIC[t.typename], a))
+        elif isinstance(t, d.AbstractWString):
+            raise Unsupported('wstring')
+        elif isinstance(t, d.AbstractString):
+            out.append(('string', a))
+        elif isinstance(t, d.NamespacedType):
+            _plan(message_class_of(t), a, out)
+        elif isinstance(t, (d.Array, d.AbstractSequence)):
+            vt = t.value_type
+            size = t.size if isinstance(t, d.Array) else None
+            if isinstance(vt, d.BasicType) and vt.typename in _BASIC and vt.typename != 'octet':
+                out.append(('seq', *_BASIC[vt.typename], a, size))
+            elif isinstance(vt, d.AbstractString) and not isinstance(vt, d.AbstractWString):
+                out.append(('strings', a, size))
+            else:
+                raise Unsupported(f'{type(t).__name__} of {vt}')
+        else:
+            raise Unsupported(type(t).__name__)
+
+
+def _shape_format(plan: list, shape: tuple) -> struct.Struct:
+    """The Struct of one shape: ``shape`` holds, in plan order, each string's byte length, each
+    sequence's element count and each string sequence's count then its strings' byte lengths."""
+    fmt, off, k = ['<4s'], 0, 0
+
+    def align(n):
+        nonlocal off
+        pad = -off % n
+        if pad:
+            fmt.append('x' * pad)
+        off += pad
+
+    def string(n):
+        nonlocal off
+        align(4)
+        fmt.append(f'I{n + 1}s')        # the NUL: 's' pads with zero bytes
+        off += 4 + n + 1
+
+    for item in plan:
+        kind = item[0]
+        if kind == 'basic':
+            align(item[2])
+            fmt.append(item[1])
+            off += item[2]
+        elif kind == 'string':
+            string(shape[k])
+            k += 1
+        elif kind == 'seq':
+            n = shape[k]
+            k += 1
+            if item[4] is None:
+                align(4)
+                fmt.append('I')
+                off += 4
+            if n:
+                align(item[2])      # Fast CDR does not align an empty sequence's elements
+            fmt.append(f'{n * item[2]}s')
+            off += n * item[2]
+        else:                       # strings
+            n = shape[k]
+            k += 1
+            if item[2] is None:
+                align(4)
+                fmt.append('I')
+                off += 4
+            for _ in range(n):
+                string(shape[k])
+                k += 1
+    return struct.Struct(''.join(fmt))
+
+
+def _strings_args(encoded: list) -> list:
+    out = []
+    for e in encoded:
+        out.append(len(e) + 1)
+        out.append(e)
+    return out
+
+
+def _one_pack(cls: type) -> Callable[[object], bytes]:
+    """``serialize_cdr(m) -> bytes`` packing message class ``cls`` in one Struct call (Unsupported when
+    its plan has a part this does not cover: the run-by-run encoder then)."""
+    plan: list = []
+    _plan(cls, 'm', plan)
+    env: Dict[str, object] = {'_ENC': ENCAPSULATION, '_structs': {}, '_plan': plan, '_shape_format': _shape_format,
+                              '_strings_args': _strings_args, '_pack': struct.pack, '_MAX': _SHAPES_MAX}
+    body, shape, args = [], [], ['_ENC']
+    for i, item in enumerate(plan):
+        kind = item[0]
+        if kind == 'basic':
+            args.append(item[3])
+        elif kind == 'string':
+            body.append(f's{i} = {item[1]}.encode()')
+            shape.append(f'len(s{i})')
+            args += [f'len(s{i}) + 1', f's{i}']
+        elif kind == 'seq':
+            code, size, a, fixed = item[1:]
+            body.append(f'v{i} = {a}')
+            shape.append(f'len(v{i})')
+            if fixed is None:
+                args.append(f'len(v{i})')
+            if code == '?':          # bool sequences and arrays are lists
+                body.append(f'b{i} = bytes(v{i})')
+            else:                    # numeric: array.array (sequences) or numpy (fixed arrays), native LE
+                body.append(f'b{i} = v{i}.tobytes() if hasattr(v{i}, "tobytes") else '
+                            f'_pack("<%d{code}" % len(v{i}), *v{i})')
+            args.append(f'b{i}')
+        else:
+            a, fixed = item[1:]
+            body.append(f'l{i} = [e.encode() for e in {a}]')
+            shape.append(f'len(l{i})')
+            shape.append(f'*[len(e) for e in l{i}]')
+            if fixed is None:
+                args.append(f'len(l{i})')
+            args.append(f'*_strings_args(l{i})')
+    lines = ['def serialize_cdr(m):', *('    ' + b for b in body)]
+    if shape:
+        lines.append(f'    shape = ({", ".join(shape)},)')
+    else:
+        lines.append('    shape = ()')
+    lines += ['    S = _structs.get(shape)',
+              '    if S is None:',
+              '        if len(_structs) >= _MAX:',
+              '            _structs.clear()',
+              '        S = _structs[shape] = _shape_format(_plan, shape)',
+              f'    return S.pack({", ".join(args)})']
+    src = '\n'.join(lines) + '\n'
+    exec(compile(src, f'<cdr1 {cls.__module__}.{cls.__name__}>', 'exec'), env)  # noqa: S102 - our own source
+    fn = env['serialize_cdr']
+    fn.source = src
+    return fn
+
+
+def serializer(cls: type, one_pack: bool = True) -> Optional[Callable[[object], bytes]]:
     """The generated CDR serialiser of message class ``cls`` (``f(msg) -> bytes``), or None when it has
-    a field type this module does not generate (use rclpy's)."""
-    if cls in _SERIALIZERS:
-        return _SERIALIZERS[cls]
+    a field type this module does not generate (use rclpy's). ``one_pack``: the one-Struct encoder where
+    the type allows it (False: always the run-by-run one; the tests compare both)."""
+    key = (cls, one_pack)
+    if key in _SERIALIZERS:
+        return _SERIALIZERS[key]
+    if one_pack:
+        try:
+            f = _SERIALIZERS[key] = _one_pack(cls)
+            return f
+        except Unsupported:
+            pass
     try:
         body = _body(cls)
     except Unsupported:
-        _SERIALIZERS[cls] = None
+        _SERIALIZERS[key] = None
         return None
 
     def serialize_cdr(msg) -> bytes:
@@ -200,7 +368,7 @@ def serializer(cls: type) -> Optional[Callable[[object], bytes]]:
         body(msg, o)
         return bytes(o)
 
-    _SERIALIZERS[cls] = serialize_cdr
+    _SERIALIZERS[key] = serialize_cdr
     return serialize_cdr
 
 

@@ -273,14 +273,20 @@ class Recorder(Node):
         the source stamp, else the log time. A failed write stops the recording (``_fail``)."""
         write = self.writer.writer_for(bag_topic)
         received = self._received
-        clock = self.get_clock()
+        # the clock's own handle: Clock.now() builds an rclpy Time (3.4 us against 1.6, measured), and
+        # on sim time every message of a recorded step reads it
+        clock = self.get_clock().handle
         use_receive_stamp = self._use_receive_stamp
 
         def stamped(data, t_recv, t_src) -> None:
             received[topic] += 1
             if self._write_error:
                 return
-            t = int(t_recv) if use_receive_stamp and t_recv else clock.now().nanoseconds
+            if use_receive_stamp and t_recv:
+                t = int(t_recv)
+            else:
+                with clock:
+                    t = clock.get_now().nanoseconds
             try:
                 write(t, data, int(t_src) if t_src else t)
             except (OSError, BagWriteError) as exc:  # disk full, bag removed: say so, stop writing
