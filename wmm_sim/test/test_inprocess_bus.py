@@ -256,3 +256,28 @@ def test_the_recorder_gets_each_publish_as_cdr_once_and_its_dds_side_is_dropped(
     assert rec.handed_over == {'/t'} and len(rec.stored) == 2
     rec._subs['/from_outside'].callback(b'cdr')
     assert rec.stored[-1] == ('/from_outside', b'cdr', None)
+
+
+def test_the_composed_loop_takes_silent_topics_at_each_turn_and_published_ones_after_every_batch():
+    """The subscriptions DDS still feeds (the e-stops): while their topic has no publisher they are taken
+    at each loop turn (a ``ros2 topic pub --once`` that came and went between two turns is not lost);
+    once it has one, after every batch of deliveries (ComposedGraph._published_rest)."""
+    from wmm_control.nodes.direct_wait import DirectWait
+    from wmm_sim.composed import ComposedGraph
+    got = []
+    robot = [Sub('/wmm/estop', lambda m, k=k: got.append((k, m)), publishers=0) for k in ('sim', 'arm')]
+    shop = Sub('/estop', lambda m: got.append(('shop', m)), publishers=0)
+    g = ComposedGraph.__new__(ComposedGraph)
+    g._wait = DirectWait.__new__(DirectWait)
+    g._wait._subs = robot + [shop]
+    g._published_rest, g._silent_rest = [], {'/wmm/estop': robot, '/estop': [shop]}
+    for s in robot:
+        s.handle.queue.append('pressed')          # its publisher already gone (publishers = 0)
+    g._take_silent_rest()
+    assert got == [('sim', 'pressed'), ('arm', 'pressed')] and g._published_rest == []
+    got.clear()
+    shop.publishers = 1                           # a shop e-stop node appeared
+    g._take_silent_rest()
+    assert g._published_rest == [shop] and list(g._silent_rest) == ['/wmm/estop']
+    shop.handle.queue.append('pressed')
+    assert g._wait.take_all(g._published_rest) == 1 and got == [('shop', 'pressed')]

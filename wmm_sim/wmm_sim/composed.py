@@ -219,6 +219,14 @@ class ComposedGraph:
             if self.bus.rest:     # the e-stops: no publisher in the process, still DDS
                 from wmm_control.nodes.direct_wait import DirectWait
                 self._wait = DirectWait(self.sim, self.bus.rest)
+        # loop 'bus', stepping: the subscriptions DDS feeds are taken after every batch of deliveries once
+        # their topic has a publisher (_published_rest); until then only at each turn (_turn), which still
+        # takes a message whose publisher came and went between two turns (``ros2 topic pub --once``).
+        # Why: 8 e-stop subscriptions with nobody publishing cost ~17 us of a make sim step in empty takes
+        self._published_rest: List = []
+        self._silent_rest: Dict[str, List] = {}
+        for s in (self.bus.rest if self.bus is not None else ()):
+            self._silent_rest.setdefault(s.topic_name, []).append(s)
         self._outside_warned: set = set()
         self._outside_checked = 0.0
         self.spins = 0
@@ -262,9 +270,21 @@ class ComposedGraph:
         if self.bus is not None:
             self.bus.refresh()      # readers outside the process that discovery found since
             self.bus.discard_dds_copies()     # before the executor's turn would spend itself on them
+            if self._silent_rest:
+                self._take_silent_rest()
         self.spins += 1
         if self.spins % SERVICE_EVERY == 0:
             self.executor.spin_once(timeout_sec=0.0)
+
+    def _take_silent_rest(self) -> None:
+        """Loop 'bus', each turn: what DDS brought the subscriptions whose topic had no publisher yet; a
+        topic that has one now is taken after every batch from here on (one graph query per topic)."""
+        for topic in list(self._silent_rest):
+            subs = self._silent_rest[topic]
+            if subs[0].get_publisher_count() > 0:
+                del self._silent_rest[topic]
+                self._published_rest.extend(subs)
+            self._wait.take_all(subs)
 
     def bus_report(self) -> str:
         """Loop 'bus': one line of what the in-process bus did (printed at the end of the process)."""
@@ -302,8 +322,9 @@ class ComposedGraph:
                     self._wait.wait(0.005)
                 else:
                     self.executor.spin_once(timeout_sec=0.005)
-            elif self._wait is not None:
-                self._wait.take_all()     # the e-stops: what DDS has brought (no wait: see take_all)
+            elif self._published_rest:
+                # the e-stops with a publisher: what DDS has brought (no wait: see take_all)
+                self._wait.take_all(self._published_rest)
             if self.recorder is not None:
                 self.recorder.drain()
             now = time.monotonic()

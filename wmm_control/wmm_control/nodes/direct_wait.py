@@ -9,7 +9,7 @@ executor: spin it between waits.
 from __future__ import annotations
 
 import os
-from typing import Iterable, Sequence
+from typing import Iterable, Optional, Sequence
 
 #: WMM_SPIN_LOOP=executor: the processes that drain their inputs through DirectWait (weld_supervisor,
 #: recorder) spin their rclpy executor instead, as before 2026-12-18: bench_hil's baseline in the same run
@@ -42,12 +42,13 @@ class DirectWait:
         self.wait_ready(timeout_s)
         return self.take_all()
 
-    def take_all(self) -> int:
+    def take_all(self, subscriptions: Optional[Iterable] = None) -> int:
         """Take every queued message and call its subscription's callback with it, without waiting; how
         many. For a caller that only needs what is already there: an rcl wait with a zero timeout on an
-        empty wait set costs ~60 us here (Fast DDS, measured), a take on an empty subscription ~1.5 us."""
+        empty wait set costs ~60 us here (Fast DDS, measured), a take on an empty subscription ~1.5 us.
+        ``subscriptions``: only those (of this wait's), default all."""
         n = 0
-        for s in self._subs:
+        for s in (self._subs if subscriptions is None else subscriptions):
             for msg in take_queued(s):
                 n += 1
                 s.callback(msg)
