@@ -243,11 +243,17 @@ def _shape_format(plan: list, shape: tuple) -> struct.Struct:
             fmt.append('x' * pad)
         off += pad
 
-    def string(n):
+    def count():                    # a sequence's or a string's uint32 length
         nonlocal off
         align(4)
-        fmt.append(f'I{n + 1}s')        # the NUL: 's' pads with zero bytes
-        off += 4 + n + 1
+        fmt.append('I')
+        off += 4
+
+    def string(n):
+        nonlocal off
+        count()
+        fmt.append(f'{n + 1}s')         # the NUL: 's' pads with zero bytes
+        off += n + 1
 
     for item in plan:
         kind = item[0]
@@ -262,9 +268,7 @@ def _shape_format(plan: list, shape: tuple) -> struct.Struct:
             n = shape[k]
             k += 1
             if item[4] is None:
-                align(4)
-                fmt.append('I')
-                off += 4
+                count()
             if n:
                 align(item[2])      # Fast CDR does not align an empty sequence's elements
             fmt.append(f'{n * item[2]}s')
@@ -273,9 +277,7 @@ def _shape_format(plan: list, shape: tuple) -> struct.Struct:
             n = shape[k]
             k += 1
             if item[2] is None:
-                align(4)
-                fmt.append('I')
-                off += 4
+                count()
             for _ in range(n):
                 string(shape[k])
                 k += 1
