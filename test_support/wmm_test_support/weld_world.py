@@ -61,6 +61,7 @@ class World:
         self.ignite = True
         self.joints = True
         self.contact = True
+        self.motion = True        # the platform's PlatformMotion stream (False: it stops)
         self.stamps = []          # every tick's stamp [s], in order
         self.on_phase = {}        # phase -> callable, called once when /wmm/cycle first shows it
         n.create_subscription(CycleCommand, N(topics.CYCLE), self._on_cycle, q)
@@ -102,7 +103,8 @@ class World:
             self.pubs[topic].publish(msg)
         pm = T['PlatformMotion'](v=float(self.v_r), w=0.0, valid=True)
         pm.header.stamp = stamp
-        self.pubs[topics.PLATFORM_MOTION].publish(pm)
+        if self.motion:
+            self.pubs[topics.PLATFORM_MOTION].publish(pm)
         if self.board:
             ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd,
                                 arc_established=self.arc_cmd and self.ignite)

@@ -25,7 +25,7 @@ V = 0.0075
 def healthy(t, **kw):
     base = dict(t=t, sensors_fresh=True, stale='', touch_in_contact=True, touch_in_range=True,
                 seam_end_detected=False, e1=0.0, e2=0.0, e3=0.0, arm_in_workspace=True, estop=False,
-                controllers_alive=True, controllers_safe_stop=False, weld_board_ok=True, weld_board='',
+                controllers_alive=True, silent='', controllers_safe_stop=False, weld_board_ok=True, weld_board='',
                 arc_established=False, distance=0.0, speed=0.0, cancel_requested=False)
     base.update(kw)
     return CycleInputs(**base)
@@ -283,7 +283,7 @@ def test_arc_drops_mid_travel():
     (dict(touch_in_contact=False), 'lost contact mid-seam'),
     (dict(touch_in_range=False), 'reading out of range mid-seam'),
     (dict(controllers_safe_stop=True), 'controller in safe stop'),
-    (dict(controllers_alive=False), 'controller silent'),
+    (dict(controllers_alive=False, silent='platform motion'), 'controller silent'),
     (dict(arm_in_workspace=False), 'arm left its workspace'),
 ], ids=['board_lost', 'sensor_stale', 'contact_lost', 'touch_out_of_range', 'safe_stop', 'controller_silent',
         'workspace'])
@@ -292,6 +292,17 @@ def test_each_fault_in_each_phase_aborts_safely(phase, fault, words):
     cycle, trace = run(WeldGoal(V, 0.03), when=when)
     _assert_safe_abort(cycle, trace, when.state['fault_t'], words, phase in wc.GAS_PHASES)
     assert phase in cycle.result().reason
+
+
+def test_a_silent_motion_stream_in_crater_fill_aborts_and_names_it():
+    """In crater fill the measured speed says the travel stopped: with the platform's motion silent (its
+    last v_P may be 0 while the robot still moves) the cycle aborts instead of counting the fill."""
+    when = on_phase('crater_fill', after_s=0.0, controllers_alive=False, silent='platform motion', speed=0.0)
+    cycle, trace = run(WeldGoal(V, 0.03), when=when)
+    _assert_safe_abort(cycle, trace, when.state['fault_t'], 'controller silent in crater_fill: platform motion',
+                       True)
+    assert failing_checks(healthy(0.0, controllers_alive=False, silent='platform motion')) == [
+        'controllers alive (platform motion silent)']
 
 
 def test_torch_off_the_seam_during_travel_aborts():

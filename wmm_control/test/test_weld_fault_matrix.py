@@ -42,6 +42,7 @@ SLOW = """schedules:
     arc_establish_timeout_s: 3.0
 """
 SENSOR_TIMEOUT_S = 0.3
+COMMAND_TIMEOUT_S = 0.5
 WELD_STATE_TIMEOUT_S = 0.5
 ARC_ESTABLISH_TIMEOUT_S = 3.0
 ARC_OFF = 'arc off within one control period, v_R 0'
@@ -57,7 +58,7 @@ class Rig:
         f.write_text(SLOW)
         self.graph = RosGraph(tmp / 'logs')
         spec = weld_supervisor_spec(schedule_file=str(f), extra_parameters={
-            'sensor_timeout_s': SENSOR_TIMEOUT_S, 'command_timeout_s': 0.5,
+            'sensor_timeout_s': SENSOR_TIMEOUT_S, 'command_timeout_s': COMMAND_TIMEOUT_S,
             'weld_state_timeout_s': WELD_STATE_TIMEOUT_S})
         self.proc = self.graph.start(spec.package, spec.executable, spec.name, params=spec.parameters)
         self.probe = GraphProbe.own(rclpy_session.create_node('wmm_test_weld_fault_matrix'))
@@ -75,7 +76,7 @@ class Rig:
         w = self.world
         w.on_phase.clear()
         w.estop(False)
-        w.ignite = w.joints = w.contact = w.touch = w.board = True
+        w.ignite = w.joints = w.contact = w.touch = w.board = w.motion = True
         self.diag.wait(lambda s: self.diag.value(s, 'checks') == 'pass' and s.message.startswith(('idle', 'last',
                                                                                                    'goal')),
                        'every check passing', self.graph, timeout=30)
@@ -187,6 +188,23 @@ def test_sensor_stale_in_travel(rig):
     # the fault is the stream's age passing the timeout: from the last joint sample's stamp
     at['t'] = max(s for s in w.stamps if s <= inj['t']) + SENSOR_TIMEOUT_S
     _check_stop(rig, at['t'], True, n_welds, n_cycles)
+    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
+
+
+@pytest.mark.fault_matrix(fault="weld cycle: the platform's motion goes silent in travel (commands still come)",
+                          checked=f'ABORTED "controller silent in travel: platform motion"; {ARC_OFF} after '
+                          f'command_timeout_s; {AFTER}')
+def test_platform_motion_silent_in_travel(rig):
+    """The measured speed decides that the travel stopped: its stream silent is a silent controller."""
+    rig.ready()
+    w = rig.world
+    n_welds, n_cycles = len(w.welds), len(w.cycles)
+    inj = rig.inject_in('travel', lambda: setattr(w, 'motion', False))
+    res = rig.result(rig.weld())
+    assert res.outcome == rig.Weld.Result.ABORTED, (res.outcome, res.reason)
+    assert res.reason == 'controller silent in travel: platform motion', res.reason
+    t_fault = max(s for s in w.stamps if s <= inj['t']) + COMMAND_TIMEOUT_S
+    _check_stop(rig, t_fault, True, n_welds, n_cycles)
     rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
 
 

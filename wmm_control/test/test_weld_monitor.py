@@ -38,8 +38,8 @@ def test_nothing_heard_fails_every_stream_check():
     inp = CycleMonitor().inputs(0.0)
     names = failing_checks(inp)
     assert 'sensors fresh (touch sensor, joint sensors, wheel encoders stale)' in names
-    for n in ('touch sensor in contact', 'touch sensor in range', 'arm in workspace', 'controllers alive',
-              'weld board ready'):
+    for n in ('touch sensor in contact', 'touch sensor in range', 'arm in workspace',
+              'controllers alive (arm command, platform command, platform motion silent)', 'weld board ready'):
         assert n in names
 
 
@@ -50,6 +50,38 @@ def test_staleness_names_the_sensor():
     inp = m.inputs(1.25)
     assert not inp.sensors_fresh and inp.stale == 'wheel encoders'
     assert not inp.controllers_alive and not inp.weld_board_ok
+
+
+def test_silent_controller_streams_are_named():
+    m = fed(t=1.0)
+    m.command('arm', 1.05, False)
+    m.command('platform', 1.05, False)
+    inp = m.inputs(1.15)      # the platform's motion 0.15 s old, the commands 0.10 s (the timeout)
+    assert not inp.controllers_alive and inp.silent == 'platform motion'
+    assert 'controllers alive (platform motion silent)' in failing_checks(inp)
+    m.motion(1.15, 0.0)
+    assert m.inputs(1.15).controllers_alive and m.inputs(1.15).silent == ''
+    inp = m.inputs(1.3)
+    assert inp.silent == 'arm command, platform command, platform motion'
+
+
+def test_a_stale_zero_speed_is_not_a_robot_standing_still():
+    """The measured speed v_P = 0 decides that the travel stopped (crater fill): a motion stream that
+    went silent, or sends NaN, keeps its last value, so it must fail 'controllers alive' instead."""
+    m = fed(t=1.0)
+    for t in (1.05, 1.15):
+        m.command('arm', t, False)
+        m.command('platform', t, False)
+        m.motion(t, math.nan)          # no measurement
+    inp = m.inputs(1.15)
+    assert inp.speed == 0.0 and not inp.controllers_alive and inp.silent == 'platform motion (no valid estimate)'
+    m.motion(1.16, 0.5, valid=False)     # PlatformMotion.valid false: do not use v
+    inp = m.inputs(1.16)
+    assert inp.speed == 0.0 and inp.silent == 'platform motion (no valid estimate)'
+    m.motion(1.17, 0.004)
+    assert m.inputs(1.17).controllers_alive and m.inputs(1.17).speed == 0.004
+    m.motion(1.18, 0.5, valid=False)     # one invalid estimate inside the timeout: still alive
+    assert m.inputs(1.18).controllers_alive and m.inputs(1.18).speed == 0.004
 
 
 def test_wheel_encoders_marked_invalid_fail_the_sensor_check_at_once():

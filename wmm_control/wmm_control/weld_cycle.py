@@ -105,7 +105,8 @@ class CycleInputs:
     e3: float                     # [rad]
     arm_in_workspace: bool        # the joints inside their range, the arm away from singularity
     estop: bool                   # an e-stop is active (any board or operator)
-    controllers_alive: bool       # both controllers publishing
+    controllers_alive: bool       # both controllers publishing (their commands and the platform's motion)
+    silent: str                   # which of those streams is silent ('' when alive), for the reason
     controllers_safe_stop: bool   # either controller holds a latched fault (safe_stop)
     weld_board_ok: bool           # the weld board streams valid state, no board fault
     weld_board: str               # why it is not ok ('' when ok), for the reason
@@ -176,6 +177,8 @@ def failing_checks(i: CycleInputs) -> List[str]:
     out = [name for name, ok in CHECKS if not ok(i)]
     if not i.sensors_fresh and i.stale:
         out[out.index('sensors fresh')] = f'sensors fresh ({i.stale} stale)'
+    if not i.controllers_alive and i.silent:
+        out[out.index('controllers alive')] = f'controllers alive ({i.silent} silent)'
     return out
 
 
@@ -333,7 +336,7 @@ class WeldCycle:
         if ph == 'post_flow':
             return ''                    # arc off, motion disabled: only the gas matters now
         if not i.controllers_alive:
-            return f'controller silent in {ph}'
+            return f'controller silent in {ph}' + (f': {i.silent}' if i.silent else '')
         if i.controllers_safe_stop and not (self._seam_end and ph in ('ramp_down', 'crater_fill')):
             # after the seam's end the controllers see the touch sensor out of range and hold still:
             # expected, the travel is then stopped (ramp_down goes straight to crater_fill)

@@ -8,7 +8,10 @@ seconds of the ROS clock: sim time in the simulation) and, once per control peri
   younger than ``sensor_timeout_s`` (never received = stale) and not marked invalid by its driver (a
   board fault: WheelEncoders.valid false, wmm_control.validity -- it fails the check at once, named
   '<sensor> marked invalid'); the controllers are alive while both
-  command streams are younger than ``command_timeout_s``; the weld board is ok while its state is
+  command streams and the platform's measured motion (PlatformMotion valid, with a finite v_P) are younger
+  than ``command_timeout_s``, the silent ones named: the measured speed decides that the robot stopped
+  (crater fill) and that travel had not started at the arc strike, so a stale v_P = 0 must not pass
+  for a robot standing still; the weld board is ok while its state is
   younger than ``weld_state_timeout_s``, valid and without ``board_fault``;
 - the touch sensor: in contact / in range from TrackingError.valid and the calibrated TouchSensorRaw
   values; the seam's end by :class:`~wmm_control.seam_end.SeamEndDetector` on the raw values with the
@@ -63,6 +66,8 @@ class MonitorConfig:
 
 SENSORS = ('touch sensor', 'joint sensors', 'wheel encoders')
 COMMANDS = ('arm', 'platform')
+#: the controllers' streams whose silence fails 'controllers alive', by name in the reason
+CONTROLLER_STREAMS = ('arm command', 'platform command', 'platform motion')
 
 
 class CycleMonitor:
@@ -88,7 +93,8 @@ class CycleMonitor:
         self._weld_why = 'no state received'
         self._arc_established = False
         self._speed = 0.0
-        self._motion_stamp: Optional[float] = None
+        self._motion_stamp: Optional[float] = None    # the newest valid measurement's
+        self._motion_invalid = False                   # the newest PlatformMotion was no measurement
         self._distance = 0.0              # platform odometry since reset
         self.reference_distance: Optional[float] = None
         self._detector = SeamEndDetector(config.rotary_1_range, config.linear_range, config.contact_range,
@@ -137,9 +143,13 @@ class CycleMonitor:
         self._cmd_stamp[which] = float(stamp)
         self._safe_stop[which] = bool(safe_stop)
 
-    def motion(self, stamp: float, v_p: float) -> None:
+    def motion(self, stamp: float, v_p: float, valid: bool = True) -> None:
+        """PlatformMotion: ``valid`` false (the estimate is not from fresh encoders: do not use v) or a
+        non-finite v_P is no measurement: the speed keeps its last value and the stream counts as
+        silent once no valid one came for ``command_timeout_s``."""
         stamp, v = float(stamp), float(v_p)
-        if not math.isfinite(v):
+        self._motion_invalid = not valid or not math.isfinite(v)
+        if self._motion_invalid:
             return
         if self._motion_stamp is not None and stamp > self._motion_stamp:
             self._distance += 0.5 * (self._speed + v) * (stamp - self._motion_stamp)
@@ -185,7 +195,12 @@ class CycleMonitor:
         c = self.config
         stale = [k if not self._fresh(self._stamp[k], t, c.sensor_timeout_s) else f'{k} marked invalid'
                  for k in SENSORS if self._invalid[k] or not self._fresh(self._stamp[k], t, c.sensor_timeout_s)]
-        alive = all(self._fresh(self._cmd_stamp[k], t, c.command_timeout_s) for k in COMMANDS)
+        to = c.command_timeout_s
+        silent = [name for name, stamp in zip(CONTROLLER_STREAMS, (self._cmd_stamp['arm'],
+                                                                  self._cmd_stamp['platform'], self._motion_stamp))
+                  if not self._fresh(stamp, t, to)]
+        if silent and silent[-1] == 'platform motion' and self._motion_invalid:
+            silent[-1] = 'platform motion (no valid estimate)'
         weld_fresh = self._fresh(self._weld_stamp, t, c.weld_state_timeout_s)
         weld_ok = self._weld_ok and weld_fresh
         weld_why = self._weld_why or ('' if weld_fresh else
@@ -199,9 +214,9 @@ class CycleMonitor:
             t=float(t), sensors_fresh=not stale, stale=', '.join(stale),
             touch_in_contact=in_contact, touch_in_range=self._e_valid, seam_end_detected=seam_end,
             e1=e1, e2=e2, e3=e3, arm_in_workspace=self._joints_ok, estop=self._estop,
-            controllers_alive=alive, controllers_safe_stop=any(self._safe_stop.values()),
+            controllers_alive=not silent, silent=', '.join(silent), controllers_safe_stop=any(self._safe_stop.values()),
             weld_board_ok=weld_ok, weld_board=weld_why, arc_established=self._arc_established and weld_ok,
             distance=self.distance, speed=self._speed, cancel_requested=bool(cancel_requested))
 
 
-__all__ = ['MonitorConfig', 'CycleMonitor', 'SENSORS', 'COMMANDS']
+__all__ = ['MonitorConfig', 'CycleMonitor', 'SENSORS', 'COMMANDS', 'CONTROLLER_STREAMS']

@@ -187,7 +187,8 @@ class WeldSupervisorNode(Node):
             lambda msg: m.command('arm', _sec(msg.header.stamp), msg.safe_stop))
         sub(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, 'platform',
             lambda msg: m.command('platform', _sec(msg.header.stamp), msg.safe_stop))
-        sub(PlatformMotion, topics.PLATFORM_MOTION, 'motion', lambda msg: m.motion(_sec(msg.header.stamp), msg.v))
+        sub(PlatformMotion, topics.PLATFORM_MOTION, 'motion',
+            lambda msg: m.motion(_sec(msg.header.stamp), msg.v, msg.valid))
         sub(WeldState, topics.WELD_STATE, 'weld_state',
             lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault, msg.arc_established))
         # the robot's and the shop's e-stop (either; latched for a late joiner), never held back for a step
