@@ -354,11 +354,12 @@ class WeldSupervisorNode(Node):
         self._last_out = (wc, cmd)
 
     def _feedback(self, t: float, inputs) -> None:
-        gh = self._goal_handle
-        if gh is not None and not gh.is_active:
-            return
         phase = self.cycle.phase
         if phase == self._last_fb_phase and t - self._last_fb_t < self.feedback_period:
+            return
+        # only when a feedback is due: is_active takes the goal handle's lock and asks rcl (~3 us, every step)
+        gh = self._goal_handle
+        if gh is not None and not gh.is_active:
             return
         if phase != self._last_fb_phase:
             self.get_logger().info(f'cycle {self.cycle_id}: {phase}')
