@@ -53,6 +53,7 @@ from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descripto
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES, GoalError, WeldCycle, \
     check_reason, feedback_fields, resolve_goal
+from wmm_control.rate_gate import RateGate
 from wmm_control.step_sync import SampleBatch, StepSync
 from wmm_control.weld_monitor import CycleMonitor, MonitorConfig
 
@@ -61,11 +62,13 @@ PARAMS = {
     'schedule_file': ('', 'weld schedule YAML (empty = the installed config/weld_schedules.yaml)', '', None),
     'profile': ('production', 'control profile whose v_R a goal with travel_speed 0 uses', '', None),
     'sensor_timeout_s': (0.1, 'a sensor stream older than this is stale', 's', (0.001, 60.0)),
-    'command_timeout_s': (0.1, 'a controller whose command is older than this is silent', 's', (0.001, 60.0)),
+    'command_timeout_s': (0.1, 'a controller whose command (or the platform whose valid motion) is older than '
+                          'this is silent', 's', (0.001, 60.0)),
     'weld_state_timeout_s': (0.2, 'a weld board whose state is older than this is lost', 's', (0.001, 60.0)),
     'seam_length': (0.0, 'expected distance from the weld start to the seam end, for the seam-end rule '
                     '(0 = unknown: the sensor signature decides)', 'm', (0.0, 1000.0)),
-    'feedback_rate_hz': (10.0, 'largest rate of the action feedback (phase changes always)', 'Hz',
+    'feedback_rate_hz': (10.0, 'largest rate of the action feedback, in ROS time and in wall time (a lockstep '
+                         'sim at 15x real time: 10 a wall second, not 150; phase changes always)', 'Hz',
                          (0.1, 1000.0)),
     'trigger': ('sample', "sample: step on each touch-sensor sample (robot, real time); synced: lockstep, "
                 'step t_k on the sensors of t_k and the commands of t_{k-1} (wmm_control.step_sync)', '', None),
@@ -137,7 +140,6 @@ class WeldSupervisorNode(Node):
             sensor_timeout_s=g('sensor_timeout_s').value, command_timeout_s=g('command_timeout_s').value,
             weld_state_timeout_s=g('weld_state_timeout_s').value, seam_length=g('seam_length').value))
         self.sensor_timeout_s = g('sensor_timeout_s').value
-        self.feedback_period = 1.0 / g('feedback_rate_hz').value
 
         self.cycle: Optional[WeldCycle] = None
         self.cycle_id = 0
@@ -149,8 +151,7 @@ class WeldSupervisorNode(Node):
         self._last_inputs = None
         self._batch: Optional[SampleBatch] = None   # sample trigger, own process: one drain's inputs
         self._last_out = None            # (WeldCommand, CycleCommand) of the last step, for a lost answer
-        self._last_fb_t = -math.inf
-        self._last_fb_phase = ''
+        self._fb_gate = RateGate(1.0 / g('feedback_rate_hz').value)     # the action feedback's rate
         self._fb_backlog: list = []       # feedback of a started cycle before its execute task ran
         self._joint_index: dict = {}
         self.last_rejection = ''
@@ -355,16 +356,17 @@ class WeldSupervisorNode(Node):
 
     def _feedback(self, t: float, inputs) -> None:
         phase = self.cycle.phase
-        if phase == self._last_fb_phase and t - self._last_fb_t < self.feedback_period:
+        wall = time.monotonic()
+        if not self._fb_gate.due(phase, t, wall):     # feedback_rate_hz in ROS and wall time (RateGate)
             return
         # only when a feedback is due: is_active takes the goal handle's lock and asks rcl (~3 us, every step)
         gh = self._goal_handle
         if gh is not None and not gh.is_active:
             return
-        if phase != self._last_fb_phase:
+        if phase != self._fb_gate.key:
             self.get_logger().info(f'cycle {self.cycle_id}: {phase}')
             self._set_dirty()
-        self._last_fb_t, self._last_fb_phase = t, phase
+        self._fb_gate.mark(phase, t, wall)
         fb = Weld.Feedback(**feedback_fields(self.cycle, inputs))
         if gh is None:           # the cycle started at acceptance; the execute task has not run yet:
             self._fb_backlog.append(fb)     # _execute sends these first, so no phase is missing
@@ -418,7 +420,7 @@ class WeldSupervisorNode(Node):
         self.cycle_id += 1
         self._cancel = False
         self._pass_said = False          # the pass after this goal is said at once too
-        self._last_fb_phase = ''
+        self._fb_gate.reset()
         self._fb_backlog = []
         self.monitor.reset()
         self._done = Future()
