@@ -281,3 +281,55 @@ def test_the_composed_loop_takes_silent_topics_at_each_turn_and_published_ones_a
     assert g._published_rest == [shop] and list(g._silent_rest) == ['/wmm/estop']
     shop.handle.queue.append('pressed')
     assert g._wait.take_all(g._published_rest) == 1 and got == [('shop', 'pressed')]
+
+
+# ---------------------------------------------------------------------------------------------- /clock
+def _time_source():
+    from rclpy.clock import ROSClock
+    from rclpy.time_source import TimeSource
+    ts = TimeSource()
+    clocks = (ROSClock(), ROSClock())
+    for c in clocks:
+        ts.attach_clock(c)
+        c._set_ros_time_is_active(True)
+    return ts, clocks
+
+
+def test_the_time_sources_get_clock_as_one_delivery_that_sets_every_nodes_clock():
+    """/clock to the nodes' TimeSources: one queued delivery, one rclpy Time shared by all, and each clock
+    where its own clock_callback would have set it (a TimeSource fed by rclpy's own path beside it)."""
+    from rosgraph_msgs.msg import Clock
+    fed = [_time_source() for _ in range(3)]
+    own, own_clocks = _time_source()
+    other = []
+    pub = Pub('/clock', Clock)
+    bus = InProcessBus([pub], [Sub('/clock', ts.clock_callback) for ts, _ in fed] + [Sub('/clock', other.append)])
+    for sec, nsec in ((1, 5), (2, 999_999_999), (1, 0)):      # forward, and a jump back
+        m = Clock()
+        m.clock.sec, m.clock.nanosec = sec, nsec
+        pub.publish(m)
+        assert len(bus.queue) == 2            # the fan-out and the other subscriber, not 3 + 1
+        assert bus.run() == 2
+        own.clock_callback(m)
+        want = own_clocks[0].now().nanoseconds
+        assert want == sec * 1_000_000_000 + nsec
+        times = {id(ts._last_time_set) for ts, _ in fed}
+        assert len(times) == 1                # one Time for every TimeSource
+        for ts, clocks in fed:
+            assert ts._last_time_set == own._last_time_set
+            assert [c.now().nanoseconds for c in clocks] == [want, want]
+    assert [o.clock.sec for o in other] == [1, 2, 1]
+
+
+def test_one_time_source_and_other_rclpys_keep_their_own_delivery(monkeypatch):
+    from rosgraph_msgs.msg import Clock
+    from wmm_sim import inprocess_bus
+    ts, _ = _time_source()
+    bus = InProcessBus([Pub('/clock', Clock)], [Sub('/clock', ts.clock_callback)])
+    assert bus._callbacks['/clock'] == [ts.clock_callback]
+    # a clock_callback whose code is not the one _clock_fanout repeats (another rclpy): not fanned out
+    monkeypatch.setattr(inprocess_bus, '_CLOCK_CALLBACK_NAMES', ('Time', 'from_msg'))
+    a, b = _time_source(), _time_source()
+    bus = InProcessBus([Pub('/clock', Clock)], [Sub('/clock', a[0].clock_callback),
+                                                Sub('/clock', b[0].clock_callback)])
+    assert bus._callbacks['/clock'] == [a[0].clock_callback, b[0].clock_callback]

@@ -27,7 +27,9 @@ Rules (the same as rclcpp's intra-process delivery, checked in ``test_inprocess_
   process on such a topic is not heard in the composed lockstep, so the bus counts it
   (:attr:`outside_publishers`) and the composed graph reports it;
 - the recorder in the process gets the CDR bytes of each publish on a topic it records (it records
-  CDR), serialised once, with the publish time as both stamps.
+  CDR), serialised once, with the publish time as both stamps;
+- the nodes' TimeSources (use_sim_time) get /clock as ONE delivery that sets every node's clock to
+  the same rclpy Time, what each TimeSource's clock_callback would do (:func:`_clock_fanout`).
 """
 from __future__ import annotations
 
@@ -94,6 +96,37 @@ def _copier(cls: type) -> Callable:
     return f
 
 
+# rclpy 7.1's TimeSource.clock_callback, which _clock_fanout does once for every TimeSource of the
+# process: the names its code uses (another rclpy's that differ: each TimeSource gets its own delivery)
+_CLOCK_CALLBACK_NAMES = ('Time', 'from_msg', 'clock', '_last_time_set', '_associated_clocks',
+                         'set_ros_time_override')
+
+
+def _time_source_of(callback):
+    """The rclpy TimeSource whose ``clock_callback`` ``callback`` is, or None."""
+    from rclpy.time_source import TimeSource
+    f = getattr(callback, '__func__', None)
+    if f is TimeSource.clock_callback and f.__code__.co_names == _CLOCK_CALLBACK_NAMES:
+        return callback.__self__
+    return None
+
+
+def _clock_fanout(sources: List) -> Callable:
+    """One delivery of /clock for the TimeSources ``sources`` (every node on sim time): what each one's
+    ``clock_callback`` does, with ONE rclpy Time (immutable) for all of them instead of one each, and one
+    queued delivery instead of one per node (4 nodes of make sim's composed process: ~2 % of a step)."""
+    from rclpy.time import Time
+    from_msg = Time.from_msg
+
+    def deliver(msg) -> None:
+        t = from_msg(msg.clock)
+        for ts in sources:
+            ts._last_time_set = t
+            for clock in ts._associated_clocks:
+                clock.set_ros_time_override(t)
+    return deliver
+
+
 def _drop(*_args) -> None:
     """The DDS-side callback of a bus-fed subscription (its messages come through the bus)."""
 
@@ -130,6 +163,10 @@ class InProcessBus:
             self._callbacks.setdefault(topic, []).append(s.callback)
             self._take_over(s)
             self.fed.append(s)
+        for cbs in self._callbacks.values():
+            sources = [ts for ts in map(_time_source_of, cbs) if ts is not None]
+            if len(sources) > 1:        # the nodes' TimeSources on /clock: one delivery for all
+                cbs[:] = [cb for cb in cbs if _time_source_of(cb) is None] + [_clock_fanout(sources)]
         self.delivered = 0       # callbacks run from the queue
         self.dds_publishes = 0   # publishes that also went to DDS (a reader outside the bus)
         self.discarded = 0       # DDS copies taken off the bus-fed subscriptions
