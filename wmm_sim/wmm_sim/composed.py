@@ -55,6 +55,9 @@ EXECUTABLE = 'composed_sim'
 SPIN_EVERY_S = 0.02
 # one executor turn (services, /clock; it rebuilds a wait set over every entity) every this many turns
 SERVICE_EVERY = 2
+# the bus's lookup of readers outside the process (a graph query per publisher, ~30 of them: ~1 % of a
+# make sim step when it was every turn) every this many turns: 0.1 s, against the seconds discovery takes
+REFRESH_EVERY = 5
 # loop 'bus': deliveries per turn before the loop looks at the clock (a lockstep weld never empties
 # the queue while it steps: each answer's delivery publishes the next step)
 BUS_BATCH = 64
@@ -268,7 +271,8 @@ class ComposedGraph:
         the recorder's newly discovered topics), which rebuilds its wait set once."""
         self._run_timers()
         if self.bus is not None:
-            self.bus.refresh()      # readers outside the process that discovery found since
+            if self.spins % REFRESH_EVERY == 0:
+                self.bus.refresh()      # readers outside the process that discovery found since
             self.bus.discard_dds_copies()     # before the executor's turn would spend itself on them
             if self._silent_rest:
                 self._take_silent_rest()

@@ -11,9 +11,9 @@ What stays as it was:
 - a publisher still writes to DDS whenever a reader outside the bus is matched (``ros2 topic echo``, a
   recorder in a process of its own): :meth:`InProcessBus.wrap` compares its matched readers with the
   readers the bus feeds. While the lockstep steps, that count (also what the publisher's
-  ``get_subscription_count`` answers, for the nodes' ``listened`` checks) is the one looked up at the
-  loop's last turn, at most ``SPIN_EVERY_S`` of wall time old: a reader discovered meanwhile gets the
-  messages from the next turn on;
+  ``get_subscription_count`` answers, for the nodes' ``listened`` checks) is the one the loop looked
+  up last, at most ``REFRESH_EVERY * SPIN_EVERY_S`` (0.1 s) of wall time old (wmm_sim.composed): a
+  reader discovered meanwhile gets the messages from the next lookup on;
 - topics without a publisher in the process (the e-stops, the operator's) stay on DDS.
 
 Rules (the same as rclcpp's intra-process delivery, checked in ``test_inprocess_bus``):
@@ -264,7 +264,8 @@ class InProcessBus:
 
     def refresh(self) -> None:
         """Look again which publishers have readers outside the bus. While the lockstep steps, the composed
-        loop sets ``match_each_publish`` False and calls this between steps, every ``SPIN_EVERY_S``: a
+        loop sets ``match_each_publish`` False and calls this between steps, every ``REFRESH_EVERY *
+        SPIN_EVERY_S``: a
         reader found by discovery seconds after it started gets the next messages (it got none through DDS
         until then anyway)."""
         for r in self._refreshers:
