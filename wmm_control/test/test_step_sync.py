@@ -116,9 +116,6 @@ def test_sample_batch_steps_each_touch_sample_after_every_input_stamped_by_then(
 class _Rescanning(StepSync):
     """The candidate as first written: every now-stream queue rescanned at each next_step."""
 
-    def _candidate(self):
-        return self._scan_candidate()
-
     def next_step(self, wall):
         self._cand = self._scan_candidate()
         return super().next_step(wall)

@@ -57,9 +57,6 @@ class StepSync:
                 self._cand is None or t < self._cand):
             self._cand = t
 
-    def _candidate(self) -> Optional[int]:
-        return self._cand
-
     def _scan_candidate(self) -> Optional[int]:
         """The oldest now-stream stamp after the last step, from the queues (after a take or reset)."""
         last = self.last_step
