@@ -39,7 +39,7 @@ from typing import Callable, Dict, Iterable, List, Optional
 
 from wmm_control.nodes.direct_wait import take_queued
 
-__all__ = ['copy_message', 'is_message', 'InProcessBus']
+__all__ = ['copier_for', 'copy_message', 'is_message', 'InProcessBus']
 
 
 def is_message(v) -> bool:
@@ -52,14 +52,15 @@ def copy_message(m):
     and numbers shared (immutable). The copier of each message class is generated once
     (:func:`_copier`): ~8x cheaper than walking the slots generically, which was ~40 us of a 100 Hz
     composed step's ~7 copies (bench_composed step accounting)."""
-    cls = type(m)
-    f = _COPIERS.get(cls)
-    if f is None:
-        f = _copier(cls)
-    return f(m)
+    return copier_for(type(m))(m)
 
 
 _COPIERS: Dict[type, Callable] = {}
+
+
+def copier_for(cls: type) -> Callable:
+    """``copy(m)`` for message class ``cls``, compiled at its first use."""
+    return _COPIERS.get(cls) or _copier(cls)
 
 
 def _copier(cls: type) -> Callable:
@@ -78,7 +79,7 @@ def _copier(cls: type) -> Callable:
         if isinstance(inner, d.NamespacedType):
             sub = f'_c{k}'
             nested = message_class_of(inner)     # compiled now: an IDL type cannot contain itself
-            env[sub] = _COPIERS.get(nested) or _copier(nested)
+            env[sub] = copier_for(nested)
         if t is None or isinstance(t, (d.BasicType, d.AbstractGenericString)):
             expr = f'm.{slot}'
         elif isinstance(t, d.NamespacedType):
@@ -164,9 +165,10 @@ class InProcessBus:
             self._take_over(s)
             self.fed.append(s)
         for cbs in self._callbacks.values():
-            sources = [ts for ts in map(_time_source_of, cbs) if ts is not None]
-            if len(sources) > 1:        # the nodes' TimeSources on /clock: one delivery for all
-                cbs[:] = [cb for cb in cbs if _time_source_of(cb) is None] + [_clock_fanout(sources)]
+            sources = [(cb, _time_source_of(cb)) for cb in cbs]
+            fanned = [ts for _, ts in sources if ts is not None]
+            if len(fanned) > 1:        # the nodes' TimeSources on /clock: one delivery for all
+                cbs[:] = [cb for cb, ts in sources if ts is None] + [_clock_fanout(fanned)]
         self.delivered = 0       # callbacks run from the queue
         self.dds_publishes = 0   # publishes that also went to DDS (a reader outside the bus)
         self.discarded = 0       # DDS copies taken off the bus-fed subscriptions
@@ -209,7 +211,7 @@ class InProcessBus:
         dds_publish = pub.publish
         msg_type = pub.msg_type
         # this publisher's copier and CDR encoder, looked up once (a message type's are compiled once)
-        copy = _COPIERS.get(msg_type) or _copier(msg_type)
+        copy = copier_for(msg_type)
         encode = serializer(msg_type) or serialize
         callbacks = self._callbacks.setdefault(topic, [])
         queue = self.queue
@@ -265,9 +267,8 @@ class InProcessBus:
     def refresh(self) -> None:
         """Look again which publishers have readers outside the bus. While the lockstep steps, the composed
         loop sets ``match_each_publish`` False and calls this between steps, every ``REFRESH_EVERY *
-        SPIN_EVERY_S``: a
-        reader found by discovery seconds after it started gets the next messages (it got none through DDS
-        until then anyway)."""
+        SPIN_EVERY_S``: a reader found by discovery seconds after it started gets the next messages (it got
+        none through DDS until then anyway)."""
         for r in self._refreshers:
             r()
 
