@@ -195,12 +195,12 @@ class CycleMonitor:
         c = self.config
         stale = [k if not self._fresh(self._stamp[k], t, c.sensor_timeout_s) else f'{k} marked invalid'
                  for k in SENSORS if self._invalid[k] or not self._fresh(self._stamp[k], t, c.sensor_timeout_s)]
-        to = c.command_timeout_s
-        silent = [name for name, stamp in zip(CONTROLLER_STREAMS, (self._cmd_stamp['arm'],
-                                                                  self._cmd_stamp['platform'], self._motion_stamp))
-                  if not self._fresh(stamp, t, to)]
-        if silent and silent[-1] == 'platform motion' and self._motion_invalid:
-            silent[-1] = 'platform motion (no valid estimate)'
+        arm, platform, motion = CONTROLLER_STREAMS
+        if self._motion_invalid:
+            motion += ' (no valid estimate)'
+        silent = [name for name, stamp in ((arm, self._cmd_stamp['arm']), (platform, self._cmd_stamp['platform']),
+                                           (motion, self._motion_stamp))
+                  if not self._fresh(stamp, t, c.command_timeout_s)]
         weld_fresh = self._fresh(self._weld_stamp, t, c.weld_state_timeout_s)
         weld_ok = self._weld_ok and weld_fresh
         weld_why = self._weld_why or ('' if weld_fresh else
