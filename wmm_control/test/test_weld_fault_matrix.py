@@ -162,6 +162,20 @@ def _abort_row(rig, phase, inject, words, arm=None):
     return res
 
 
+def _stream_stops_in_travel(rig, stream, timeout_s, check_reason):
+    """The world's ``stream`` (a World flag) stops when /wmm/cycle first shows travel; ``check_reason(res)``
+    asserts the result. The fault is the stream's age passing ``timeout_s``: from its last sample's stamp."""
+    rig.ready()
+    w = rig.world
+    n_welds, n_cycles = len(w.welds), len(w.cycles)
+    inj = rig.inject_in('travel', lambda: setattr(w, stream, False))
+    res = rig.result(rig.weld())
+    check_reason(res)
+    t_fault = max(s for s in w.stamps if s <= inj['t']) + timeout_s
+    _check_stop(rig, t_fault, True, n_welds, n_cycles)
+    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
+
+
 @pytest.mark.parametrize('phase', ['acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill'])
 @pytest.mark.fault_matrix(fault='weld cycle: e-stop in a phase', checked=f'ABORTED "e-stop in <phase>"; {ARC_OFF}; '
                           f'{AFTER}')
@@ -174,21 +188,10 @@ def test_estop_in_a_phase(rig, phase):
                           checked=f'ABORTED "sensor stale in travel: joint sensors"; {ARC_OFF} after the '
                           f'timeout; {AFTER}')
 def test_sensor_stale_in_travel(rig):
-    at = {}
-
-    def stop():
-        rig.world.joints = False
-    rig.ready()
-    w = rig.world
-    n_welds, n_cycles = len(w.welds), len(w.cycles)
-    inj = rig.inject_in('travel', stop)
-    res = rig.result(rig.weld())
-    assert res.outcome == rig.Weld.Result.ABORTED and 'sensor stale in travel' in res.reason, res.reason
-    assert 'joint' in res.reason, res.reason
-    # the fault is the stream's age passing the timeout: from the last joint sample's stamp
-    at['t'] = max(s for s in w.stamps if s <= inj['t']) + SENSOR_TIMEOUT_S
-    _check_stop(rig, at['t'], True, n_welds, n_cycles)
-    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
+    def reason(res):
+        assert res.outcome == rig.Weld.Result.ABORTED and 'sensor stale in travel' in res.reason, res.reason
+        assert 'joint' in res.reason, res.reason
+    _stream_stops_in_travel(rig, 'joints', SENSOR_TIMEOUT_S, reason)
 
 
 @pytest.mark.fault_matrix(fault="weld cycle: the platform's motion goes silent in travel (commands still come)",
@@ -196,16 +199,10 @@ def test_sensor_stale_in_travel(rig):
                           f'command_timeout_s; {AFTER}')
 def test_platform_motion_silent_in_travel(rig):
     """The measured speed decides that the travel stopped: its stream silent is a silent controller."""
-    rig.ready()
-    w = rig.world
-    n_welds, n_cycles = len(w.welds), len(w.cycles)
-    inj = rig.inject_in('travel', lambda: setattr(w, 'motion', False))
-    res = rig.result(rig.weld())
-    assert res.outcome == rig.Weld.Result.ABORTED, (res.outcome, res.reason)
-    assert res.reason == 'controller silent in travel: platform motion', res.reason
-    t_fault = max(s for s in w.stamps if s <= inj['t']) + COMMAND_TIMEOUT_S
-    _check_stop(rig, t_fault, True, n_welds, n_cycles)
-    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
+    def reason(res):
+        assert res.outcome == rig.Weld.Result.ABORTED, (res.outcome, res.reason)
+        assert res.reason == 'controller silent in travel: platform motion', res.reason
+    _stream_stops_in_travel(rig, 'motion', COMMAND_TIMEOUT_S, reason)
 
 
 @pytest.mark.parametrize('phase', ['travel', 'crater_fill'])
@@ -272,12 +269,6 @@ def test_arc_drops_in_travel(rig):
                           checked=f'ABORTED "weld board lost in travel"; {ARC_OFF} after weld_state_timeout_s; '
                           f'{AFTER}')
 def test_weld_board_silent_in_travel(rig):
-    rig.ready()
-    w = rig.world
-    n_welds, n_cycles = len(w.welds), len(w.cycles)
-    inj = rig.inject_in('travel', lambda: setattr(w, 'board', False))
-    res = rig.result(rig.weld())
-    assert res.outcome == rig.Weld.Result.ABORTED and 'weld board lost in travel' in res.reason, res.reason
-    t_fault = max(s for s in w.stamps if s <= inj['t']) + WELD_STATE_TIMEOUT_S
-    _check_stop(rig, t_fault, True, n_welds, n_cycles)
-    rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
+    def reason(res):
+        assert res.outcome == rig.Weld.Result.ABORTED and 'weld board lost in travel' in res.reason, res.reason
+    _stream_stops_in_travel(rig, 'board', WELD_STATE_TIMEOUT_S, reason)
