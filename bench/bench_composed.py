@@ -197,7 +197,7 @@ def process_weld(tmp: Path, duration_s: float, rate_hz: float, composed: bool, r
     with RosGraph(tmp / f'logs-{tag}') as graph:
         procs = [graph.start(s.package, s.executable, name=s.name, params=s.parameters, params_files=s.params_files,
                              remaps=s.remaps, extra_args=s.arguments, label=s.name or s.executable) for s in launch]
-        procs[0].popen.wait(timeout=timeout_s)
+        procs[0].wait(timeout_s)
         if procs[0].popen.returncode != 0:
             raise RuntimeError(f'the weld exited with {procs[0].popen.returncode}\n' + graph.report(20))
     return json.loads((tmp / f'stats-{tag}.json').read_text())

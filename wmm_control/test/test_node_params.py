@@ -151,7 +151,7 @@ def test_bad_parameter_at_start_exits_non_zero_with_one_clear_line(ros_graph):
     procs = [(ros_graph.start('wmm_control', exe, name=exe, params=args), exe, needle)
              for exe, args, needle in BAD_START]      # all at once: start-up is the slow part
     for proc, exe, needle in procs:
-        proc.popen.wait(timeout=60)
+        proc.wait(60)
         proc.stop()
         assert proc.popen.returncode not in (0, None), needle
         log = proc.log()
@@ -168,7 +168,7 @@ def test_sigterm_and_sigint_shut_down_cleanly(ros_graph, ros_node):
     ros_node.wait_for_nodes([f'{MANIP}_sigterm', f'{MANIP}_sigint'], graph=ros_graph)
     for sig, proc in procs.items():
         proc.signal(sig)
-        assert proc.popen.wait(timeout=20) == 0, proc.log()
+        assert proc.wait(20) == 0, proc.log()
         assert 'Traceback' not in proc.log(), proc.log()
 
 

@@ -290,7 +290,7 @@ def check_processes(graph: RosGraph, killed: Iterable = ()) -> None:
 def one_error_line(proc, exe: str, *words: str, timeout: float = 60.0) -> str:
     """A node refused its start-up parameters: exit non-zero, exactly one ``exe: ...`` line naming
     ``words``, no traceback."""
-    proc.popen.wait(timeout=timeout)
+    proc.wait(timeout)
     proc.stop()
     log = proc.log()
     assert proc.popen.returncode not in (0, None), log

@@ -99,8 +99,8 @@ def _weld(tmp: Path, seam: str, composed: bool, timeout_s: float = 180.0, loop: 
                              params_files=s.params_files, remaps=s.remaps, extra_args=s.arguments,
                              label=s.name or s.executable) for s in launch]
         try:
-            procs[0].popen.wait(timeout=timeout_s)       # the sim (or the composed process) ends the weld
-        except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired
+            procs[0].wait(timeout_s)       # the sim (or the composed process) ends the weld
+        except TimeoutError:
             pytest.fail(f'the {"composed" if composed else "per-process"} weld of {seam} did not finish within '
                         f'{timeout_s:.0f} s\n{graph.report(30)}')
         assert procs[0].popen.returncode == 0, graph.report(30)

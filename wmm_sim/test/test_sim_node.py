@@ -115,7 +115,7 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
         _wait_stamp(fake, _t(k), ros_graph)
         fake.send_base(_t(k), (0.01, 0.01))
         fake.send_arm(_t(k))
-    proc.popen.wait(timeout=30)
+    proc.wait(30)
     assert proc.popen.returncode == 0, ros_graph.report()
     assert list(dict.fromkeys(fake.stamps())) == [_t(k) for k in range(N_STEPS + 1)]
 
@@ -143,7 +143,7 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
 ])
 def test_bad_parameter_exits_2_with_one_clear_line(ros_graph, tmp_path, param, value, words):
     proc = _start_sim(ros_graph, tmp_path, **{param: value})
-    proc.popen.wait(timeout=30)
+    proc.wait(30)
     assert proc.popen.returncode == 2, proc.log()
     log = proc.log()
     assert 'Traceback' not in log
@@ -159,7 +159,7 @@ def test_nan_command_is_applied_as_zero_and_reported(ros_graph, ros_node, fake, 
         _wait_stamp(fake, _t(k), ros_graph)
         fake.send_arm(_t(k), (float('nan'), 0.0, 0.0))
         fake.send_base(_t(k), (float('nan'), 0.0))
-    proc.popen.wait(timeout=30)
+    proc.wait(30)
     assert proc.popen.returncode == 0, ros_graph.report()
     ros_node.spin_for(0.2)
     messages = [s.message for d in diags for s in d.status if s.name == topics.SIM]

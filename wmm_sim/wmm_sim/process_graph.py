@@ -4,11 +4,18 @@ processes and supervise them.
 Each node runs as its own process from ``<prefix>/lib/<pkg>/<exe>`` (what ``ros2 run`` starts), with
 ``--ros-args`` parameters and remaps (:func:`wmm_control.graph_spec.ros_args`), its stdout/stderr
 captured to a log file for the failure report. :meth:`RosGraph.stop_all` always ends every process
-(SIGINT, then SIGKILL). The tests' graph fixtures use the same runner (test_support/wmm_test_support).
+(SIGINT, then SIGABRT, then SIGKILL). The tests' graph fixtures use the same runner
+(test_support/wmm_test_support).
+
+A process that outlives its deadline (:meth:`NodeProcess.wait`, or :meth:`NodeProcess.stop` when SIGINT
+is not enough) is ended with SIGABRT first: every child runs with ``PYTHONFAULTHANDLER=1``, so Python
+writes the stack of each of its threads into the log before it dies, and the report says where it hung
+(a bare SIGKILL would leave only "still running").
 """
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import subprocess
 from dataclasses import dataclass, field
@@ -16,6 +23,8 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
 from wmm_control.graph_spec import ros_args
+
+ABORT_GRACE_S = 5.0    # time for faulthandler to write the stacks after SIGABRT, before SIGKILL
 
 
 def executable_path(package: str, executable: str) -> Path:
@@ -54,22 +63,48 @@ class NodeProcess:
         if self.alive():
             os.killpg(self.popen.pid, sig)
 
+    def wait(self, timeout: float) -> int:
+        """The exit code once the process ends; if it still runs after ``timeout`` s: its stacks are
+        written to its log (SIGABRT, see the module doc), it is killed, and TimeoutError names it
+        with the tail of that log."""
+        try:
+            return self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self._abort()
+            tail = '\n'.join(self.log().splitlines()[-80:])
+            raise TimeoutError(f'{self.label} (pid {self.pid}) still running after {timeout:g} s; '
+                               f'its stacks (SIGABRT) and log:\n{tail}') from None
+
     def stop(self, timeout: float = 5.0) -> Optional[int]:
-        """SIGINT (rclpy shuts down cleanly), then SIGKILL after ``timeout``. Returns the exit code."""
+        """SIGINT (rclpy shuts down cleanly), then SIGABRT after ``timeout`` (stacks into the log),
+        then SIGKILL. Returns the exit code."""
         if self.alive():
             try:
                 os.killpg(self.popen.pid, signal.SIGINT)
                 self.popen.wait(timeout=timeout)
             except (subprocess.TimeoutExpired, ProcessLookupError):
-                try:
-                    os.killpg(self.popen.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                self.popen.wait(timeout=timeout)
+                self._abort()
         if self._log_file is not None:
             self._log_file.close()
             self._log_file = None
         return self.popen.returncode
+
+    def _abort(self) -> None:
+        """SIGABRT (faulthandler writes the stacks), SIGKILL if that does not end it."""
+        try:   # the stacks are what we want, not a core file of the hung process in the working folder
+            resource.prlimit(self.popen.pid, resource.RLIMIT_CORE, (0, 0))
+        except (OSError, ValueError):
+            pass
+        for sig, grace in ((signal.SIGABRT, ABORT_GRACE_S), (signal.SIGKILL, ABORT_GRACE_S)):
+            try:
+                os.killpg(self.popen.pid, sig)
+                self.popen.wait(timeout=grace)
+                return
+            except subprocess.TimeoutExpired:
+                continue
+            except ProcessLookupError:
+                self.popen.wait()
+                return
 
 
 class RosGraph:
@@ -79,6 +114,7 @@ class RosGraph:
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ if env is None else env)
+        self.env.setdefault('PYTHONFAULTHANDLER', '1')   # SIGABRT of a hung child dumps its stacks
         self.processes: List[NodeProcess] = []
 
     def start(self, package: str, executable: str, name: Optional[str] = None,

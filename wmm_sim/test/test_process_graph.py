@@ -1,0 +1,62 @@
+"""The process runner: a child that outlives its deadline says where it hung (its stacks in its log)."""
+import signal
+import sys
+import textwrap
+
+import pytest
+
+from wmm_sim.process_graph import RosGraph
+
+# a child that ignores SIGINT and blocks in a named function, as a node stuck in start-up would
+HANG = textwrap.dedent('''
+    import signal, sys, time
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    def stuck_in_start_up():
+        print('started', flush=True)
+        while True:
+            time.sleep(0.05)
+    stuck_in_start_up()
+''')
+
+
+def _started(proc):
+    import time
+    deadline = time.monotonic() + 20.0
+    while 'started' not in proc.log():
+        assert time.monotonic() < deadline and proc.alive(), proc.log()
+        time.sleep(0.02)
+
+
+def test_wait_past_its_deadline_writes_the_stacks_kills_and_names_the_process(tmp_path):
+    with RosGraph(tmp_path) as graph:
+        proc = graph.start_command([sys.executable, '-c', HANG], 'hanger')
+        _started(proc)
+        with pytest.raises(TimeoutError) as exc:
+            proc.wait(0.5)
+        assert not proc.alive() and proc.popen.returncode == -signal.SIGABRT
+        msg = str(exc.value)
+        assert msg.startswith('hanger (pid ') and 'still running after 0.5 s' in msg
+        assert 'Fatal Python error: Aborted' in msg and 'in stuck_in_start_up' in msg, msg
+
+
+def test_wait_returns_the_exit_code_of_a_process_that_ends(tmp_path):
+    with RosGraph(tmp_path) as graph:
+        proc = graph.start_command([sys.executable, '-c', 'raise SystemExit(3)'], 'quick')
+        assert proc.wait(30.0) == 3
+
+
+def test_stop_of_a_process_that_ignores_sigint_writes_its_stacks_then_ends_it(tmp_path):
+    with RosGraph(tmp_path) as graph:
+        proc = graph.start_command([sys.executable, '-c', HANG], 'deaf')
+        _started(proc)
+        assert proc.stop(timeout=0.5) == -signal.SIGABRT
+        assert 'in stuck_in_start_up' in proc.log(), proc.log()
+
+
+def test_a_sigint_is_still_enough_for_a_process_that_handles_it(tmp_path):
+    with RosGraph(tmp_path) as graph:
+        proc = graph.start_command([sys.executable, '-c', 'import time\nprint("started", flush=True)\n'
+                                    'time.sleep(60)'], 'polite')
+        _started(proc)
+        assert proc.stop(timeout=5.0) not in (None, -signal.SIGABRT, -signal.SIGKILL)
+        assert 'Fatal Python error' not in proc.log()
