@@ -186,6 +186,7 @@ class ComposedGraph:
         self.recorder = None
         self.controllers: List[object] = []
         self._context = context
+        from wmm_control.nodes.common import build_node
         try:
             for s in specs:
                 cls = _factory(s)
@@ -195,7 +196,7 @@ class ComposedGraph:
                 kwargs = dict(cli_args=s.ros_arguments())
                 if context is not None:
                     kwargs['context'] = context
-                node = cls(**kwargs)
+                node = build_node(cls, **kwargs)
                 self.nodes[s.name] = node
                 if s.executable == 'sim':
                     self.sim = node

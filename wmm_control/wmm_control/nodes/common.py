@@ -110,6 +110,27 @@ def shutdown_is_normal():
             raise
 
 
+def build_node(cls, *args, **kwargs):
+    """``cls(*args, **kwargs)``, except that a node whose constructor raises (a refused parameter, a
+    signal) is destroyed before the error goes on.
+
+    Its parameter services, /rosout and parameter-event publishers already exist then; left to the
+    garbage collector they would be torn down after ``rclpy.shutdown()``, in no particular order, the
+    lazy teardown rclpy itself calls a possible hang (``Node.destroy_node``: "destroy dependent items
+    eagerly", ros2/build_cop#248; ros2/launch#124). A bad-parameter start hung past 60 s once in CI.
+    """
+    node = cls.__new__(cls)
+    try:
+        node.__init__(*args, **kwargs)
+    except BaseException:
+        try:
+            node.destroy_node()
+        except Exception:  # noqa: BLE001 - Node.__init__ itself failed: nothing to destroy
+            pass
+        raise
+    return node
+
+
 def stamp_ns(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
 
@@ -961,10 +982,10 @@ def run(node_cls, argv: Optional[Sequence[str]] = None, choose_executor: bool = 
     try:
         with shutdown_is_normal():
             if choose_executor:
-                node = node_cls(executor_default=opts.executor or DEFAULT_EXECUTOR)
+                node = build_node(node_cls, executor_default=opts.executor or DEFAULT_EXECUTOR)
                 name = opts.executor or node.executor_name
             else:
-                node, name = node_cls(), 'single'
+                node, name = build_node(node_cls), 'single'
             executor = _make_executor(name)
             executor.add_node(node)
             if hasattr(node, 'spin_with'):

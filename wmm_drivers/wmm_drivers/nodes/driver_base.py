@@ -546,7 +546,7 @@ def run(node_cls, args=None) -> None:
     """main() of every driver: spin until SIGINT, then zero the motors and close the port."""
     import sys
     from rclpy.exceptions import ParameterException
-    from wmm_control.nodes.common import shutdown_is_normal
+    from wmm_control.nodes.common import build_node, shutdown_is_normal
     from wmm_control.nodes.paramfiles import check_argv
     argv = list(sys.argv if args is None else args)
     # a malformed params file or an out-of-range/mistyped value: one line and exit 2, no traceback
@@ -560,7 +560,7 @@ def run(node_cls, args=None) -> None:
     if err is None:
         try:
             with shutdown_is_normal():        # a signal while the node is being built
-                node = node_cls()
+                node = build_node(node_cls)
         except (ParameterException, ValueError, TypeError) as exc:
             err = f'bad parameter: {exc}'
             rclpy.try_shutdown()

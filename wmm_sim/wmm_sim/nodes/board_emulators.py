@@ -170,12 +170,12 @@ class BoardEmulatorsNode(Node):
 
 
 def main(args=None):
-    from wmm_control.nodes.common import shutdown_is_normal
+    from wmm_control.nodes.common import build_node, shutdown_is_normal
     rclpy.init(args=args)
     node = None
     try:
         with shutdown_is_normal():        # also a signal while the node is being built (RCLError)
-            node = BoardEmulatorsNode()
+            node = build_node(BoardEmulatorsNode)
             rclpy.spin(node)
     finally:
         if node is not None:

@@ -66,7 +66,7 @@ from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformError, Pla
                           WeldState, WheelEncoders, WheelTorqueCommand)
 
 from wmm_control import topics
-from wmm_control.nodes.common import shutdown_in_progress
+from wmm_control.nodes.common import build_node, shutdown_in_progress
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.nodes.direct_wait import DirectWait
 from wmm_control.nodes.listeners import listened
@@ -992,7 +992,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     node = None
     code = 0
     try:
-        node = SimNode()
+        node = build_node(SimNode)
         executor = _make_executor(opts.executor)
         executor.add_node(node)
         # spin_once loop (not spin_until_future_complete: rclpy 7.1.6's EventsExecutor starves timers there)
