@@ -89,8 +89,7 @@ class CycleMonitor:
         self._joints_reason = 'no joint sample yet'
         self._estop = False
         self._weld_stamp: Optional[float] = None
-        self._weld_ok = False
-        self._weld_why = 'no state received'
+        self._weld_why = 'no state received'     # '' while the board's state is valid and fault-free
         self._arc_established = False
         self._speed = 0.0
         self._motion_stamp: Optional[float] = None    # the newest valid measurement's
@@ -158,10 +157,9 @@ class CycleMonitor:
 
     def weld_state(self, stamp: float, valid: bool, board_fault: bool, arc_established: bool) -> None:
         self._weld_stamp = float(stamp)
-        self._weld_ok = bool(valid) and not bool(board_fault)
-        self._weld_why = ('' if self._weld_ok else
-                          'board fault' if board_fault else 'state marked invalid by its driver')
-        self._arc_established = bool(arc_established) and self._weld_ok
+        self._weld_why = ('board fault' if board_fault else
+                          '' if valid else 'state marked invalid by its driver')
+        self._arc_established = bool(arc_established) and not self._weld_why
 
     def reset(self) -> None:
         """A new goal: distance from zero, the seam-end decision cleared."""
@@ -202,7 +200,7 @@ class CycleMonitor:
                                            (motion, self._motion_stamp))
                   if not self._fresh(stamp, t, c.command_timeout_s)]
         weld_fresh = self._fresh(self._weld_stamp, t, c.weld_state_timeout_s)
-        weld_ok = self._weld_ok and weld_fresh
+        weld_ok = not self._weld_why and weld_fresh
         weld_why = self._weld_why or ('' if weld_fresh else
                                       f'state {t - self._weld_stamp:.3f} s old (timeout {c.weld_state_timeout_s:g} s)')
         seam_end = self._touch_status == SEAM_END

@@ -49,7 +49,8 @@ from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformMotion, To
 from wmm_control import params as wparams
 from wmm_control import topics
 from wmm_control import weld_schedule as ws
-from wmm_control.nodes.common import ERROR, OK, WARN, ConfigError, NS, descriptor_for, joint_positions, run
+from wmm_control.nodes.common import (ERROR, OK, WARN, ConfigError, NS, descriptor_for, joint_positions, run,
+                                      stamp_ns)
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES, GoalError, WeldCycle, \
     check_reason, feedback_fields, resolve_goal
@@ -262,15 +263,13 @@ class WeldSupervisorNode(Node):
         the end of the drain (``_apply_batch``). synced: queued until its step."""
         if self.sync is None:
             if self._batch is not None:    # a drain of the wait set: applied in stamp order after it
-                st = msg.header.stamp
-                self._batch.add(st.sec * NS + st.nanosec, lambda: fn(msg), step=stream == 'tracking_error')
+                self._batch.add(stamp_ns(msg.header.stamp), lambda: fn(msg), step=stream == 'tracking_error')
                 return
             fn(msg)
             if stream == 'tracking_error':
                 self._step(_sec(msg.header.stamp), msg.header.stamp)
             return
-        st = msg.header.stamp
-        t = st.sec * NS + st.nanosec
+        t = stamp_ns(msg.header.stamp)
         if (stream == 'tracking_error' and t == self.sync.last_step and self._last_out is not None
                 and time.monotonic() - self._last_step_wall > self.sync.give_up_s):
             # the sim re-sent a set we answered long ago: our answer was lost (sent before its reader
