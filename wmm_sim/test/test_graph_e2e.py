@@ -233,7 +233,8 @@ def test_real_time_and_hil_graphs_close_the_loop(tmp_path, mode):
     # wheels got their first torque 0.12-0.22 s after t_0 in ten of ten runs)
     rate = 50 if mode == 'hil' else 100
     proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'none', '--duration', '3', f'--{mode}',
-                           '--rate', str(rate), '--out', str(tmp_path)], capture_output=True, text=True, timeout=240, env=env)
+                           '--rate', str(rate), '--out', str(tmp_path), '--no-plots'], capture_output=True, text=True,
+                          timeout=240, env=env)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()
     metrics = json.loads((run / 'metrics.json').read_text())

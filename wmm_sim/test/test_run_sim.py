@@ -42,6 +42,7 @@ def test_defaults_are_the_documented_ones():
         ('production', 'table2', 100.0, 'quantised', 60.0, False, False, False)
     # the main job welds through the action: one goal of 0.35 m (about a minute of simulated time)
     assert (a.cycle, a.length, a.schedule, a.speed) == ('weld', 0.35, '', 0.0)
+    assert a.plots and not run_sim.parse_args(['--no-plots']).plots
     assert a.scenario.control_rate_hz == 100.0 and a.scenario.disturbance == 'none'
 
 

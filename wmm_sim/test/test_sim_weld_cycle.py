@@ -27,11 +27,13 @@ LENGTH = 0.03      # [m]: 4 s of travel at 7.5 mm/s, after about 5 s of acquire 
 
 def _run(tmp_path, *extra, length=LENGTH, duration=40):
     env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
+    # --no-plots: no check here reads them (the main job's test does), ~5 s of matplotlib a run
     proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'weld', '--length', str(length),
-                           '--duration', str(duration), '--out', str(tmp_path), *extra],
+                           '--duration', str(duration), '--out', str(tmp_path), '--no-plots', *extra],
                           capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()
+    assert not (run / 'plots').exists() and 'plots:' not in proc.stdout      # --no-plots
     return proc, json.loads((run / 'metrics.json').read_text()), load_series(run / 'series.npz')
 
 

@@ -16,7 +16,8 @@ progress (sim time, real-time factor, e1..e3), shuts everything down (SIGINT, wa
   one row per lockstep step, with the commands that gated the step: it cannot lose a sample the way
   a subscriber that does not gate the loop (a collector or the recorder under load) can;
 - ``metrics.json``: ``wmm_sim.metrics.compute_metrics`` + wall_time_s + real_time_factor (+ the
-  claims table rows and the sim's run statistics); ``plots/*.png``; ``logs/`` (one per process).
+  claims table rows and the sim's run statistics); ``plots/*.png`` (not with ``--no-plots``); ``logs/``
+  (one per process).
 
 At the end it prints each paper claim beside this run's value, PASS/FAIL. Exit codes: 0 the run
 completed (whatever the claims say), 1 the graph broke (a process died, a stall, a start-up timeout),
@@ -109,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "every message through DDS, one wait set, for a publisher outside the process on the "
                         "robot's own topics)")
     p.add_argument('--out', default='runs', metavar='DIR', help='output directory (default runs)')
+    p.add_argument('--no-plots', dest='plots', action='store_false',
+                   help='write no plots/*.png (about 5 s of matplotlib after a short run; the series, the bag '
+                        'and metrics.json hold the same data, `make plot BAG=...` draws them later)')
     p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
     p.add_argument('--namespace', default='', metavar='NAME',
                    help="the simulated robot's namespace: every name of its graph under /NAME (default: root)")
@@ -533,7 +537,7 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     if operator is not None:
         from wmm_sim.metrics import weld_metrics
         extra['weld'] = weld_metrics(series, operator.result)
-    report(series, a.scenario, run_dir, wall, extra, out=out)
+    report(series, a.scenario, run_dir, wall, extra, plots=a.plots, out=out)
     if interrupted and code == EXIT_OK:
         out(f'\nrun_sim: interrupted (NOT completed) at sim t = {float(series["t"][-1]):.2f} s: wall {wall:.1f} s; '
             f'written: {_written(run_dir)}; results in {run_dir}')
