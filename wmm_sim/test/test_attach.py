@@ -114,7 +114,7 @@ def test_a_probe_through_attach_receives_the_running_sims_tracking_error(tmp_pat
     env = {k: v for k, v in os.environ.items() if k not in ('WMM_IN_LOCALNET', 'ROS_DOMAIN_ID')}
     env.update(WMM_SIM_STARTUP_TIMEOUT_S='60', PYTHONUNBUFFERED='1')
     proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'localnet.sh'), sys.executable, '-m', 'wmm_sim.run_sim',
-                             '--duration', '600', '--out', str(tmp_path)],
+                             '--duration', '600', '--out', str(tmp_path), '--no-plots'],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                             start_new_session=True)
     lines = []

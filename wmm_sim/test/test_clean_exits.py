@@ -72,7 +72,7 @@ ONE_SHOT = {
     ('wmm_sim', 'replay_check'): (lambda tmp: [str(SAMPLE_BAG), '--logs', str(tmp / 'replay_logs')], {},
                                   'replay_check: step 1/'),
     # a long weld, interrupted once it runs (the progress line shows the real-time factor)
-    ('wmm_sim', 'run_sim'): (lambda tmp: ['--duration', '600', '--out', str(tmp / 'runs')],
+    ('wmm_sim', 'run_sim'): (lambda tmp: ['--duration', '600', '--out', str(tmp / 'runs'), '--no-plots'],
                              {'WMM_SIM_STARTUP_TIMEOUT_S': '60', 'PYTHONUNBUFFERED': '1'}, 'RTF'),
 }
 TOOLS = {

@@ -80,7 +80,7 @@ def test_make_sim_view_serves_channels_and_messages_to_the_host(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ('WMM_IN_LOCALNET', 'ROS_DOMAIN_ID')}
     env.update(WMM_SIM_STARTUP_TIMEOUT_S='60', PYTHONUNBUFFERED='1')
     proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'sim.sh'), '--duration', '600', '--view',
-                             '--view-port', str(port), '--out', str(tmp_path)],
+                             '--view-port', str(port), '--out', str(tmp_path), '--no-plots'],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                             start_new_session=True)
     lines, client = [], None
