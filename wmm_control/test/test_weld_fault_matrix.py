@@ -81,7 +81,9 @@ class Rig:
                                                                                                    'goal')),
                        'every check passing', self.graph, timeout=30)
 
-    def weld(self, length=0.05):
+    def weld(self, length=0.02):
+        # 0.02 m at 7.5 mm/s: ~2.7 s of travel, past the speed ramps (2.8 mm up, 5.6 mm down) and every
+        # timeout injected in travel (0.3-0.5 s); each row reaching crater fill welds it all in real time
         deadline = time.monotonic() + 20
         handle = send_goal(self.client, self.Weld, self.Weld.Goal(travel_speed=0.0075, length=length,
                                                                   schedule='slow'),
