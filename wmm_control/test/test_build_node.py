@@ -64,6 +64,25 @@ def test_a_real_controller_refusing_its_profile_is_destroyed_and_the_error_is_th
 
 
 @pytest.mark.graph
+def test_the_weld_supervisor_refusing_a_parameter_before_its_action_server_is_destroyed(context, monkeypatch):
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from wmm_control.nodes.weld_supervisor import WeldSupervisorNode
+    made = []
+    node_init = Node.__init__
+
+    def recording(self, *a, **kw):
+        node_init(self, *a, **kw)
+        made.append(self)
+
+    monkeypatch.setattr(Node, '__init__', recording)
+    with pytest.raises(ConfigError, match='trigger'):
+        build_node(WeldSupervisorNode, context=context, parameter_overrides=[Parameter('trigger', value='never')])
+    (node,) = made
+    assert not hasattr(node, '_server') and _destroyed(node)
+
+
+@pytest.mark.graph
 def test_a_constructor_that_succeeds_returns_its_live_node(context):
     from rclpy.node import Node
     node = build_node(Node, 'wmm_build_node_ok', context=context)

@@ -233,7 +233,9 @@ class WeldSupervisorNode(Node):
         """rclpy's destroy_node leaves the node's waitables: without this the Weld action server stayed
         discoverable in a process that outlives the node (a test process: the next tests' clients sent
         their goals to it and waited)."""
-        self._server.destroy()
+        server = getattr(self, '_server', None)   # None: the constructor refused a parameter first
+        if server is not None:
+            server.destroy()
         return super().destroy_node()
 
     def direct_inputs(self):
