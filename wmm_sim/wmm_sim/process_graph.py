@@ -24,7 +24,7 @@ from typing import Dict, List, Optional, Sequence
 
 from wmm_control.graph_spec import ros_args
 
-ABORT_GRACE_S = 5.0    # time for faulthandler to write the stacks after SIGABRT, before SIGKILL
+ABORT_GRACE_S = 5.0    # how long SIGABRT (faulthandler writes the stacks), then SIGKILL, get to end it
 
 
 def executable_path(package: str, executable: str) -> Path:
@@ -95,10 +95,10 @@ class NodeProcess:
             resource.prlimit(self.popen.pid, resource.RLIMIT_CORE, (0, 0))
         except (OSError, ValueError):
             pass
-        for sig, grace in ((signal.SIGABRT, ABORT_GRACE_S), (signal.SIGKILL, ABORT_GRACE_S)):
+        for sig in (signal.SIGABRT, signal.SIGKILL):
             try:
                 os.killpg(self.popen.pid, sig)
-                self.popen.wait(timeout=grace)
+                self.popen.wait(timeout=ABORT_GRACE_S)
                 return
             except subprocess.TimeoutExpired:
                 continue
