@@ -30,6 +30,21 @@ def wait_until(predicate: Callable[[], bool], timeout: float, spin: Optional[Cal
             time.sleep(0.02)
 
 
+def wait_exit(proc, timeout: float, spin: Optional[Callable[[float], None]] = None, what: str = '') -> int:
+    """The exit code of ``proc`` (a ``NodeProcess``), spinning ``spin`` while it runs; past ``timeout``
+    ``proc.hung`` ends it, so the TimeoutError carries its stacks (where it hung), not only "still
+    running"."""
+    deadline = time.monotonic() + timeout
+    while proc.alive() and time.monotonic() < deadline:
+        if spin is not None:
+            spin(0.05)
+        else:
+            time.sleep(0.02)
+    if proc.alive():
+        raise TimeoutError(f'waiting for {what or proc.label + " to exit"}: {proc.hung(timeout)}')
+    return proc.wait(5)
+
+
 def call_idempotent(client, request, timeout: float, spin: Callable[[float], None], what: str = 'service',
                     on_timeout: Optional[Callable[[], str]] = None, resend_s: float = 2.0):
     """Call an idempotent service (get/set/describe parameters, a reset), re-sending the request every

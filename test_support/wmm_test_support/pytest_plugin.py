@@ -49,10 +49,9 @@ def ros_graph(tmp_path, request):
     graph = RosGraph(tmp_path / 'logs')
     yield graph
     failed = getattr(request.node, 'rep_call', None) is not None and request.node.rep_call.failed
-    report = graph.report() if failed else ''
-    graph.stop_all()
+    graph.stop_all()   # first: a process hung past SIGINT writes its stacks (SIGABRT) into the logs reported
     if failed:
-        request.node.add_report_section('call', 'node logs', report)
+        request.node.add_report_section('call', 'node logs', graph.report())
 
 
 @pytest.fixture

@@ -19,7 +19,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from wmm_control import topics  # noqa: E402
-from wmm_test_support.graph_probe import DiagnosticsWatch, wait_until  # noqa: E402
+from wmm_test_support.graph_probe import DiagnosticsWatch, wait_exit, wait_until  # noqa: E402
 from wmm_test_support.weld_world import FAST, World  # noqa: E402
 
 PHASES = ('acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill', 'post_flow')
@@ -57,7 +57,7 @@ def _client(ros_graph, *args):
 
 
 def _exit_code(proc, ros_node, ros_graph, timeout=60):
-    wait_until(lambda: not proc.alive(), timeout, ros_node.spin, 'the client to exit', on_timeout=ros_graph.report)
+    wait_exit(proc, timeout, ros_node.spin, 'the client to exit')
     return proc.popen.returncode
 
 

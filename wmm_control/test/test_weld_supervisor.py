@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from wmm_control import topics  # noqa: E402
-from wmm_test_support.graph_probe import DiagnosticsWatch, wait_until  # noqa: E402
+from wmm_test_support.graph_probe import DiagnosticsWatch, wait_exit, wait_until  # noqa: E402
 from wmm_test_support.weld_world import FAST, World  # noqa: E402
 from wmm_control.nodes.weld_client import send_goal, watch_goal_status  # noqa: E402
 
@@ -166,7 +166,7 @@ def test_bad_configuration_is_one_line_and_exit_2(ros_graph, tmp_path, params, w
         bad.write_text('schedules:\n  default:\n    post_flow_s: 99\n')
         params = {'schedule_file': str(bad)}
     proc = ros_graph.start('wmm_control', 'weld_supervisor', params=params)
-    wait_until(lambda: not proc.alive(), 30, None, 'the supervisor to exit', on_timeout=ros_graph.report)
+    wait_exit(proc, 30, None, 'the supervisor to exit')
     assert proc.popen.returncode == 2, proc.log()
     lines = [ln for ln in proc.log().splitlines() if ln.strip()]
     assert len(lines) == 1 and words in lines[0], proc.log()

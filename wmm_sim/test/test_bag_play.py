@@ -10,7 +10,7 @@ import pytest
 
 from wmm_control import topics as T
 from wmm_sim.process_graph import executable_path
-from wmm_test_support.graph_probe import wait_until
+from wmm_test_support.graph_probe import wait_exit, wait_until
 
 sys.path.insert(0, str(Path(__file__).parent))
 import bag_synth  # noqa: E402
@@ -137,7 +137,7 @@ def test_player_publishes_selection_with_clock(ros_graph, ros_node, synth_bag):
          '--duration', '0.195', '--topics', T.TRACKING_ERROR, '--remap', f'{T.TRACKING_ERROR}:=/replayed',
          '--wait-subscribers', '1'], 'player')
     ros_node.wait_for_messages('/replayed', 20, graph=ros_graph)
-    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    wait_exit(proc, 30, ros_node.spin, 'player to finish')
     ros_node.spin_for(0.2)
     assert proc.popen.returncode == 0, proc.log()
     ks = [bag_synth.index_of(T.TRACKING_ERROR, m) for m in got]
@@ -157,7 +157,7 @@ def test_player_generates_clock_for_bag_without_one(ros_graph, ros_node, tmp_pat
     proc = ros_graph.start_command([str(executable_path('wmm_sim', 'player')), str(bag), '--rate', '2',
                                     '--wait-subscribers', '1'], 'player')
     ros_node.wait_for_messages(T.TRACKING_ERROR, 20, graph=ros_graph)
-    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    wait_exit(proc, 30, ros_node.spin, 'player to finish')
     ros_node.spin_for(0.2)
     assert proc.popen.returncode == 0, proc.log()
     ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
@@ -224,7 +224,7 @@ def test_player_loop_repeats_the_selection(ros_graph, ros_node, tmp_path):
                                     '--loop', '--loops', '3', '--clock', 'off', '--wait-subscribers', '1'],
                                    'player')
     ros_node.wait_for_messages(T.TRACKING_ERROR, 30, graph=ros_graph)
-    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    wait_exit(proc, 30, ros_node.spin, 'player to finish')
     assert proc.popen.returncode == 0, proc.log()
     assert [bag_synth.index_of(T.TRACKING_ERROR, m) for m in got] == list(range(10)) * 3
 
@@ -239,7 +239,7 @@ def test_player_interrupted_stops_cleanly(ros_graph, ros_node, synth_bag):
                                    'player')
     ros_node.wait_for_messages(T.TRACKING_ERROR, 1, graph=ros_graph)  # playing (40 msgs take ~8 s)
     proc.signal(signal.SIGINT)
-    wait_until(lambda: not proc.alive(), 20, ros_node.spin, 'player to stop', on_timeout=ros_graph.report)
+    wait_exit(proc, 20, ros_node.spin, 'player to stop')
     assert proc.popen.returncode == 0 and 'Traceback' not in proc.log(), proc.log()
     assert 'interrupted after' in proc.log() and len(got) < N
 

@@ -111,7 +111,7 @@ def _wait_spinning(probe, node_name, graph):
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 @pytest.mark.parametrize('exe', sorted(NODES), ids=[e for _, e in sorted(NODES)])
 def test_node_exits_0_on_signal(ros_graph, ros_node, tmp_path, exe, sig):
-    from wmm_test_support.graph_probe import wait_until
+    from wmm_test_support.graph_probe import wait_exit, wait_until
     pkg, name = exe
     node_name, argv = NODES[exe]
     if name == 'player':     # it plays between spins (no service answers): wait for what it plays
@@ -123,8 +123,7 @@ def test_node_exits_0_on_signal(ros_graph, ros_node, tmp_path, exe, sig):
     else:
         _wait_spinning(ros_node, node_name, ros_graph)
     proc.signal(sig)
-    wait_until(lambda: not proc.alive(), 30, ros_node.spin, f'{name} to exit on {sig.name}',
-               on_timeout=ros_graph.report)
+    wait_exit(proc, 30, ros_node.spin, f'{name} to exit on {sig.name}')
     log = proc.log()
     assert proc.popen.returncode == 0, f'{name} exit {proc.popen.returncode} on {sig.name}:\n{log[-3000:]}'
     assert 'Traceback' not in log, log[-3000:]
@@ -136,7 +135,7 @@ def test_node_exits_0_on_signal(ros_graph, ros_node, tmp_path, exe, sig):
 def test_one_shot_command_interrupted_exits_0_and_says_so(ros_graph, ros_node, tmp_path, exe, sig):
     """Interrupted mid-work: exit 0 after its clean shutdown, no traceback, and the last line it prints
     says it was interrupted (what it wrote is checked per command in its own tests)."""
-    from wmm_test_support.graph_probe import wait_until
+    from wmm_test_support.graph_probe import wait_exit, wait_until
     pkg, name = exe
     argv, env, ready = ONE_SHOT[exe]
     proc = ros_graph.start_command([str(executable_path(pkg, name)), *argv(tmp_path)], name, env=env)
@@ -148,8 +147,7 @@ def test_one_shot_command_interrupted_exits_0_and_says_so(ros_graph, ros_node, t
         wait_until(lambda: ready in proc.log(), 120, ros_node.spin, f'{name} at work',
                    on_timeout=ros_graph.report)
     proc.signal(sig)
-    wait_until(lambda: not proc.alive(), 60, ros_node.spin, f'{name} to exit on {sig.name}',
-               on_timeout=ros_graph.report)
+    wait_exit(proc, 60, ros_node.spin, f'{name} to exit on {sig.name}')
     log = proc.log()
     assert proc.popen.returncode == 0, f'{name} exit {proc.popen.returncode} on {sig.name}:\n{log[-3000:]}'
     assert 'Traceback' not in log, log[-3000:]

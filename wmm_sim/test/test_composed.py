@@ -141,7 +141,7 @@ def test_a_reader_outside_the_composed_process_gets_every_sample_of_a_bus_fed_to
     from dataclasses import replace
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from wmm_msgs.msg import TrackingError
-    from wmm_test_support.graph_probe import wait_until
+    from wmm_test_support.graph_probe import wait_exit, wait_until
     got = []
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)   # holds the whole weld
     ros_node.node.create_subscription(TrackingError, topics.TRACKING_ERROR,
@@ -166,7 +166,7 @@ def test_a_reader_outside_the_composed_process_gets_every_sample_of_a_bus_fed_to
                                                         + ros_graph.report())
     # the copies DDS brought the process's own (bus-fed) readers of that topic were taken off their queues,
     # where each would have cost an executor turn ahead of the services
-    wait_until(lambda: not proc.alive(), 30, ros_node.spin, 'the composed process to exit')
+    wait_exit(proc, 30, ros_node.spin, 'the composed process to exit')
     import re
     line = re.search(r'in-process bus: (\d+) deliveries, (\d+) publishes also written to DDS .*?, '
                      r'(\d+) DDS copies discarded', proc.log())

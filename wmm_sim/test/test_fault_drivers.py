@@ -24,7 +24,7 @@ import fault_helpers as F  # noqa: E402
 
 from wmm_control import topics  # noqa: E402
 from wmm_test_support.graph_probe import DiagnosticsWatch as Diag  # noqa: E402
-from wmm_test_support.graph_probe import call_idempotent, wait_until  # noqa: E402
+from wmm_test_support.graph_probe import call_idempotent, wait_exit, wait_until  # noqa: E402
 from wmm_sim import emulators as E  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
@@ -391,7 +391,7 @@ def test_bag_played_commands_never_reach_the_motors(ros_graph, ros_node, emulato
                                     '--clock', 'off', '--wait-subscribers', '1', '--duration', '3'], 'player')
     d_arm.wait(lambda s: s.level == F.ERROR and 'wmm_player' in s.message, 'arm ERROR naming the player', ros_graph)
     d_base.wait(lambda s: s.level == F.ERROR and 'wmm_player' in s.message, 'base ERROR naming the player', ros_graph)
-    wait_until(lambda: not proc.alive(), 60, ros_node.spin, 'player to finish', on_timeout=ros_graph.report)
+    wait_exit(proc, 60, ros_node.spin, 'player to finish')
     assert proc.popen.returncode == 0, proc.log()
     assert 'published' in proc.log()
     assert arm.peak_applied == 0.0 and base.peak_applied == 0.0

@@ -156,10 +156,9 @@ def test_lockstep_weld_of_the_whole_graph(ros_graph, ros_node, tmp_path, in_proc
              for s in specs}
     ros_node.wait_for_topics(G.graph_topics(specs), timeout=60, graph=ros_graph)
     sim = procs[topics.SIM]
-    from wmm_test_support.graph_probe import wait_until
+    from wmm_test_support.graph_probe import wait_exit, wait_until
     _check_subscribers_column(ros_node, ros_graph, {s.name for s in specs})
-    wait_until(lambda: not sim.alive(), 180, ros_node.spin, 'the sim to finish the weld',
-               on_timeout=ros_graph.report)
+    wait_exit(sim, 180, ros_node.spin, 'the sim to finish the weld')
     assert sim.popen.returncode == 0, ros_graph.report()
     others = [n for n, p in procs.items() if n != topics.SIM and not p.alive()]
     assert not others, f'died during the weld: {others}\n{ros_graph.report()}'

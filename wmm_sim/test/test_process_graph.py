@@ -1,4 +1,5 @@
 """The process runner: a child that outlives its deadline says where it hung (its stacks in its log)."""
+import shutil
 import signal
 import sys
 import textwrap
@@ -60,3 +61,32 @@ def test_a_sigint_is_still_enough_for_a_process_that_handles_it(tmp_path):
         _started(proc)
         assert proc.stop(timeout=5.0) not in (None, -signal.SIGABRT, -signal.SIGKILL)
         assert 'Fatal Python error' not in proc.log()
+
+
+@pytest.mark.skipif(shutil.which('gdb') is None, reason='gdb is not installed: only the Python stacks are written')
+def test_a_hung_process_also_gets_its_native_stacks_in_its_log(tmp_path):
+    with RosGraph(tmp_path) as graph:
+        proc = graph.start_command([sys.executable, '-c', HANG], 'native')
+        _started(proc)
+        with pytest.raises(TimeoutError) as exc:
+            proc.wait(0.5)
+        msg = str(exc.value)
+        # the C frames of the sleep the Python frame is blocked in, before faulthandler's Python stacks
+        assert 'native stacks of pid' in msg and 'Thread 1' in msg and 'in stuck_in_start_up' in msg, msg
+        assert msg.index('native stacks of pid') < msg.index('Fatal Python error: Aborted'), msg
+
+
+def test_wait_exit_spins_until_the_exit_and_ends_a_hung_process_with_its_stacks(tmp_path):
+    from wmm_test_support.graph_probe import wait_exit
+    spun = []
+    with RosGraph(tmp_path) as graph:
+        quick = graph.start_command([sys.executable, '-c', 'import time; time.sleep(0.3); raise SystemExit(4)'], 'q')
+        assert wait_exit(quick, 30.0, spun.append) == 4 and spun
+        proc = graph.start_command([sys.executable, '-c', HANG], 'stuck')
+        _started(proc)
+        with pytest.raises(TimeoutError) as exc:
+            wait_exit(proc, 0.3, what='the stuck one to exit')
+        assert not proc.alive() and proc.aborted
+        msg = str(exc.value)
+        assert msg.startswith('waiting for the stuck one to exit: stuck (pid ') and 'after 0.3 s' in msg, msg
+        assert 'in stuck_in_start_up' in msg and 'in stuck_in_start_up' in graph.report(tail_lines=1), msg

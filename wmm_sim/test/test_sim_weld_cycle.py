@@ -184,7 +184,7 @@ def test_the_operator_client_welds_on_the_launch_files_sim_graph(ros_graph, ros_
     from wmm_control import topics
     from wmm_sim import graph as G
     from wmm_test_support.fake_launch import load_launch_file
-    from wmm_test_support.graph_probe import wait_until
+    from wmm_test_support.graph_probe import wait_exit, wait_until
     from pathlib import Path
     mod = load_launch_file(Path(__file__).resolve().parents[1] / 'launch' / 'sim.launch.py')
     values = {name: default for name, default, _ in mod.ARGUMENTS}
@@ -206,7 +206,7 @@ def test_the_operator_client_welds_on_the_launch_files_sim_graph(ros_graph, ros_
                'the controller idle while the sim holds', on_timeout=ros_graph.report)
     assert not any(st.level == DiagnosticStatus.ERROR for st in ctrl()), [st.message for st in ctrl()]
     client = ros_graph.start('wmm_control', 'weld', extra_args=['--length', '0.02'], label='weld')
-    wait_until(lambda: not client.alive(), 120, ros_node.spin, 'the weld client to exit', on_timeout=ros_graph.report)
+    wait_exit(client, 120, ros_node.spin, 'the weld client to exit')
     assert client.popen.returncode == 0, client.log()
     assert client.log().splitlines()[-1].startswith('COMPLETED: '), client.log()
 
@@ -221,7 +221,7 @@ def test_the_lockstep_sim_steps_idle_until_a_goal_would_be_accepted(ros_graph, r
     from std_msgs.msg import Bool
     from wmm_control import topics
     from wmm_sim import graph as G
-    from wmm_test_support.graph_probe import wait_until
+    from wmm_test_support.graph_probe import wait_exit, wait_until
     estop = ros_node.node.create_publisher(Bool, topics.ESTOP, QoSProfile(
         depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     estop.publish(Bool(data=True))
@@ -251,12 +251,12 @@ def test_the_lockstep_sim_steps_idle_until_a_goal_would_be_accepted(ros_graph, r
     assert held_at() is None, 'held for a goal while a check failed'
     estop.publish(Bool(data=False))
     reset = ros_graph.start('wmm_control', 'estop_reset', label='estop_reset')
-    wait_until(lambda: not reset.alive(), 60, ros_node.spin, 'estop_reset to exit', on_timeout=ros_graph.report)
+    wait_exit(reset, 60, ros_node.spin, 'estop_reset to exit')
     assert reset.popen.returncode == 0, reset.log()
     wait_until(lambda: held_at() is not None, 60, ros_node.spin, 'the sim holding once the checks pass',
                on_timeout=ros_graph.report)
     assert held_at() > 2 * 0.01, 'sim time did not run on while the check failed'
     client = ros_graph.start('wmm_control', 'weld', extra_args=['--length', '0.02'], label='weld')
-    wait_until(lambda: not client.alive(), 120, ros_node.spin, 'the weld client to exit', on_timeout=ros_graph.report)
+    wait_exit(client, 120, ros_node.spin, 'the weld client to exit')
     assert client.popen.returncode == 0, client.log()
     assert client.log().splitlines()[-1].startswith('COMPLETED: '), client.log()

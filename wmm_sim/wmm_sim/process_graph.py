@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import resource
+import shutil
 import signal
 import subprocess
 from dataclasses import dataclass, field
@@ -25,6 +26,8 @@ from typing import Dict, List, Optional, Sequence
 from wmm_control.graph_spec import ros_args
 
 ABORT_GRACE_S = 5.0    # how long SIGABRT (faulthandler writes the stacks), then SIGKILL, get to end it
+ABORTED_TAIL_LINES = 400   # a hung process's report: its native and Python stacks whole
+NATIVE_STACKS_TIMEOUT_S = 60.0   # gdb attaching and reading the symbols of rclpy and Fast DDS
 
 
 def executable_path(package: str, executable: str) -> Path:
@@ -45,6 +48,7 @@ class NodeProcess:
     log_path: Path
     popen: subprocess.Popen
     _log_file: object = field(repr=False, default=None)
+    aborted: bool = False      # ended by _abort: its log ends with its stacks
 
     @property
     def pid(self) -> int:
@@ -70,10 +74,15 @@ class NodeProcess:
         try:
             return self.popen.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
-            self._abort()
-            tail = '\n'.join(self.log().splitlines()[-80:])
-            raise TimeoutError(f'{self.label} (pid {self.pid}) still running after {timeout:g} s; '
-                               f'its stacks (SIGABRT) and log:\n{tail}') from None
+            raise self.hung(timeout) from None
+
+    def hung(self, after_s: float) -> TimeoutError:
+        """End a process that outlived its deadline of ``after_s`` s (stacks into its log, see the module
+        doc); the error to raise, naming it, with the tail of that log."""
+        self._abort()
+        tail = '\n'.join(self.log().splitlines()[-ABORTED_TAIL_LINES:])
+        return TimeoutError(f'{self.label} (pid {self.pid}) still running after {after_s:g} s; '
+                            f'its stacks and log:\n{tail}')
 
     def stop(self, timeout: float = 5.0) -> Optional[int]:
         """SIGINT (rclpy shuts down cleanly), then SIGABRT after ``timeout`` (stacks into the log),
@@ -90,7 +99,10 @@ class NodeProcess:
         return self.popen.returncode
 
     def _abort(self) -> None:
-        """SIGABRT (faulthandler writes the stacks), SIGKILL if that does not end it."""
+        """Native stacks (gdb, where installed), SIGABRT (faulthandler writes the Python stacks), SIGKILL
+        if that does not end it."""
+        self.aborted = True
+        self._native_stacks()
         try:   # the stacks are what we want, not a core file of the hung process in the working folder
             resource.prlimit(self.popen.pid, resource.RLIMIT_CORE, (0, 0))
         except (OSError, ValueError):
@@ -105,6 +117,21 @@ class NodeProcess:
             except ProcessLookupError:
                 self.popen.wait()
                 return
+
+    def _native_stacks(self) -> None:
+        """Append every thread's C stack to the log: a hang inside a library (DDS teardown) shows in
+        the Python stacks only as the line that called into it."""
+        gdb = shutil.which('gdb')
+        if gdb is None or not self.alive():
+            return
+        try:
+            out = subprocess.run([gdb, '-p', str(self.popen.pid), '-batch', '-nx', '-ex', 'thread apply all bt 30'],
+                                 stdin=subprocess.DEVNULL, capture_output=True, timeout=NATIVE_STACKS_TIMEOUT_S,
+                                 text=True, errors='replace').stdout
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            out = f'(gdb: {exc})'
+        with open(self.log_path, 'a') as log:
+            log.write(f'\n----- native stacks of pid {self.popen.pid} (gdb) -----\n{out}\n')
 
 
 class RosGraph:
@@ -139,7 +166,9 @@ class RosGraph:
                       env: Optional[Dict[str, str]] = None) -> NodeProcess:
         """Start any command (e.g. ``python -m ...``) under the same supervision."""
         log_path = self.log_dir / f'{label}-{len(self.processes)}.log'
-        log_file = open(log_path, 'wb')
+        log_path.write_bytes(b'')
+        # O_APPEND: the stacks written on a hang and the child's own writes interleave, never overwrite
+        log_file = open(log_path, 'ab')
         proc_env = dict(self.env)
         proc_env.update(env or {})
         popen = subprocess.Popen(list(argv), stdout=log_file, stderr=subprocess.STDOUT, env=proc_env,
@@ -161,7 +190,7 @@ class RosGraph:
         """The tail of every process's log, for a failure message."""
         parts = []
         for p in self.processes:
-            lines = p.log().splitlines()[-tail_lines:]
+            lines = p.log().splitlines()[-(ABORTED_TAIL_LINES if p.aborted else tail_lines):]
             state = 'running' if p.alive() else f'exit {p.popen.returncode}'
             parts.append(f'----- {p.label} (pid {p.pid}, {state}) -----\n' + '\n'.join(lines))
         return '\n'.join(parts)
