@@ -48,10 +48,12 @@ def ros_graph(tmp_path, request):
     """Node processes for one test; every one is stopped at teardown, logs reported on failure."""
     graph = RosGraph(tmp_path / 'logs')
     yield graph
-    failed = getattr(request.node, 'rep_call', None) is not None and request.node.rep_call.failed
+    rep_call = getattr(request.node, 'rep_call', None)
     graph.stop_all()   # first: a process hung past SIGINT writes its stacks (SIGABRT) into the logs reported
-    if failed:
-        request.node.add_report_section('call', 'node logs', graph.report())
+    if rep_call is not None and rep_call.failed:
+        # onto the failed call's report itself: add_report_section now would go to the teardown report,
+        # which pytest does not print when the teardown passes
+        rep_call.sections.append(('Captured node logs', graph.report()))
 
 
 @pytest.fixture
