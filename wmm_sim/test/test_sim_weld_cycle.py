@@ -246,8 +246,12 @@ def test_the_lockstep_sim_steps_idle_until_a_goal_would_be_accepted(ros_graph, r
     def held_at():
         said = sim_says('lockstep: holding at t = ')
         return float(said[-1].split('t = ')[1].split(' s')[0]) if said else None
-    wait_until(lambda: any('no e-stop' in m for m in sim_says('lockstep: stepping idle until')), 60, ros_node.spin,
-               "the sim stepping idle on the supervisor's failing check 'no e-stop'", on_timeout=ros_graph.report)
+    # both checks failing at once: the controllers latched the pressed e-stop too. A release before they
+    # had it (transient local, depth 1) would leave them nothing to latch, and the checks pass at t_2
+    wait_until(lambda: any('no e-stop' in m and 'controllers not in safe stop' in m
+                           for m in sim_says('lockstep: stepping idle until')), 60, ros_node.spin,
+               "the sim stepping idle on the supervisor's failing checks 'no e-stop' and 'controllers not in "
+               "safe stop'", on_timeout=ros_graph.report)
     assert held_at() is None, 'held for a goal while a check failed'
     estop.publish(Bool(data=False))
     reset = ros_graph.start('wmm_control', 'estop_reset', label='estop_reset')
