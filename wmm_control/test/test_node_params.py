@@ -9,6 +9,7 @@ import pytest
 from wmm_control import params, topics
 from wmm_control.manipulator_controller import ManipulatorController
 from wmm_test_support.lockstep_probe import NS, LockstepProbe, SensorSet
+from wmm_test_support.process_checks import one_error_line
 from wmm_control.nodes.specs import config_path, controller_specs
 
 pytestmark = pytest.mark.graph
@@ -151,14 +152,7 @@ def test_bad_parameter_at_start_exits_non_zero_with_one_clear_line(ros_graph):
     procs = [(ros_graph.start('wmm_control', exe, name=exe, params=args), exe, needle)
              for exe, args, needle in BAD_START]      # all at once: start-up is the slow part
     for proc, exe, needle in procs:
-        proc.wait(60)
-        proc.stop()
-        assert proc.popen.returncode not in (0, None), needle
-        log = proc.log()
-        lines = [ln for ln in log.splitlines() if ln.startswith(f'{exe}: ')]
-        assert len(lines) == 1, log
-        assert needle in lines[0], log
-        assert 'Traceback' not in log, log
+        one_error_line(proc, exe, needle)
 
 
 def test_sigterm_and_sigint_shut_down_cleanly(ros_graph, ros_node):

@@ -287,20 +287,6 @@ def check_processes(graph: RosGraph, killed: Iterable = ()) -> None:
         assert 'Traceback' not in p.log(), f'traceback in the log of {p.label}:\n{p.log()[-3000:]}'
 
 
-def one_error_line(proc, exe: str, *words: str, timeout: float = 60.0) -> str:
-    """A node refused its start-up parameters: exit non-zero, exactly one ``exe: ...`` line naming
-    ``words``, no traceback."""
-    proc.wait(timeout)
-    proc.stop()
-    log = proc.log()
-    assert proc.popen.returncode not in (0, None), log
-    lines = [ln for ln in log.splitlines() if ln.startswith(f'{exe}: ')]
-    assert len(lines) == 1, log
-    assert all(w in lines[0] for w in words), (words, log)
-    assert 'Traceback' not in log, log
-    return lines[0]
-
-
 def wait_for(pred, timeout: float, spin, what: str, report=None) -> None:
     from wmm_test_support.graph_probe import wait_until
     wait_until(pred, timeout, spin, what, on_timeout=report)

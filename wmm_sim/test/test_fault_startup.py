@@ -6,15 +6,12 @@ the parameter or the file, a non-zero exit code, no traceback. All processes of 
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-import fault_helpers as F  # noqa: E402
-
-from wmm_control import topics  # noqa: E402
+from wmm_control import topics
+from wmm_test_support.process_checks import one_error_line
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
 MANIP, PLAT = topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER
@@ -35,7 +32,7 @@ def test_invalid_parameters_at_start(ros_graph):
     procs = [(ros_graph.start(pkg, exe, name=name, params=values, label=f'{exe}_{i}'), exe, words)
              for i, (pkg, exe, name, values, words) in enumerate(BAD_ARGS)]
     for proc, exe, words in procs:
-        F.one_error_line(proc, exe, *words)
+        one_error_line(proc, exe, *words)
 
 
 def _files(tmp: Path, node: str, key: str, value: str):
@@ -62,4 +59,4 @@ def test_bad_params_files(ros_graph, tmp_path):
             cases.append((ros_graph.start(pkg, exe, name=node, params_files=[str(path)], label=f'{exe}_{i}'),
                           exe, words))
     for proc, exe, words in cases:
-        F.one_error_line(proc, exe, *words)
+        one_error_line(proc, exe, *words)
