@@ -28,16 +28,21 @@ def _started(proc):
         time.sleep(0.02)
 
 
-def test_wait_past_its_deadline_writes_the_stacks_kills_and_names_the_process(tmp_path):
+def _wait_on_a_hung_child(tmp_path, label):
+    """The hung child (ended) and the message of the TimeoutError of its wait(0.5)."""
     with RosGraph(tmp_path) as graph:
-        proc = graph.start_command([sys.executable, '-c', HANG], 'hanger')
+        proc = graph.start_command([sys.executable, '-c', HANG], label)
         _started(proc)
         with pytest.raises(TimeoutError) as exc:
             proc.wait(0.5)
-        assert not proc.alive() and proc.popen.returncode == -signal.SIGABRT
-        msg = str(exc.value)
-        assert msg.startswith('hanger (pid ') and 'still running after 0.5 s' in msg
-        assert 'Fatal Python error: Aborted' in msg and 'in stuck_in_start_up' in msg, msg
+    return proc, str(exc.value)
+
+
+def test_wait_past_its_deadline_writes_the_stacks_kills_and_names_the_process(tmp_path):
+    proc, msg = _wait_on_a_hung_child(tmp_path, 'hanger')
+    assert not proc.alive() and proc.popen.returncode == -signal.SIGABRT
+    assert msg.startswith('hanger (pid ') and 'still running after 0.5 s' in msg
+    assert 'Fatal Python error: Aborted' in msg and 'in stuck_in_start_up' in msg, msg
 
 
 def test_wait_returns_the_exit_code_of_a_process_that_ends(tmp_path):
@@ -65,15 +70,10 @@ def test_a_sigint_is_still_enough_for_a_process_that_handles_it(tmp_path):
 
 @pytest.mark.skipif(shutil.which('gdb') is None, reason='gdb is not installed: only the Python stacks are written')
 def test_a_hung_process_also_gets_its_native_stacks_in_its_log(tmp_path):
-    with RosGraph(tmp_path) as graph:
-        proc = graph.start_command([sys.executable, '-c', HANG], 'native')
-        _started(proc)
-        with pytest.raises(TimeoutError) as exc:
-            proc.wait(0.5)
-        msg = str(exc.value)
-        # the C frames of the sleep the Python frame is blocked in, before faulthandler's Python stacks
-        assert 'native stacks of pid' in msg and 'Thread 1' in msg and 'in stuck_in_start_up' in msg, msg
-        assert msg.index('native stacks of pid') < msg.index('Fatal Python error: Aborted'), msg
+    _, msg = _wait_on_a_hung_child(tmp_path, 'native')
+    # the C frames of the sleep the Python frame is blocked in, before faulthandler's Python stacks
+    assert 'native stacks of pid' in msg and 'Thread 1' in msg and 'in stuck_in_start_up' in msg, msg
+    assert msg.index('native stacks of pid') < msg.index('Fatal Python error: Aborted'), msg
 
 
 def test_wait_exit_spins_until_the_exit_and_ends_a_hung_process_with_its_stacks(tmp_path):
