@@ -8,9 +8,10 @@ captured to a log file for the failure report. :meth:`RosGraph.stop_all` always 
 (test_support/wmm_test_support).
 
 A process that outlives its deadline (:meth:`NodeProcess.wait`, or :meth:`NodeProcess.stop` when SIGINT
-is not enough) is ended with SIGABRT first: every child runs with ``PYTHONFAULTHANDLER=1``, so Python
-writes the stack of each of its threads into the log before it dies, and the report says where it hung
-(a bare SIGKILL would leave only "still running").
+is not enough) says where it hung before it is killed (a bare SIGKILL would leave only "still
+running"): gdb, where installed, appends every thread's C stack to its log (a deadlock inside Fast DDS
+holds the GIL, and its Python stack shows only the call into it), then SIGABRT: every child runs with
+``PYTHONFAULTHANDLER=1``, so Python writes the stack of each of its threads into the log as it dies.
 """
 from __future__ import annotations
 
