@@ -58,6 +58,8 @@ def run_guarded(target: str, needs: Sequence[str] = (), label: Optional[str] = N
     ``module:function``, and call it; a missing module -> one line on stderr, exit 1."""
     module, _, func = target.partition(':')
     label = label or os.path.basename(sys.argv[0] if sys.argv else module)
+    from wmm_control.exit_deadline import own_process
+    own_process()                  # its DDS teardown may be bounded (exit_deadline)
     try:
         for name in needs:
             importlib.import_module(name)

@@ -389,8 +389,10 @@ class ComposedGraph:
             return sim.exit_code
         return sim.interrupted()
 
-    def destroy(self) -> None:
-        """Close the recorder, then shut the executor down BEFORE destroying the nodes: an rclpy 7.1
+    def destroy(self, exit_status: Optional[int] = None) -> None:
+        """Close the recorder, then (``exit_status``: the composed executable's, once the bag is
+        closed) arm the teardown deadline of :mod:`wmm_control.exit_deadline`, then destroy the nodes.
+        The executor is shut down BEFORE destroying the nodes: an rclpy 7.1
         executor whose last turn ran a waitable (the Weld action's server or client) keeps its wait-set
         generator suspended inside the ``with`` over every entity handle, so ``destroy_node`` only marks
         the handles and the DDS endpoints stay alive, seen by every later participant, until that
@@ -405,6 +407,9 @@ class ComposedGraph:
             except Exception:  # noqa: BLE001 - context gone
                 pass
             self.recorder.close()
+        if exit_status is not None:
+            from wmm_control.exit_deadline import teardown_deadline
+            teardown_deadline(exit_status)
         for n in list(self.nodes.values()):
             try:
                 n.destroy_node()
@@ -458,7 +463,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 print(graph.bus_report(), flush=True)
             if graph.recorder is not None:
                 print(graph.recorder.report_text(), flush=True)
-            graph.destroy()
+            graph.destroy(exit_status=code)
         rclpy.try_shutdown()
     return code
 

@@ -44,6 +44,7 @@ from wmm_msgs.msg import CycleCommand
 
 from wmm_control import params as wparams
 from wmm_control import topics
+from wmm_control.exit_deadline import teardown_deadline
 from wmm_control.nodes.specs import EXECUTORS, TRIGGERS
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.resume import ResumeRamp
@@ -51,6 +52,7 @@ from wmm_control.resume import ResumeRamp
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 _LEVEL_NAME = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 NS = 1_000_000_000
+REFUSED_STATUS = 2          # the exit status of an executable that refused its parameters
 JOINT_LIST = list(topics.JOINT_NAMES)
 ESTOP_FAULT = 'e-stop latched (reset: ros2 run wmm_control estop_reset)'
 RESET_HINT = 'reset: ros2 run wmm_control estop_reset'
@@ -118,11 +120,15 @@ def build_node(cls, *args, **kwargs):
     garbage collector they would be torn down after ``rclpy.shutdown()``, in no particular order, the
     lazy teardown rclpy itself calls a possible hang (``Node.destroy_node``: "destroy dependent items
     eagerly", ros2/build_cop#248; ros2/launch#124). A bad-parameter start hung past 60 s once in CI.
+    In an executable, that teardown gets the exit deadline of :mod:`wmm_control.exit_deadline` (a
+    refusal's status 2, an interrupt's 0): Fast DDS can livelock deleting the participant.
     """
     node = cls.__new__(cls)
     try:
         node.__init__(*args, **kwargs)
-    except BaseException:
+    except BaseException as exc:
+        interrupted = isinstance(exc, (KeyboardInterrupt, SystemExit)) or not rclpy.ok()
+        teardown_deadline(0 if interrupted else REFUSED_STATUS)
         try:
             node.destroy_node()
         except Exception:  # noqa: BLE001 - Node.__init__ itself failed: nothing to destroy
@@ -1000,6 +1006,7 @@ def run(node_cls, argv: Optional[Sequence[str]] = None, choose_executor: bool = 
         print(f'{node_cls.NODE_NAME}: {exc}', file=sys.stderr, flush=True)
         code = 2
     finally:
+        teardown_deadline(code)            # a DDS teardown that livelocks must not keep the process
         if node is not None:
             try:
                 node.destroy_node()

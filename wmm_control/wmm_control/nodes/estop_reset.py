@@ -23,6 +23,7 @@ import sys
 from typing import List, Optional, Sequence
 
 from wmm_control import topics
+from wmm_control.exit_deadline import teardown_deadline
 from wmm_control.service_call import call_resending
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -100,6 +101,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return EXIT_USAGE
     node = None
     results: list = []
+    code = EXIT_FAILED          # what an exception on the way out leaves (it is raised all the same)
     try:
         rclpy.init(args=argv)
         node = rclpy.create_node('estop_reset', **({'namespace': ns} if ns else {}))
@@ -107,18 +109,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         executor.add_node(node)
         reset(node, opts.nodes, opts.timeout, executor, results)
         _print_results(results)
-        return EXIT_OK if all(ok for _, ok, _ in results) else EXIT_FAILED
+        code = EXIT_OK if all(ok for _, ok, _ in results) else EXIT_FAILED
     except KeyboardInterrupt:
-        return _interrupted(results, opts.nodes)
+        code = _interrupted(results, opts.nodes)
     except (ExternalShutdownException, RuntimeError):
         # SIGTERM: rclpy's handler shuts the context down under the waiting call (an RCLError)
         if rclpy.ok():
             raise
-        return _interrupted(results, opts.nodes)
+        code = _interrupted(results, opts.nodes)
     finally:
+        # the answers are printed: a DDS teardown that livelocks (CI, twice) must not keep us
+        teardown_deadline(code)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code
 
 
 if __name__ == '__main__':

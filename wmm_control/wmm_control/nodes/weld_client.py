@@ -30,6 +30,7 @@ import time
 from typing import Callable, Optional, Sequence
 
 from wmm_control import topics
+from wmm_control.exit_deadline import teardown_deadline
 from wmm_control.weld_cli import EXIT_COMPLETED, EXIT_FAILED, EXIT_NO_SERVER, EXIT_USAGE, PROG, \
     UsageError, parse_args, progress_bar, progress_text, result_text
 
@@ -161,14 +162,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         _err(f'error: bad ROS arguments: {str(exc).splitlines()[0]}')
         return EXIT_USAGE
     node = None
+    code = EXIT_FAILED          # what an exception on the way out leaves (it is raised all the same)
     try:
         kwargs = {'namespace': opts.namespace} if opts.namespace else {}
         node = rclpy.create_node(f'weld_client_{os.getpid()}', **kwargs)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         bar = opts.progress if opts.progress is not None else sys.stdout.isatty()
-        return run(WeldClient(node, opts, _Out(bar, opts.length)), executor, signals)
+        code = run(WeldClient(node, opts, _Out(bar, opts.length)), executor, signals)
+        return code
     finally:
+        teardown_deadline(code)     # the result is printed: a DDS teardown that hangs must not keep us
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

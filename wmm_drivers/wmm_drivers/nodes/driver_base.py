@@ -546,6 +546,7 @@ def run(node_cls, args=None) -> None:
     """main() of every driver: spin until SIGINT, then zero the motors and close the port."""
     import sys
     from rclpy.exceptions import ParameterException
+    from wmm_control.exit_deadline import teardown_deadline
     from wmm_control.nodes.common import build_node, shutdown_is_normal
     from wmm_control.nodes.paramfiles import check_argv
     argv = list(sys.argv if args is None else args)
@@ -578,6 +579,7 @@ def run(node_cls, args=None) -> None:
             node._close()
         except Exception:
             pass
+        teardown_deadline(0)      # motors zeroed and port closed: a DDS teardown that livelocks must not keep us
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

@@ -170,6 +170,7 @@ class BoardEmulatorsNode(Node):
 
 
 def main(args=None):
+    from wmm_control.exit_deadline import teardown_deadline
     from wmm_control.nodes.common import build_node, shutdown_is_normal
     rclpy.init(args=args)
     node = None
@@ -180,6 +181,8 @@ def main(args=None):
     finally:
         if node is not None:
             node.shutdown()
+        teardown_deadline(0)          # a DDS teardown that livelocks must not keep the process
+        if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

@@ -66,6 +66,7 @@ from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformError, Pla
                           WeldState, WheelEncoders, WheelTorqueCommand)
 
 from wmm_control import topics
+from wmm_control.exit_deadline import teardown_deadline
 from wmm_control.nodes.common import build_node, shutdown_in_progress
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.nodes.direct_wait import DirectWait
@@ -1026,6 +1027,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     finally:
         if node is not None:
             node.stop_boards()
+        teardown_deadline(code)       # results written: a DDS teardown that livelocks must not keep us
+        if node is not None:
             try:
                 node.destroy_node()
             except Exception:  # already torn down by the shutdown
