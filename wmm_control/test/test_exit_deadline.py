@@ -87,3 +87,9 @@ def test_a_refused_start_arms_the_deadline_before_it_destroys_the_half_built_nod
     # build_node's destroy (first), then the one clear line, then run()'s own teardown
     refusal = next(i for i, ln in enumerate(err) if ln.startswith('manipulator_controller: '))
     assert err[:refusal] == ['armed 2'] and err[refusal + 1:] == ['armed 2'], out
+
+
+def test_a_cancelled_deadline_lets_the_process_go_on():
+    res = _run(code='import time\nfrom wmm_control.exit_deadline import cancel, end_process_after\n'
+                    'end_process_after(5, 1.5)\ncancel()\ntime.sleep(3.0)\nprint("went on", flush=True)')
+    assert res.returncode == 0 and res.stdout == 'went on\n' and res.stderr == '', res.stderr

@@ -119,3 +119,13 @@ def teardown_deadline(status: int, after_s: float = TEARDOWN_DEADLINE_S) -> bool
     """In a WMM executable: :func:`end_process_after` (the status it decided; its teardown of DDS
     may take ``after_s`` s at most). Elsewhere nothing; False."""
     return bool(_owner) and end_process_after(status, after_s)
+
+
+def cancel() -> None:
+    """Disarm the deadline: the teardown it bounded is over and the process has more to do (make
+    sim's runner writes its results after its probe node is gone)."""
+    faulthandler.cancel_dump_traceback_later()
+    if _armed:
+        _, timers = _libc_with_timers()
+        while _armed:
+            timers.timer_delete(_armed.pop()[0])

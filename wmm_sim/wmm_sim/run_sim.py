@@ -510,8 +510,13 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         exit_codes = graph.stop_all(timeout=10.0)
         signal.signal(signal.SIGINT, old)
         signal.signal(signal.SIGTERM, old_term)
+        # the probe's DDS teardown, bounded (exit_deadline: Fast DDS can livelock there); the results
+        # are written after it, so a run that had to be cut there says EXIT_BROKEN, not success
+        from wmm_control import exit_deadline
+        exit_deadline.teardown_deadline(EXIT_BROKEN)
         node.destroy_node()
         rclpy.try_shutdown()
+        exit_deadline.cancel()
     if tty:
         out('')
     if code == EXIT_BROKEN:
