@@ -430,6 +430,17 @@ def test_controller_killed_and_restarted(rig):
 def test_recorder_sigkill(rig):
     runs = F.trajectory(30, F.new_run_start())
     rig.run_good(runs[:10])
+    # the kill comes after a flush that holds messages (flush_period_s 0.1 s): run alone, as the
+    # module's first test, the just-started recorder had flushed nothing yet in 2 of 4 runs
+    from wmm_sim.bag import BagError
+
+    def flushed() -> int:
+        try:
+            return F.read_bag_everything(rig.bags[-1], rig.tmp)
+        except BagError:            # not even the header on disk yet
+            return 0
+    F.wait_for(lambda: flushed() > 0, 30.0, rig.probe.spin_once, 'a flush of the recorder with messages',
+               rig.graph.report)
     victim = rig.recorder
     victim.signal(signal.SIGKILL)
     victim.popen.wait(10)
