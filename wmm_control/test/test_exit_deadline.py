@@ -55,24 +55,10 @@ def test_outside_an_executable_no_deadline_is_armed():
     assert teardown_deadline(0) is False          # this test process is not an executable's
 
 
-# the executables arm their deadline with the status they decided, at their teardown: each main runs
-# in a child that owns its process, with end_process_after replaced by a recorder
-WIRING = textwrap.dedent('''
-    import sys
-    import wmm_control.exit_deadline as ed
-    ed.end_process_after = lambda status, after_s=ed.TEARDOWN_DEADLINE_S: print(f'armed {status}', file=sys.stderr,
-                                                                                  flush=True)
-    ed.own_process()
-    module, argv = sys.argv[1], sys.argv[2:]
-    import importlib
-    raise SystemExit(importlib.import_module(module).main(argv))
-''')
-
-
+# the executables arm their deadline with the status they decided, at their teardown
 def _wired(module, *argv):
-    res = subprocess.run([sys.executable, '-c', WIRING, module, *argv], capture_output=True, text=True,
-                         timeout=120)
-    return res.returncode, res.stderr.splitlines(), res.stdout + res.stderr
+    from wmm_test_support.process_checks import run_with_deadline_seen
+    return run_with_deadline_seen(module, *argv)
 
 
 def test_estop_reset_arms_its_deadline_with_its_exit_status():

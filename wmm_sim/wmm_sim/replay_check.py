@@ -282,8 +282,13 @@ def run_replay(inp: ReplayInput, step_timeout: float = 10.0, start_timeout: floa
                 progress(k + 1, len(inp.steps))     # steps replayed so far
     finally:
         graph.stop_all()
+        # the probe's DDS teardown, bounded (exit_deadline: Fast DDS can livelock there); nothing is
+        # compared yet, so a run cut there is an error (2), never a PASS
+        from wmm_control import exit_deadline
+        exit_deadline.teardown_deadline(2)
         node.destroy_node()
         rclpy.try_shutdown()
+        exit_deadline.cancel()
     out: Dict[str, Dict[int, float]] = {}
     for sig, (topic, fn, _) in SIGNALS.items():
         out[sig] = {t: float(fn(m)) for t, m in rep.got[topic].items()}

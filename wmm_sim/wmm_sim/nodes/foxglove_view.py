@@ -111,8 +111,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'foxglove_view: {exc}', file=sys.stderr, flush=True)
         code = 1
     finally:
+        from wmm_control.exit_deadline import teardown_deadline
         if node is not None:
             node.close()
+        teardown_deadline(code)         # a DDS teardown that livelocks must not keep the process
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -276,6 +276,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     opts = build_parser().parse_args(own)
     node = None
     player = None
+    code = 1                   # an exception that escapes: Python's own status
     try:
         _validate(opts)
         reader = BagReader(opts.bag)
@@ -300,11 +301,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if the_plan.damage:
             print(f'player: error: damaged bag, played its healthy part: {the_plan.damage}',
                   file=sys.stderr, flush=True)
-            return EXIT_DAMAGED
-        return 0
+            code = EXIT_DAMAGED
+            return code
+        code = 0
+        return code
     except BagError as exc:
         print(f'player: error: {exc}', file=sys.stderr, flush=True)
-        return EXIT_BAD_INPUT
+        code = EXIT_BAD_INPUT
+        return code
     except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
         # SIGTERM: rclpy's handler shuts the context down under publish() (an RCLError): that is the
         # shutdown asked for; any other RuntimeError is a real error. The error can come just before
@@ -314,7 +318,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise
         if player is not None:
             print(f'player: interrupted after {sum(player.published.values())} message(s)', flush=True)
-        return 0      # a requested, clean shutdown: ros2 launch reports it as finished cleanly
+        code = 0      # a requested, clean shutdown: ros2 launch reports it as finished cleanly
+        return code
     finally:
         if node is not None:
             # let reliable late messages drain to their readers before the publishers disappear
@@ -324,6 +329,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     _spin_once(player.executor, 0.05)
             except KeyboardInterrupt:
                 pass
+            from wmm_control.exit_deadline import teardown_deadline
+            teardown_deadline(code)     # played and printed: a DDS teardown that livelocks must not keep us
             try:
                 if player is not None:
                     player.executor.shutdown(timeout_sec=0)

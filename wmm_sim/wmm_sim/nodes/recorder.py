@@ -435,9 +435,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'recorder: error: {exc}', file=sys.stderr, flush=True)
         code = 2
     finally:
+        from wmm_control.exit_deadline import teardown_deadline
         if node is not None:
             node.close()
             print(node.report_text(), flush=True)
+        teardown_deadline(code)         # the bag is closed: a DDS teardown that livelocks must not keep us
+        if node is not None:
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001
