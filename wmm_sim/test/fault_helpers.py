@@ -150,13 +150,27 @@ class Rig:
         try:
             self.ctrl = {exe: self.start_controller(exe) for exe in (MANIP, PLAT)}
             self.recorder = self.start_recorder()
-            self.probe.wait_connected(report=self.graph.report)
-            self.probe.warm_up(new_run_start(), SensorSet(e=(0.004, 0.006, -0.1)), report=self.graph.report)
+            self.probe.wait_connected(report=self.report)
+            self.probe.warm_up(new_run_start(), SensorSet(e=(0.004, 0.006, -0.1)), report=self.report)
         except BaseException:
             # the fixture's teardown never runs when set-up fails: never leave processes behind
             self.graph.stop_all()
             self.node.destroy_node()
             raise
+
+    def report(self) -> str:
+        """What a failed wait shows: every node's log (RosGraph.report) after the DDS graph as this
+        probe sees it: for each recorded topic, its publishers and subscribers by node name, with the
+        killed nodes' ghosts (their endpoints live until the lease expires) beside their successors."""
+        lines = ['DDS graph seen by the probe (topic: publishers | subscribers):']
+        for topic in sorted(set(RECORDED) - {topics.DIAGNOSTICS}):
+            try:
+                pubs = sorted(i.node_name for i in self.node.get_publishers_info_by_topic(topic))
+                subs = sorted(i.node_name for i in self.node.get_subscriptions_info_by_topic(topic))
+                lines.append(f'  {topic}: {", ".join(pubs) or "-"} | {", ".join(subs) or "-"}')
+            except Exception as exc:  # noqa: BLE001 - the report must not fail
+                lines.append(f'  {topic}: graph query failed: {exc}')
+        return '\n'.join(lines) + '\n' + self.graph.report()
 
     def start_controller(self, exe: str):
         return self.graph.start('wmm_control', exe, name=exe, params=CTRL_PARAMS)
@@ -192,7 +206,7 @@ class Rig:
         good = 0
         for t, s in trajectory(3000, new_run_start()):
             while not self.probe.has(t):
-                assert _time.monotonic() < deadline, 'no answer after the restart\n' + self.graph.report()
+                assert _time.monotonic() < deadline, 'no answer after the restart\n' + self.report()
                 self.probe.publish(t, s)
                 end = _time.monotonic() + 0.5
                 while not self.probe.has(t) and _time.monotonic() < end:
@@ -204,10 +218,10 @@ class Rig:
 
     # -- driving ------------------------------------------------------------------------------------
     def step(self, t, s, outputs=(ARM, TAU, MOTION), timeout=15.0):
-        return self.probe.step(t, s, outputs, timeout=timeout, report=self.graph.report)
+        return self.probe.step(t, s, outputs, timeout=timeout, report=self.report)
 
     def wait(self, t, outputs=(ARM, TAU, MOTION), timeout=15.0):
-        return self.probe.wait(t, outputs, timeout=timeout, report=self.graph.report)
+        return self.probe.wait(t, outputs, timeout=timeout, report=self.report)
 
     def run_good(self, runs, outputs=(ARM, TAU, MOTION)):
         out = None
@@ -216,7 +230,7 @@ class Rig:
         return out
 
     def status(self, node, pred, since, timeout=15.0):
-        return self.probe.wait_status(node, pred, since=since, timeout=timeout, report=self.graph.report)
+        return self.probe.wait_status(node, pred, since=since, timeout=timeout, report=self.report)
 
     def mark(self) -> int:
         return len(self.probe.diagnostics)
@@ -231,7 +245,7 @@ class Rig:
         client = self.node.create_client(srv_type, name)
         try:
             return call_idempotent(client, request, timeout, lambda dt: self.probe.spin_once(dt), name,
-                                   self.graph.report)
+                                   self.report)
         finally:
             self.node.destroy_client(client)
 
@@ -255,7 +269,7 @@ class Rig:
         since = self.mark()
         res = subprocess.run([str(executable_path('wmm_control', 'estop_reset')), *nodes, '--timeout', '30'],
                              capture_output=True, text=True, timeout=120)
-        assert res.returncode == 0, res.stdout + res.stderr + self.graph.report()
+        assert res.returncode == 0, res.stdout + res.stderr + self.report()
         for n in nodes:
             self.status(n, lambda st: 'e-stop reset' in st.message, since, timeout=10.0)
         return res.stdout

@@ -440,7 +440,7 @@ def test_recorder_sigkill(rig):
         except BagError:            # not even the header on disk yet
             return 0
     F.wait_for(lambda: flushed() > 0, 30.0, rig.probe.spin_once, 'a flush of the recorder with messages',
-               rig.graph.report)
+               rig.report)
     victim = rig.recorder
     victim.signal(signal.SIGKILL)
     victim.popen.wait(10)
@@ -453,7 +453,7 @@ def test_recorder_sigkill(rig):
     # stamp came; cause not found: say which node stopped and why)
     assert F.is_live(out[ARM]) and F.is_live(out[TAU]), (
         f'not live after the recorder was killed: arm {out[ARM]}, torque {out[TAU]}; newest statuses: '
-        f'{rig.probe.latest_status(MANIP)}; {rig.probe.latest_status(PLAT)}\n' + rig.graph.report())
+        f'{rig.probe.latest_status(MANIP)}; {rig.probe.latest_status(PLAT)}\n' + rig.report())
     since = rig.mark()
     rig.recorder = rig.start_recorder()
     # keep the loop running until the new recorder reports controller commands it wrote
@@ -467,7 +467,7 @@ def test_recorder_sigkill(rig):
                                                       for kv in st.values):
                     return True
         return False
-    F.wait_for(recorded, 30.0, rig.probe.spin_once, 'the new recorder to record commands', rig.graph.report)
+    F.wait_for(recorded, 30.0, rig.probe.spin_once, 'the new recorder to record commands', rig.report)
     counts = rig.check_invariants()
     assert counts[rig.bags[-1].name] > 0 and counts[rig.bags[-2].name] >= n_killed
 
@@ -486,7 +486,7 @@ def _live_sim_steps(rig, n: int, timeout: float = 60.0):
     def ok():
         arm, tau = rig.probe.by_stamp[ARM], rig.probe.by_stamp[TAU]
         return sum(1 for t in arm if t in tau and F.is_live(arm[t]) and not tau[t].safe_stop) >= n
-    F.wait_for(ok, timeout, rig.probe.spin_once, f'{n} live lockstep steps with the sim', rig.graph.report)
+    F.wait_for(ok, timeout, rig.probe.spin_once, f'{n} live lockstep steps with the sim', rig.report)
 
 
 @pytest.mark.fault_matrix(fault='the sim killed (SIGKILL, lockstep)',
@@ -504,8 +504,9 @@ def test_sim_killed(rig):
     rig.killed.append(sim)
     # the kill may cut a sensor set in half: then the wall-clock supervisor names the missing input
     # ('... waited 1.0 s (wall) for /wmm/joint_states ...'), else 'no control step ... input stopped'
+    # and either says which inputs still have their publishers matched (a gone source: 0/0)
     for node in (MANIP, PLAT):
-        rig.status(node, lambda st: st.level == ERROR and (
+        rig.status(node, lambda st: st.level == ERROR and 'publishers matched/discovered: /wmm/' in st.message and (
             'sensor input stopped' in st.message or ('waited' in st.message and '(wall)' in st.message)), since)
     newest = max(rig.probe.by_stamp[ARM])
     end = time.monotonic() + 0.5

@@ -262,10 +262,10 @@ class ControllerNode(Node):
         self.build(self.profile)
         self.ramp = ResumeRamp(self.profile.safety.resume_ramp_s)
         qos = topics.QOS_DEPTH
-        for i, (topic, cls) in enumerate(self.SENSORS):
-            self.create_subscription(cls, topics.local(topic), self._sensor_callback(i), qos)
+        self._input_subs = [self.create_subscription(cls, topics.local(topic), self._sensor_callback(i), qos)
+                            for i, (topic, cls) in enumerate(self.SENSORS)]
         fb_topic, fb_cls = self.FEEDBACK
-        self.create_subscription(fb_cls, topics.local(fb_topic), self._on_feedback, qos)
+        self._input_subs.append(self.create_subscription(fb_cls, topics.local(fb_topic), self._on_feedback, qos))
         # the robot's own e-stop and the shop-wide one (global): either latches
         self._estops = EstopInputs(self, self._on_estop)
         self.create_subscription(CycleCommand, topics.local(topics.CYCLE), self._on_cycle, qos)
@@ -882,6 +882,19 @@ class ControllerNode(Node):
             return True
         return True
 
+    def input_links(self) -> str:
+        """Each input topic's publishers matched to our reader / discovered in the graph, e.g.
+        '/wmm/joint_states 0/1': a stopped input with its publisher discovered but not matched is DDS
+        (discovery, a restarted peer), not a dead sensor; 0/0 is a source that is gone."""
+        parts = []
+        for sub in self._input_subs:
+            try:
+                seen = len(self.get_publishers_info_by_topic(sub.topic_name))
+                parts.append(f'{sub.topic_name} {sub.get_publisher_count()}/{seen}')
+            except Exception:  # noqa: BLE001 - a graph query failing must not hide the fault itself
+                parts.append(f'{sub.topic_name} ?')
+        return 'publishers matched/discovered: ' + ', '.join(parts)
+
     def _supervise(self) -> None:
         """Steady-clock supervisor: 1 Hz diagnostics; synced mode: break a wait for lost feedback."""
         self._supervisor_ticks += 1
@@ -901,7 +914,7 @@ class ControllerNode(Node):
                 if self.require_cycle and self._prev is not None and self._prev not in self._cycle:
                     missing.append(topics.CYCLE)
                 self._drain(force_fault=f'waited {waited:.1f} s (wall) for {", ".join(missing) or "inputs"} '
-                                        f'stamped {t / NS:.3f} s')
+                                        f'stamped {t / NS:.3f} s ({self.input_links()})')
         elif (self.steps > 0 and self._level != ERROR and self._last_step_wall is not None
               and time.monotonic() - self._last_step_wall > max(self.input_timeout_s, 1.0)):
             # the inputs (sensors, sim, /clock) stopped altogether: nothing is pending, so nothing
@@ -914,7 +927,7 @@ class ControllerNode(Node):
                                        f'until a weld goal (or the sim is gone)')
             elif not (self._control_timer is None and self.require_cycle and not self._cycle_enabled):
                 self._set_status(ERROR, f'no control step for {gap:.1f} s (wall): sensor input stopped '
-                                        '(drivers or sim gone?)')
+                                        f'(drivers or sim gone?; {self.input_links()})')
         if self._supervisor_ticks % 5 == 0 or self._diag_dirty:
             self._publish_status()
 
