@@ -172,10 +172,28 @@ class Rig:
                 lines.append(f'  {topic}: graph query failed: {exc}')
         return '\n'.join(lines) + '\n' + self.graph.report()
 
+    def wait_gone(self, name: str, timeout: float = 30.0) -> None:
+        """Until no node called ``name`` is left in the DDS graph: a node killed with SIGKILL lives on
+        as a ghost until its participant's lease (5 s, the loopback profile) expires in every peer.
+
+        Why before a replacement starts: a replacement started while its ghost lived (the same
+        participant index, so the same locators, as the lowest free one) was, in 3 of 86 module runs
+        here (2 with shared memory, 1 UDP only), deaf to a new sim's or the other controller's topics
+        for 60 s, every link matched on both sides (3171c26's 'publishers matched/discovered'); the
+        matrix checks that a node restarted after its crash rejoins, not Fast DDS under a ghost of the
+        same name (0 of 40 module runs failed with this wait: suggestive, not proof)."""
+        deadline = time.monotonic() + timeout
+        while name in self.node.get_node_names() and time.monotonic() < deadline:
+            self.probe.spin_once(0.1)
+        assert name not in self.node.get_node_names(), (
+            f'the killed {name} is still in the DDS graph after {timeout} s\n' + self.report())
+
     def start_controller(self, exe: str):
+        self.wait_gone(exe)
         return self.graph.start('wmm_control', exe, name=exe, params=CTRL_PARAMS)
 
     def start_recorder(self):
+        self.wait_gone(topics.RECORDER)
         bag = self.tmp / f'bag_{len(self.bags)}'
         self.bags.append(bag)
         return self.graph.start('wmm_sim', 'recorder', name=topics.RECORDER,

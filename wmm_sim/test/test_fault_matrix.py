@@ -474,6 +474,7 @@ def test_recorder_sigkill(rig):
 
 # --------------------------------------------------------------------------------------- sim killed
 def _start_sim(rig, k: int):
+    rig.wait_gone(topics.SIM)
     return rig.graph.start('wmm_sim', 'sim', name=topics.SIM, label=f'sim_{k}', params=dict(
         duration_s=60.0, control_rate_hz=50.0, sensors='ideal', startup_settle_s=0.2,
         expect_subscribers=[f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2', f'{topics.WHEEL_ENCODERS}=1'],
@@ -531,6 +532,7 @@ def test_sim_killed(rig):
 def _start_sim_with(rig, k: int, executor):
     if executor is None:
         return _start_sim(rig, k)
+    rig.wait_gone(topics.SIM)
     proc = rig.graph.start('wmm_sim', 'sim', name=topics.SIM, label=f'sim_{k}', extra_args=['--executor', executor],
                            params=dict(duration_s=60.0, control_rate_hz=50.0, sensors='ideal', startup_settle_s=0.2,
                                        expect_subscribers=[f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2',
