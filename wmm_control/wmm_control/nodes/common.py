@@ -75,6 +75,11 @@ def _kind(message: str) -> str:
     return _NUMBER.sub('#', message)
 
 
+# Synced lockstep: the sim sends t_k+1 only once both controllers answered t_k, so the other node's
+# answer is at most one step ahead of our newest sensor stamp; one this far ahead is from an old run
+OLD_RUN_FEEDBACK_S = 1.0
+
+
 class ConfigError(Exception):
     """A parameter given at start is unusable; main() prints it as one line and exits non-zero."""
 
@@ -548,6 +553,11 @@ class ControllerNode(Node):
             return
         st = msg.header.stamp
         s = st.sec * NS + st.nanosec
+        if self._newest is not None and s - self._newest > OLD_RUN_FEEDBACK_S * NS:
+            # far ahead of every stamp of this run: the other node's answer to the run before our
+            # restart, arriving late (it is in flight when the new run's first set comes). Taken as
+            # feedback it made t_0's look lost: a safe stop at t_1 (replay_check, 1 of 25 replays)
+            return
         self._fb[s] = msg
         if self._last_fb is None or s > self._last_fb:
             self._last_fb = s
