@@ -110,11 +110,16 @@ def test_attach_with_no_sim_running_says_so(tmp_path):
 @pytest.mark.graph
 def test_a_probe_through_attach_receives_the_running_sims_tracking_error(tmp_path):
     """run_sim in its OWN network namespace (localnet.sh, as `make sim` starts it) and on its own domain:
-    only a probe that enters that namespace and domain can receive its /wmm/tracking_error."""
+    only a probe that enters that namespace and domain can receive its /wmm/tracking_error.
+
+    In real time (--realtime): the weld then lasts its minute of wall time whatever the machine's speed.
+    In lockstep the run ended with its weld (the run ends when the cycle is done; --duration only caps
+    it), which at 33x real time was 2 s after the progress line: the probe, started then, got 0
+    messages (a fresh-clone make test)."""
     env = {k: v for k, v in os.environ.items() if k not in ('WMM_IN_LOCALNET', 'ROS_DOMAIN_ID')}
     env.update(WMM_SIM_STARTUP_TIMEOUT_S='60', PYTHONUNBUFFERED='1')
     proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'localnet.sh'), sys.executable, '-m', 'wmm_sim.run_sim',
-                             '--duration', '600', '--out', str(tmp_path), '--no-plots'],
+                             '--realtime', '--out', str(tmp_path), '--no-plots'],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                             start_new_session=True)
     lines = []
