@@ -79,7 +79,9 @@ def test_make_sim_view_serves_channels_and_messages_to_the_host(tmp_path):
     port = _free_port()
     env = {k: v for k, v in os.environ.items() if k not in ('WMM_IN_LOCALNET', 'ROS_DOMAIN_ID')}
     env.update(WMM_SIM_STARTUP_TIMEOUT_S='60', PYTHONUNBUFFERED='1')
-    proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'sim.sh'), '--duration', '600', '--view',
+    # in real time: a lockstep run ends with its weld, 2 s after the progress line at 33x real time,
+    # before the client has subscribed (the same as test_attach's probe); the view is the same
+    proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'sim.sh'), '--realtime', '--view',
                              '--view-port', str(port), '--out', str(tmp_path), '--no-plots'],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                             start_new_session=True)
