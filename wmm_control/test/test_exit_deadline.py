@@ -56,9 +56,7 @@ def test_outside_an_executable_no_deadline_is_armed():
 
 
 # the executables arm their deadline with the status they decided, at their teardown
-def _wired(module, *argv):
-    from wmm_test_support.process_checks import run_with_deadline_seen
-    return run_with_deadline_seen(module, *argv)
+from wmm_test_support.process_checks import run_with_deadline_seen as _wired  # noqa: E402
 
 
 def test_estop_reset_arms_its_deadline_with_its_exit_status():

@@ -182,11 +182,15 @@ class Rig:
         for 60 s, every link matched on both sides (3171c26's 'publishers matched/discovered'); the
         matrix checks that a node restarted after its crash rejoins, not Fast DDS under a ghost of the
         same name (0 of 40 module runs failed with this wait: suggestive, not proof)."""
-        deadline = time.monotonic() + timeout
-        while name in self.node.get_node_names() and time.monotonic() < deadline:
-            self.probe.spin_once(0.1)
-        assert name not in self.node.get_node_names(), (
+        assert not self._wait_left({name}, timeout), (
             f'the killed {name} is still in the DDS graph after {timeout} s\n' + self.report())
+
+    def _wait_left(self, names, timeout: float) -> set:
+        """Spin until none of the nodes ``names`` is in the DDS graph, at most ``timeout`` s; those left."""
+        deadline = time.monotonic() + timeout
+        while names & set(self.node.get_node_names()) and time.monotonic() < deadline:
+            self.probe.spin_once(0.1)
+        return names & set(self.node.get_node_names())
 
     def start_controller(self, exe: str):
         self.wait_gone(exe)
@@ -206,11 +210,8 @@ class Rig:
         the session must not count a ghost subscriber as a match."""
         try:
             self.graph.stop_all()
-            names = {topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER, topics.RECORDER, topics.SIM}
-            deadline = time.monotonic() + ghost_timeout
-            while names & set(self.node.get_node_names()) and time.monotonic() < deadline:
-                self.probe.spin_once(0.1)
-            left = names & set(self.node.get_node_names())
+            left = self._wait_left({topics.MANIPULATOR_CONTROLLER, topics.PLATFORM_CONTROLLER, topics.RECORDER,
+                                    topics.SIM}, ghost_timeout)
             if left:
                 print(f'fault matrix: ghost node(s) {sorted(left)} still in the DDS graph after {ghost_timeout} s')
         finally:

@@ -473,9 +473,12 @@ def test_recorder_sigkill(rig):
 
 
 # --------------------------------------------------------------------------------------- sim killed
-def _start_sim(rig, k: int):
+def _start_sim(rig, k: int, executor=None):
+    """A lockstep sim run of its own (stamps from 0), once the killed sim has left the graph;
+    ``executor``: the sim's --executor (None: its default)."""
     rig.wait_gone(topics.SIM)
-    return rig.graph.start('wmm_sim', 'sim', name=topics.SIM, label=f'sim_{k}', params=dict(
+    return rig.graph.start('wmm_sim', 'sim', name=topics.SIM, label=f'sim_{k}',
+                           extra_args=['--executor', executor] if executor else [], params=dict(
         duration_s=60.0, control_rate_hz=50.0, sensors='ideal', startup_settle_s=0.2,
         expect_subscribers=[f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2', f'{topics.WHEEL_ENCODERS}=1'],
         expect_publishers=[f'{ARM}=1', f'{TAU}=1'],
@@ -529,27 +532,13 @@ def test_sim_killed(rig):
     assert check and rig.check_invariants()
 
 
-def _start_sim_with(rig, k: int, executor):
-    if executor is None:
-        return _start_sim(rig, k)
-    rig.wait_gone(topics.SIM)
-    proc = rig.graph.start('wmm_sim', 'sim', name=topics.SIM, label=f'sim_{k}', extra_args=['--executor', executor],
-                           params=dict(duration_s=60.0, control_rate_hz=50.0, sensors='ideal', startup_settle_s=0.2,
-                                       expect_subscribers=[f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STATES}=2',
-                                                           f'{topics.WHEEL_ENCODERS}=1'],
-                                       expect_publishers=[f'{ARM}=1', f'{TAU}=1'],
-                                       series_path=str(rig.tmp / f'series_{k}.npz'),
-                                       stats_path=str(rig.tmp / f'stats_{k}.json')))
-    return proc
-
-
 @pytest.mark.parametrize('executor', [None, 'events'], ids=['default_executor', 'events_executor'])
 @pytest.mark.fault_matrix(fault='the sim stopped with SIGINT mid-run (after a restart of the run)',
                           checked=f'exit 0 (clean shutdown), no traceback; controllers keep running; {INV}')
 def test_sim_sigint_mid_run(rig, executor):
     for d in rig.probe.by_stamp.values():
         d.clear()
-    sim = _start_sim_with(rig, 2 if executor is None else 3, executor)
+    sim = _start_sim(rig, 2 if executor is None else 3, executor)
     _live_sim_steps(rig, 20)
     code = sim.stop()
     rig.killed.append(sim)
