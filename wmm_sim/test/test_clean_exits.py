@@ -71,8 +71,10 @@ ONE_SHOT = {
     # replaying the committed bag (its first step replayed)
     ('wmm_sim', 'replay_check'): (lambda tmp: [str(SAMPLE_BAG), '--logs', str(tmp / 'replay_logs')], {},
                                   'replay_check: step 1/'),
-    # a long weld, interrupted once it runs (the progress line shows the real-time factor)
-    ('wmm_sim', 'run_sim'): (lambda tmp: ['--duration', '600', '--out', str(tmp / 'runs'), '--no-plots'],
+    # a long weld, interrupted once it runs (the progress line shows the real-time factor); to the seam's
+    # end (1 m, ~140 s of sim), not the default 0.35 m: at make sim's 36x that left ~1.5 s for the signal
+    ('wmm_sim', 'run_sim'): (lambda tmp: ['--duration', '600', '--length', '0', '--out', str(tmp / 'runs'),
+                                          '--no-plots'],
                              {'WMM_SIM_STARTUP_TIMEOUT_S': '60', 'PYTHONUNBUFFERED': '1'}, 'RTF'),
 }
 TOOLS = {

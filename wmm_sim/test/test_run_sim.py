@@ -117,8 +117,10 @@ def _start_long_run(tmp_path, processes: bool = True):
     import time
     env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60', PYTHONUNBUFFERED='1')
     extra = ['--processes'] if processes else []      # default of make sim: composed in one process
-    proc = subprocess.Popen([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', '600', '--out', str(tmp_path),
-                             *extra],
+    # to the seam's end (1 m, ~140 s of sim), not the default 0.35 m that a fast machine could finish
+    # between the progress line and the signal (~1.5 s at make sim's 36x)
+    proc = subprocess.Popen([sys.executable, '-m', 'wmm_sim.run_sim', '--duration', '600', '--length', '0',
+                             '--out', str(tmp_path), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     lines = []
     deadline = time.monotonic() + 120
