@@ -6,7 +6,8 @@ bench run), so a change's effect is measured as pairs: run_sim of revision ``--r
 working tree (B), again and again, each in a fresh process; the figure is the median of the per-pair
 ratios B/A. A runs from a temporary git worktree of ``--rev`` whose three Python packages are put
 first on PYTHONPATH (the nodes run from the workspace's entry points, which import them from there);
-the interfaces (wmm_msgs) must be the same in both, since they are compiled into the workspace.
+the revision's interfaces (wmm_msgs) must be the workspace's or prefixes of them, since they are compiled into
+the workspace once (bench_common.revision_pythonpath).
 
     scripts/localnet.sh python bench/bench_against.py --rev 4fe16b4 [--pairs 5] [--out ab.json] \\
         [-- --processes --cycle none --duration 20]
@@ -26,7 +27,6 @@ import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-PACKAGES = ('wmm_control', 'wmm_drivers', 'wmm_sim')
 COMPLETED = re.compile(r'run_sim: completed: .*real-time factor ([0-9.]+)')
 
 
@@ -53,25 +53,10 @@ def main(argv=None) -> int:
     if os.environ.get('WMM_IN_LOCALNET') is None:       # (run_sim claims its own ROS_DOMAIN_ID)
         print('bench_against: run it through scripts/localnet.sh (DDS stays on this machine)', file=sys.stderr)
         return 2
-    rev = subprocess.run(['git', 'rev-parse', '--short', a.rev], cwd=REPO, capture_output=True, text=True)
-    if rev.returncode != 0:
-        ap.error(f'unknown revision {a.rev!r}')
-    rev = rev.stdout.strip()
-    if subprocess.run(['git', 'diff', '--quiet', rev, '--', 'wmm_msgs'], cwd=REPO).returncode != 0:
-        print(f'bench_against: wmm_msgs differs between {rev} and the working tree: the workspace holds only '
-              'one build of the interfaces', file=sys.stderr)
-        return 2
+    from bench_common import revision_pythonpath
     base = os.environ.get('PYTHONPATH', '')
-    with tempfile.TemporaryDirectory(prefix='wmm-ab-') as tmp:
-        wt = Path(tmp) / 'a'
-        subprocess.run(['git', 'worktree', 'add', '--detach', '-q', str(wt), rev], cwd=REPO, check=True)
-        try:
-            path_a = os.pathsep.join([str(wt / p) for p in PACKAGES] + ([base] if base else []))
-            for p in PACKAGES:       # A must import every package from its worktree
-                f = subprocess.run([sys.executable, '-c', f'import {p}; print({p}.__file__)'], capture_output=True,
-                                   text=True, env=dict(os.environ, PYTHONPATH=path_a), check=True).stdout.strip()
-                if not f.startswith(str(wt)):
-                    raise RuntimeError(f'{p} of A imports from {f}, not from the worktree {wt}')
+    try:
+        with revision_pythonpath(a.rev) as (rev, path_a), tempfile.TemporaryDirectory(prefix='wmm-ab-') as tmp:
             pairs = []
             for k in range(a.pairs):
                 ra = run_sim(path_a, Path(tmp) / 'runs', a.run_sim_args)
@@ -79,8 +64,9 @@ def main(argv=None) -> int:
                 pairs.append((ra, rb))
                 print(f'pair {k + 1}: A ({rev}) {ra:.2f}x, B (working tree) {rb:.2f}x, B/A {rb / ra:.3f}',
                       flush=True)
-        finally:
-            subprocess.run(['git', 'worktree', 'remove', '--force', str(wt)], cwd=REPO)
+    except ValueError as exc:
+        print(f'bench_against: {exc}', file=sys.stderr)
+        return 2
     ratios = [b / a_ for a_, b in pairs]
     res = {'rev': rev, 'run_sim_args': a.run_sim_args, 'pairs': pairs, 'ratio_median': statistics.median(ratios),
            'ratio_min': min(ratios), 'ratio_max': max(ratios),

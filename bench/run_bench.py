@@ -25,6 +25,7 @@ BENCHMARKS = [
     ('controllers', 'bench_controllers.py', []),
     ('sim_core', 'bench_sim_core.py', []),
     ('graph', 'bench_graph.py', []),
+    ('lockstep_against', 'bench_lockstep_against.py', []),
     ('composed', 'bench_composed.py', []),
     ('composed_stalls', 'bench_composed_stalls.py', []),
     ('decoder', 'bench_decoder.py', []),
@@ -130,6 +131,8 @@ def flatten_top_level(results: dict) -> dict:
         'plant_step_us': ('sim_core', 'plant_step_us'),
         'inprocess_rtf': ('sim_core', 'inprocess_rtf'),
         'lockstep_rtf': ('graph', 'lockstep_rtf'),
+        # the per-process graph and its floor, this tree beside issue 15's day (bench_lockstep_against)
+        'lockstep_against_baseline': ('lockstep_against', None),
         'dds_floor': ('graph', 'dds_floor'),
         'realtime': ('graph', 'realtime'),
         'executor_choice': ('graph', 'executor_choice'),
@@ -157,7 +160,9 @@ def flatten_top_level(results: dict) -> dict:
         'compiled': ('compiled', 'median'),
     }
     for key, (bench, field) in lift.items():
-        if bench in b and field in b[bench]:
+        if bench in b and field is None:
+            merged[key] = {k: v for k, v in b[bench].items() if k not in ('notes', 'bench_wall_s')}
+        elif bench in b and field in b[bench]:
             merged[key] = b[bench][field]
     merged['raw'] = b
     merged['errors'] = results['errors']
@@ -215,6 +220,15 @@ TARGETS = [
      lambda v: v >= 20, lambda v: f'{20 / v:.1f}x short ({10 / v:.1f} ms per step, budget 0.5 ms)', _lockstep_why),
     ('lockstep graph at 500 Hz [x real time]', lambda r: r['lockstep_rtf']['500']['median'], '(info)',
      None, None, ''),
+    ("per-process lockstep graph at 100 Hz, issue 15's day (revision A), of the three-process floor beside it [%] "
+     "(median)", lambda r: 100 * r['lockstep_against_baseline']['a_of_floor_median'], '(info)', None, None,
+     lambda r: _against_why(r, 'a')),
+    ('per-process lockstep graph at 100 Hz, this tree (B), of the three-process floor beside it [%] (median)',
+     lambda r: 100 * r['lockstep_against_baseline']['b_of_floor_median'], '(info)', None, None,
+     lambda r: _against_why(r, 'b')),
+    ("per-process lockstep graph against its floor: this tree / issue 15's day (B/A, median of interleaved pairs)",
+     lambda r: r['lockstep_against_baseline']['b_over_a_median'], '>= 1 (no slower)', lambda v: v >= 1.0,
+     lambda v: f'{100 * (1 - v):.1f} % slower', lambda r: _against_why(r, 'b_over_a')),
     ('composed floor of a lockstep step (3 nodes, 1 process, own wait set), 100 Hz [x real time]',
      lambda r: r['composed_floor_rtf'], '(info)', None, None, ''),
     ('composed floor with no DDS: every delivery a Python call, one copy per publish (bus_copy), 100 Hz '
@@ -281,6 +295,18 @@ TARGETS = [
     ('driver latency, board sample -> ROS topic, p99 [ms]', lambda r: r['driver_latency_ms']['p99'], '< 2',
      lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over', lambda r: _driver_latency_why(r)),
 ]
+
+
+def _against_why(r: dict, key: str) -> str:
+    d = r['lockstep_against_baseline']
+    rows = d['pairs']
+    if key == 'b_over_a':
+        return (f"revision A = {d['rev']}, {len(rows)} pairs (A/B order alternating), B/A "
+                f"{d['b_over_a_min']:.3f} .. {d['b_over_a_max']:.3f}: " + ', '.join(f"{x['b_over_a']:.3f}" for x in rows)
+                + '; the floor is common to both sides of a pair and cancels out')
+    return (f"revision {d['rev'] if key == 'a' else 'of this tree'}; RTF per pair "
+            + ', '.join(f"{x[key]:.2f}x of {x['floor']:.2f}x" for x in rows)
+            + (" (the issue's '64-72 %' came from another machine)" if key == 'a' else ''))
 
 
 def _make_sim_why(r: dict) -> str:
