@@ -46,10 +46,13 @@ def main(argv=None) -> int:
     ap.add_argument('--rev', required=True, help='the revision A (a commit, tag or branch)')
     ap.add_argument('--pairs', type=int, default=5)
     ap.add_argument('--out', default='', help='JSON output path')
+    ap.add_argument('--quick', action='store_true', help='one pair (smoke test)')
     ap.add_argument('run_sim_args', nargs='*', help='after --: arguments of run_sim')
     a = ap.parse_args(argv)
     if a.pairs < 1:
         ap.error('--pairs must be >= 1')
+    if a.quick:
+        a.pairs = 1
     if os.environ.get('WMM_IN_LOCALNET') is None:       # (run_sim claims its own ROS_DOMAIN_ID)
         print('bench_against: run it through scripts/localnet.sh (DDS stays on this machine)', file=sys.stderr)
         return 2

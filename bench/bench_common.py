@@ -25,6 +25,13 @@ CLK = os.sysconf('SC_CLK_TCK')
 REPO = Path(__file__).resolve().parents[1]
 TEST_SUPPORT = REPO / 'test_support'
 PACKAGES = ('wmm_control', 'wmm_drivers', 'wmm_sim')
+#: the code of 2026-12-15, the day issue 15 was filed: the parent of its first commit (cdcc3e6, the composed
+#: graph), one process per node the only lockstep deployment. Its figures of that day (make sim 5.1-5.4x)
+#: came from that day's machine; the benches measure it again beside this tree (bench_against,
+#: bench_lockstep_against)
+ISSUE15_DAY_REV = 'f00e035'
+#: make sim's real-time factor of ISSUE15_DAY_REV on that day, as the issue states it ("now 5.1-5.4x")
+ISSUE15_DAY_MAKE_SIM_RTF = (5.1, 5.4)
 
 
 def cpu_seconds(pid: int):

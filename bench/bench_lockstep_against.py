@@ -29,9 +29,8 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-#: the code of 2026-12-15, when issue 15 was filed: the parent of its first commit (cdcc3e6, the composed
-#: graph), with one process per node as the only lockstep deployment
-BASELINE_REV = 'f00e035'
+sys.path.insert(0, str(HERE))
+from bench_common import ISSUE15_DAY_REV as BASELINE_REV  # noqa: E402
 
 
 def run_child(pythonpath: str, duration_s: float, out: Path) -> dict:
@@ -121,5 +120,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.path.insert(0, str(HERE))
     sys.exit(main())

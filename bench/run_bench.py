@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from bench_common import ISSUE15_DAY_MAKE_SIM_RTF, ISSUE15_DAY_REV  # noqa: E402
 
 # (key in results.json, script, extra args); each script accepts --out PATH (JSON) and --quick
 BENCHMARKS = [
@@ -28,6 +30,8 @@ BENCHMARKS = [
     ('lockstep_against', 'bench_lockstep_against.py', []),
     ('composed', 'bench_composed.py', []),
     ('composed_stalls', 'bench_composed_stalls.py', []),
+    # make sim of this tree against make sim of issue 15's day, interleaved pairs (each revision's own run)
+    ('make_sim_against', 'bench_against.py', ['--rev', ISSUE15_DAY_REV]),
     ('decoder', 'bench_decoder.py', []),
     ('recorder', 'bench_recorder.py', []),
     ('hil', 'bench_hil.py', []),
@@ -133,6 +137,7 @@ def flatten_top_level(results: dict) -> dict:
         'lockstep_rtf': ('graph', 'lockstep_rtf'),
         # the per-process graph and its floor, this tree beside issue 15's day (bench_lockstep_against)
         'lockstep_against_baseline': ('lockstep_against', None),
+        'make_sim_against_baseline': ('make_sim_against', None),
         'dds_floor': ('graph', 'dds_floor'),
         'realtime': ('graph', 'realtime'),
         'executor_choice': ('graph', 'executor_choice'),
@@ -255,6 +260,12 @@ TARGETS = [
     ('make sim default (weld cycle: composed + supervisor + recorder, 100 Hz) [x real time]',
      lambda r: r['make_sim_default']['real_time_factor'], '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short',
      lambda r: _make_sim_why(r)),
+    ("make sim against issue 15's day on this machine: this tree / revision A's make sim (median of interleaved "
+     "pairs)", lambda r: r['make_sim_against_baseline']['ratio_median'], '(info)', None, None,
+     lambda r: _make_sim_against_why(r)),
+    ("make sim default on the machine of issue 15's day, by proxy: the issue's figure of revision A there x the "
+     "ratio above [x real time] (low end)", lambda r: ISSUE15_DAY_MAKE_SIM_RTF[0] * r['make_sim_against_baseline'][
+         'ratio_median'], '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short', lambda r: _make_sim_against_why(r)),
     ("make sim's weld cycle (in-process, recorder), the bag written in this process, stepping [x real time] "
      "(median)", lambda r: r['raw']['composed']['weld_cycle_writer_rtf']['in_process']['median'], '(info)', None, None,
      lambda r: 'the baseline of the row below; runs ' + ', '.join(
@@ -307,6 +318,18 @@ def _against_why(r: dict, key: str) -> str:
     return (f"revision {d['rev'] if key == 'a' else 'of this tree'}; RTF per pair "
             + ', '.join(f"{x[key]:.2f}x of {x['floor']:.2f}x" for x in rows)
             + (" (the issue's '64-72 %' came from another machine)" if key == 'a' else ''))
+
+
+def _make_sim_against_why(r: dict) -> str:
+    d = r['make_sim_against_baseline']
+    lo, hi = ISSUE15_DAY_MAKE_SIM_RTF
+    return (f"revision A = {d['rev']} (issue 15's day: make sim {lo:g}-{hi:g}x on that day's machine, as the issue "
+            f"states), each revision's own make sim, {len(d['pairs'])} pairs: A " + ', '.join(
+                f'{a:.2f}' for a, _ in d['pairs']) + '; B ' + ', '.join(f'{b:.2f}' for _, b in d['pairs'])
+            + f"; B/A {d['ratio_min']:.3f} .. {d['ratio_max']:.3f}: the issue's range x the median ratio is "
+            f"{lo * d['ratio_median']:.1f}-{hi * d['ratio_median']:.1f}x. A proxy: the machines differ between days "
+            "(only figures within one run compare), and it assumes the two revisions' ratio is the same on that "
+            "machine, which is not exact (A is bound by DDS round trips between processes, B by Python in one)")
 
 
 def _make_sim_why(r: dict) -> str:
