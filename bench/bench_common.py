@@ -32,6 +32,11 @@ PACKAGES = ('wmm_control', 'wmm_drivers', 'wmm_sim')
 ISSUE15_DAY_REV = 'f00e035'
 #: make sim's real-time factor of ISSUE15_DAY_REV on that day, as the issue states it ("now 5.1-5.4x")
 ISSUE15_DAY_MAKE_SIM_RTF = (5.1, 5.4)
+#: that day's plant RK4 step [us] (bench_sim_core, median; results.json of 2026-12-15 20:11, f8b787f): the
+#: same plant.py and bench_sim_core.py as now, so the ratio to this run's is the two machines' Python speed
+ISSUE15_DAY_PLANT_STEP_US = 4.46
+#: ... and its three-process DDS floor at 100 Hz [x real time] (bench_dds_floor contract, the same bench)
+ISSUE15_DAY_DDS_FLOOR_RTF = 12.22
 
 
 def cpu_seconds(pid: int):

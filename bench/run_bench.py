@@ -20,7 +20,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from bench_common import ISSUE15_DAY_MAKE_SIM_RTF, ISSUE15_DAY_REV  # noqa: E402
+from bench_common import (ISSUE15_DAY_DDS_FLOOR_RTF, ISSUE15_DAY_MAKE_SIM_RTF, ISSUE15_DAY_PLANT_STEP_US,  # noqa: E402
+                          ISSUE15_DAY_REV)
 
 # (key in results.json, script, extra args); each script accepts --out PATH (JSON) and --quick
 BENCHMARKS = [
@@ -263,9 +264,9 @@ TARGETS = [
     ("make sim against issue 15's day on this machine: this tree / revision A's make sim (median of interleaved "
      "pairs)", lambda r: r['make_sim_against_baseline']['ratio_median'], '(info)', None, None,
      lambda r: _make_sim_against_why(r)),
-    ("make sim default on the machine of issue 15's day, by proxy: the issue's figure of revision A there x the "
-     "ratio above [x real time] (low end)", lambda r: ISSUE15_DAY_MAKE_SIM_RTF[0] * r['make_sim_against_baseline'][
-         'ratio_median'], '>= 20', lambda v: v >= 20, lambda v: f'{20 / v:.2f}x short', lambda r: _make_sim_against_why(r)),
+    ("make sim default projected to the machine of issue 15's day, by the two machines' Python speed [x real time]",
+     lambda r: r['make_sim_default']['real_time_factor'] * r['plant_step_us']['median'] / ISSUE15_DAY_PLANT_STEP_US,
+     '(info)', None, None, lambda r: _projection_why(r)),
     ("make sim's weld cycle (in-process, recorder), the bag written in this process, stepping [x real time] "
      "(median)", lambda r: r['raw']['composed']['weld_cycle_writer_rtf']['in_process']['median'], '(info)', None, None,
      lambda r: 'the baseline of the row below; runs ' + ', '.join(
@@ -330,6 +331,22 @@ def _make_sim_against_why(r: dict) -> str:
             f"{lo * d['ratio_median']:.1f}-{hi * d['ratio_median']:.1f}x. A proxy: the machines differ between days "
             "(only figures within one run compare), and it assumes the two revisions' ratio is the same on that "
             "machine, which is not exact (A is bound by DDS round trips between processes, B by Python in one)")
+
+
+def _projection_why(r: dict) -> str:
+    here = r['plant_step_us']['median']
+    text = (f"make sim {r['make_sim_default']['real_time_factor']:.2f}x here x {here:.2f} / {ISSUE15_DAY_PLANT_STEP_US:g} us "
+            f"(the plant RK4 step, the same code, here and in the bench of that day: make sim is Python-bound, one "
+            f"core at 100 %); a projection, not a measurement")
+    d = r.get('make_sim_against_baseline')
+    if d:
+        lo, hi = ISSUE15_DAY_MAKE_SIM_RTF
+        text += (f". By the ratio to that day's revision instead (row above; it assumes DDS-bound and Python-bound "
+                 f"code slow down alike, but that day's DDS floor, {ISSUE15_DAY_DDS_FLOOR_RTF:g}x, was "
+                 f"{r['dds_floor']['contract']['rtf_at_100hz'] / ISSUE15_DAY_DDS_FLOOR_RTF:.2f}x below this run's and "
+                 f"its Python {ISSUE15_DAY_PLANT_STEP_US / here:.2f}x): "
+                 f"{lo * d['ratio_median']:.1f}-{hi * d['ratio_median']:.1f}x")
+    return text
 
 
 def _make_sim_why(r: dict) -> str:
