@@ -314,7 +314,8 @@ def _against_why(r: dict, key: str) -> str:
     rows = d['pairs']
     if key == 'b_over_a':
         return (f"revision A = {d['rev']}, {len(rows)} pairs (A/B order alternating), B/A "
-                f"{d['b_over_a_min']:.3f} .. {d['b_over_a_max']:.3f}: " + ', '.join(f"{x['b_over_a']:.3f}" for x in rows)
+                f"{d['b_over_a_min']:.3f} .. {d['b_over_a_max']:.3f}: "
+                + ', '.join(f"{x['b_over_a']:.3f}" for x in rows)
                 + '; the floor is common to both sides of a pair and cancels out')
     return (f"revision {d['rev'] if key == 'a' else 'of this tree'}; RTF per pair "
             + ', '.join(f"{x[key]:.2f}x of {x['floor']:.2f}x" for x in rows)
@@ -335,7 +336,8 @@ def _make_sim_against_why(r: dict) -> str:
 
 def _projection_why(r: dict) -> str:
     here = r['plant_step_us']['median']
-    text = (f"make sim {r['make_sim_default']['real_time_factor']:.2f}x here x {here:.2f} / {ISSUE15_DAY_PLANT_STEP_US:g} us "
+    text = (f"make sim {r['make_sim_default']['real_time_factor']:.2f}x here x {here:.2f} / "
+            f"{ISSUE15_DAY_PLANT_STEP_US:g} us "
             f"(the plant RK4 step, the same code, here and in the bench of that day: make sim is Python-bound, one "
             f"core at 100 %); a projection, not a measurement")
     d = r.get('make_sim_against_baseline')
