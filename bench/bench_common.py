@@ -216,8 +216,6 @@ def _accounting(st: dict, acc: _Acc) -> dict:
                     '(the wait set, takes and deserialisation, DirectWait\'s loop)'}
 
 
-
-
 # ---------------------------------------------------------------------------------- another revision
 def interface_fields(text: str) -> List[str]:
     """The field/constant lines of a .msg/.srv/.action text, comments and blank lines dropped, spaces

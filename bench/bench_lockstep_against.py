@@ -45,8 +45,8 @@ def run_child(pythonpath: str, duration_s: float, out: Path) -> dict:
 
 def child(out: str, duration_s: float) -> int:
     """In the child: bench_graph.run_graph of this tree (the measuring code) over the graph of whichever
-    wmm_sim PYTHONPATH imports (the revision's: its sim_graph, its nodes)."""
-    import wmm_sim
+    wmm_sim PYTHONPATH imports (the revision's: its sim_graph, its nodes; revision_pythonpath checked that
+    this PYTHONPATH imports every package from the revision's worktree)."""
     from bench_graph import run_graph
     from wmm_sim.dds_isolation import apply_local_dds_env
     from wmm_sim.graph import SimOptions
@@ -54,7 +54,6 @@ def child(out: str, duration_s: float) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         st = run_graph(SimOptions(stats_path=str(Path(tmp) / 'stats.json'), duration_s=duration_s,
                                   control_rate_hz=100.0), Path(tmp), 600)
-    st['wmm_sim_from'] = str(Path(wmm_sim.__file__).parent)
     Path(out).write_text(json.dumps(st))
     return 0
 
@@ -92,8 +91,6 @@ def main(argv=None) -> int:
                     if st.get('stalls'):
                         raise RuntimeError(f'{tag} stalled {st["stalls"]} times: not a speed figure')
                     got[tag] = st
-                if not got['A']['wmm_sim_from'].startswith(str(Path(path_a.split(os.pathsep)[0]).parent)):
-                    raise RuntimeError(f"A ran {got['A']['wmm_sim_from']}, not revision {rev}")
                 ra, rb = got['A']['real_time_factor'], got['B']['real_time_factor']
                 rows.append({'floor': floor, 'a': ra, 'b': rb, 'a_of_floor': ra / floor, 'b_of_floor': rb / floor,
                              'b_over_a': rb / ra, 'order': ''.join(t for t, _ in order),

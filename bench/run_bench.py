@@ -328,10 +328,8 @@ def _make_sim_against_why(r: dict) -> str:
     return (f"revision A = {d['rev']} (issue 15's day: make sim {lo:g}-{hi:g}x on that day's machine, as the issue "
             f"states), each revision's own make sim, {len(d['pairs'])} pairs: A " + ', '.join(
                 f'{a:.2f}' for a, _ in d['pairs']) + '; B ' + ', '.join(f'{b:.2f}' for _, b in d['pairs'])
-            + f"; B/A {d['ratio_min']:.3f} .. {d['ratio_max']:.3f}: the issue's range x the median ratio is "
-            f"{lo * d['ratio_median']:.1f}-{hi * d['ratio_median']:.1f}x. A proxy: the machines differ between days "
-            "(only figures within one run compare), and it assumes the two revisions' ratio is the same on that "
-            "machine, which is not exact (A is bound by DDS round trips between processes, B by Python in one)")
+            + f"; B/A {d['ratio_min']:.3f} .. {d['ratio_max']:.3f} (what it projects to that day's machine: the "
+            "row below)")
 
 
 def _projection_why(r: dict) -> str:
@@ -343,8 +341,9 @@ def _projection_why(r: dict) -> str:
     d = r.get('make_sim_against_baseline')
     if d:
         lo, hi = ISSUE15_DAY_MAKE_SIM_RTF
-        text += (f". By the ratio to that day's revision instead (row above; it assumes DDS-bound and Python-bound "
-                 f"code slow down alike, but that day's DDS floor, {ISSUE15_DAY_DDS_FLOOR_RTF:g}x, was "
+        text += (f". By the ratio to that day's revision instead (row above: the issue's figure x the median "
+                 f"ratio; it assumes DDS-bound and Python-bound code slow down alike, but that day's DDS floor, "
+                 f"{ISSUE15_DAY_DDS_FLOOR_RTF:g}x, was "
                  f"{r['dds_floor']['contract']['rtf_at_100hz'] / ISSUE15_DAY_DDS_FLOOR_RTF:.2f}x below this run's and "
                  f"its Python {ISSUE15_DAY_PLANT_STEP_US / here:.2f}x): "
                  f"{lo * d['ratio_median']:.1f}-{hi * d['ratio_median']:.1f}x")
