@@ -5,6 +5,7 @@ schedules:
   default:
     travel_speed: 0.0   # [m/s]
     max_travel_speed: 0.02   # [m/s]
+    max_length: 100.0   # [m]
     acceleration: 0.005   # [m/s^2]
     deceleration: 0.02   # [m/s^2]
     stopped_speed: 0.0005   # [m/s]
@@ -12,6 +13,7 @@ schedules:
     arc_establish_timeout_s: 1.0   # [s]
     crater_fill_s: 0.5   # [s]
     post_flow_s: 1.0   # [s]
+    max_standstill_s: 0.5   # [s]
     acquire_tol_e2: 0.0005   # [m]
     acquire_tol_e3: 0.017453292519943295   # [rad]
     acquire_dwell_s: 0.5   # [s]
@@ -24,6 +26,7 @@ schedules:
   thin_sheet:
     travel_speed: 0.0   # [m/s]
     max_travel_speed: 0.02   # [m/s]
+    max_length: 100.0   # [m]
     acceleration: 0.0025   # [m/s^2]
     deceleration: 0.02   # [m/s^2]
     stopped_speed: 0.0005   # [m/s]
@@ -31,6 +34,7 @@ schedules:
     arc_establish_timeout_s: 1.0   # [s]
     crater_fill_s: 0.8   # [s]
     post_flow_s: 2.0   # [s]
+    max_standstill_s: 0.5   # [s]
     acquire_tol_e2: 0.0005   # [m]
     acquire_tol_e3: 0.017453292519943295   # [rad]
     acquire_dwell_s: 0.5   # [s]

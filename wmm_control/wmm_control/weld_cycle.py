@@ -86,6 +86,9 @@ def resolve_goal(travel_speed: float, length: float, schedule: WeldSchedule,
     if speed > schedule.max_travel_speed:
         raise GoalError(f'travel speed {speed * 1e3:g} mm/s is above the schedule {schedule.name!r}\'s '
                         f'max_travel_speed {schedule.max_travel_speed * 1e3:g} mm/s')
+    if length > schedule.max_length:
+        raise GoalError(f'length {length:g} m is above the schedule {schedule.name!r}\'s max_length '
+                        f'{schedule.max_length:g} m (0 welds to the seam\'s end)')
     return WeldGoal(speed, float(length))
 
 

@@ -46,6 +46,8 @@ class WeldSchedule:
                              '(0 = the control profile\'s v_R)', 'm/s', 0.0, 0.1)
     max_travel_speed: float = _f(0.02, 'largest travel speed a goal may ask for (faster goals are '
                                  'rejected)', 'm/s', 1e-4, 0.1)
+    max_length: float = _f(100.0, 'longest weld a goal may ask for (longer goals are rejected; a goal\'s '
+                           'length 0 welds to the seam\'s end)', 'm', 1e-3, 10000.0)
     acceleration: float = _f(0.005, 'bound on dv_R/dt while travel ramps up (no step in v_R)',
                              'm/s^2', 1e-4, 1.0)
     deceleration: float = _f(0.02, 'bound on -dv_R/dt in ramp_down (also sets the braking distance '
@@ -59,8 +61,11 @@ class WeldSchedule:
                                         's', 0.05, 10.0)
     crater_fill_s: float = _f(0.5, 'arc on with the travel stopped at the end of the weld', 's',
                               0.0, 10.0)
-    post_flow_s: float = _f(1.0, 'shielding gas on after the arc is off (also after an abort)', 's',
-                            0.0, 30.0)
+    post_flow_s: float = _f(1.0, 'shielding gas on after the arc is off (also after an abort, and after '
+                            'the weld driver dropped the arc)', 's', 0.0, 30.0)
+    max_standstill_s: float = _f(0.5, 'travel: longest the platform may stand still with the arc on before '
+                                 'the weld driver drops the arc (capped by its own max_standstill_s)', 's',
+                                 0.05, 10.0)
     # --- acquire --------------------------------------------------------------------------------
     acquire_tol_e2: float = _f(0.5 * MM, 'acquire: |e2| that counts as on the seam', 'm', 1e-5, 0.01)
     acquire_tol_e3: float = _f(1.0 * DEG, 'acquire: |e3| that counts as on the seam', 'rad', 1e-4, 0.5)

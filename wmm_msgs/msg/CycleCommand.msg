@@ -6,3 +6,7 @@ float64 v_r              # [m/s] reference speed along the seam at t_k (ramped b
 string phase             # weld-cycle phase name (diagnostics only)
 string checks            # idle: '' = every check passes (a goal sent now is accepted), else the failing
                          # check; the lockstep sim holds sim time for a goal only from a step with ''
+
+# added fields: the running schedule's limits that the weld driver enforces at the last line
+float64 post_flow_s      # [s] gas after an abnormal arc off (0 = the driver's own post_flow_s)
+float64 max_standstill_s # [s] longest standstill of the platform in travel with the arc on (0 = the driver's)

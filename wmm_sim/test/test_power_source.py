@@ -96,20 +96,34 @@ def test_the_sims_weld_board_obeys_the_gate_and_reads_through_the_drivers_conver
     from wmm_drivers import conversions as C
     from wmm_sim.power_source import parse_fault
     from wmm_sim.sim_core import WeldIO
+    from types import SimpleNamespace
     io = WeldIO(CFG, timeout_s=0.5)
     r = io.sample(wall=0.0, t=0.0)
     assert not (r.gas_on or r.arc_on) and r.valid and not io.blocked
+
+    def live(wall, t, phase):          # the interlock's other inputs: a live cycle on a moving robot
+        io.cycle(SimpleNamespace(enable=True, cycle_id=1, phase=phase), wall, t)
+        io.motion(0.0, True, False, wall)
+    live(0.0, 1.0, 'pre_flow')
     io.command(True, False, wall=0.0, t=1.0)
+    live(0.1, 1.1, 'arc_start')
     io.command(True, True, wall=0.1, t=1.1)
-    r = io.sample(wall=0.2, t=1.25)
+    live(0.11, 1.11, 'arc_start')
+    io.command(True, True, wall=0.11, t=1.11)
+    r = io.sample(wall=0.12, t=1.25)
     assert r.arc_established and r.current == pytest.approx(150.0, abs=C.WeldCalibration().current_gain)
     assert r.voltage == pytest.approx(21.0, abs=C.WeldCalibration().voltage_gain)
-    r = io.sample(wall=0.7, t=1.3)                          # 0.6 s (wall) without a command: stale
+    r = io.sample(wall=0.15, t=1.3)                         # 40 ms (wall) without a command: the arc drops
+    assert not (r.arc_on or r.arc_established) and r.gas_on and io.blocked and 'arc dropped' in io.reason
+    assert 'the command stream stopped' in io.interlock.last_drop
+    r = io.sample(wall=1.2, t=1.35)                         # stale, and the post flow (1 s) is over
     assert not (r.gas_on or r.arc_on or r.arc_established) and io.blocked and 'no weld command' in io.reason
-    io.command(True, False, wall=0.8, t=1.4)                # re-arm
-    io.command(True, True, wall=0.9, t=1.5)
-    io.estop(True, wall=0.95, t=1.55)
-    r = io.sample(wall=0.95, t=1.7)
+    live(1.3, 1.4, 'arc_start')
+    io.command(True, False, wall=1.3, t=1.4)                # re-arm
+    live(1.31, 1.5, 'arc_start')
+    io.command(True, True, wall=1.31, t=1.5)
+    io.estop(True, wall=1.32, t=1.55)
+    r = io.sample(wall=1.33, t=1.7)
     assert not r.arc_on and not r.gas_on and io.blocked and io.reason == 'e-stop active'
     assert parse_fault('no_ignition:2') == ('no_ignition', 2, 0.0)
     assert parse_fault('arc_drop:1.5') == ('arc_drop', 1, 1.5)

@@ -27,6 +27,7 @@ import numpy as np
 from wmm_control import kinematics
 from wmm_control.errors import platform_error
 from wmm_drivers import conversions as conv
+from wmm_drivers.arc_interlock import ArcInterlock, InterlockConfig
 
 from .closed_loop import build_plant, build_sensors
 from .power_source import PowerSource, PowerSourceConfig, board_bits
@@ -224,31 +225,50 @@ class WeldIO:
     """The weld board of the non-HIL sim, ROS-free: the weld driver's policy and conversions around the
     power-source model, so the sim publishes what weld_driver would from the same power source.
 
-    ``/wmm/weld/command`` and ``/wmm/estop`` go through ``conversions.WeldCommandGate`` (as in the
-    driver: its staleness on the caller's ``wall`` clock); the gated relays drive
+    ``/wmm/weld/command``, ``/wmm/cycle``, both controllers' commands, the platform's motion and
+    ``/wmm/estop`` go through ``arc_interlock.ArcInterlock`` (as in the driver: its streams timed on the
+    caller's ``wall`` clock, sim time when the answers are in the lockstep step); the gated relays drive
     :class:`~wmm_sim.power_source.PowerSource` on sim time; :meth:`sample` reads the model as the board
     would (ADC counts, input/flag bits) and converts it with ``conversions.weld_reading_from_sample``.
     Everything is evaluated lazily from switching instants: a step that publishes nothing costs nothing.
     """
 
     def __init__(self, config: Optional[PowerSourceConfig] = None, cal: Optional[conv.WeldCalibration] = None,
-                 timeout_s: float = 0.5):
+                 timeout_s: float = 0.5, interlock: Optional[InterlockConfig] = None):
         self.power = PowerSource(config)
         self.cal = cal or conv.WeldCalibration()
-        self.gate = conv.WeldCommandGate(timeout_s)
+        self.interlock = ArcInterlock(interlock or InterlockConfig(command_timeout_s=timeout_s))
         self.reason = 'no weld command yet'
 
     def _drive(self, wall: float, t: float) -> None:
-        out = self.gate.outputs(wall)
+        out = self.interlock.outputs(wall)
         self.reason = out.reason
         self.power.set_outputs(out.gas_on, out.arc_on, t)
 
-    def command(self, gas_on: bool, arc_on: bool, wall: float, t: float) -> None:
-        self.gate.command(gas_on, arc_on, wall)
+    def command(self, gas_on: bool, arc_on: bool, wall: float, t: float, stamp_s: Optional[float] = None,
+                age_s: float = 0.0) -> str:
+        """A weld command stamped ``stamp_s`` (default ``t``: in the step), ``age_s`` old on the sim's
+        clock; '' when taken, else the refusal."""
+        why = self.interlock.command(gas_on, arc_on, t if stamp_s is None else stamp_s, age_s, wall)
+        self._drive(wall, t)
+        return why
+
+    def cycle(self, m, wall: float, t: float) -> None:
+        """A ``CycleCommand`` (duck-typed)."""
+        self.interlock.cycle(bool(m.enable), int(m.cycle_id), str(m.phase), wall,
+                             float(getattr(m, 'post_flow_s', 0.0)), float(getattr(m, 'max_standstill_s', 0.0)))
         self._drive(wall, t)
 
+    def controller(self, name: str, safe_stop: bool, wall: float, t: float) -> None:
+        self.interlock.controller(name, safe_stop)
+        if safe_stop:
+            self._drive(wall, t)
+
+    def motion(self, v: float, valid: bool, safe_stop: bool, wall: float) -> None:
+        self.interlock.motion(v, valid, safe_stop, wall)
+
     def estop(self, active: bool, wall: float, t: float) -> None:
-        self.gate.set_estop(active)
+        self.interlock.set_estop(active)
         self._drive(wall, t)
 
     def inject(self, fault: str, t: float, count: int = 1, after: float = 0.0) -> None:
@@ -263,7 +283,7 @@ class WeldIO:
 
     @property
     def blocked(self) -> bool:
-        return bool(self.reason) and self.reason != 'no weld command yet' or self.gate.estop
+        return bool(self.reason) and self.reason != 'no weld command yet' or self.interlock.estop
 
 
 def command_from_messages(arm, base) -> Command:

@@ -75,6 +75,9 @@ PARAMS = {
                 'step t_k on the sensors of t_k and the commands of t_{k-1} (wmm_control.step_sync)', '', None),
     'give_up_s': (0.5, 'synced: an input of t_k missing this long (wall) is given up on (lost)', 's',
                   (0.01, 60.0)),
+    'stalled_after_s': (1.0, 'a goal is rejected when no sensor set has stepped the supervisor for this long '
+                        '(wall): a robot clock or a sim that stands still would never run it (a lockstep sim '
+                        'holding for the goal is not stalled)', 's', (0.05, 600.0)),
 }
 TRIGGERS = ('sample', 'synced')
 # idle: a change of the goal checks is published at once (an operator waits for 'pass'), but a check
@@ -149,9 +152,10 @@ class WeldSupervisorNode(Node):
         self._cancel = False
         self._last_t: Optional[float] = None
         self._last_step_wall = time.monotonic()
+        self._held_for_goal = False
         self._last_inputs = None
         self._batch: Optional[SampleBatch] = None   # sample trigger, own process: one drain's inputs
-        self._last_out = None            # (WeldCommand, CycleCommand) of the last step, for a lost answer
+        self._last_out = None            # (CycleCommand, WeldCommand) of the last step, for a lost answer
         self._fb_gate = RateGate(1.0 / g('feedback_rate_hz').value)     # the action feedback's rate
         self._fb_backlog: list = []       # feedback of a started cycle before its execute task ran
         self._joint_index: dict = {}
@@ -276,7 +280,7 @@ class WeldSupervisorNode(Node):
                 and time.monotonic() - self._last_step_wall > self.sync.give_up_s):
             # the sim re-sent a set we answered long ago: our answer was lost (sent before its reader
             # had matched). The same answer again; a step is never computed twice.
-            for pub, m in zip((self._weld_pub, self._cycle_pub), self._last_out):
+            for pub, m in zip((self._cycle_pub, self._weld_pub), self._last_out):
                 pub.publish(m)
             return
         self.sync.add(stream, t, lambda: fn(msg))
@@ -346,14 +350,19 @@ class WeldSupervisorNode(Node):
             if (checks or 'pass') != self._checks_now:
                 self._checks_now, self._checks_changed = checks or 'pass', True
             self._flush_status()
+        # synced: the lockstep sim holds sim time after an idle step whose checks pass, until a goal executes
+        self._held_for_goal = self.sync is not None and not checks and phase == 'idle'
         cmd, wc = self._m_cycle, self._m_weld
         cmd.enable, cmd.cycle_id, cmd.v_r, cmd.phase, cmd.checks = enable, self.cycle_id, float(v_r), phase, checks
+        if c is not None:          # the limits the weld driver's arc interlock applies to this cycle
+            cmd.post_flow_s, cmd.max_standstill_s = c.schedule.post_flow_s, c.schedule.max_standstill_s
         cmd.header.stamp = stamp
         wc.gas_on, wc.arc_on = gas, arc
         wc.header.stamp = stamp
-        self._weld_pub.publish(wc)
+        # the cycle first: the weld driver strikes only in an arc phase of the cycle it has seen
         self._cycle_pub.publish(cmd)
-        self._last_out = (wc, cmd)
+        self._weld_pub.publish(wc)
+        self._last_out = (cmd, wc)
 
     def _feedback(self, t: float, inputs) -> None:
         phase = self.cycle.phase
@@ -403,6 +412,9 @@ class WeldSupervisorNode(Node):
             goal = resolve_goal(request.travel_speed, request.length, schedule, self.v_R)
         except (ws.ScheduleError, GoalError) as exc:
             return self._reject(str(exc))
+        stalled = self._stalled()
+        if stalled:
+            return self._reject(stalled)
         # now, not the last sample's stamp: a sensor that went silent must look stale
         t = max(self._now(), self._last_t if self._last_t is not None else -math.inf)
         reason = check_reason(self.monitor.inputs(t))
@@ -412,6 +424,20 @@ class WeldSupervisorNode(Node):
         self.last_rejection = ''
         self._begin()
         return GoalResponse.ACCEPT
+
+    def _stalled(self) -> str:
+        """Why a goal accepted now would never step ('' = it would): the sensors' stamps (and so the ROS
+        clock of a sim) judged on the steady clock. A stamp-based check alone cannot see this: on a frozen
+        /clock the last sample always looks fresh. The lockstep sim holds sim time at a step whose checks
+        passed, until a goal executes: that step is the last one, and the hold is not a stall."""
+        if self._held_for_goal:
+            return ''
+        idle = time.monotonic() - self._last_step_wall
+        limit = self.get_parameter('stalled_after_s').value
+        if idle <= limit:
+            return ''
+        return (f'the graph stands still: no sensor set for {idle:.1f} s of wall time (limit stalled_after_s '
+                f'{limit:g} s); the robot\'s sensors or the sim\'s clock are not advancing')
 
     def _begin(self) -> None:
         """Start the accepted goal's cycle at the last step's stamp, here in the goal callback and not in

@@ -41,6 +41,25 @@ def full_node_name(namespace: str, name: str) -> str:
     return namespace.rstrip('/') + '/' + name.strip('/')
 
 
+def topic_publishers(node, topic: str) -> List[str]:
+    """The full names of ``topic``'s publishers (graph API; ``topic`` relative: in ``node``'s namespace)."""
+    infos = node.get_publishers_info_by_topic(topic)
+    # a publisher whose node is not discovered yet is listed as _NODE_NAME_UNKNOWN_: refused too
+    return sorted(full_node_name(i.node_namespace, i.node_name) if '_UNKNOWN_' not in i.node_name
+                  else '(a node not yet discovered)' for i in infos)
+
+
+def publisher_refusal(pubs: Sequence[str], expected: str, topic: str, what: str) -> str:
+    """'' when ``expected`` is the single publisher of ``topic``, else why its messages are refused."""
+    if list(pubs) == [expected]:
+        return ''
+    if len(pubs) > 1:
+        return (f'from {topic}: it has {len(pubs)} publishers ({", ".join(pubs)}); only {expected} may '
+                f'{what}, as the single publisher')
+    return (f'from {", ".join(pubs) or "an unknown publisher"} on {topic}: only {expected} may {what} '
+            f'(parameter expected_publisher)')
+
+
 class MotorCommandForwarder:
     def __init__(self, node, send, n: int, limit_param: str, topic: str, default_publisher: str):
         self.node, self._send, self.n, self.limit_param, self.topic = node, send, n, limit_param, topic
@@ -86,10 +105,7 @@ class MotorCommandForwarder:
 
     # -- the gate ------------------------------------------------------------------------------------
     def _publishers(self) -> List[str]:
-        infos = self.node.get_publishers_info_by_topic(self._local_topic)   # in the driver's namespace
-        # a publisher whose node is not discovered yet is listed as _NODE_NAME_UNKNOWN_: refused too
-        return sorted(full_node_name(i.node_namespace, i.node_name) if '_UNKNOWN_' not in i.node_name
-                      else '(a node not yet discovered)' for i in infos)
+        return topic_publishers(self.node, self._local_topic)
 
     def _stamp_age_s(self, stamp) -> Optional[float]:
         """now - stamp on the driver's clock [s]; None for an unstamped command."""
@@ -111,14 +127,8 @@ class MotorCommandForwarder:
         if node.board_fault:
             self._refuse(f'while the board reports a fault ({node.board_fault})', ERROR)
             return
-        pubs = self._publishers()
-        if pubs != [self.expected]:
-            if len(pubs) > 1:
-                why = (f'from {self.topic}: it has {len(pubs)} publishers ({", ".join(pubs)}); only '
-                       f'{self.expected} may command the motors, as the single publisher')
-            else:
-                why = (f'from {", ".join(pubs) or "an unknown publisher"} on {self.topic}: only {self.expected} '
-                       f'may command the motors (parameter expected_publisher)')
+        why = publisher_refusal(self._publishers(), self.expected, self.topic, 'command the motors')
+        if why:
             self._refuse(why, ERROR)
             return
         if safe_stop:

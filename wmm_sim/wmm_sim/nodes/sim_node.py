@@ -92,6 +92,9 @@ DEFAULT_EXPECT_SUBSCRIBERS = (f'{topics.TRACKING_ERROR}=2', f'{topics.JOINT_STAT
 DEFAULT_EXPECT_PUBLISHERS = (f'{topics.ARM_JOINT_VELOCITY_CMD}=1', f'{topics.BASE_WHEEL_TORQUE_CMD}=1')
 
 
+# the sim's weld board looks up who publishes its commands at most this often (wall) [s]
+WELD_AUTHORITY_EVERY_S = 0.1
+
 class ConfigError(Exception):
     """A parameter given at start is unusable (main prints it as one sentence, exit code 2)."""
 
@@ -199,14 +202,17 @@ class SimNode(Node):
                            sub(WheelTorqueCommand, topics.BASE_WHEEL_TORQUE_CMD, self._on_base, q)]
         # controller internals for the series only (never gate the lockstep)
         if self.series_path:
-            self._step_subs += [sub(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100),
-                                sub(PlatformMotion, topics.PLATFORM_MOTION, self._on_platform_motion, 100)]
+            self._step_subs.append(sub(PlatformError, topics.PLATFORM_ERROR, self._on_platform_error, 100))
+        if self.series_path or not self.hil:    # the series, and the weld board's arc interlock
+            self._step_subs.append(sub(PlatformMotion, topics.PLATFORM_MOTION, self._on_platform_motion, 100))
         self._step_wait = None
         # the weld board (not part of the lockstep step: executor callbacks, published while subscribed)
         self.weld: Optional[WeldIO] = None
         self._weld_pub = None
         if not self.hil:
             self.weld = WeldIO(timeout_s=float(p('weld_command_timeout_s')))
+            self._weld_pubs_checked = -math.inf      # wall time of the last look at who commands the arc
+            self._weld_fault_topics = set()
             self._weld_pub = pub(WeldState, topics.WELD_STATE, q)
             self._publishers_all.append(self._weld_pub)
             # in the loop's own wait set in every mode: the executor turn between pumps runs one callback
@@ -624,6 +630,9 @@ class SimNode(Node):
         self._latencies.append(now - self._published_wall)
         if self.mode != 'lockstep':
             setattr(self, mine, msg)
+            if self.weld is not None:
+                self.weld.controller('arm' if mine == '_arm' else 'platform', bool(msg.safe_stop), now,
+                                     self.core.t_ns / NS)
             return
         self._take_answer(mine, msg, now)
 
@@ -650,6 +659,11 @@ class SimNode(Node):
         if self.weld_in_step:
             m = self._weld_cmd          # stamped t_k: drives the weld board over [t_k, t_k+1)
             t = self.core.t_ns / NS
+            self._weld_authority(t)
+            # the arc interlock's inputs of t_k, the cycle before the command (as the supervisor publishes)
+            self.weld.controller('arm', bool(self._arm.safe_stop), t, t)
+            self.weld.controller('platform', bool(self._base.safe_stop), t, t)
+            self.weld.cycle(self._cycle_cmd, t, t)
             self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t)
             self._note_cycle(self._cycle_cmd)
         cmd = command_from_messages(self._arm, self._base)
@@ -708,6 +722,10 @@ class SimNode(Node):
         if self.weld_in_step:
             self._take_answer('_cycle_cmd', m)
             return
+        if self.weld is not None:
+            now = time.monotonic()
+            self._weld_authority(now)
+            self.weld.cycle(m, now, self.core.t_ns / NS)
         self._note_cycle(m)
 
     def _note_cycle(self, m: CycleCommand) -> None:
@@ -729,7 +747,40 @@ class SimNode(Node):
         if self.weld_in_step:
             self._take_answer('_weld_cmd', m)
             return
-        self.weld.command(bool(m.gas_on), bool(m.arc_on), time.monotonic(), self.core.t_ns / NS)
+        now, t = time.monotonic(), self.core.t_ns / NS
+        self._weld_authority(now)
+        st = m.header.stamp
+        stamp = st.sec + st.nanosec * 1e-9
+        # the weld driver's stamp rule on the sim's clock (sim time: what the supervisor stamps with)
+        self.weld.command(bool(m.gas_on), bool(m.arc_on), now, t, stamp_s=stamp if stamp > 0 else None,
+                          age_s=t - stamp)
+
+    def _weld_authority(self, wall: float) -> None:
+        """The weld driver's publisher rule: only the supervisor of this namespace, as the single publisher
+        of the weld command and the cycle; a second one is a fault (outputs off, on /diagnostics). Looked
+        up at most every WELD_AUTHORITY_EVERY_S of wall time (a lockstep step is ~0.3 ms, a graph query
+        tens of microseconds)."""
+        now = time.monotonic()
+        if now - self._weld_pubs_checked < WELD_AUTHORITY_EVERY_S:
+            return
+        self._weld_pubs_checked = now
+        from wmm_drivers.nodes.motor_command import full_node_name, publisher_refusal, topic_publishers
+        expected = full_node_name(self.get_namespace(), topics.WELD_SUPERVISOR)
+        il = self.weld.interlock
+        for topic in (topics.WELD_COMMAND, topics.CYCLE):
+            pubs = topic_publishers(self, topics.local(topic))
+            why = publisher_refusal(pubs, expected, topic, 'switch the arc and the gas')
+            if why and len(pubs) > 1:
+                if not il.fault:
+                    self.get_logger().error(f'weld outputs off: {why}')
+                    self._set_status(ERROR, f'weld outputs off: {why}')
+                self._weld_fault_topics.add(topic)
+                il.authority_fault(why, wall)
+            elif topic in self._weld_fault_topics:
+                self._weld_fault_topics.discard(topic)
+                if not self._weld_fault_topics:
+                    il.clear_fault()
+                    self.get_logger().warn('a single weld supervisor again: weld outputs off until re-armed')
 
     def _on_estop(self, m: Bool, source: str) -> None:
         self.weld.estop(self._estops.pressed, self._weld_clock(), self.core.t_ns / NS)
@@ -754,7 +805,12 @@ class SimNode(Node):
 
     def _on_platform_motion(self, m: PlatformMotion) -> None:
         st = m.header.stamp
-        self.core.add_platform_motion(st.sec * NS + st.nanosec, m.v, m.w)
+        t_ns = st.sec * NS + st.nanosec
+        if self.series_path:
+            self.core.add_platform_motion(t_ns, m.v, m.w)
+        if self.weld is not None:       # lockstep: on its stamp (sim time), as the rest of the step
+            self.weld.motion(float(m.v), bool(m.valid), bool(m.safe_stop),
+                             t_ns / NS if self.weld_in_step else time.monotonic())
 
     # ------------------------------------------------------------------ real time
     def _record_cycle(self) -> None:
