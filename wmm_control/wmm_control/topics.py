@@ -174,13 +174,14 @@ TOPICS: Tuple[Topic, ...] = (
           'sensor rate (sim: control rate, while subscribed)', 'm, rad, m/s, rad/s',
           'Platform pose (X_P, Y_P, Phi_P) and twist (v_P, w_P) integrated from the encoders (Eq. 2-7)'),
     Topic(ARM_JOINT_VELOCITY_CMD, 'wmm_msgs/msg/JointVelocityCommand', MANIPULATOR_CONTROLLER,
-          ('arm_driver (robot) / wmm_sim (sim)', PLATFORM_CONTROLLER), 'control rate', 'rad/s',
+          ('arm_driver (robot) / wmm_sim (sim)', PLATFORM_CONTROLLER, WELD_SUPERVISOR, f'{WELD_DRIVER} (robot)'),
+          'control rate', 'rad/s',
           'u_mp = Theta\' (Eq. 26); also the joint-rate feedback into the platform controller (Fig. 8)'),
     Topic(BASE_WHEEL_TORQUE_CMD, 'wmm_msgs/msg/WheelTorqueCommand', PLATFORM_CONTROLLER,
-          ('base_driver (robot) / wmm_sim (sim)',), 'control rate', 'N m',
+          ('base_driver (robot) / wmm_sim (sim)', WELD_SUPERVISOR, f'{WELD_DRIVER} (robot)'), 'control rate', 'N m',
           'Wheel torques tau = [tau_rw, tau_lw] (Eq. 13 with the sliding-mode u_mb of Eq. 39/46)'),
     Topic(PLATFORM_MOTION, 'wmm_msgs/msg/PlatformMotion', PLATFORM_CONTROLLER,
-          (MANIPULATOR_CONTROLLER, SIM + ' (series)'),
+          (MANIPULATOR_CONTROLLER, WELD_SUPERVISOR, f'{WELD_DRIVER} (robot) / {SIM} (sim): the arc interlock'),
           'control rate', 'm/s, rad/s',
           'Platform motion estimate v_P, w_P with valid (fresh encoders) and safe_stop (platform fault): '
           'feedback into the manipulator controller, which stops while it is invalid or safe_stop'),
@@ -199,13 +200,16 @@ TOPICS: Tuple[Topic, ...] = (
           'the robot\'s own e-stop'),
     Topic(WELD_COMMAND, 'wmm_msgs/msg/WeldCommand', WELD_SUPERVISOR, (f'{WELD_DRIVER} (robot) / {SIM} (sim)',),
           'a stream, >= 10 Hz (control rate)', '-',
-          'Gas valve and arc contactor wanted; the weld driver drops both after command_timeout_s without one '
-          'or on e-stop, and keeps them off until a command with arc_on = false re-arms it'),
+          'Gas valve and arc contactor wanted; taken only from the weld supervisor of the namespace, freshly '
+          'stamped; the weld driver drops the arc when the cycle, the controllers or the platform say the robot '
+          'stopped (arc interlock), both on e-stop, and keeps them off until a command with arc_on = false '
+          're-arms it'),
     Topic(WELD_STATE, 'wmm_msgs/msg/WeldState', f'{WELD_DRIVER} (robot) / {SIM} (sim)', (WELD_SUPERVISOR,),
           'board rate, 100 Hz (sim: control rate, while subscribed)', 'A, V',
           'The power source as the weld board reads it: relays, arc established, gas flow, current, voltage, '
           'board fault / watchdog, whether the driver holds the outputs off and why'),
-    Topic(CYCLE, 'wmm_msgs/msg/CycleCommand', WELD_SUPERVISOR, (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
+    Topic(CYCLE, 'wmm_msgs/msg/CycleCommand', WELD_SUPERVISOR, (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER,
+                                                                f'{WELD_DRIVER} (robot) / {SIM} (sim)'),
           'control rate', 'm/s', 'Weld-cycle gating: enable, cycle_id (a new one re-arms a latched '
           'controller), ramped v_r; read only with require_cycle = true. checks: idle, \'\' when a goal '
           'would be accepted, else the failing check (the lockstep sim holds sim time for a goal from there)'),

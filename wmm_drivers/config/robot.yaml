@@ -55,6 +55,12 @@
     stale_timeout_s: 0.05
     command_timeout_s: 0.5     # the weld supervisor streams WeldCommand at >= 10 Hz; silent longer -> arc + gas off
     refresh_period_s: 0.05     # re-send the outputs at 20 Hz: the board's watchdog (200 ms) trips only if we are gone
+    # the arc interlock (read-only): the arc only in the live cycle of the supervisor, on a robot that moves
+    expected_publisher: weld_supervisor
+    stream_timeout_s: 0.02     # two control periods at 100 Hz without command, cycle or platform motion -> arc off
+    interlock_period_s: 0.01   # one control period: how often the interlock is judged besides on every input
+    max_standstill_s: 1.0      # cap on the schedules' max_standstill_s (platform still in travel, arc on)
+    post_flow_s: 1.0           # gas after an abnormal arc off when the cycle names none
     calibration:
       current_gain: 0.125      # [A/count] shunt amplifier, 512 A full scale
       voltage_gain: 0.02       # [V/count] divider, 81.9 V full scale

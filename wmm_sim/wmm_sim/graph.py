@@ -51,6 +51,13 @@ BOARD_EMULATORS = 'board_emulators'
 # 100 Hz --hil weld needs ~164 % of the two cores (189 % before the supervisor and the recorder drained
 # their inputs directly), a 50 Hz one ~99 %; the suite's --hil weld runs at 50 Hz.
 HIL_INPUT_TIMEOUT_S = 0.3
+# The arc interlock's stream timeout (the weld driver's stream_timeout_s, 0.02 s on the robot: two control
+# periods) for the simulated weld board in real time: the sim, both controllers and the supervisor are
+# Python processes sharing this machine's cores with the test suite, and a stream pausing a few periods
+# is load there, not a dead supervisor. Lockstep judges on sim time and keeps the robot's value; --hil
+# gives the real weld driver HIL_INPUT_TIMEOUT_S like every other input. bench_arc_interlock measures
+# the robot's value on the real-time graph.
+REALTIME_ARC_STREAM_TIMEOUT_S = 0.05
 
 # executable -> topics it publishes (every node also publishes /diagnostics)
 PUBLISHES: Dict[str, Tuple[str, ...]] = {
@@ -72,11 +79,15 @@ SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
     T.MANIPULATOR_CONTROLLER: (T.TRACKING_ERROR, T.JOINT_STATES, T.PLATFORM_MOTION, T.ESTOP, T.SHOP_ESTOP, T.CYCLE),
     T.PLATFORM_CONTROLLER: (T.JOINT_STATES, T.WHEEL_ENCODERS, T.TRACKING_ERROR, T.ARM_JOINT_VELOCITY_CMD,
                             T.ESTOP, T.SHOP_ESTOP, T.CYCLE),
-    'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.WELD_COMMAND, T.ESTOP, T.SHOP_ESTOP),   # weld: not in the step
+    # weld command and platform motion: the weld board and its arc interlock, not in the step
+    'sim': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.WELD_COMMAND, T.CYCLE, T.PLATFORM_MOTION,
+            T.ESTOP, T.SHOP_ESTOP),
     'sim_hil': (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD),   # latency statistics only
     T.BASE_DRIVER: (T.BASE_WHEEL_TORQUE_CMD,),
     T.ARM_DRIVER: (T.ARM_JOINT_VELOCITY_CMD,),
-    T.WELD_DRIVER: (T.WELD_COMMAND, T.ESTOP, T.SHOP_ESTOP),
+    # the arc interlock watches the cycle, both controllers' commands and the platform's motion too
+    T.WELD_DRIVER: (T.WELD_COMMAND, T.CYCLE, T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION,
+                    T.ESTOP, T.SHOP_ESTOP),
     T.WELD_SUPERVISOR: (T.TRACKING_ERROR, T.TOUCH_SENSOR_RAW, T.JOINT_STATES, T.WHEEL_ENCODERS, T.ESTOP, T.SHOP_ESTOP,
                         T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD, T.PLATFORM_MOTION, T.WELD_STATE),
 }
@@ -147,9 +158,9 @@ def subscriptions(spec: NodeSpec, graph: Sequence[NodeSpec] = ()) -> Tuple[str, 
     else:
         subs = SUBSCRIBES.get(role, ())
         if role in ('sim', 'sim_hil') and spec.parameters.get('series_path'):
-            subs = subs + SERIES_SUBSCRIPTIONS
+            subs = tuple(dict.fromkeys(subs + SERIES_SUBSCRIPTIONS))
         if role in ('sim', 'sim_hil') and spec.parameters.get('weld_cycle'):
-            subs = subs + (T.CYCLE,) + ((T.WELD_STATE,) if role == 'sim_hil' else ())
+            subs = tuple(dict.fromkeys(subs + (T.CYCLE,) + ((T.WELD_STATE,) if role == 'sim_hil' else ())))
     if spec.parameters.get('use_sim_time') and T.CLOCK not in subs:
         subs = subs + (T.CLOCK,)
     return subs
@@ -218,6 +229,8 @@ def _driver_specs(o: SimOptions) -> List[NodeSpec]:
         params = dict(s.parameters, port=port_of[s.name], use_sim_time=True)
         if s.name == T.TOUCH_SENSOR_DRIVER:
             params.update(touch)
+        if s.name == T.WELD_DRIVER:
+            params['stream_timeout_s'] = HIL_INPUT_TIMEOUT_S
         out.append(replace(s, parameters=params))
     return out
 
@@ -230,6 +243,8 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
     sim_params: Dict[str, object] = dict(o.scenario_parameters(), mode=o.mode, hil=bool(o.hil),
                                          hil_dir=o.hil_dir, exit_on_done=bool(o.exit_on_done),
                                          weld_cycle=o.cycle == 'weld')
+    if o.mode == 'realtime' and not o.hil:
+        sim_params['arc_stream_timeout_s'] = REALTIME_ARC_STREAM_TIMEOUT_S
     # '' cannot be written as '-p name:=' on a command line: unset paths stay at the node's default ('')
     sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path)) if v})
     sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))

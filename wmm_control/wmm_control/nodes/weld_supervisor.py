@@ -412,12 +412,10 @@ class WeldSupervisorNode(Node):
             goal = resolve_goal(request.travel_speed, request.length, schedule, self.v_R)
         except (ws.ScheduleError, GoalError) as exc:
             return self._reject(str(exc))
-        stalled = self._stalled()
-        if stalled:
-            return self._reject(stalled)
         # now, not the last sample's stamp: a sensor that went silent must look stale
         t = max(self._now(), self._last_t if self._last_t is not None else -math.inf)
-        reason = check_reason(self.monitor.inputs(t))
+        # the checks name a stale sensor; on a frozen clock they pass, and the steady clock says it
+        reason = check_reason(self.monitor.inputs(t)) or self._stalled()
         if reason:
             return self._reject(reason)
         self.cycle = WeldCycle(schedule, goal)      # reserved now: a second goal is refused at once

@@ -33,6 +33,7 @@ from std_msgs.msg import Bool
 from wmm_msgs.msg import CycleCommand, JointVelocityCommand, PlatformMotion, WeldCommand, WeldState, WheelTorqueCommand
 
 from wmm_control import topics
+from wmm_control.nodes.direct_wait import take_queued
 from wmm_control.weld_cycle import ARC_PHASES
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_drivers import conversions as C
@@ -112,14 +113,16 @@ class WeldDriver(BoardDriver):
     def create_interfaces(self):
         self.state_pub = self.create_publisher(WeldState, topics.local(topics.WELD_STATE), topics.QOS_DEPTH)
         q = topics.QOS_DEPTH
-        self.create_subscription(WeldCommand, topics.local(topics.WELD_COMMAND), self._on_command, q)
-        # what the arc interlock watches besides: the cycle, both controllers' safe stops, the platform
-        self.create_subscription(CycleCommand, topics.local(topics.CYCLE), self._on_cycle, q)
-        self.create_subscription(JointVelocityCommand, topics.local(topics.ARM_JOINT_VELOCITY_CMD),
-                                 lambda m: self._on_controller('arm', m), q)
-        self.create_subscription(WheelTorqueCommand, topics.local(topics.BASE_WHEEL_TORQUE_CMD),
-                                 lambda m: self._on_controller('platform', m), q)
-        self.create_subscription(PlatformMotion, topics.local(topics.PLATFORM_MOTION), self._on_motion, q)
+        sub = self.create_subscription
+        self._interlock_subs = [
+            sub(WeldCommand, topics.local(topics.WELD_COMMAND), self._on_command, q),
+            # what the arc interlock watches besides: the cycle, both controllers' safe stops, the platform
+            sub(CycleCommand, topics.local(topics.CYCLE), self._on_cycle, q),
+            sub(JointVelocityCommand, topics.local(topics.ARM_JOINT_VELOCITY_CMD),
+                lambda m: self._on_controller('arm', m), q),
+            sub(WheelTorqueCommand, topics.local(topics.BASE_WHEEL_TORQUE_CMD),
+                lambda m: self._on_controller('platform', m), q),
+            sub(PlatformMotion, topics.local(topics.PLATFORM_MOTION), self._on_motion, q)]
         self._estops = EstopInputs(self, self._on_estop)     # the robot's and the shop's: either
         steady = Clock(clock_type=ClockType.STEADY_TIME)      # wall time: the robot has no sim time
         self.create_timer(self.p('refresh_period_s'), self._refresh, clock=steady)
@@ -187,8 +190,14 @@ class WeldDriver(BoardDriver):
             self.interlock.motion(float(msg.v), bool(msg.valid), bool(msg.safe_stop), time.monotonic())
 
     def _check(self):
-        if self.interlock.arc_on or self.interlock.fault:
-            self._apply()
+        if not (self.interlock.arc_on or self.interlock.fault):
+            return
+        # the messages that came while this process was not running first (the executor runs timers
+        # before subscriptions): our own stall must not look like the supervisor's silence
+        for s in self._interlock_subs:
+            for m in take_queued(s):
+                s.callback(m)
+        self._apply()
 
     def _on_estop(self, msg: Bool, source: str):
         with self._lock:

@@ -73,6 +73,7 @@ from wmm_control.nodes.direct_wait import DirectWait
 from wmm_control.nodes.listeners import listened
 from wmm_control.weld_cycle import PHASES
 from wmm_sim.series import CYCLE_BOOL, CYCLE_SIGNALS
+from wmm_drivers.arc_interlock import InterlockConfig
 from wmm_sim.sim_core import NS, Command, SimCore, WeldIO, command_from_messages, save_series
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -210,7 +211,8 @@ class SimNode(Node):
         self.weld: Optional[WeldIO] = None
         self._weld_pub = None
         if not self.hil:
-            self.weld = WeldIO(timeout_s=float(p('weld_command_timeout_s')))
+            self.weld = WeldIO(interlock=InterlockConfig(command_timeout_s=float(p('weld_command_timeout_s')),
+                                                         stream_timeout_s=float(p('arc_stream_timeout_s'))))
             self._weld_pubs_checked = -math.inf      # wall time of the last look at who commands the arc
             self._weld_fault_topics = set()
             self._weld_pub = pub(WeldState, topics.WELD_STATE, q)
@@ -219,8 +221,13 @@ class SimNode(Node):
             # per SPIN_EVERY_S, so 100 Hz streams left to it fell behind and lost messages (keep-last):
             # in real time the weld board's commands went stale and the cycle's 'done' was missed
             self._step_subs.append(sub(WeldCommand, topics.WELD_COMMAND, self._on_weld_command, q))
+            self._step_subs.append(sub(CycleCommand, topics.CYCLE, self._on_cycle, q))   # + the arc interlock
             self._estops = EstopInputs(self, self._on_estop)     # the robot's and the shop's: either
+            # in the loop's wait set too: the arc drops at the press, not at the next executor turn
+            self._step_subs += self._estops.subscriptions
             self._m_weld = WeldState()
+        if self.weld_cycle and self.hil:
+            self._step_subs.append(sub(CycleCommand, topics.CYCLE, self._on_cycle, q))
         if self.weld_cycle:
             from action_msgs.msg import GoalStatusArray
             from rclpy.qos import qos_profile_action_status_default
@@ -228,7 +235,6 @@ class SimNode(Node):
                                      self._on_goal_status, qos_profile_action_status_default)
             # lockstep: the supervisor answers every step (waited on directly); real time: the cycle's
             # state per step for the series and the end of the run (one 'done' message)
-            self._step_subs.append(sub(CycleCommand, topics.CYCLE, self._on_cycle, q))
             if self.hil:               # the weld board is the emulator's: its state, as the weld driver reads it
                 self._step_subs.append(sub(WeldState, topics.WELD_STATE,
                                            lambda m: setattr(self, '_weld_state_now', m), q))
@@ -317,6 +323,9 @@ class SimNode(Node):
         d('exit_on_done', True, 'exit (code 0) when the weld duration is reached; false: stay up idle')
         d('weld_command_timeout_s', 0.5, 'no /wmm/weld/command for this long (wall) -> arc and gas off, as the '
           "weld driver's command_timeout_s [s]", (0.02, 10.0))
+        d('arc_stream_timeout_s', InterlockConfig.stream_timeout_s, "the weld board's arc interlock: no weld command, "
+          "cycle or platform motion for this long while the arc burns drops it, as the weld driver's "
+          'stream_timeout_s (sim time in lockstep, wall time in real time) [s]', (0.002, 1.0))
         d('weld_cycle', False, 'the weld supervisor is in the graph: lockstep steps also wait for its WeldCommand '
           'and CycleCommand stamped t_k (the weld board is then in the step, on sim time), the run holds at '
           't_1 until a Weld goal executes, and it ends when the cycle is done (or at duration_s)')
@@ -726,7 +735,8 @@ class SimNode(Node):
             now = time.monotonic()
             self._weld_authority(now)
             self.weld.cycle(m, now, self.core.t_ns / NS)
-        self._note_cycle(m)
+        if self.weld_cycle:          # without it the cycle is an external input: the weld board's only
+            self._note_cycle(m)
 
     def _note_cycle(self, m: CycleCommand) -> None:
         """The cycle's state at t_k for the series, and the end of the run once the cycle is done."""
@@ -847,6 +857,10 @@ class SimNode(Node):
     def _on_rt_tick(self) -> None:
         if self.finished:
             return
+        if self.weld is not None and self._step_wait is not None:
+            # what came while this process was not running first: the weld board's interlock judges its
+            # streams' ages, and a late tick must not take our own stall for the supervisor's silence
+            self.pump_step(0.0)
         # sim time follows the wall clock: t_k is due at start + k T; a late tick catches up (bounded)
         due = int((time.monotonic() - self._t_start_wall) / self.core.period)
         steps = min(max(1, due - self.core.k), MAX_CATCH_UP)
