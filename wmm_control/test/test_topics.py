@@ -46,3 +46,25 @@ def test_local_names_follow_the_namespace_except_the_graph_wide_ones():
     assert topics.local(topics.TRACKING_ERROR) == 'wmm/tracking_error'
     for name in (topics.DIAGNOSTICS, topics.CLOCK, '/shop/estop', 'wmm/weld', '~/reset'):
         assert topics.local(name) == name
+
+
+def test_the_command_topics_are_those_that_reach_an_output_of_the_robot():
+    assert set(topics.COMMAND_TOPICS) == {
+        topics.ARM_JOINT_VELOCITY_CMD, topics.BASE_WHEEL_TORQUE_CMD, topics.PLATFORM_MOTION,
+        topics.WELD_COMMAND, topics.CYCLE, topics.ESTOP, topics.SHOP_ESTOP}
+    # every topic a driver of the robot subscribes to is a command topic
+    for t in topics.TOPICS:
+        if any(d in s for s in t.subscribers for d in topics.ROBOT_DRIVERS):
+            assert t.command, t.name
+
+
+def test_spec_topic_knows_the_contract_in_any_robot_namespace():
+    assert topics.spec_topic(topics.WELD_COMMAND).name == topics.WELD_COMMAND
+    assert topics.spec_topic('/r1/a' + topics.WELD_COMMAND).name == topics.WELD_COMMAND
+    assert topics.spec_topic('wmm/estop').name == topics.ESTOP                 # relative: resolves under a namespace
+    assert topics.spec_topic('/r1/clock').name == topics.CLOCK                 # a namespaced sim's clock
+    assert topics.spec_topic('/r1/shop/estop') is None                         # global: in the root only
+    assert topics.spec_topic('/r1' + topics.DIAGNOSTICS) is None
+    for unknown in ('/x/wmm/weld/command_echo', '/1r' + topics.ESTOP, '/robot_description', '/wmm/weld'):
+        assert topics.spec_topic(unknown) is None, unknown
+    assert topics.is_command_topic('/r2' + topics.CYCLE) and not topics.is_command_topic('/r2' + topics.JOINT_STATES)

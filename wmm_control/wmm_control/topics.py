@@ -16,7 +16,7 @@ from __future__ import annotations
 import importlib
 import re
 from dataclasses import dataclass
-from typing import Tuple
+from typing import Optional, Tuple
 
 # --- names (use these constants, never string literals, in code) ---------------------------------
 TOUCH_SENSOR_RAW = '/wmm/touch_sensor/raw'
@@ -104,6 +104,9 @@ ARM_DRIVER = 'arm_driver'
 WELD_DRIVER = 'weld_driver'
 WELD_SUPERVISOR = 'weld_supervisor'
 RECORDER = 'wmm_recorder'
+# the nodes that drive the robot's boards (its outputs): a bag player refuses to play a command topic
+# while one of them is in the graph
+ROBOT_DRIVERS = (TOUCH_SENSOR_DRIVER, JOINT_SENSOR_DRIVER, BASE_DRIVER, ARM_DRIVER, WELD_DRIVER)
 
 # services: each controller serves its own reset (node-private, like ~/set_parameters). One shared
 # name served by both would let a fresh client (ros2 service call) reach whichever server it discovered
@@ -142,7 +145,11 @@ class Topic:
     ``subscribers`` names the nodes of our graphs that subscribe (checked against the live graph by
     wmm_sim's end-to-end test); the recorder subscribes to every topic and is not listed. A rate
     "while subscribed" means the publisher skips the topic while it has no subscriber
-    (nodes/listeners.py: each publish costs the lockstep tens of microseconds)."""
+    (nodes/listeners.py: each publish costs the lockstep tens of microseconds).
+
+    ``command``: a message on it reaches an output of the robot (motors, arc and gas, the e-stop latch,
+    the weld cycle's gating, the motion the arm controller obeys): the bag player leaves it out unless
+    asked for, and never plays it while a driver of the robot is in the graph."""
 
     name: str
     type: str
@@ -152,6 +159,7 @@ class Topic:
     units: str
     description: str
     sim_only: bool = False
+    command: bool = False
 
 
 _SENSOR_PUB = 'touch_sensor_driver (robot) / wmm_sim (sim)'
@@ -175,15 +183,15 @@ TOPICS: Tuple[Topic, ...] = (
           'Platform pose (X_P, Y_P, Phi_P) and twist (v_P, w_P) integrated from the encoders (Eq. 2-7)'),
     Topic(ARM_JOINT_VELOCITY_CMD, 'wmm_msgs/msg/JointVelocityCommand', MANIPULATOR_CONTROLLER,
           ('arm_driver (robot) / wmm_sim (sim)', PLATFORM_CONTROLLER), 'control rate', 'rad/s',
-          'u_mp = Theta\' (Eq. 26); also the joint-rate feedback into the platform controller (Fig. 8)'),
+          'u_mp = Theta\' (Eq. 26); also the joint-rate feedback into the platform controller (Fig. 8)', command=True),
     Topic(BASE_WHEEL_TORQUE_CMD, 'wmm_msgs/msg/WheelTorqueCommand', PLATFORM_CONTROLLER,
           ('base_driver (robot) / wmm_sim (sim)',), 'control rate', 'N m',
-          'Wheel torques tau = [tau_rw, tau_lw] (Eq. 13 with the sliding-mode u_mb of Eq. 39/46)'),
+          'Wheel torques tau = [tau_rw, tau_lw] (Eq. 13 with the sliding-mode u_mb of Eq. 39/46)', command=True),
     Topic(PLATFORM_MOTION, 'wmm_msgs/msg/PlatformMotion', PLATFORM_CONTROLLER,
           (MANIPULATOR_CONTROLLER, SIM + ' (series)'),
           'control rate', 'm/s, rad/s',
           'Platform motion estimate v_P, w_P with valid (fresh encoders) and safe_stop (platform fault): '
-          'feedback into the manipulator controller, which stops while it is invalid or safe_stop'),
+          'feedback into the manipulator controller, which stops while it is invalid or safe_stop', command=True),
     Topic(PLATFORM_ERROR, 'wmm_msgs/msg/PlatformError', PLATFORM_CONTROLLER, (SIM + ' (series)',),
           'control rate, while subscribed',
           'm, rad, m/s, rad/s', 'E_mb = [e4, e5, e6] (Eq. 32), rates, sliding surfaces s1, s2, psi'),
@@ -192,15 +200,15 @@ TOPICS: Tuple[Topic, ...] = (
           'true latches zero commands until reset: ros2 run wmm_control estop_reset (calls each '
           'controller\'s ~/estop_reset service; refused while pressed). Publish transient-local so '
           'late joiners get the state; require_estop_heartbeat: silence = pressed; the motor drivers zero their '
-          'boards while it is true, the weld driver (sim: the sim) drops arc and gas'),
+          'boards while it is true, the weld driver (sim: the sim) drops arc and gas', command=True),
     Topic(SHOP_ESTOP, 'std_msgs/msg/Bool', 'shop safety PLC / operator station',
           (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER, f'{WELD_DRIVER} (robot) / {SIM} (sim)'), 'on event', '-',
           'shop-wide e-stop (global: every robot of the domain, whatever its namespace); true latches like '
-          'the robot\'s own e-stop'),
+          'the robot\'s own e-stop', command=True),
     Topic(WELD_COMMAND, 'wmm_msgs/msg/WeldCommand', WELD_SUPERVISOR, (f'{WELD_DRIVER} (robot) / {SIM} (sim)',),
           'a stream, >= 10 Hz (control rate)', '-',
           'Gas valve and arc contactor wanted; the weld driver drops both after command_timeout_s without one '
-          'or on e-stop, and keeps them off until a command with arc_on = false re-arms it'),
+          'or on e-stop, and keeps them off until a command with arc_on = false re-arms it', command=True),
     Topic(WELD_STATE, 'wmm_msgs/msg/WeldState', f'{WELD_DRIVER} (robot) / {SIM} (sim)', (WELD_SUPERVISOR,),
           'board rate, 100 Hz (sim: control rate, while subscribed)', 'A, V',
           'The power source as the weld board reads it: relays, arc established, gas flow, current, voltage, '
@@ -208,7 +216,8 @@ TOPICS: Tuple[Topic, ...] = (
     Topic(CYCLE, 'wmm_msgs/msg/CycleCommand', WELD_SUPERVISOR, (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
           'control rate', 'm/s', 'Weld-cycle gating: enable, cycle_id (a new one re-arms a latched '
           'controller), ramped v_r; read only with require_cycle = true. checks: idle, \'\' when a goal '
-          'would be accepted, else the failing check (the lockstep sim holds sim time for a goal from there)'),
+          'would be accepted, else the failing check (the lockstep sim holds sim time for a goal from there)',
+          command=True),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'every node', ('operator tools (rqt_robot_monitor)',), '1 Hz and on change',
           '-', 'OK/WARN/ERROR per node with the reason'),
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', SIM, ('every node (use_sim_time)',), 'every control step',
@@ -222,6 +231,32 @@ TOPICS: Tuple[Topic, ...] = (
 )
 
 TOPIC_BY_NAME = {t.name: t for t in TOPICS}
+COMMAND_TOPICS = tuple(t.name for t in TOPICS if t.command)
+
+
+def spec_topic(name: str) -> Optional[Topic]:
+    """The row of the contract that topic ``name`` is: its own name, or a robot topic (or a simulated
+    robot's /clock, :func:`sim_clock_remap`) under a robot namespace; None for a topic the contract does
+    not know. A relative name is taken as absolute (it resolves under the node's namespace)."""
+    name = name if name.startswith('/') else '/' + name
+    if name in TOPIC_BY_NAME:
+        return TOPIC_BY_NAME[name]
+    for t in TOPICS:
+        if (t.name in GLOBAL_TOPICS and t.name != CLOCK) or not name.endswith(t.name):
+            continue
+        ns = name[:-len(t.name)]
+        try:
+            if ns and normalize_namespace(ns) == ns:
+                return t
+        except ValueError:
+            pass
+    return None
+
+
+def is_command_topic(name: str) -> bool:
+    """Whether topic ``name`` (in any robot namespace) is a command topic of the contract."""
+    t = spec_topic(name)
+    return t is not None and t.command
 
 
 def message_class(type_name: str):
@@ -232,13 +267,14 @@ def message_class(type_name: str):
 
 def topic_table_markdown() -> str:
     """The README's topic table, generated from :data:`TOPICS` (a test keeps the README in sync)."""
-    rows = ['| topic | scope | type | publisher | subscribers | rate | units | what |',
-            '|---|---|---|---|---|---|---|---|']
+    rows = ['| topic | scope | command | type | publisher | subscribers | rate | units | what |',
+            '|---|---|---|---|---|---|---|---|---|']
     for t in TOPICS:
         subs = ', '.join(t.subscribers)
         scope = ('global (sim with a namespace: /NAME/clock)' if t.name == CLOCK
                  else 'global' if t.name in GLOBAL_TOPICS else 'robot')
-        rows.append(f'| `{t.name}` | {scope} | `{t.type}` | {t.publisher} | {subs} | {t.rate} | {t.units} | '
-                    f'{t.description} |')
+        command = 'yes' if t.command else '-'
+        rows.append(f'| `{t.name}` | {scope} | {command} | `{t.type}` | {t.publisher} | {subs} | {t.rate} | '
+                    f'{t.units} | {t.description} |')
     return '\n'.join(rows)
 

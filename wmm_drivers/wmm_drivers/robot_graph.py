@@ -16,8 +16,7 @@ from wmm_control import topics
 from wmm_control.graph_spec import NodeSpec, in_namespace
 
 PACKAGE = 'wmm_drivers'
-DRIVERS = (topics.TOUCH_SENSOR_DRIVER, topics.JOINT_SENSOR_DRIVER, topics.BASE_DRIVER, topics.ARM_DRIVER,
-           topics.WELD_DRIVER)
+DRIVERS = topics.ROBOT_DRIVERS
 
 
 def config_path(name: str = 'robot.yaml') -> Path:

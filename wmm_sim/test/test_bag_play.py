@@ -198,7 +198,8 @@ def test_player_unknown_type(tmp_path):
         w.add_topic('/mystery', 'nopkg_msgs/msg/Mystery', [default_qos_dict()],
                     type_description_hash='RIHS01_' + '0' * 64, definition='int32 x\n')
         w.write('/mystery', 1, b'\x00\x01\x00\x00\x05\x00\x00\x00')
-    _one_error_line(run_player(bag), 'nopkg_msgs/msg/Mystery', '--topics')
+    _one_error_line(run_player(bag, '--topics', '/mystery'), 'nopkg_msgs/msg/Mystery', '--topics')
+    _one_error_line(run_player(bag), 'nothing to play by default', '/mystery', '--topics')  # not in the contract
 
 
 def test_player_truncated_bag_plays_healthy_part(tmp_path, synth_bag):

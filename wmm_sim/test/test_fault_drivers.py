@@ -7,7 +7,8 @@ after the fault, no wall-clock timing assertion. Rows: serial port vanishes and 
 corrupted frames, commands beyond the limits (clamped or refused), touch sensor lost contact; the weld
 board: the arc fails to ignite, the arc drops mid-weld, its port vanishes, its driver is killed;
 and the drivers as the last line (issue 14): stale / unstamped / safe_stop / second-publisher commands,
-bags/sample played with its command topics, the e-stop, a motor board without a safe watchdog (at
+bags/sample played with its command topics (refused by our player, refused by the drivers from any
+other player), the e-stop, a motor board without a safe watchdog (at
 configure and after a reconnect), board fault flags, a foreign last_cmd_sequence, read-only limits,
 a board reset with the port open (re-enabled, ticks continuous), the namespaced expected publisher.
 """
@@ -367,16 +368,9 @@ def _old(ros_node, age_s):
     return (ros_node.node.get_clock().now() - Duration(seconds=age_s)).to_msg()
 
 
-@pytest.mark.fault_matrix(fault='bags/sample played into the robot graph with its command topics '
-                                '(player --play-commands; issue 14 finding 5)',
-                          checked='the default expected publishers (the controllers) are not the player: the arm '
-                                  'and wheel motors are never given anything but zero; ERROR names the player; '
-                                  f'{INV}')
-def test_bag_played_commands_never_reach_the_motors(ros_graph, ros_node, emulators, tmp_path):
-    from wmm_sim.process_graph import executable_path
+def _motor_drivers_active(ros_graph, ros_node, emulators, tmp_path):
     arm = emulators(E.ArmBoardEmulator, joints_path=str(tmp_path / 'arm_j'), motors_path=str(tmp_path / 'arm_m'))
     base = emulators(E.BaseBoardEmulator, link_path=str(tmp_path / 'base'))
-    d_arm, d_base = Diag(ros_node, topics.ARM_DRIVER), Diag(ros_node, topics.BASE_DRIVER)
     ros_graph.start('wmm_drivers', 'arm_driver', name=topics.ARM_DRIVER,
                     params={'port': arm.paths()['arm_motors'], 'autostart': True, **FAST})
     ros_graph.start('wmm_drivers', 'base_driver', name=topics.BASE_DRIVER,
@@ -385,17 +379,66 @@ def test_bag_played_commands_never_reach_the_motors(ros_graph, ros_node, emulato
     ros_node.wait_for_subscribers(topics.BASE_WHEEL_TORQUE_CMD, graph=ros_graph)
     wait_until(lambda: arm.streaming(E.P.BoardKind.ARM_MOTORS) and base.streaming(), 20, ros_node.spin,
                'both drivers active', on_timeout=ros_graph.report)
-    bag = F.REPO / 'bags' / 'sample'
-    proc = ros_graph.start_command([str(executable_path('wmm_sim', 'player')), str(bag), '--play-commands',
-                                    '--topics', topics.ARM_JOINT_VELOCITY_CMD, topics.BASE_WHEEL_TORQUE_CMD,
+    return arm, base
+
+
+MOTOR_COMMANDS = (topics.ARM_JOINT_VELOCITY_CMD, topics.BASE_WHEEL_TORQUE_CMD)
+
+
+@pytest.mark.fault_matrix(fault='bags/sample played into the robot graph with its command topics '
+                                '(player --play-commands; issue 14 finding 5)',
+                          checked='the player refuses while the drivers are in the graph: exit 2, one error line '
+                                  'naming both drivers, nothing published; the arm and wheel '
+                                  f'motors are never given anything but zero; {INV}')
+def test_player_refuses_to_play_commands_into_the_robot_graph(ros_graph, ros_node, emulators, tmp_path):
+    from wmm_sim.process_graph import executable_path
+    arm, base = _motor_drivers_active(ros_graph, ros_node, emulators, tmp_path)
+    proc = ros_graph.start_command([str(executable_path('wmm_sim', 'player')), str(F.REPO / 'bags' / 'sample'),
+                                    '--play-commands', '--topics', *MOTOR_COMMANDS,
                                     '--clock', 'off', '--wait-subscribers', '1', '--duration', '3'], 'player')
-    d_arm.wait(lambda s: s.level == F.ERROR and 'wmm_player' in s.message, 'arm ERROR naming the player', ros_graph)
-    d_base.wait(lambda s: s.level == F.ERROR and 'wmm_player' in s.message, 'base ERROR naming the player', ros_graph)
-    wait_exit(proc, 60, ros_node.spin, 'player to finish')
-    assert proc.popen.returncode == 0, proc.log()
-    assert 'published' in proc.log()
+    wait_exit(proc, 60, ros_node.spin, 'player to refuse')
+    log = proc.log()
+    assert proc.popen.returncode == 2 and 'Traceback' not in log, log
+    errors = [ln for ln in log.splitlines() if ln.startswith('player: error:')]
+    assert len(errors) == 1 and f'/{topics.ARM_DRIVER}' in errors[0] and f'/{topics.BASE_DRIVER}' in errors[0], log
+    assert 'player: published' not in log
     assert arm.peak_applied == 0.0 and base.peak_applied == 0.0
     F.check_processes(ros_graph, killed=[proc])          # the player ended by itself
+
+
+@pytest.mark.fault_matrix(fault='bags/sample command topics played by a tool that does not check the graph '
+                                '(as ros2 bag play: node rosbag2_player, the recorded stamps)',
+                          checked='the default expected publishers (the controllers) are not the player: the arm '
+                                  'and wheel motors are never given anything but zero; ERROR names the player; '
+                                  f'{INV}')
+def test_bag_played_commands_never_reach_the_motors(ros_graph, ros_node, rclpy_session, emulators, tmp_path):
+    from wmm_sim.bag import BagReader
+    from wmm_sim.nodes.player import plan
+    arm, base = _motor_drivers_active(ros_graph, ros_node, emulators, tmp_path)
+    d_arm, d_base = Diag(ros_node, topics.ARM_DRIVER), Diag(ros_node, topics.BASE_DRIVER)
+    the_plan = plan(BagReader(F.REPO / 'bags' / 'sample'), list(MOTOR_COMMANDS), duration_s=3, clock='off',
+                    play_commands=True)
+    rogue = rclpy_session.create_node('rosbag2_player')
+    try:
+        pubs = {t: rogue.create_publisher(topics.message_class(ty), t, topics.QOS_DEPTH)
+                for t, ty in the_plan.types.items()}
+        items = iter(())
+
+        def play_one_and_check():
+            nonlocal items
+            item = next(items, None)
+            if item is None:                             # played through: again (a looping player)
+                items = the_plan.iter_items()
+                item = next(items)
+            pubs[item[1]].publish(item[2])               # the recorded CDR bytes, as a bag player sends them
+            return all(any(st.level == F.ERROR and 'rosbag2_player' in st.message for st in d.statuses)
+                       for d in (d_arm, d_base))
+        wait_until(play_one_and_check, 30, ros_node.spin, 'arm and base ERROR naming the player',
+                   on_timeout=ros_graph.report)
+    finally:
+        rogue.destroy_node()
+    assert arm.peak_applied == 0.0 and base.peak_applied == 0.0
+    F.check_processes(ros_graph)
 
 
 @pytest.mark.parametrize('board', ['arm', 'base'])

@@ -7,10 +7,18 @@ are published as they are (raw publishers), with the bag's timing scaled by ``--
 when it recorded ``/clock``, else generated from the bag time (``--clock auto``, the default).
 The bag is read as it plays (1 s of bag time in memory), so its size does not matter.
 
-The motor command topics (``/wmm/arm/joint_velocity_cmd``, ``/wmm/base/wheel_torque_cmd``) are never
-played unless ``--play-commands`` is given: by default they are left out of "all topics", and naming
-one with ``--topics`` (or remapping a topic onto one) without the option is an error. (The drivers
-refuse bag-played commands anyway: not from their expected publisher, and stale; issue 14.)
+Replay never reaches an output of the robot by default: "all topics" are the bag's sensor and state
+topics of the topic contract (``wmm_control.topics``). Left out are its command topics (``Topic.command``:
+the motor commands, ``/wmm/platform/motion``, ``/wmm/weld/command``, ``/wmm/cycle``, ``/wmm/estop``,
+``/shop/estop``, in any robot namespace) and every topic the contract does not know (it could be
+anything's command; name it with ``--topics`` to play it). Playing a command topic -- named with
+``--topics``, remapped onto one (``--remap`` or ``--ros-args -r``), or all of the bag's with the option
+alone -- takes ``--play-commands``, and is refused while a driver of the robot (``topics.ROBOT_DRIVERS``,
+any namespace) is in the graph: before it creates a command publisher the player watches the graph
+until its node set has not changed for ``--graph-settle`` seconds (discovery takes seconds) or for at
+most ``--graph-timeout``, and keeps watching while it plays; a driver seen -> one ``player: error:``
+line naming it, exit 2, no (further) command published. (The motor drivers also refuse bag-played
+commands: not from their expected publisher, and stale.)
 
 Bad input (no such bag, corrupt, unknown message type, missing topic) -> one line
 ``player: error: ...`` on stderr and exit 2. A damaged bag (truncated / no summary) plays its healthy
@@ -24,7 +32,7 @@ import heapq
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, Iterable, Iterator, List, Optional, Sequence, Tuple
 
 from wmm_control import topics as T
 from wmm_sim.bag import BagError, BagReader, DefinitionError, type_hash, upgraders
@@ -55,6 +63,8 @@ class PlayPlan:
     hashes: Dict[str, str] = field(default_factory=dict)  # output topic -> recorded RIHS01 hash
     # input topic -> bytes of an older definition made readable by the installed one (bag.upgrade)
     upgrades: Dict[str, Callable[[bytes], bytes]] = field(default_factory=dict)
+    commands: List[str] = field(default_factory=list)       # output topics that are command topics
+    left_out: Dict[str, str] = field(default_factory=dict)  # bag topic -> LEFT_OUT_COMMAND / _UNKNOWN
 
     def iter_items(self, window_ns: int = REORDER_WINDOW_NS) -> Iterator[Tuple[int, str, bytes]]:
         """The messages in bag-time order; equal times keep file (= receive) order. A message more than
@@ -92,26 +102,45 @@ def parse_remaps(items: Sequence[str]) -> Dict[str, str]:
     return out
 
 
-MOTOR_COMMAND_TOPICS = (T.ARM_JOINT_VELOCITY_CMD, T.BASE_WHEEL_TORQUE_CMD)
+LEFT_OUT_COMMAND = 'command'     # a command topic of the contract (--play-commands)
+LEFT_OUT_UNKNOWN = 'unknown'     # not in the topic contract (name it with --topics)
+
+
+def commands_refused(topics: Iterable[str]) -> BagError:
+    return BagError(f'{", ".join(topics)} would reach the outputs of a live robot: add --play-commands to '
+                    f'publish command topics ({", ".join(T.COMMAND_TOPICS)}, in any namespace)')
 
 
 def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: float = 0.0,
          duration_s: Optional[float] = None, remaps: Optional[Dict[str, str]] = None,
          clock: str = 'auto', play_commands: bool = False) -> PlayPlan:
-    """Select and order the messages to play (ROS-free, so it is unit-testable)."""
+    """Select and order the messages to play (ROS-free, so it is unit-testable).
+
+    Without ``topics``: the bag's topics whose output name is a sensor or state topic of the contract
+    (with ``play_commands`` its command topics too); the rest is in ``left_out`` with the reason."""
     if start_s < 0 or (duration_s is not None and duration_s <= 0):
         raise BagError('--start must be >= 0 and --duration > 0')
     remaps = remaps or {}
+    left_out: Dict[str, str] = {}
     if topics:
         reader.require_topics(topics)
         chosen = list(dict.fromkeys(topics))
     else:
-        chosen = sorted(t for t in reader.topics
-                        if play_commands or remaps.get(t, t) not in MOTOR_COMMAND_TOPICS)
-    commands = [t for t in chosen if remaps.get(t, t) in MOTOR_COMMAND_TOPICS]
+        chosen = []
+        for t in sorted(reader.topics):
+            spec = T.spec_topic(remaps.get(t, t))
+            if spec is None:
+                left_out[t] = LEFT_OUT_UNKNOWN
+            elif spec.command and not play_commands:
+                left_out[t] = LEFT_OUT_COMMAND
+            else:
+                chosen.append(t)
+        if not chosen and left_out:
+            raise BagError(f'nothing to play by default: the bag holds only {", ".join(sorted(left_out))} (command '
+                           f'topics or not in the topic contract): name what to play with --topics')
+    commands = [remaps.get(t, t) for t in chosen if T.is_command_topic(remaps.get(t, t))]
     if commands and not play_commands:
-        raise BagError(f'{", ".join(remaps.get(t, t) for t in commands)} would reach the motors of a live robot: '
-                       f'add --play-commands to publish motor command topics')
+        raise commands_refused(commands)
     if reader.start_ns is None:
         raise BagError(f'bag {reader.path} has no messages' + (f' ({reader.damage})' if reader.damage else ''))
     clock_from_bag = clock in ('auto', 'bag') and T.CLOCK in reader.topics
@@ -127,7 +156,48 @@ def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: flo
     qos = {remaps.get(t, t): reader.topics[t].offered_qos_profiles for t in chosen}
     hashes = {remaps.get(t, t): reader.topics[t].type_description_hash for t in chosen}
     ups = {t: fn for t, fn in upgraders(reader).items() if t in chosen}
-    return PlayPlan(reader, chosen, remaps, types, qos, t0, t1, clock_from_bag, reader.damage, hashes, ups)
+    return PlayPlan(reader, chosen, remaps, types, qos, t0, t1, clock_from_bag, reader.damage, hashes, ups,
+                    commands, left_out)
+
+
+def drivers_in_graph(nodes: Iterable[Tuple[str, str]]) -> List[str]:
+    """The full names of the robot's drivers (``topics.ROBOT_DRIVERS``, any namespace) among the
+    ``(name, namespace)`` pairs of a graph's nodes."""
+    return sorted({ns.rstrip('/') + '/' + name for name, ns in nodes if name in T.ROBOT_DRIVERS})
+
+
+@dataclass
+class GraphWatch:
+    """When the graph has been watched long enough before a command topic is played (ROS-free).
+
+    Fed samples of the graph's ``(name, namespace)`` pairs: refused (the drivers named) as soon as a
+    driver is among them; cleared once the node set has not changed for ``settle_s`` (the nodes already
+    there take seconds to be discovered), or after ``timeout_s`` of a graph that keeps changing."""
+
+    settle_s: float
+    timeout_s: float
+    started: Optional[float] = None
+    changed: Optional[float] = None
+    nodes: frozenset = frozenset()
+
+    def observe(self, now: float, nodes: Iterable[Tuple[str, str]]) -> Tuple[List[str], bool]:
+        """(drivers seen, done watching)."""
+        nodes = frozenset(nodes)
+        if self.started is None:
+            self.started = self.changed = now
+        elif nodes != self.nodes:
+            self.changed = now
+        self.nodes = nodes
+        drivers = drivers_in_graph(nodes)
+        done = bool(drivers) or now - self.changed >= self.settle_s or now - self.started >= self.timeout_s
+        return drivers, done
+
+
+def drivers_refused(drivers: Sequence[str], commands: Sequence[str], playing: bool = False) -> BagError:
+    what = 'appeared in the graph while playing' if playing else 'is in the graph: refusing to play'
+    return BagError(f'driver(s) {", ".join(drivers)} of a robot {what} the command topic(s) '
+                    f'{", ".join(commands)}{" (stopped)" if playing else ""}; play commands only into a graph '
+                    f'without the robot\'s drivers')
 
 
 def publisher_qos(offered: List[Dict[str, object]], depth: int = 100):
@@ -167,8 +237,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--wait-timeout', type=float, default=30.0, help='limit of --wait-subscribers [s]')
     ap.add_argument('--delay', type=float, default=0.0, help='sleep before playing [s]')
     ap.add_argument('--play-commands', action='store_true',
-                    help='also publish the motor command topics (' + ', '.join(MOTOR_COMMAND_TOPICS) + '); '
-                    'left out otherwise, so a bag never drives a robot by accident')
+                    help='also publish the command topics (' + ', '.join(T.COMMAND_TOPICS) + ', in any '
+                    'namespace): left out otherwise, so a bag never reaches an output of a robot by accident; '
+                    'refused while a driver of the robot (' + ', '.join(T.ROBOT_DRIVERS) + ') is in the graph')
+    ap.add_argument('--graph-settle', type=float, default=3.0, metavar='S',
+                    help='before playing a command topic: the graph must not change for this long [s]')
+    ap.add_argument('--graph-timeout', type=float, default=15.0, metavar='S',
+                    help='before playing a command topic: watch the graph at most this long [s]')
     return ap
 
 
@@ -177,6 +252,8 @@ def _validate(opts) -> None:
         raise BagError('--rate must be > 0')
     if not opts.clock_hz > 0:
         raise BagError('--clock-hz must be > 0')
+    if not 0 < opts.graph_settle <= opts.graph_timeout:
+        raise BagError('--graph-settle must be > 0 and <= --graph-timeout')
 
 
 def _spin_once(executor, timeout: float) -> None:
@@ -194,10 +271,37 @@ def _spin_once(executor, timeout: float) -> None:
         raise KeyboardInterrupt from None
 
 
-class Player:
-    """Publishes a :class:`PlayPlan` from an rclpy node (created here)."""
+def command_outputs(node, the_plan: PlayPlan, clock_mode: str) -> List[str]:
+    """The plan's output topics that are command topics once ``node`` resolves them (its namespace and
+    its ``--ros-args -r`` remaps applied), before any publisher exists."""
+    outputs = list(the_plan.types) + ([T.CLOCK] if clock_mode in ('auto', 'generate') else [])
+    return [t for t in dict.fromkeys(outputs)
+            if t in the_plan.commands or T.is_command_topic(node.resolve_topic_name(t))]
 
-    def __init__(self, node, the_plan: PlayPlan, clock_mode: str, clock_hz: float):
+
+def watch_for_drivers(node, commands: Sequence[str], settle_s: float, timeout_s: float,
+                      period_s: float = 0.1) -> None:
+    """Before a command publisher exists: watch the graph (:class:`GraphWatch`); a driver -> BagError."""
+    import rclpy
+    watch = GraphWatch(settle_s, timeout_s)
+    while True:
+        if not rclpy.ok():
+            raise KeyboardInterrupt
+        drivers, done = watch.observe(time.monotonic(), node.get_node_names_and_namespaces())
+        if drivers:
+            raise drivers_refused(drivers, commands)
+        if done:
+            return
+        time.sleep(period_s)
+
+
+class Player:
+    """Publishes a :class:`PlayPlan` from an rclpy node (created here). With ``commands`` (output
+    topics that are command topics) it checks the graph for the robot's drivers every
+    ``check_period_s`` while it plays, and stops (BagError) when one appears."""
+
+    def __init__(self, node, the_plan: PlayPlan, clock_mode: str, clock_hz: float,
+                 commands: Sequence[str] = (), check_period_s: float = 0.2):
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
         self.node = node
@@ -226,6 +330,19 @@ class Player:
                            if self.generate_clock and T.CLOCK not in self.pubs else None)
         self._clock_period_ns = int(1e9 / clock_hz)
         self.published: Dict[str, int] = {}
+        self.commands = list(commands)
+        self._check_period_s = check_period_s
+        self._next_check = 0.0
+
+    def check_drivers(self) -> None:
+        """While command topics are played: a driver of the robot in the graph stops the playback."""
+        now = time.monotonic()
+        if not self.commands or now < self._next_check:
+            return
+        self._next_check = now + self._check_period_s
+        drivers = drivers_in_graph(self.node.get_node_names_and_namespaces())
+        if drivers:
+            raise drivers_refused(drivers, self.commands, playing=True)
 
     def wait_for_subscribers(self, n: int, timeout: float) -> None:
         pubs = list(self.pubs.items()) + ([(T.CLOCK, self._clock_pub)] if self._clock_pub else [])
@@ -261,6 +378,7 @@ class Player:
                 if now >= due:
                     break
                 time.sleep(min(due - now, self._clock_period_ns / 1e9 / rate))
+            self.check_drivers()
             if self._clock_pub is not None and (last_clock is None or last_clock < t_ns):
                 self._publish_clock(t_ns)  # /clock never lags the message being published
                 last_clock = t_ns
@@ -284,8 +402,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         play_commands=opts.play_commands)
         rclpy.init(args=[argv[0]] + ros,  # our a:=b remaps are ours, not rcl's
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
+        for why, names in ((LEFT_OUT_COMMAND, 'command topics: play with --play-commands'),
+                           (LEFT_OUT_UNKNOWN, 'not in the topic contract: play with --topics')):
+            out = [t for t, w in the_plan.left_out.items() if w == why]
+            if out:
+                print(f'player: left out {", ".join(out)} ({names})', flush=True)
         node = rclpy.create_node('wmm_player')
-        player = Player(node, the_plan, opts.clock, opts.clock_hz)
+        commands = command_outputs(node, the_plan, opts.clock)
+        if commands and not opts.play_commands:      # remapped onto one by --ros-args -r
+            raise commands_refused(node.resolve_topic_name(t) for t in commands)
+        if commands:
+            watch_for_drivers(node, commands, opts.graph_settle, opts.graph_timeout)
+        player = Player(node, the_plan, opts.clock, opts.clock_hz, commands)
         if opts.wait_subscribers > 0:
             player.wait_for_subscribers(opts.wait_subscribers, opts.wait_timeout)
         if opts.delay > 0:
