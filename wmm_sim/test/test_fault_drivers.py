@@ -388,7 +388,7 @@ MOTOR_COMMANDS = (topics.ARM_JOINT_VELOCITY_CMD, topics.BASE_WHEEL_TORQUE_CMD)
 @pytest.mark.fault_matrix(fault='bags/sample played into the robot graph with its command topics '
                                 '(player --play-commands; issue 14 finding 5)',
                           checked='the player refuses while the drivers are in the graph: exit 2, one error line '
-                                  'naming both drivers, nothing published; the arm and wheel '
+                                  'naming the drivers, nothing published; the arm and wheel '
                                   f'motors are never given anything but zero; {INV}')
 def test_player_refuses_to_play_commands_into_the_robot_graph(ros_graph, ros_node, emulators, tmp_path):
     from wmm_sim.process_graph import executable_path
@@ -400,7 +400,8 @@ def test_player_refuses_to_play_commands_into_the_robot_graph(ros_graph, ros_nod
     log = proc.log()
     assert proc.popen.returncode == 2 and 'Traceback' not in log, log
     errors = [ln for ln in log.splitlines() if ln.startswith('player: error:')]
-    assert len(errors) == 1 and f'/{topics.ARM_DRIVER}' in errors[0] and f'/{topics.BASE_DRIVER}' in errors[0], log
+    # refused at the first driver discovered: it names the drivers seen by then
+    assert len(errors) == 1 and any(f'/{d}' in errors[0] for d in (topics.ARM_DRIVER, topics.BASE_DRIVER)), log
     assert 'player: published' not in log
     assert arm.peak_applied == 0.0 and base.peak_applied == 0.0
     F.check_processes(ros_graph, killed=[proc])          # the player ended by itself

@@ -194,10 +194,11 @@ class GraphWatch:
 
 
 def drivers_refused(drivers: Sequence[str], commands: Sequence[str], playing: bool = False) -> BagError:
-    what = 'appeared in the graph while playing' if playing else 'is in the graph: refusing to play'
-    return BagError(f'driver(s) {", ".join(drivers)} of a robot {what} the command topic(s) '
-                    f'{", ".join(commands)}{" (stopped)" if playing else ""}; play commands only into a graph '
-                    f'without the robot\'s drivers')
+    if playing:
+        return BagError(f'stopped playing {", ".join(commands)}: the robot\'s driver(s) {", ".join(drivers)} '
+                        f'appeared in the graph')
+    return BagError(f'refusing to play {", ".join(commands)}: the robot\'s driver(s) {", ".join(drivers)} in the '
+                    f'graph (play command topics only into a graph without the robot\'s drivers)')
 
 
 def publisher_qos(offered: List[Dict[str, object]], depth: int = 100):
