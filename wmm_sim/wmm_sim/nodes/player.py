@@ -137,7 +137,8 @@ def plan(reader: BagReader, topics: Optional[Sequence[str]] = None, start_s: flo
                 chosen.append(t)
         if not chosen and left_out:
             raise BagError(f'nothing to play by default: the bag holds only {", ".join(sorted(left_out))} (command '
-                           f'topics or not in the topic contract): name what to play with --topics')
+                           f'topics or not in the topic contract): name what to play with --topics (a command '
+                           f'topic also needs --play-commands)')
     commands = [remaps.get(t, t) for t in chosen if T.is_command_topic(remaps.get(t, t))]
     if commands and not play_commands:
         raise commands_refused(commands)
@@ -297,8 +298,8 @@ def watch_for_drivers(node, commands: Sequence[str], settle_s: float, timeout_s:
 
 
 class Player:
-    """Publishes a :class:`PlayPlan` from an rclpy node (created here). With ``commands`` (output
-    topics that are command topics) it checks the graph for the robot's drivers every
+    """Publishes a :class:`PlayPlan` from an rclpy node (created here). With ``commands`` (the command
+    topics it publishes, as resolved) it checks the graph for the robot's drivers every
     ``check_period_s`` while it plays, and stops (BagError) when one appears."""
 
     def __init__(self, node, the_plan: PlayPlan, clock_mode: str, clock_hz: float,
@@ -409,9 +410,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             if out:
                 print(f'player: left out {", ".join(out)} ({names})', flush=True)
         node = rclpy.create_node('wmm_player')
-        commands = command_outputs(node, the_plan, opts.clock)
+        commands = [node.resolve_topic_name(t) for t in command_outputs(node, the_plan, opts.clock)]
         if commands and not opts.play_commands:      # remapped onto one by --ros-args -r
-            raise commands_refused(node.resolve_topic_name(t) for t in commands)
+            raise commands_refused(commands)
         if commands:
             watch_for_drivers(node, commands, opts.graph_settle, opts.graph_timeout)
         player = Player(node, the_plan, opts.clock, opts.clock_hz, commands)
