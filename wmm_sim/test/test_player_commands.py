@@ -4,6 +4,7 @@ topic takes --play-commands and is refused while a driver of the robot is in the
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +14,7 @@ from wmm_sim.nodes.player import GraphWatch, drivers_in_graph, plan
 from wmm_sim.process_graph import executable_path
 from wmm_test_support.graph_probe import wait_exit
 
+REPO = Path(__file__).resolve().parents[2]
 STEP_NS = 10_000_000
 UNKNOWN = '/plc/output_enable'           # a topic of the bag the contract does not know
 
@@ -57,6 +59,15 @@ def test_default_plan_of_a_bag_of_every_topic_plays_the_sensor_and_state_topics_
     assert set(p.counts) == expected and set(p.types) == expected
     assert not any(T.is_command_topic(t) for t in p.counts) and not p.commands
     assert p.left_out == {**{t: 'command' for t in T.COMMAND_TOPICS}, UNKNOWN: 'unknown'}
+
+
+def test_default_plan_of_the_committed_sample_bag_holds_none_of_its_command_topics():
+    reader = BagReader(REPO / 'bags' / 'sample')
+    recorded = [t for t in reader.topics if T.is_command_topic(t)]
+    assert recorded                                      # it holds some: the motor commands, the motion
+    p = plan(reader)
+    assert not set(recorded) & set(p.types) and {p.left_out[t] for t in recorded} == {'command'}
+    assert set(p.types) == set(reader.topics) - set(recorded)
 
 
 def test_default_plan_leaves_the_command_topics_of_a_namespaced_robot_out(tmp_path):
