@@ -62,6 +62,7 @@ class World:
         self.joints = True
         self.contact = True
         self.motion = True        # the platform's PlatformMotion stream (False: it stops)
+        self.paused = False       # True: nothing is published (a sim that stopped stepping)
         self.stamps = []          # every tick's stamp [s], in order
         self.on_phase = {}        # phase -> callable, called once when /wmm/cycle first shows it
         n.create_subscription(CycleCommand, N(topics.CYCLE), self._on_cycle, q)
@@ -89,6 +90,8 @@ class World:
         self.estop_pub.publish(Bool(data=active))
 
     def tick(self):
+        if self.paused:
+            return
         T = self.types
         stamp = self.node.get_clock().now().to_msg()
         self.stamps.append(stamp.sec + stamp.nanosec * 1e-9)

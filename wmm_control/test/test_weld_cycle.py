@@ -466,6 +466,15 @@ def test_resolve_goal():
         resolve_goal(0.0, 0.0, SCHED, 0.0)
 
 
+def test_a_goal_longer_than_the_schedule_allows_is_rejected():
+    s = dataclasses.replace(SCHED, max_length=2.0)
+    assert resolve_goal(0.0, 2.0, s, 0.0075).length == 2.0
+    assert resolve_goal(0.0, 0.0, s, 0.0075).length == 0.0          # 0: to the seam's end, never too long
+    for too_long in (2.0001, 1e9):
+        with pytest.raises(GoalError, match="above the schedule 'default'.s max_length 2 m"):
+            resolve_goal(0.0, too_long, s, 0.0075)
+
+
 def test_cycle_refuses_a_bad_goal_and_bad_time():
     with pytest.raises(GoalError):
         WeldCycle(SCHED, WeldGoal(0.0, 0.1))

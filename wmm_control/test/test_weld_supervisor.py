@@ -170,3 +170,44 @@ def test_bad_configuration_is_one_line_and_exit_2(ros_graph, tmp_path, params, w
     assert proc.popen.returncode == 2, proc.log()
     lines = [ln for ln in proc.log().splitlines() if ln.strip()]
     assert len(lines) == 1 and words in lines[0], proc.log()
+
+
+def test_a_goal_on_a_graph_whose_clock_stands_still_is_rejected(ros_graph, ros_node, tmp_path):
+    """A sim that stopped stepping: /clock frozen, no sensor set. Every stamp looks fresh on the frozen
+    ROS clock, so only the steady clock can tell; the goal is rejected with the reason, not accepted to
+    hang with no phase."""
+    from rclpy.action import ActionClient
+    from rosgraph_msgs.msg import Clock
+    from wmm_msgs.action import Weld
+    from wmm_control.nodes.specs import weld_supervisor_spec
+    f = tmp_path / 'schedules.yaml'
+    f.write_text(FAST)
+    spec = weld_supervisor_spec(use_sim_time=True, schedule_file=str(f), extra_parameters={
+        'sensor_timeout_s': 0.5, 'command_timeout_s': 0.5, 'weld_state_timeout_s': 0.5, 'stalled_after_s': 1.0})
+    ros_graph.start(spec.package, spec.executable, spec.name, params=spec.parameters)
+    clock_pub = ros_node.node.create_publisher(Clock, topics.CLOCK, 10)
+    # /clock = the probe's wall clock, which the world stamps its messages with
+    ticking = ros_node.node.create_timer(
+        0.01, lambda: clock_pub.publish(Clock(clock=ros_node.node.get_clock().now().to_msg())))
+    world = World(ros_node)
+    world.board = True
+    diag = DiagnosticsWatch(ros_node, topics.WELD_SUPERVISOR)
+    client = ActionClient(ros_node.node, Weld, topics.WELD_ACTION)
+    wait_until(client.server_is_ready, 30, ros_node.spin, 'the weld action server', on_timeout=ros_graph.report)
+    diag.wait(lambda s: diag.value(s, 'checks') == 'pass', 'every check passing', ros_graph, timeout=30)
+    # the sim stops stepping: no sensor set, /clock stands still
+    world.paused = True
+    ticking.cancel()
+    ros_node.spin_for(1.5)                                  # longer than stalled_after_s
+    handle = _send(ros_node, client, ros_graph, travel_speed=0.0075, length=0.01, schedule='fast')
+    assert not handle.accepted
+    st = diag.wait(lambda s: 'stands still' in (diag.value(s, 'last_rejection') or ''), 'the rejection named',
+                   ros_graph, since=0)
+    assert 'stalled_after_s' in diag.value(st, 'last_rejection')
+    # the graph steps again: a goal is accepted
+    world.paused = False
+    ticking.reset()
+    diag.wait(lambda s: diag.value(s, 'checks') == 'pass', 'every check passing again', ros_graph)
+    handle = _send(ros_node, client, ros_graph, travel_speed=0.0075, length=0.01, schedule='fast')
+    assert handle.accepted
+    client.destroy()

@@ -263,3 +263,19 @@ def test_the_interlock_drops_the_arc_of_a_robot_that_stopped(ros_graph, ros_node
                        since=since)
     assert int(Diag.value(st, 'abnormal_arc_offs')) == 1
     wait_until(lambda: rig.emu.outputs() == (False, False), 10, ros_node.spin, 'gas off after the post flow')
+
+
+@pytest.mark.parametrize('phase', ['arc_start', 'travel', 'ramp_down', 'crater_fill'])
+def test_estop_in_each_arc_phase_drops_arc_and_gas_without_post_flow(ros_graph, ros_node, emulators, tmp_path,
+                                                                     phase):
+    rig = Rig(ros_graph, ros_node, emulators, tmp_path, watchdog_s=10.0, command_timeout_s=10.0)
+    rig.sup.phase_with_arc, rig.sup.post_flow_s = phase, 5.0
+    rig.sup.v = 0.0 if phase in ('arc_start', 'crater_fill') else 0.0075
+    rig.strike()
+    rig.estop(True)
+    # the supervisor keeps asking for both: the e-stop wins at once, the gas too (no post flow)
+    wait_until(lambda: rig.emu.outputs() == (False, False), 10, ros_node.spin, f'arc and gas off on e-stop in {phase}',
+               on_timeout=ros_graph.report)
+    st = rig.diag.wait(lambda s: 'e-stop' in s.message, 'the e-stop on /diagnostics', ros_graph)
+    assert int(Diag.value(st, 'abnormal_arc_offs')) == 0          # not a drop with post flow: all off
+    rig.estop(False)
