@@ -37,6 +37,7 @@ BENCHMARKS = [
     ('recorder', 'bench_recorder.py', []),
     ('hil', 'bench_hil.py', []),
     ('compiled', 'bench_compiled.py', []),
+    ('arc_interlock', 'bench_arc_interlock.py', []),
 ]
 # run only when named in --only or --with (they build something first: minutes before the first figure)
 OPT_IN = {'compiled'}
@@ -164,6 +165,7 @@ def flatten_top_level(results: dict) -> dict:
         'composed_stalls': ('composed_stalls', 'summary'),
         'hil': ('hil', 'hil'),
         'compiled': ('compiled', 'median'),
+        'arc_interlock': ('arc_interlock', 'summary'),
     }
     for key, (bench, field) in lift.items():
         if bench in b and field is None:
@@ -306,6 +308,16 @@ TARGETS = [
      lambda v: v >= 5000, lambda v: f'{5000 / v:.1f}x short', 'pure Python COBS/CRC'),
     ('driver latency, board sample -> ROS topic, p99 [ms]', lambda r: r['driver_latency_ms']['p99'], '< 2',
      lambda v: v < 2, lambda v: f'{v - 2:.2f} ms over', lambda r: _driver_latency_why(r)),
+    ('arc off after a SIGKILL of the weld supervisor in travel [ms] (max)',
+     lambda r: r['arc_interlock']['kill']['arc_off_ms']['max'], '<= 60', lambda v: v <= 60,
+     lambda v: f'{v - 60:.0f} ms late', lambda r: _arc_why(r, 'kill')),
+    ('arc on with the platform commanded to zero, supervisor SIGKILL in travel [ms] (max)',
+     lambda r: r['arc_interlock']['kill']['arc_on_with_platform_zero_ms']['max'], '<= 20', lambda v: v <= 20,
+     lambda v: f'{v - 20:.0f} ms late', lambda r: _arc_why(r, 'kill')),
+    ('e-stop to arc off, each arc phase [ms] (max)', lambda r: r['arc_interlock']['estop']['arc_off_ms']['max'],
+     '<= 10 (one control period)', lambda v: v <= 10, lambda v: f'{v - 10:.0f} ms late', lambda r: _arc_why(r, 'estop')),
+    ('e-stops whose arc went off after the motion', lambda r: r['arc_interlock']['estop']['arc_off_after_motion'],
+     '0', lambda v: v == 0, lambda v: f'{v:g} of them', lambda r: _arc_why(r, 'estop')),
 ]
 
 
@@ -459,6 +471,14 @@ def _compiled_why(r: dict, key: str) -> str:
             f"ratio {c['compiled_over_interpreted'][key]:.2f}; runs compiled "
             + ', '.join(f"{x[key]:.3g}" for x in c['runs']['compiled']) + ' / interpreted '
             + ', '.join(f"{x[key]:.3g}" for x in c['runs']['interpreted']))
+
+
+def _arc_why(r: dict, fault: str) -> str:
+    rows = [x for x in r['raw']['arc_interlock']['rows'] if x['fault'] == fault and 'error' not in x]
+    return (f"real-time per-process weld graph, the robot's stream_timeout_s "
+            f"{r['raw']['arc_interlock']['stream_timeout_s']:g} s; weld state sampled once a period (10 ms); "
+            + '; '.join(f"{x['phase']}: arc off {x['arc_off_ms']:.0f} ms, platform zero {x['motion_zero_ms']:.0f} ms"
+                        for x in rows))
 
 
 def render_markdown(r: dict) -> str:

@@ -8,12 +8,16 @@ Thin glue over :class:`wmm_control.weld_cycle.WeldCycle` and :class:`wmm_control
   ``trigger: synced`` (lockstep sim): it steps t_k once the sim's sensor set and weld state of t_k and
   the controllers' answers to t_{k-1} are in, and its monitor sees exactly those
   (:mod:`wmm_control.step_sync`), so its outputs depend on the stamps only; either way it
-  publishes ``CycleCommand`` (enable, cycle_id, v_r, phase) on /wmm/cycle and ``WeldCommand`` (gas,
-  arc) on /wmm/weld/command, stamped t_k; before and after a goal: enable false, gas and arc off;
+  publishes ``CycleCommand`` (enable, cycle_id, v_r, phase, and the schedule's post flow and
+  standstill limit for the weld driver's arc interlock) on /wmm/cycle, then ``WeldCommand`` (gas, arc)
+  on /wmm/weld/command, stamped t_k; before and after a goal: enable false, gas and arc off;
 - a steady-clock watchdog steps at the ROS time when the touch sensor goes silent during a goal, so
   a vanished sensor still aborts the cycle;
-- one goal at a time: the goal callback REJECTS a second goal, an unknown schedule, a bad speed or
-  length, and any failing check (named in the log and on /diagnostics: a ROS 2 goal response carries
+- one goal at a time: the goal callback REJECTS a second goal, an unknown schedule, a bad speed or a
+  length above the schedule's ``max_length``, any failing check, and a goal on a graph that stands
+  still: no sensor set for ``stalled_after_s`` of wall time (a stopped sim's frozen /clock makes every
+  stamp look fresh; a lockstep sim holding for the goal is not stalled) (named in the log and on
+  /diagnostics: a ROS 2 goal response carries
   no reason: its status carries ``last_rejection``, a ``rejections`` counter and the ``action`` it
   serves, which the operator client ``weld`` reads); cancel = the cycle's controlled stop; the result
   carries the outcome and the reason;
