@@ -41,3 +41,26 @@ def test_an_estop_in_an_arc_phase_drops_arc_and_gas_and_aborts(ros_node, ros_gra
     assert tl.arc_on_when_fault()
     off = next(m for w, m in tl.weld if w == tl.arc_off_wall)
     assert not off.gas_on and 'e-stop' in off.reason, off       # no post flow on e-stop: everything off
+
+
+def test_a_second_weld_supervisor_in_the_graph_drops_the_arc(ros_node, ros_graph):
+    """The sim's weld board takes the weld driver's publisher rule: a node started with the supervisor's
+    name beside the real one is a fault (outputs off), whatever it publishes."""
+    import rclpy
+    from wmm_msgs.msg import WeldCommand
+    trial = _trial(ros_node, ros_graph)
+    made = {}
+
+    def impostor():
+        made['node'] = rclpy.create_node(topics.WELD_SUPERVISOR, context=ros_node.node.context)
+        made['pub'] = made['node'].create_publisher(WeldCommand, topics.WELD_COMMAND, topics.QOS_DEPTH)
+    try:
+        res = trial.run('travel', impostor, after_s=0.5)
+        tl = trial.timeline
+        assert tl.arc_on_when_fault()
+        off = next(m for w, m in tl.weld if w == tl.arc_off_wall)
+        assert 'publishers' in off.reason, off.reason
+        assert res.outcome != 0, 'the weld went on with two supervisors in the graph'
+    finally:
+        if made:
+            made['node'].destroy_node()

@@ -97,6 +97,7 @@ class WeldDriver(BoardDriver):
             stopped_speed=self.p('stopped_speed'), max_standstill_s=self.p('max_standstill_s'),
             post_flow_s=self.p('post_flow_s')))
         self._cycle_pubs_checked = -1.0
+        self._cycle_refused = True            # until the first look at who publishes the cycle
         self._lock = threading.Lock()
         self.seq = 0
         self.sent = 0
@@ -154,9 +155,10 @@ class WeldDriver(BoardDriver):
             # who publishes the cycle: every 0.1 s, and before any strike
             if now - self._cycle_pubs_checked >= 0.1 or (msg.phase in ARC_PHASES and not self.interlock.arc_on):
                 self._cycle_pubs_checked = now
-                if self._authority(topics.CYCLE, now):
+                self._cycle_refused = bool(self._authority(topics.CYCLE, now))
+                if self._cycle_refused:
                     self._cycle_pubs_checked = -1.0      # look again at the next one
-            if not self._faults.get(topics.CYCLE):
+            if not self._cycle_refused:
                 self.interlock.cycle(bool(msg.enable), int(msg.cycle_id), str(msg.phase), now,
                                      float(msg.post_flow_s), float(msg.max_standstill_s))
         self._apply()
