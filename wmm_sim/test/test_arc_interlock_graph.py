@@ -31,11 +31,15 @@ def test_a_supervisor_killed_in_travel_drops_the_arc_with_post_flow(ros_node, ro
     assert later and not any(m.arc_on for m in later), 'the arc came back without its supervisor'
 
 
-@pytest.mark.parametrize('phase', ['travel', 'crater_fill'])
+# how long into each arc phase the e-stop comes [s] (ramp down and crater fill are short)
+ESTOP_AFTER_S = {'arc_start': 0.05, 'travel': 0.5, 'ramp_down': 0.1, 'crater_fill': 0.1}
+
+
+@pytest.mark.parametrize('phase', list(ESTOP_AFTER_S))
 def test_an_estop_in_an_arc_phase_drops_arc_and_gas_and_aborts(ros_node, ros_graph, phase):
     from wmm_msgs.action import Weld
     trial = _trial(ros_node, ros_graph)
-    res = trial.run(phase, lambda: trial.estop(True), after_s=0.1 if phase == 'crater_fill' else 0.5)
+    res = trial.run(phase, lambda: trial.estop(True), after_s=ESTOP_AFTER_S[phase])
     assert res.outcome == Weld.Result.ABORTED and 'e-stop' in res.reason, res.reason
     tl = trial.timeline
     assert tl.arc_on_when_fault()
