@@ -118,11 +118,19 @@ def test_wrong_protocol_and_missing_watchdog(boards, tmp_path, capsys, cls, step
 
 
 def _unprivileged():
-    """argv prefix that runs a command as a user who may not open root's ptys, or None."""
+    """argv prefix that runs a command as a user who may not open root's ptys, or None.
+
+    The user keeps CAP_DAC_READ_SEARCH (read and search only, never write): this interpreter may be one
+    that `nobody` cannot load (a pyenv build under /root, whose libpython its runpath names), and the
+    check needs write access to the port, which the capability never grants."""
     if os.getuid() != 0:
         return []
     setpriv = shutil.which('setpriv')
-    return [setpriv, '--reuid=65534', '--regid=65534', '--clear-groups'] if setpriv else None
+    if not setpriv:
+        return None
+    argv = [setpriv, '--reuid=65534', '--regid=65534', '--clear-groups',
+            '--inh-caps=+dac_read_search', '--ambient-caps=+dac_read_search']
+    return argv if subprocess.run(argv + ['true'], capture_output=True).returncode == 0 else None
 
 
 @pytest.mark.parametrize('mode', [0o600, 0o660])
@@ -131,7 +139,7 @@ def test_permission_denied_names_the_rule_or_the_group(boards, mode):
     the rule's mode is missing (no group read/write) or the user is not in the device's group."""
     prefix = _unprivileged()
     if prefix is None:
-        pytest.skip('running as root without setpriv: no way to be denied access to a pty')
+        pytest.skip('running as root without a setpriv that keeps ambient capabilities: no way to be denied a pty')
     if prefix == [] and mode == 0o660:
         pytest.skip('not root: a pty of ours with group access stays ours (our own group)')
     target = os.path.realpath(boards['base'])
