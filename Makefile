@@ -7,7 +7,7 @@ ARGS ?=
 setup:
 	@bash scripts/setup.sh
 
-test: setup
+test: setup   # the whole suite on each tested CPython found (scripts/run_tests.sh)
 	@bash scripts/run_tests.sh $(ARGS)
 
 sim: setup
@@ -26,4 +26,4 @@ plot: setup
 	@$(ENV) && python -m wmm_sim.plot_bag "$(BAG)" $(ARGS)
 
 clean:
-	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log ros2_ws/build-py* ros2_ws/install-py* ros2_ws/log-py*

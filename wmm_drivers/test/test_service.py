@@ -18,7 +18,7 @@ import pytest
 from wmm_drivers import service, supervise
 
 ROOT = Path(__file__).resolve().parents[2]
-WS_SETUP = ROOT / 'ros2_ws' / 'install' / 'setup.bash'
+WS_SETUP = Path(os.environ.get('WMM_WS_INSTALL', ROOT / 'ros2_ws' / 'install')) / 'setup.bash'
 
 
 def _robot_user():

@@ -114,7 +114,8 @@ def test_udevadm_verify_accepts_the_rules():
 
 
 def test_rules_are_installed_with_the_package():
-    share = PKG.parents[0] / 'ros2_ws' / 'install' / 'wmm_drivers' / 'share' / 'wmm_drivers' / 'udev' / RULES.name
+    install = Path(os.environ.get('WMM_WS_INSTALL', PKG.parents[0] / 'ros2_ws' / 'install'))
+    share = install / 'wmm_drivers' / 'share' / 'wmm_drivers' / 'udev' / RULES.name
     assert share.is_file(), 'setup.py does not install udev/*.rules (run make setup)'
     assert share.read_text() == RULES.read_text()
 
