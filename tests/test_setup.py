@@ -76,12 +76,16 @@ def _fake_python(path, version):
     return path
 
 
-def _plan(tmp_path, pythons, pyenv=(), **env):
+def _plan(tmp_path, pythons, pyenv=(), shim=None, **env):
     """What `setup.sh --print` chooses on a PATH whose only Pythons are ``pythons`` ({name: version})
-    and a pyenv root holding the builds ``pyenv`` (versions such as '3.12.1')."""
+    and a pyenv root holding the builds ``pyenv`` (versions such as '3.12.1'); ``shim``: a command on
+    PATH that fails as pyenv's shim of a version not selected does."""
     path = _bin_dir(tmp_path, ['dirname', 'cmake', 'g++'])
     for name, version in pythons.items():
         _fake_python(path / name, version)
+    if shim:
+        (path / shim).write_text(f'#!/bin/sh\necho "pyenv: {shim}: command not found" >&2\nexit 127\n')
+        (path / shim).chmod(0o755)
     for v in pyenv:
         _fake_python(tmp_path / 'pyenv' / 'versions' / v / 'bin' / f'python{v.rsplit(".", 1)[0]}', v.rsplit('.', 1)[0])
     e = {'PATH': str(path), 'HOME': str(tmp_path), 'PYENV_ROOT': str(tmp_path / 'pyenv'), **env}
@@ -107,9 +111,7 @@ def test_default_python_is_the_systems_when_tested_else_the_newest_tested(tmp_pa
 def test_wmm_python_312_is_accepted_with_its_own_venv_and_workspace(tmp_path):
     """python3.12 beside a default 3.11: its own .venv-py3.12 and ros2_ws/install-py3.12; the bare name
     works where it is only a pyenv build (its shim on PATH fails when 3.12 is not selected)."""
-    shim = tmp_path / 'bin' / 'python3.12'
-    plan = _plan(tmp_path, {'python3': '3.11'}, ('3.12.1',), WMM_PYTHON='python3.12')
-    assert not shim.exists()
+    plan = _plan(tmp_path, {'python3': '3.11'}, ('3.12.1',), WMM_PYTHON='python3.12', shim='python3.12')
     assert '/pyenv/versions/3.12.1/bin/python3.12 (3.12), venv: .venv-py3.12, workspace: ros2_ws/install-py3.12' in plan, plan
     plan = _plan(tmp_path / 'b', {'python3': '3.12', 'python3.11': '3.11'}, WMM_PYTHON='python3.11')
     assert 'python3.11 (3.11), venv: .venv-py3.11, workspace: ros2_ws/install-py3.11' in plan, plan
