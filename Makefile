@@ -7,7 +7,7 @@ ARGS ?=
 setup:
 	@bash scripts/setup.sh
 
-test: setup   # the whole suite on each tested CPython found (scripts/run_tests.sh)
+test: setup   # the whole suite on one CPython; WMM_TEST_PYTHONS=all: on each tested one (CI)
 	@bash scripts/run_tests.sh $(ARGS)
 
 sim: setup

@@ -2,12 +2,12 @@
 # `make test`: every package's tests (unit + graph), ending with pytest's own summary line.
 # Arguments are passed to pytest; if any of them names tests (a path or path::test), only those run
 # (`bash scripts/run_tests.sh wmm_control/test/test_params.py -x`), else the whole suite.
-# The whole suite runs once on each tested CPython this machine has (scripts/pythons.sh: 3.12, the
-# robot PC's, then 3.11), each in its own venv and workspace (`make setup` for it first), and ends
-# with one line per CPython and a total. WMM_PYTHON=... runs it on that CPython only; named tests run
-# on WMM_PYTHON or the default CPython only. With a system ROS 2 (the robot PC) the suite runs on
-# ROS's python3 only. WMM_REQUIRE_ALL_PYTHONS=1 (CI) makes a tested CPython missing here an error
-# instead of a run skipped.
+# The suite runs on one CPython: WMM_PYTHON, else the default of scripts/pythons.sh (the system's
+# python3 when it is a tested one; with a system ROS 2, ROS's). WMM_TEST_PYTHONS=all (CI) runs the whole
+# suite once on each tested CPython this machine has (3.12, the robot PC's, then 3.11), each in its own
+# venv and workspace (`make setup` for it first), and ends with one line per CPython and a total; with
+# WMM_REQUIRE_ALL_PYTHONS=1 a tested CPython missing here is an error instead of a run skipped. Named
+# tests run on one CPython only.
 set -eo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -18,7 +18,8 @@ done
 
 source scripts/pythons.sh
 PYTHONS=()
-if [ -z "${WMM_PYTHON:-}" ] && [ "${#SUITE[@]}" -gt 0 ] && [ "$(_wmm_mode)" = wheels ]; then
+if [ "${WMM_TEST_PYTHONS:-}" = all ] && [ -z "${WMM_PYTHON:-}" ] && [ "${#SUITE[@]}" -gt 0 ] \
+   && [ "$(_wmm_mode)" = wheels ]; then
   mapfile -t PYTHONS < <(_wmm_test_pythons)
   if [ "${WMM_REQUIRE_ALL_PYTHONS:-}" = 1 ]; then
     for v in $WMM_TESTED_PYTHONS; do

@@ -128,8 +128,8 @@ def test_python_313_is_refused_in_one_sentence(tmp_path):
                                 'built for them): install python3.12 or python3.11, or set WMM_PYTHON to one.'), r.stderr
 
 
-def test_make_test_runs_on_each_tested_python_found(tmp_path):
-    """The list run_tests.sh runs the suite on: each tested CPython, newest first, PATH or pyenv."""
+def test_the_ci_runs_on_each_tested_python_found(tmp_path):
+    """The list WMM_TEST_PYTHONS=all make test (CI) runs the suite on: each tested CPython, newest first."""
     path = _bin_dir(tmp_path, [])
     _fake_python(path / 'python3.11', '3.11')
     _fake_python(path / 'python3.13', '3.13')
