@@ -17,8 +17,11 @@ def test_every_value_has_unit_description_and_a_range_holding_the_defaults():
     assert len(SCHEDULE_SPECS) >= 15
     for key, spec in SCHEDULE_SPECS.items():
         assert spec.unit and spec.description, key
-        assert spec.min < spec.max, key
         for s in SCHEDULES.values():
+            if spec.choices:
+                assert getattr(s, key) in spec.choices, (s.name, key)
+                continue
+            assert spec.min < spec.max, key
             assert spec.min <= getattr(s, key) <= spec.max, (s.name, key)
 
 
@@ -130,7 +133,7 @@ def test_yaml_values_are_floats_for_every_key():
     data = yaml.safe_load(CONFIG.read_text())
     for name, values in data['schedules'].items():
         assert set(values) == set(SCHEDULE_SPECS), name
-        assert all(isinstance(v, float) for v in values.values()), name
+        assert all(isinstance(v, str if k in ws.CHOICE_FIELDS else float) for k, v in values.items()), name
 
 
 def test_python_dash_m_exit_codes(tmp_path):
@@ -145,3 +148,39 @@ def test_python_dash_m_exit_codes(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 1
     assert r.stderr.strip().count('\n') == 0 and 'crater_fill_s' in r.stderr and "schedule 'default'" in r.stderr
+
+
+def test_the_procedure_process_efficiency_setpoints_and_windows():
+    s = SCHEDULES['default']
+    assert {'mig_mag': 0.8, 'tig': 0.6, 'saw': 1.0} == ws.THERMAL_EFFICIENCY    # EN 1011-1
+    assert s.process == 'mig_mag' and s.thermal_efficiency == 0.8
+    for q in ('current', 'voltage', 'travel_speed', 'heat_input'):
+        lo, hi = s.window(q)
+        assert lo < hi, q
+    assert s.window('current')[0] <= s.current_setpoint <= s.window('current')[1]
+    # the default operating point lies inside its heat-input window: 0.8 * 22 V * 160 A / 7.5 mm/s
+    q = 0.8 * 22.0 * 160.0 / 0.0075 * 1e-6
+    assert s.heat_input_min < q < s.heat_input_max
+
+
+@pytest.mark.parametrize('text, key, words', [
+    ('process: mag', 'process', 'not one of mig_mag, tig, saw'),
+    ('process: 0.8', 'process', 'not one of'),
+    ('voltage_min: 24.0', 'voltage_min', 'not below voltage_max'),
+    ('current_setpoint: 200.0', 'current_setpoint', 'outside its window [145, 175] A'),
+    ('heat_input_max: 0.1', 'heat_input_min', 'not below heat_input_max'),
+])
+def test_a_bad_procedure_is_one_line_naming_the_key(tmp_path, text, key, words):
+    f = tmp_path / 's.yaml'
+    f.write_text(f'schedules:\n  p:\n    {text}\n')
+    with pytest.raises(ScheduleError) as e:
+        ws.load_schedules(f)
+    msg = str(e.value)
+    assert "schedule 'p'" in msg and key in msg and words in msg and '\n' not in msg
+
+
+def test_a_tig_schedule_loads_with_its_efficiency(tmp_path):
+    f = tmp_path / 's.yaml'
+    f.write_text('schedules:\n  root_pass:\n    process: tig\n    current_setpoint: 150.0\n')
+    got = ws.load_schedules(f)['root_pass']
+    assert got.process == 'tig' and got.thermal_efficiency == 0.6 and got.current_setpoint == 150.0

@@ -10,8 +10,8 @@ from typing import Callable, Dict
 from wmm_control import params, topics, weld_schedule
 
 
-def _fmt(v: float) -> str:
-    return f'{v:.6g}'
+def _fmt(v) -> str:
+    return v if isinstance(v, str) else f'{v:.6g}'
 
 
 def parameter_table_markdown() -> str:
@@ -28,8 +28,8 @@ def schedule_table_markdown() -> str:
             '|---|---|' + '---|' * len(names) + '---|---|']
     for key, spec in weld_schedule.SCHEDULE_SPECS.items():
         values = ' | '.join(_fmt(getattr(weld_schedule.SCHEDULES[n], key)) for n in names)
-        rows.append(f'| `{key}` | {spec.unit or "-"} | {values} | [{_fmt(spec.min)}, {_fmt(spec.max)}] '
-                    f'| {spec.description} |')
+        rng = ' \\| '.join(spec.choices) if spec.choices else f'[{_fmt(spec.min)}, {_fmt(spec.max)}]'
+        rows.append(f'| `{key}` | {spec.unit or "-"} | {values} | {rng} | {spec.description} |')
     return '\n'.join(rows)
 
 

@@ -12,6 +12,12 @@ only what it changes from ``default`` (the built-in values when the file has no 
 validates everything; a bad file or value raises :class:`ScheduleError`, one line naming the file, the
 schedule and the key. ``python -m wmm_control.weld_schedule FILE`` validates a file (exit 0 / 1).
 
+The procedure (the welding procedure specification's electrical values): the ``process``, whose
+thermal efficiency k (EN 1011-1 / ISO/TR 17671-1: :data:`THERMAL_EFFICIENCY`) enters the heat input
+Q = k U I / v, the current and voltage setpoints sent to the power source with the weld command, and
+the min/max windows of current, voltage, travel speed and heat input that the weld record
+(:mod:`wmm_control.weld_record`) checks every millimetre against.
+
 The phases the values belong to (weld_cycle.py):
 ``idle -> checks -> acquire -> pre_flow -> arc_start -> travel -> ramp_down -> crater_fill -> post_flow -> done``.
 """
@@ -23,11 +29,17 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, Mapping, Optional
+from typing import Dict, Mapping, Optional, Tuple
 
 MM = 1e-3
 DEG = math.pi / 180.0
 DEFAULT_NAME = 'default'
+# thermal efficiency k of the heat input Q = k U I / v by process (EN 1011-1 / ISO/TR 17671-1)
+THERMAL_EFFICIENCY: Dict[str, float] = {'mig_mag': 0.8, 'tig': 0.6, 'saw': 1.0}
+PROCESS_NAMES = {'mig_mag': 'MIG/MAG (gas metal arc)', 'tig': 'TIG (gas tungsten arc)',
+                 'saw': 'submerged arc'}
+# (min, max) window pairs: each min must be below its max
+WINDOWS = (('current', 'A'), ('voltage', 'V'), ('travel_speed', 'm/s'), ('heat_input', 'kJ/mm'))
 
 
 def _f(default: float, description: str, unit: str, lo: float, hi: float):
@@ -79,9 +91,39 @@ class WeldSchedule:
                                     0.1, 300.0)
     stop_timeout_s: float = _f(3.0, 'crater_fill: longest wait for the measured travel to stop',
                                's', 0.1, 60.0)
+    # --- procedure (power source setpoints, windows the weld record checks) -----------------------
+    process: str = field(default='mig_mag', metadata={
+        'description': 'welding process, whose thermal efficiency k enters Q = k U I / v (EN 1011-1: '
+                       'mig_mag 0.8, tig 0.6, saw 1.0)', 'unit': '-', 'choices': tuple(THERMAL_EFFICIENCY)})
+    current_setpoint: float = _f(160.0, 'weld current the power source is set to (sent with the weld '
+                                 'command)', 'A', 5.0, 1500.0)
+    voltage_setpoint: float = _f(22.0, 'arc voltage the power source is set to (sent with the weld '
+                                 'command)', 'V', 5.0, 60.0)
+    current_min: float = _f(145.0, 'window: lowest weld current (read-back) in travel', 'A', 0.0, 1500.0)
+    current_max: float = _f(175.0, 'window: highest weld current (read-back) in travel', 'A', 0.0, 1500.0)
+    voltage_min: float = _f(20.5, 'window: lowest arc voltage (read-back) in travel', 'V', 0.0, 60.0)
+    voltage_max: float = _f(23.5, 'window: highest arc voltage (read-back) in travel', 'V', 0.0, 60.0)
+    travel_speed_min: float = _f(6.0 * MM, 'window: lowest measured travel speed in travel', 'm/s',
+                                 0.0, 0.1)
+    travel_speed_max: float = _f(9.0 * MM, 'window: highest measured travel speed in travel', 'm/s',
+                                 0.0, 0.1)
+    heat_input_min: float = _f(0.30, 'window: lowest heat input Q = k U I / v in travel', 'kJ/mm',
+                               0.0, 20.0)
+    heat_input_max: float = _f(0.45, 'window: highest heat input Q = k U I / v in travel', 'kJ/mm',
+                               0.0, 20.0)
+
+    @property
+    def thermal_efficiency(self) -> float:
+        """k of :attr:`process` (EN 1011-1)."""
+        return THERMAL_EFFICIENCY[self.process]
+
+    def window(self, quantity: str) -> Tuple[float, float]:
+        """(min, max) of ``quantity`` (one of :data:`WINDOWS`' names)."""
+        return getattr(self, f'{quantity}_min'), getattr(self, f'{quantity}_max')
 
 
 SCHEDULE_FIELDS = tuple(f for f in dataclasses.fields(WeldSchedule) if f.name != 'name')
+CHOICE_FIELDS = frozenset(f.name for f in SCHEDULE_FIELDS if 'choices' in f.metadata)
 
 
 @dataclass(frozen=True)
@@ -93,12 +135,15 @@ class ScheduleSpec:
     unit: str
     min: float
     max: float
-    default: float
+    default: object
+    choices: Tuple[str, ...] = ()     # a named choice (min/max unused)
 
 
 SCHEDULE_SPECS: Dict[str, ScheduleSpec] = {
-    f.name: ScheduleSpec(f.name, f.metadata['description'], f.metadata['unit'], f.metadata['min'],
-                         f.metadata['max'], float(f.default))
+    f.name: (ScheduleSpec(f.name, f.metadata['description'], f.metadata['unit'], math.nan, math.nan,
+                          f.default, tuple(f.metadata['choices'])) if 'choices' in f.metadata else
+             ScheduleSpec(f.name, f.metadata['description'], f.metadata['unit'], f.metadata['min'],
+                          f.metadata['max'], float(f.default)))
     for f in SCHEDULE_FIELDS}
 
 # The built-in schedules (config/weld_schedules.yaml is generated from them).
@@ -106,7 +151,10 @@ SCHEDULES: Dict[str, WeldSchedule] = {
     DEFAULT_NAME: WeldSchedule(),
     # thin sheet: gentler start, longer crater fill, longer gas cover
     'thin_sheet': WeldSchedule(name='thin_sheet', acceleration=0.0025, pre_flow_s=0.8,
-                               crater_fill_s=0.8, post_flow_s=2.0),
+                               crater_fill_s=0.8, post_flow_s=2.0, current_setpoint=120.0,
+                               voltage_setpoint=19.0, current_min=110.0, current_max=130.0,
+                               voltage_min=17.5, voltage_max=20.5, heat_input_min=0.18,
+                               heat_input_max=0.30),
 }
 
 
@@ -120,11 +168,17 @@ class ScheduleError(ValueError):
         self.source, self.schedule, self.key = source, schedule, key
 
 
-def check_value(key: str, value, source: str = '', schedule: str = '') -> float:
-    """``value`` as a float if ``key`` is a schedule value and ``value`` a finite number in range."""
+def check_value(key: str, value, source: str = '', schedule: str = ''):
+    """``value`` as a float if ``key`` is a schedule value and ``value`` a finite number in range (a
+    choice key: one of its choices, as a str)."""
     spec = SCHEDULE_SPECS.get(key)
     if spec is None:
         raise ScheduleError(f'unknown key; valid: {", ".join(SCHEDULE_SPECS)}', source, schedule, key)
+    if spec.choices:
+        if not isinstance(value, str) or value not in spec.choices:
+            raise ScheduleError(f'{value!r} is not one of {", ".join(spec.choices)} ({spec.description})',
+                                source, schedule, key)
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScheduleError(f'{value!r} must be a number [{spec.unit}]', source, schedule, key)
     v = float(value)
@@ -153,6 +207,16 @@ def validate_schedule(s: WeldSchedule, source: str = '') -> WeldSchedule:
     if s.acquire_dwell_s >= s.acquire_timeout_s:
         raise ScheduleError(f'{s.acquire_timeout_s:g} s leaves no time for the dwell of '
                             f'{s.acquire_dwell_s:g} s', source, s.name, 'acquire_timeout_s')
+    for q, unit in WINDOWS:
+        lo, hi = s.window(q)
+        if lo >= hi:
+            raise ScheduleError(f'{lo:g} {unit} is not below {q}_max = {hi:g} {unit}', source, s.name,
+                                f'{q}_min')
+    for q, setpoint, unit in (('current', s.current_setpoint, 'A'), ('voltage', s.voltage_setpoint, 'V')):
+        lo, hi = s.window(q)
+        if not lo <= setpoint <= hi:
+            raise ScheduleError(f'{setpoint:g} {unit} is outside its window [{lo:g}, {hi:g}] {unit}',
+                                source, s.name, f'{q}_setpoint')
     return s
 
 
@@ -252,7 +316,9 @@ def config_yaml(schedules: Mapping[str, WeldSchedule] = None) -> str:
         lines.append(f'  {name}:')
         for f in SCHEDULE_FIELDS:
             spec = SCHEDULE_SPECS[f.name]
-            lines.append(f'    {f.name}: {_yaml_float(getattr(s, f.name))}   # [{spec.unit}]')
+            v = getattr(s, f.name)
+            text = v if spec.choices else _yaml_float(v)
+            lines.append(f'    {f.name}: {text}   # [{"|".join(spec.choices) if spec.choices else spec.unit}]')
     return '\n'.join(lines) + '\n'
 
 
