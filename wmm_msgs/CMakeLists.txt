@@ -18,6 +18,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WeldState.msg"
   "msg/PlatformMotion.msg"
   "msg/CycleCommand.msg"
+  "msg/WeldRecordInfo.msg"
   "action/Weld.action"
   DEPENDENCIES std_msgs builtin_interfaces action_msgs
 )

@@ -34,6 +34,7 @@ setup(
             'player = wmm_sim.entry_points:player',
             'plot_bag = wmm_sim.entry_points:plot_bag',
             'replay_check = wmm_sim.entry_points:replay_check',
+            'weld_report = wmm_sim.entry_points:weld_report',
             'foxglove_view = wmm_sim.entry_points:foxglove_view',
         ],
     },

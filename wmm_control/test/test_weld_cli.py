@@ -95,3 +95,18 @@ def test_goal_send_a_rejection_of_every_copy_counts_once_the_status_had_its_time
 def test_goal_send_the_status_alone_says_accepted():
     from wmm_control.nodes.weld_client import GoalSend
     assert GoalSend(0.0).decide(0.5, [], True) == 'accepted (status)'
+
+
+def test_record_lines_name_the_verdict_and_every_flagged_stretch():
+    from types import SimpleNamespace as NS
+    res = NS(record='weld_wmm_20261225-010203_c1.json', verdict='FLAGGED', heat_input_mean=0.3812)
+    info = NS(flagged_quantity=['voltage'], flagged_start_m=[0.1], flagged_end_m=[0.121], flagged_worst=[28.05],
+              path='/r/x.json')
+    assert cli.record_lines(res, info) == [
+        'weld record weld_wmm_20261225-010203_c1.json: FLAGGED, mean heat input 0.381 kJ/mm',
+        '  flagged: voltage from 0.1000 m to 0.1210 m, worst 28.05', '  record: /r/x.json']
+    assert 'did not arrive' in cli.record_lines(res)[1]
+    ok = NS(record='', verdict='PASS', heat_input_mean=0.375)
+    none = NS(flagged_quantity=[], flagged_start_m=[], flagged_end_m=[], flagged_worst=[], path='')
+    assert cli.record_lines(ok, none) == [
+        'weld record (not written): PASS, mean heat input 0.375 kJ/mm']

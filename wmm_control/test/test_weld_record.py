@@ -30,7 +30,7 @@ def test_heat_input_by_hand():
 
 
 def weld(n_steps, voltage=lambda s: 22.0, current=lambda s: 160.0, ramp_steps=0, phase_end=None,
-         speed=lambda s: V, arc_from=3):
+         arc_from=3, e1=lambda t: 1e-4):
     """Steps of a weld at V: 3 steps arc_start (arc from step ``arc_from``), ``ramp_steps`` of v_r
     ramping, then travel; the read-back as functions of the builder's distance."""
     b = RecordBuilder(PROC_T, travel_speed=V, meta={'name': 't.json', 'cycle_id': 1})
@@ -48,8 +48,7 @@ def weld(n_steps, voltage=lambda s: 22.0, current=lambda s: 160.0, ramp_steps=0,
             ph, v_r = 'travel', V
         if phase_end is not None and k >= phase_end:
             ph = 'ramp_down'
-        b.add(StepSample(t, ph, v_r, k >= arc_from, current(s), voltage(s), speed(s) if k >= 3 else 0.0,
-                         1e-4, -2e-4, 0.01))
+        b.add(StepSample(t, ph, v_r, k >= arc_from, current(s), voltage(s), e1(t), -2e-4, 0.01))
         v_prev = v_r
     return b
 
@@ -73,6 +72,20 @@ def test_rows_are_millimetres_with_their_means_and_heat_input():
     assert s['arc_on_s'] == pytest.approx(2.00, abs=1e-9)      # 200 steps of 10 ms with the arc
 
 
+def test_the_travel_speed_is_the_torchs_from_the_reference_and_e1():
+    # e1 (the reference ahead of the torch) grows 1 mm/s: the torch runs at 10 - 1 = 9 mm/s, and the heat
+    # input follows: 0.8 * 22 * 160 / 0.009 = 312 889 J/m
+    b = weld(3 + 100, e1=lambda t: 1e-4 + 0.001 * max(0.0, t - 100.03))
+    b.finish('COMPLETED')
+    d = b.to_dict()
+    rows = [dict(zip(d['columns'], r)) for r in d['rows']]
+    for r in rows[1:]:
+        assert r['travel_speed_mm_s'] == pytest.approx(9.0, abs=1e-3)
+        assert r['heat_input_kj_mm'] == pytest.approx(0.8 * 22 * 160 / 0.009 * 1e-6, abs=1e-4)
+    # the first millimetre starts from the torch standing at the strike (the step before it)
+    assert rows[0]['travel_speed_mm_s'] < 9.0
+
+
 def test_a_stretch_outside_the_voltage_window_is_located_to_the_millimetre():
     # 28 V from 10 mm to 15 mm (window 20.5-23.5 V); also the heat input: 0.8 * 28 * 160 / 0.0075
     drift = lambda s: 28.0 if 0.010 - 1e-9 <= s < 0.015 - 1e-9 else 22.0
@@ -80,7 +93,7 @@ def test_a_stretch_outside_the_voltage_window_is_located_to_the_millimetre():
     b = RecordBuilder(proc, travel_speed=0.0075)
     s, k = 0.0, 0
     while s < 0.030:
-        b.add(StepSample(k * DT, 'travel', 0.0075, True, 160.0, drift(s), 0.0075, 0, 0, 0))
+        b.add(StepSample(k * DT, 'travel', 0.0075, True, 160.0, drift(s), 0, 0, 0))
         s += 0.0075 * DT
         k += 1
     b.finish('COMPLETED')
@@ -106,9 +119,8 @@ def test_below_a_window_the_worst_is_the_lowest():
 
 
 def test_the_ramp_up_and_the_ramp_down_are_recorded_not_checked():
-    # speed ramp: v_P well below the 6 mm/s window while v_r ramps; ramp_down at the end
-    b = weld(3 + 300, ramp_steps=40, phase_end=250, speed=lambda s: V if s > 0.0015 else 0.002)
-    # (10 mm/s above 1.5 mm, inside the 2 mm of the ramp; 2 mm/s, far below the window, before)
+    # v_r ramps over 40 steps (2 mm): the torch's speed there is below the window; ramp_down at the end
+    b = weld(3 + 300, ramp_steps=40, phase_end=250)
     b.finish('COMPLETED')
     d = b.to_dict()
     cols = d['columns']
@@ -123,7 +135,9 @@ def test_the_verdicts():
     ok = weld(3 + 100)
     ok.finish('COMPLETED')
     assert ok.to_dict()['verdict'] == wr.PASS
-    assert ok.mean_heat_input == pytest.approx(0.2816, abs=1e-4)
+    # 9 mm of 0.2816 kJ/mm, and the first one at 9 mm/s (the torch stands at the strike for a step: 0.9 mm
+    # in 0.1 s from the step before): 0.8 * 22 * 160 / 0.009 = 0.3129 kJ/mm
+    assert ok.mean_heat_input == pytest.approx((9 * 0.28160 + 0.31289) / 10, abs=1e-4)
     aborted = weld(3 + 100)
     aborted.finish('ABORTED', 'arc lost in travel at 0.0100 m')
     d = aborted.to_dict()
@@ -171,8 +185,7 @@ def test_a_10_m_record_costs_under_1_mb(tmp_path):
     s = 0.0
     while s < 10.0:
         b.add(StepSample(1000.0 + k * DT, 'travel', 0.0075, True, 160.0 + rng.gauss(0, 1.5),
-                         22.0 + rng.gauss(0, 0.15), 0.0075 + rng.gauss(0, 2e-4), rng.gauss(0, 2e-4),
-                         rng.gauss(0, 2e-4), rng.gauss(0, 2e-3)))
+                         22.0 + rng.gauss(0, 0.15), rng.gauss(0, 2e-5), rng.gauss(0, 2e-4), rng.gauss(0, 2e-3)))
         s += 0.0075 * DT
         k += 1
     b.finish('COMPLETED')

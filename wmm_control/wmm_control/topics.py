@@ -44,6 +44,7 @@ CYCLE = '/wmm/cycle'
 WELD_COMMAND = '/wmm/weld/command'
 WELD_STATE = '/wmm/weld/state'
 WELD_ACTION = '/wmm/weld'
+WELD_RECORD = '/wmm/weld/record'
 
 # --- namespaces (several robots in one ROS domain, each under its own namespace) -----------------
 # The names above are the names in the root namespace (a robot started without a namespace), as in the
@@ -133,6 +134,8 @@ QOS_DEPTH = 10
 # volatile one every publisher matches): a controller started after the press gets the latched state
 # from a transient-local publisher (the recommended e-stop source QoS).
 ESTOP_LATCHED_DEPTH = 1
+# /wmm/weld/record is latched (reliable, transient local, keep last 1): a late joiner gets the last record
+WELD_RECORD_DEPTH = 1
 
 
 @dataclass(frozen=True)
@@ -205,6 +208,10 @@ TOPICS: Tuple[Topic, ...] = (
           'board rate, 100 Hz (sim: control rate, while subscribed)', 'A, V',
           'The power source as the weld board reads it: relays, arc established, gas flow, current, voltage, '
           'board fault / watchdog, whether the driver holds the outputs off and why'),
+    Topic(WELD_RECORD, 'wmm_msgs/msg/WeldRecordInfo', WELD_SUPERVISOR, ('operator tools (ros2 topic echo)',),
+          'latched (transient local, depth 1): when a cycle opens its record and when it ends', 'kJ/mm, m/s',
+          "The weld cycle's quality record (wmm_control.weld_record): file name and path in the supervisor's "
+          'records_dir, verdict PASS / FLAGGED / INCOMPLETE, mean heat input, stretches flagged, the procedure'),
     Topic(CYCLE, 'wmm_msgs/msg/CycleCommand', WELD_SUPERVISOR, (MANIPULATOR_CONTROLLER, PLATFORM_CONTROLLER),
           'control rate', 'm/s', 'Weld-cycle gating: enable, cycle_id (a new one re-arms a latched '
           'controller), ramped v_r; read only with require_cycle = true. checks: idle, \'\' when a goal '

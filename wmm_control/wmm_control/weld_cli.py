@@ -148,6 +148,22 @@ def progress_bar(fb, length: float, width: int = 24) -> str:
     return f'[{"#" * n}{"." * (width - n)}] {frac * 100:3.0f}% ' + progress_text(fb, length)
 
 
+def record_lines(result, info=None) -> list:
+    """The weld record's lines: the verdict and mean heat input of the result, and every flagged stretch of
+    the record's announcement ``info`` (a WeldRecordInfo; None: not received, the result's summary only)."""
+    lines = [f'weld record {result.record or "(not written)"}: {result.verdict}, mean heat input '
+             f'{result.heat_input_mean:.3f} kJ/mm']
+    if info is None:
+        if result.verdict == 'FLAGGED':
+            lines.append('  (the flagged stretches are in the record; its announcement did not arrive)')
+        return lines
+    for q, a, b, w in zip(info.flagged_quantity, info.flagged_start_m, info.flagged_end_m, info.flagged_worst):
+        lines.append(f'  flagged: {q} from {a:.4f} m to {b:.4f} m, worst {w:g}')
+    if info.path:
+        lines.append(f'  record: {info.path}')
+    return lines
+
+
 def result_text(result) -> str:
     """The result as one line: outcome, reason, distance, duration, e2_rms."""
     name = OUTCOMES.get(result.outcome, f'outcome {result.outcome}')

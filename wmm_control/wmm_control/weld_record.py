@@ -2,20 +2,23 @@
 
 One builder for the live supervisor and for the record rebuilt from a bag (``wmm_sim weld_report``):
 both feed :class:`RecordBuilder` one :class:`StepSample` per weld-cycle step (the step's stamp t_k,
-phase and reference speed v_r of /wmm/cycle, the power source's read-back of /wmm/weld/state, the
-measured travel speed v_P of /wmm/platform/motion, E_T of /wmm/tracking_error), so a record is a
-function of recorded topics alone.
+phase and reference speed v_r of /wmm/cycle, the power source's read-back of /wmm/weld/state, E_T of
+/wmm/tracking_error stamped t_k), so a record is a function of recorded topics alone.
 
-- Distance along the seam: s_k = s_{k-1} + v_r,{k-1} (t_k - t_{k-1}), the reference point's progress,
-  which the torch tracks within |E_T| (the cycle's own distance, weld_cycle.WeldCycle.s_ref).
+- Distance along the seam: s_k = s_{k-1} + v_r,{k-1} (t_k - t_{k-1}), the reference point's progress
+  (the cycle's own distance, weld_cycle.WeldCycle.s_ref); the torch is e1 behind it along its heading
+  (E_T = R - E in the torch frame, Eq. 18), so the torch is at p_k = s_k - e1_k.
+- Travel speed: the torch's speed along the seam, v = (p_last - p_0) / (t_last - t_0) over a
+  millimetre's samples, from the step before its first (the welding travel speed; the platform's v_P
+  differs from it on a curved seam by the arm's reach).
 - Every millimetre welded (samples with the arc established) is one row: its start distance, the time
-  it was reached (from the record's first step), the phase at its end, the means of I, U, v_P and
-  e1..e3 over its samples, and its heat input (EN 1011-1)
+  it was reached (from the record's first step), the phase at its end, the means of I, U and e1..e3
+  over its samples, its travel speed v and its heat input (EN 1011-1)
 
-      Q = k * mean(U I) / mean(v)     [kJ/mm]  (U I / v in J/m, times 1e-6)
+      Q = k * mean(U I) / v     [kJ/mm]  (U I / v in J/m, times 1e-6)
 
-  with k the process's thermal efficiency (weld_schedule.THERMAL_EFFICIENCY). A millimetre whose mean
-  speed is not above 0 (the torch standing still) has no heat input (null).
+  with k the process's thermal efficiency (weld_schedule.THERMAL_EFFICIENCY). A millimetre whose speed
+  is not above 0 (the torch standing still) has no heat input (null).
 - The windows of the procedure are checked on the millimetres of steady travel: every sample in phase
   ``travel`` with v_r at the goal's travel speed (the ramp up after the strike, the ramp down and the
   crater are recorded, not checked: their speed is not the procedure's). Consecutive checked
@@ -120,7 +123,6 @@ class StepSample:
     arc_established: bool    # the power source's "arc established" (/wmm/weld/state)
     current: float           # [A] read-back
     voltage: float           # [V] read-back
-    speed: float             # [m/s] measured travel speed v_P (/wmm/platform/motion)
     e1: float                # [m]
     e2: float                # [m]
     e3: float                # [rad]
@@ -136,19 +138,20 @@ def _round(v, nd):
 
 
 class _Bin:
-    __slots__ = ('index', 't0', 'n', 'i', 'u', 'ui', 'v', 'e1', 'e2', 'e3', 'phase', 'checked')
+    __slots__ = ('index', 't0', 'n', 'i', 'u', 'ui', 'e1', 'e2', 'e3', 'phase', 'checked', 'anchor', 'last')
 
-    def __init__(self, index: int, t0: float):
+    def __init__(self, index: int, t0: float, anchor: Tuple[float, float]):
         self.index, self.t0, self.n = index, t0, 0
-        self.i = self.u = self.ui = self.v = self.e1 = self.e2 = self.e3 = 0.0
+        self.i = self.u = self.ui = self.e1 = self.e2 = self.e3 = 0.0
         self.phase, self.checked = '', True
+        self.anchor = self.last = anchor            # (t, p): the torch before the bin, at its last sample
 
-    def add(self, s: StepSample, checked: bool) -> None:
+    def add(self, s: StepSample, checked: bool, p: float) -> None:
         self.n += 1
         self.i += s.current
         self.u += s.voltage
         self.ui += s.current * s.voltage
-        self.v += s.speed
+        self.last = (float(s.t), p)
         self.e1 += s.e1
         self.e2 += s.e2
         self.e3 += s.e3
@@ -157,7 +160,8 @@ class _Bin:
 
     def row(self, k: float) -> tuple:
         n = self.n
-        v = self.v / n
+        dt = self.last[0] - self.anchor[0]
+        v = (self.last[1] - self.anchor[1]) / dt if dt > 0.0 else math.nan
         q = k * (self.ui / n) / v * 1e-6 if v > 0.0 else math.nan
         return (self.index * BIN_M, self.t0, self.phase, self.i / n, self.u / n, v * 1e3, q,
                 self.e1 / n * 1e3, self.e2 / n * 1e3, math.degrees(self.e3 / n), int(self.checked))
@@ -194,6 +198,7 @@ class RecordBuilder:
         self.outcome: Optional[str] = None
         self.reason = ''
         self.steps = 0
+        self._tp: Optional[Tuple[float, float]] = None    # (t, p) of the last step with a finite e1
 
     # --- input ----------------------------------------------------------------------------------
     def add(self, s: StepSample) -> None:
@@ -212,11 +217,15 @@ class RecordBuilder:
         self._t = t
         self._v_r = float(s.v_r) if math.isfinite(s.v_r) else 0.0
         self.steps += 1
+        prev_tp = self._tp
+        p = self.distance - s.e1 if math.isfinite(s.e1) else math.nan
+        if math.isfinite(p):
+            self._tp = (t, p)
         if not s.arc_established:
             return
-        values = (s.current, s.voltage, s.speed, s.e1, s.e2, s.e3)
+        values = (s.current, s.voltage, s.e1, s.e2, s.e3)
         if not all(math.isfinite(x) for x in values):
-            return                           # a read-back marked invalid: nothing to average
+            return                           # a read-back marked invalid or no E_T: nothing to average
         if self.first_arc is None:
             self.first_arc = self.distance
         self.last_arc = self.distance
@@ -226,9 +235,9 @@ class RecordBuilder:
             self._close()
             b = None
         if b is None:
-            b = self._bin = _Bin(index, t - self.t0)
+            b = self._bin = _Bin(index, t - self.t0, prev_tp if prev_tp is not None else (t, p))
         checked = s.phase == CHECKED_PHASE and s.v_r >= self.travel_speed - _EPS_SPEED
-        b.add(s, checked)
+        b.add(s, checked, p)
 
     def _close(self) -> None:
         row = self._bin.row(self.k)

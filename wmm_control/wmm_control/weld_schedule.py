@@ -103,10 +103,10 @@ class WeldSchedule:
     current_max: float = _f(175.0, 'window: highest weld current (read-back) in travel', 'A', 0.0, 1500.0)
     voltage_min: float = _f(20.5, 'window: lowest arc voltage (read-back) in travel', 'V', 0.0, 60.0)
     voltage_max: float = _f(23.5, 'window: highest arc voltage (read-back) in travel', 'V', 0.0, 60.0)
-    travel_speed_min: float = _f(6.0 * MM, 'window: lowest measured travel speed in travel', 'm/s',
-                                 0.0, 0.1)
-    travel_speed_max: float = _f(9.0 * MM, 'window: highest measured travel speed in travel', 'm/s',
-                                 0.0, 0.1)
+    travel_speed_min: float = _f(6.0 * MM, 'window: lowest travel speed of the torch along the seam in '
+                                 'travel', 'm/s', 0.0, 0.1)
+    travel_speed_max: float = _f(9.0 * MM, 'window: highest travel speed of the torch along the seam in '
+                                 'travel', 'm/s', 0.0, 0.1)
     heat_input_min: float = _f(0.30, 'window: lowest heat input Q = k U I / v in travel', 'kJ/mm',
                                0.0, 20.0)
     heat_input_max: float = _f(0.45, 'window: highest heat input Q = k U I / v in travel', 'kJ/mm',

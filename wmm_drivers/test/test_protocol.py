@@ -22,6 +22,7 @@ SAMPLES = [
     P.WeldSample(0xFFFFFFFE, 12345, P.WELD_GAS | P.WELD_ARC, P.WELD_ARC_ESTABLISHED | P.WELD_GAS_FLOW,
                  1440, 1200, 4095, 77, P.FLAG_FAULT),
     P.WeldOutputCmd(11, P.WELD_GAS),
+    P.WeldOutputCmd(12, P.WELD_GAS | P.WELD_ARC, 160.0, 22.5),     # version 2: the setpoints
 ]
 
 

@@ -23,7 +23,8 @@ from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 
 ERR, WARN_, OK_ = DiagnosticStatus.ERROR, DiagnosticStatus.WARN, DiagnosticStatus.OK
 FAST = {'reconnect_backoff_min_s': 0.1, 'reconnect_backoff_max_s': 0.5, 'diagnostics_period_s': 0.2}
-POWER = PowerSourceConfig(ignition_delay_s=0.05, current_a=160.0, voltage_v=22.0, open_circuit_voltage_v=55.0)
+POWER = PowerSourceConfig(ignition_delay_s=0.05, current_a=160.0, voltage_v=22.0, open_circuit_voltage_v=55.0,
+                          current_noise_a=0.0, voltage_noise_v=0.0)
 
 
 class Rig:

@@ -574,6 +574,18 @@ class WeldOutputs(NamedTuple):
     reason: str                # '' when the outputs follow the command; else why they are held off
 
 
+MAX_CURRENT_SETPOINT_A = 1500.0
+MAX_VOLTAGE_SETPOINT_V = 60.0
+
+
+def weld_setpoints(current_a: float, voltage_v: float) -> Tuple[float, float]:
+    """The (current, voltage) setpoints to send to the power source: each finite and within [0, the
+    largest a power source takes], else 0 (= the power source keeps its own setting)."""
+    def ok(v, hi):
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= hi else 0.0
+    return ok(current_a, MAX_CURRENT_SETPOINT_A), ok(voltage_v, MAX_VOLTAGE_SETPOINT_V)
+
+
 class WeldCommandGate:
     """The host's weld output policy, ROS-free: what the gas valve and arc contactor should be given the
     commands seen so far. Used by ``weld_driver`` (on the wall clock) and by the sim (the same rules).

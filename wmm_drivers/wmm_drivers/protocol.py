@@ -18,7 +18,9 @@ from dataclasses import dataclass, fields
 from enum import IntEnum
 from typing import ClassVar, Dict, List, Optional, Tuple, Type
 
-PROTOCOL_VERSION = 1
+# 2: WeldOutputCmd carries the procedure's current and voltage setpoints (float32 A, V; 0 = the power
+# source's own setting). A board of another version fails the driver's hello with its version named.
+PROTOCOL_VERSION = 2
 DELIMITER = 0x00
 MAX_FRAME = 64          # largest encoded frame (COBS body) a receiver accepts, without the delimiter
 
@@ -252,12 +254,15 @@ class WeldSample(Message):
 
 @dataclass(frozen=True)
 class WeldOutputCmd(Message):
-    """Host -> weld board: gas valve and arc contactor (``outputs`` = WELD_GAS | WELD_ARC); feeds the watchdog."""
+    """Host -> weld board: gas valve and arc contactor (``outputs`` = WELD_GAS | WELD_ARC) and (version 2)
+    the power source's current and voltage setpoints; feeds the watchdog."""
 
     TYPE: ClassVar[int] = 0x41
-    FORMAT: ClassVar[str] = '<IB'
+    FORMAT: ClassVar[str] = '<IBff'
     sequence: int
     outputs: int
+    current_setpoint: float = 0.0    # [A] (0 = the power source's own setting)
+    voltage_setpoint: float = 0.0    # [V]
 
 
 _tuple_field(JointSample, 'counts', 3)

@@ -6,3 +6,7 @@ std_msgs/Header header
 
 bool gas_on                   # shielding-gas valve open
 bool arc_on                   # arc contactor closed (the power source's trigger)
+
+# added fields: the procedure's setpoints (the schedule's), sent to the power source with the command
+float64 current_setpoint      # [A] weld current the power source is set to (0 = its own setting)
+float64 voltage_setpoint      # [V] arc voltage the power source is set to (0 = its own setting)

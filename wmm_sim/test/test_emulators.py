@@ -275,7 +275,8 @@ def weld(tmp_path):
     from wmm_sim.power_source import PowerSourceConfig
     emu = E.WeldBoardEmulator(str(tmp_path / 'w'), watchdog_s=0.15,
                               power=PowerSourceConfig(ignition_delay_s=0.05, current_a=150.0, voltage_v=21.0,
-                                                      open_circuit_voltage_v=50.0)).start()
+                                                      open_circuit_voltage_v=50.0, current_noise_a=0.0,
+                                                      voltage_noise_v=0.0)).start()
     yield emu
     emu.stop()
 

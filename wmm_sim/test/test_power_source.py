@@ -4,7 +4,7 @@ import pytest
 from wmm_sim.power_source import PowerSource, PowerSourceConfig
 
 CFG = PowerSourceConfig(ignition_delay_s=0.1, current_a=150.0, voltage_v=21.0, open_circuit_voltage_v=50.0,
-                        gas_flow_delay_s=0.05)
+                        gas_flow_delay_s=0.05, current_noise_a=0.0, voltage_noise_v=0.0)
 
 
 def test_off_at_start():
@@ -116,3 +116,27 @@ def test_the_sims_weld_board_obeys_the_gate_and_reads_through_the_drivers_conver
     for bad in ('meteor', 'arc_drop:x', 'arc_drop:-1', 'no_ignition:1:2'):
         with pytest.raises(ValueError):
             parse_fault(bad)
+
+
+def test_the_arc_follows_the_setpoints_with_noise_and_a_drift():
+    cfg = PowerSourceConfig(ignition_delay_s=0.1, current_a=150.0, voltage_v=21.0, current_noise_a=1.0,
+                            voltage_noise_v=0.1, seed=3)
+    ps = PowerSource(cfg)
+    ps.set_setpoints(200.0, 25.0)
+    ps.set_outputs(True, True, 0.0)
+    ts = [0.2 + 0.01 * k for k in range(400)]
+    cur = [ps.state(t).current for t in ts]
+    volt = [ps.state(t).voltage for t in ts]
+    mean = lambda xs: sum(xs) / len(xs)
+    sd = lambda xs: (sum((x - mean(xs)) ** 2 for x in xs) / len(xs)) ** 0.5
+    assert mean(cur) == pytest.approx(200.0, abs=0.3) and 0.8 < sd(cur) < 1.2
+    assert mean(volt) == pytest.approx(25.0, abs=0.03) and 0.08 < sd(volt) < 0.12
+    assert ps.state(0.5) == ps.state(0.5)                     # deterministic in t
+    ps.set_voltage_offset(6.0)
+    assert mean([ps.state(t).voltage for t in ts]) == pytest.approx(31.0, abs=0.03)
+    ps.set_voltage_offset(0.0)
+    ps.set_setpoints(0.0, float('nan'))                       # none: the power source's own setting
+    assert mean([ps.state(t).current for t in ts]) == pytest.approx(150.0, abs=0.3)
+    assert mean([ps.state(t).voltage for t in ts]) == pytest.approx(21.0, abs=0.03)
+    ps.set_outputs(True, False, 5.0)
+    assert ps.state(5.1).current == 0.0 and ps.state(5.1).voltage == 0.0    # no arc: no noise either

@@ -38,14 +38,20 @@ def test_sim_weld_board_strikes_obeys_estop_and_stale_and_takes_faults(ros_graph
         def ok():
             m = WeldCommand()
             m.gas_on, m.arc_on = gas, arc
+            m.current_setpoint, m.voltage_setpoint = 150.0, 21.0      # the procedure's, with the command
             pub.publish(m)
             return bool(states) and pred(states[-1])
         wait_until(ok, 20, ros_node.spin, what, on_timeout=ros_graph.report)
 
     stream(True, False, lambda s: s.gas_on and s.gas_flow and not s.arc_on, 'gas on, flowing')
     stream(True, True, lambda s: s.arc_established, 'arc established')
-    s = states[-1]
-    assert s.current == pytest.approx(160.0, abs=0.07) and s.voltage == pytest.approx(22.0, abs=0.01)
+    # the read-back follows the setpoints, with the power source's noise (sd 1 A, 0.1 V)
+    stream(True, True, lambda s: sum(m.arc_established for m in states) >= 20,
+           '20 samples with the arc established')
+    arcs = [m for m in states if m.arc_established][-20:]
+    assert sum(m.current for m in arcs) / 20 == pytest.approx(150.0, abs=1.5)
+    assert sum(m.voltage for m in arcs) / 20 == pytest.approx(21.0, abs=0.15)
+    assert len({m.current for m in arcs}) > 1           # noise, not a constant
     assert any(m.arc_on and not m.arc_established and m.voltage == pytest.approx(55.0, abs=0.01) for m in states)
     # stamps are the sim's t_k (sequence = k)
     assert all(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == m.sequence * 20_000_000

@@ -175,6 +175,19 @@ def test_the_main_job_welds_and_meets_every_target(tmp_path):
     failed = [r['claim'] for r in metrics['claims'] if not r['pass']]
     assert not failed, (failed, proc.stdout[-3000:])
     assert {'fig16_torch_velocity.png', 'fig17_errors_e1_e3_run.png'} <= {p.name for p in (run / 'plots').iterdir()}
+    # the weld record: PASS against the default procedure, in the run directory, plotted, and rebuilt from
+    # the bag to the same record
+    q = metrics['weld']['quality']
+    assert q['verdict'] == 'PASS' and q['flagged'] == [] and q['record'] == 'weld_record_1.json', q
+    # 0.8 * 22 V * 160 A / 7.5 mm/s = 0.3755 kJ/mm, at the measured speed and with the read-back's noise
+    assert q['heat_input_kj_mm']['mean'] == pytest.approx(0.3755, abs=0.01)
+    assert (run / 'plots' / 'weld_record.png').is_file()
+    record = json.loads((run / 'weld_record_1.json').read_text())
+    assert record['summary']['length_m'] == pytest.approx(0.35, abs=2e-3) and record['outcome'] == 'COMPLETED'
+    assert len(record['rows']) == pytest.approx(350, abs=3)
+    rep = subprocess.run([sys.executable, '-m', 'wmm_sim.weld_report', str(run / 'bag'), '--out', str(tmp_path / 'r'),
+                          '--compare', str(run / 'weld_record_1.json')], capture_output=True, text=True, timeout=120)
+    assert rep.returncode == 0 and 'equal' in rep.stdout, rep.stdout + rep.stderr
 
 
 def test_the_operator_client_welds_on_the_launch_files_sim_graph(ros_graph, ros_node, tmp_path):

@@ -703,6 +703,7 @@ class WeldBoardEmulator(BoardEmulator):
 
     def _apply_command(self, msg):
         self._set(msg.outputs)
+        self.power.set_setpoints(msg.current_setpoint, msg.voltage_setpoint)
         self._last_cmd_seq = msg.sequence
 
     def _apply_zero(self):

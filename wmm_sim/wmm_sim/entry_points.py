@@ -10,4 +10,5 @@ recorder = entry('wmm_sim.nodes.recorder:main', needs=('yaml', 'mcap', 'mcap_ros
 player = entry('wmm_sim.nodes.player:main', needs=('mcap', 'mcap_ros2'))
 plot_bag = entry('wmm_sim.plot_bag:main', needs=('mcap', 'mcap_ros2', 'matplotlib'))
 replay_check = entry('wmm_sim.replay_check:main', needs=('yaml', 'mcap', 'mcap_ros2'))
+weld_report = entry('wmm_sim.weld_report:main', needs=('mcap', 'mcap_ros2'))
 foxglove_view = entry('wmm_sim.nodes.foxglove_view:main', needs=('foxglove',))

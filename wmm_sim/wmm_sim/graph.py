@@ -65,7 +65,7 @@ PUBLISHES: Dict[str, Tuple[str, ...]] = {
     T.ARM_DRIVER: (T.DIAGNOSTICS,),
     T.WELD_DRIVER: (T.WELD_STATE, T.DIAGNOSTICS),
     BOARD_EMULATORS: (T.DIAGNOSTICS,),
-    T.WELD_SUPERVISOR: (T.CYCLE, T.WELD_COMMAND, T.DIAGNOSTICS),
+    T.WELD_SUPERVISOR: (T.CYCLE, T.WELD_COMMAND, T.WELD_RECORD, T.DIAGNOSTICS),
 }
 # executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
 SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
@@ -110,6 +110,8 @@ class SimOptions:
     exit_on_done: bool = True
     namespace: str = ''                  # the simulated robot's namespace ('' = root)
     cycle: str = 'none'                  # 'weld': the weld supervisor gates the run (CYCLES)
+    board_faults: Tuple[str, ...] = ()   # weld-board faults along the seam (wmm_sim.board_faults)
+    records_dir: str = ''                # the weld supervisor writes its weld records here
 
     @property
     def mode(self) -> str:
@@ -196,6 +198,8 @@ def _supervisor_spec(o: SimOptions) -> NodeSpec:
     # (the initial condition puts the robot some way along the seam)
     length = seam_length_from_start(o)
     extra: Dict[str, object] = {'trigger': 'synced' if o.mode == 'lockstep' else 'sample'}
+    if o.records_dir:
+        extra['records_dir'] = str(o.records_dir)
     if o.hil:
         extra.update(sensor_timeout_s=HIL_INPUT_TIMEOUT_S, command_timeout_s=HIL_INPUT_TIMEOUT_S,
                      weld_state_timeout_s=HIL_INPUT_TIMEOUT_S)
@@ -232,6 +236,8 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
                                          weld_cycle=o.cycle == 'weld')
     # '' cannot be written as '-p name:=' on a command line: unset paths stay at the node's default ('')
     sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path)) if v})
+    if o.board_faults:
+        sim_params['board_faults'] = ','.join(o.board_faults)
     sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))
     graph: List[NodeSpec] = [sim, *_controller_specs(o)]
     if o.cycle == 'weld':

@@ -6,7 +6,11 @@ from the switching instants (O(1), no stepping, so a sim that samples it rarely 
 
 - the contactor closes at t_c -> the arc is established at t_c + ``ignition_delay_s`` (wire touch-off
   and the power source's start-up); until then 0 A at the open-circuit voltage;
-- while established: ``current_a`` at ``voltage_v`` (the schedule's operating point);
+- while established: the setpoints (:meth:`PowerSource.set_setpoints`, sent with the weld command;
+  ``current_a`` / ``voltage_v`` while none is set) with read-back noise (Gaussian, ``current_noise_a`` /
+  ``voltage_noise_v`` standard deviation, a deterministic function of t and ``seed``, so a sample
+  evaluated twice reads the same) plus the voltage offset of a drift (:meth:`set_voltage_offset`: the
+  sim's ``voltage_drift`` board fault, scheduled along the seam by ``wmm_sim.board_faults``);
 - the gas flow switch sees flow ``gas_flow_delay_s`` after the valve opens, none as soon as it closes;
 - the contactor opens -> the arc goes out at once (0 A, 0 V).
 
@@ -18,6 +22,7 @@ then stays out (``arc_lost``) until the contactor is opened: a power source does
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass
 from typing import NamedTuple, Optional
 
@@ -31,9 +36,13 @@ class PowerSourceConfig:
     voltage_v: float = 22.0                 # arc voltage while the arc burns [V]
     open_circuit_voltage_v: float = 55.0    # contactor closed, no arc [V]
     gas_flow_delay_s: float = 0.05          # valve open -> flow switch on [s]
+    current_noise_a: float = 1.0            # read-back noise of the current, standard deviation [A]
+    voltage_noise_v: float = 0.1            # read-back noise of the voltage, standard deviation [V]
+    seed: int = 0
 
     def __post_init__(self):
-        for name in ('ignition_delay_s', 'gas_flow_delay_s', 'current_a', 'voltage_v', 'open_circuit_voltage_v'):
+        for name in ('ignition_delay_s', 'gas_flow_delay_s', 'current_a', 'voltage_v', 'open_circuit_voltage_v',
+                     'current_noise_a', 'voltage_noise_v'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {v!r}')
@@ -64,6 +73,29 @@ class PowerSource:
         self.strikes = 0
         self.ignition_failures = 0
         self.arc_drops = 0
+        self.current_setpoint: Optional[float] = None   # [A] None: the config's current_a
+        self.voltage_setpoint: Optional[float] = None   # [V]
+        self.voltage_offset = 0.0                       # [V] a drift (fault) on top of the setpoint
+
+    def set_setpoints(self, current_a: float, voltage_v: float) -> None:
+        """The operating point the power source is set to; a value <= 0 or not finite keeps its own."""
+        ok = lambda v: isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+        self.current_setpoint = float(current_a) if ok(current_a) else None
+        self.voltage_setpoint = float(voltage_v) if ok(voltage_v) else None
+
+    def set_voltage_offset(self, volts: float) -> None:
+        """An arc-voltage drift: the burning arc reads ``volts`` above its setpoint from now on."""
+        if not math.isfinite(volts):
+            raise ValueError(f'voltage offset must be finite, got {volts!r}')
+        self.voltage_offset = float(volts)
+
+    def _noise(self, t: float):
+        """(current, voltage) read-back noise at t: deterministic in (seed, t to the microsecond)."""
+        c = self.config
+        if not (c.current_noise_a or c.voltage_noise_v):
+            return 0.0, 0.0
+        r = random.Random(c.seed * 1_000_003 + int(round(t * 1e6)))
+        return r.gauss(0.0, c.current_noise_a), r.gauss(0.0, c.voltage_noise_v)
 
     # ---------------------------------------------------------------- inputs
     def set_outputs(self, gas_on: bool, arc_on: bool, t: float) -> None:
@@ -119,7 +151,9 @@ class PowerSource:
         lost = est is not None and self._drop_at is not None and t >= self._drop_at
         established = est is not None and t >= est and not lost
         if established:
-            current, voltage = c.current_a, c.voltage_v
+            n_i, n_u = self._noise(t)
+            current = max(0.0, (self.current_setpoint or c.current_a) + n_i)
+            voltage = max(0.0, (self.voltage_setpoint or c.voltage_v) + self.voltage_offset + n_u)
         elif arc_on:
             current, voltage = 0.0, c.open_circuit_voltage_v
         else:

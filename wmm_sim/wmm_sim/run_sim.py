@@ -129,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f'--cycle weld: the goal\'s length [m] (default {DEFAULT_LENGTH_M:g}: about a minute of '
                         f'simulated time at 7.5 mm/s; 0: to the seam\'s end)')
     p.add_argument('--schedule', default='', metavar='NAME', help='--cycle weld: the weld schedule (default: default)')
+    p.add_argument('--board-fault', dest='board_faults', action='append', default=[], metavar='KIND@WHERE',
+                   help="weld-board fault along the seam (repeatable): 'voltage_drift@START_M:LENGTH_M[:VOLTS]' "
+                        "(the arc voltage drifts out of its window there), 'arc_loss@M' (the arc goes out "
+                        'with the contactor closed at M); distances from where the arc was struck')
     p.add_argument('--speed', default=None, metavar='SPEED',
                    help="--cycle weld: the goal's travel speed, mm/s or m/s as the weld client takes it "
                         "(7.5mm/s, 0.0075m/s; default: the schedule's, else the profile's v_R)")
@@ -167,6 +171,15 @@ def parse_args(argv: Sequence[str]):
         raise UsageError(str(exc)) from None
     if not (math.isfinite(a.length) and a.length >= 0):
         raise UsageError(f'--length {a.length:g} is not valid; valid values: metres >= 0 (0: to the seam\'s end)')
+    from wmm_sim.board_faults import parse as parse_board_fault
+    for text in a.board_faults:
+        try:
+            parse_board_fault(text)
+        except ValueError as exc:
+            raise UsageError(f'--board-fault: {exc}') from None
+    if a.board_faults and a.hil:
+        raise UsageError("--board-fault places faults along the seam in the sim's own weld board; with --hil "
+                         'the weld board is the board_emulators node (its inject parameter)')
     if not 1 <= a.view_port <= 65535:
         raise UsageError(f'--view-port {a.view_port} is not valid; valid values: 1..65535')
     try:
@@ -230,6 +243,9 @@ def report(series, scenario, run_dir: Path, wall_time_s: float, extra: Optional[
     if extra and extra.get('weld'):
         from wmm_sim.metrics import weld_rows
         rows += weld_rows(extra['weld'])
+        if extra['weld'].get('quality'):
+            from wmm_sim.metrics import quality_rows
+            rows += quality_rows(extra['weld']['quality'])
     metrics['claims'] = rows
     if extra:
         metrics.update(extra)
@@ -318,8 +334,12 @@ class _Operator:
         from wmm_control.weld_cli import OUTCOMES
         r = res.result
         self.result = {'outcome': OUTCOMES.get(int(r.outcome), str(r.outcome)), 'reason': r.reason,
-                       'distance': float(r.distance), 'duration': float(r.duration), 'e2_rms': float(r.e2_rms)}
+                       'distance': float(r.distance), 'duration': float(r.duration), 'e2_rms': float(r.e2_rms),
+                       'verdict': r.verdict, 'heat_input_mean': float(r.heat_input_mean), 'record': r.record}
         self.out(f'run_sim: weld {self.result["outcome"]}: {r.reason} (welded {r.distance:.4f} m)')
+        if r.verdict:
+            self.out(f'run_sim: weld record {r.record or "(not written)"}: {r.verdict}, mean heat input '
+                     f'{r.heat_input_mean:.3f} kJ/mm')
 
     def wait_result(self, spin, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -414,7 +434,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                       sensors=a.sensors, disturbance=a.disturbance, realtime=a.realtime, hil=a.hil,
                       bag_dir=str(run_dir / 'bag'), series_path=str(run_dir / 'series.npz'),
                       stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'),
-                      namespace=a.namespace, cycle=getattr(a, 'cycle', 'none'))
+                      namespace=a.namespace, cycle=getattr(a, 'cycle', 'none'),
+                      board_faults=tuple(getattr(a, 'board_faults', ())), records_dir=str(run_dir / 'records'))
     specs = sim_graph(opts)
     problems = check_graph(specs)
     if problems:
@@ -542,6 +563,9 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
     if operator is not None:
         from wmm_sim.metrics import weld_metrics
         extra['weld'] = weld_metrics(series, operator.result)
+        quality = weld_quality_of_run(run_dir, operator.result, plots=a.plots, out=out)
+        if quality is not None:
+            extra['weld']['quality'] = quality
     report(series, a.scenario, run_dir, wall, extra, plots=a.plots, out=out)
     if interrupted and code == EXIT_OK:
         out(f'\nrun_sim: interrupted (NOT completed) at sim t = {float(series["t"][-1]):.2f} s: wall {wall:.1f} s; '
@@ -556,6 +580,48 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
            f'{(stats.get("stepping_real_time_factor") or 0):.2f} stepping)' if held > 0 else '')
         + f', stalls {stats.get("stalls", "?")}; results in {run_dir}')
     return code
+
+
+def weld_quality_of_run(run_dir: Path, result: Optional[dict], plots: bool = True, out=print) -> Optional[dict]:
+    """The weld record the supervisor wrote into ``run_dir/records`` (the result's, else the newest):
+    copied to ``run_dir/weld_record_<cycle>.json``, plotted along the seam (plots/weld_record.png), and
+    its metrics.json ``weld.quality`` summary (None: no record was written)."""
+    import shutil
+    from wmm_control import weld_record as wrec
+    records = run_dir / 'records'
+    name = (result or {}).get('record') or ''
+    path = records / name if name else None
+    if path is None or not path.is_file():
+        found = sorted(records.glob('weld_*.json'), key=lambda p: p.stat().st_mtime) if records.is_dir() else []
+        path = found[-1] if found else None
+    if path is None:
+        out('run_sim: no weld record was written')
+        return None
+    try:
+        d = wrec.load(path)
+    except (OSError, ValueError) as exc:
+        out(f'run_sim: the weld record {path} cannot be read: {exc}')
+        return None
+    dest = run_dir / f'weld_record_{d.get("cycle_id", 0)}.json'
+    shutil.copyfile(path, dest)
+    for line in wrec.describe(d):
+        out(f'run_sim: {line.strip()}')
+    if plots:
+        try:
+            from wmm_sim.record_plot import plot_record
+            out(f'plots: weld record along the seam in {plot_record(d, run_dir / "plots" / "weld_record.png")}')
+        except Exception as exc:   # a plot must never lose the record or the metrics
+            out(f'plots: weld record not plotted ({type(exc).__name__}: {exc})')
+    return quality_summary(d, dest.name)
+
+
+def quality_summary(d: dict, record: str) -> dict:
+    """metrics.json ``weld.quality`` of a weld record."""
+    q = (d.get('summary') or {}).get('heat_input_kj_mm')
+    return {'verdict': d['verdict'], 'verdict_reason': d.get('verdict_reason', ''),
+            'heat_input_kj_mm': q, 'flagged': list(d.get('flagged', [])), 'record': record,
+            'length_m': (d.get('summary') or {}).get('length_m'),
+            'checked_mm': (d.get('summary') or {}).get('checked_mm')}
 
 
 def _written(run_dir: Path) -> str:

@@ -243,8 +243,10 @@ class WeldIO:
         self.reason = out.reason
         self.power.set_outputs(out.gas_on, out.arc_on, t)
 
-    def command(self, gas_on: bool, arc_on: bool, wall: float, t: float) -> None:
+    def command(self, gas_on: bool, arc_on: bool, wall: float, t: float,
+                current_setpoint: float = 0.0, voltage_setpoint: float = 0.0) -> None:
         self.gate.command(gas_on, arc_on, wall)
+        self.power.set_setpoints(*conv.weld_setpoints(current_setpoint, voltage_setpoint))
         self._drive(wall, t)
 
     def estop(self, active: bool, wall: float, t: float) -> None:

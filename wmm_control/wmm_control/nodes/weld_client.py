@@ -32,10 +32,11 @@ from typing import Callable, Optional, Sequence
 from wmm_control import topics
 from wmm_control.exit_deadline import teardown_deadline
 from wmm_control.weld_cli import EXIT_COMPLETED, EXIT_FAILED, EXIT_NO_SERVER, EXIT_USAGE, PROG, \
-    UsageError, parse_args, progress_bar, progress_text, result_text
+    UsageError, parse_args, progress_bar, progress_text, record_lines, result_text
 
 REJECTION_WAIT_S = 3.0      # for the rejection's /diagnostics status (published at the rejection)
 GOAL_RESEND_S = 3.0         # no goal response this long: re-send the same goal id (see GoalSend)
+RECORD_WAIT_S = 2.0         # after the result: the longest wait for the weld record's final announcement
 RESULT_RESEND_S = 2.0       # a terminal status without a result this long: ask for the result again
 FIRST_STATUS_WAIT_S = 2.0   # for a first status (the supervisor publishes 1 Hz and on change)
 LINE_PERIOD_S = 1.0         # plain lines: at most one a second besides the phase changes
@@ -126,6 +127,13 @@ class WeldClient:
         self.status = None            # the last /diagnostics status of our supervisor
         node.create_subscription(DiagnosticArray, topics.local(topics.DIAGNOSTICS), self._on_diag, 50)
         self.goal_status = watch_goal_status(node, name)     # lost goal/result responses: GoalSend
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from wmm_msgs.msg import WeldRecordInfo
+        self.records = {}             # record name -> the latest announcement of it (latched topic)
+        node.create_subscription(WeldRecordInfo, topics.local(topics.WELD_RECORD),
+                                 lambda m: self.records.__setitem__(m.name, m),
+                                 QoSProfile(depth=topics.WELD_RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
     def _on_diag(self, arr) -> None:
         for st in arr.status:
@@ -314,6 +322,18 @@ def _follow(wc: WeldClient, executor, signals: list, handle) -> int:
         executor.spin_once(timeout_sec=0.05)
     res = next(r for r in results if r.done()).result()
     out.line(result_text(res.result))
+    if res.result.verdict:
+        # the record's flagged stretches come with its final announcement (latched): wait for it, briefly
+        info = None
+        deadline = time.monotonic() + RECORD_WAIT_S
+        while time.monotonic() < deadline:
+            info = next((m for m in wc.records.values() if m.done and m.verdict == res.result.verdict
+                         and (m.name == res.result.record or not res.result.record)), None)
+            if info is not None:
+                break
+            executor.spin_once(timeout_sec=0.05)
+        for line in record_lines(res.result, info):
+            out.line(line)
     ok = res.status == GoalStatus.STATUS_SUCCEEDED and res.result.outcome == Weld.Result.COMPLETED
     return EXIT_COMPLETED if ok else EXIT_FAILED
 

@@ -21,6 +21,13 @@ Thin glue over :class:`wmm_control.weld_cycle.WeldCycle` and :class:`wmm_control
   ``wmm/weld``) follows the node's namespace (``-r __ns:=/robot1`` serves ``/robot1/wmm/weld``);
   /diagnostics stays graph-wide.
 
+The weld record (:mod:`wmm_control.weld_record`): every step of a goal's cycle is one
+:class:`~wmm_control.weld_record.StepSample` of what the step published and read (phase, v_r, the weld
+board's read-back, E_T); the record file in ``records_dir`` is rewritten atomically every
+``record_write_period_s`` (wall) and at the end, so an aborted or killed cycle leaves what was welded;
+``/wmm/weld/record`` (latched) announces it when it opens and when the cycle ends, and the action
+result carries its verdict, mean heat input and name.
+
 Parameters (typed, ranged, described): ``schedule_file`` ('' = the installed
 config/weld_schedules.yaml), ``profile`` (whose v_R a goal's travel_speed 0 means), the stream
 timeouts, ``seam_length`` (the expected seam length for the seam-end rule, 0 = unknown),
@@ -40,11 +47,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from wmm_msgs.action import Weld
 from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformMotion, TouchSensorRaw, TrackingError,
-                          WeldCommand, WeldState, WheelEncoders, WheelTorqueCommand)
+                          WeldCommand, WeldRecordInfo, WeldState, WheelEncoders, WheelTorqueCommand)
 
 from wmm_control import params as wparams
 from wmm_control import topics
@@ -57,6 +65,7 @@ from wmm_control.weld_cycle import ABORTED, CANCELLED, COMPLETED, OUTCOME_NAMES,
 from wmm_control.rate_gate import RateGate
 from wmm_control.step_sync import SampleBatch, StepSync
 from wmm_control.weld_monitor import CycleMonitor, MonitorConfig
+from wmm_control import weld_record as wrec
 
 # name -> (default, description, unit, (min, max) or None)
 PARAMS = {
@@ -75,6 +84,10 @@ PARAMS = {
                 'step t_k on the sensors of t_k and the commands of t_{k-1} (wmm_control.step_sync)', '', None),
     'give_up_s': (0.5, 'synced: an input of t_k missing this long (wall) is given up on (lost)', 's',
                   (0.01, 60.0)),
+    'records_dir': ('', "directory of the weld records, one JSON file a cycle (empty = none written; the "
+                    'record is still announced and summarised in the result)', '', None),
+    'record_write_period_s': (1.0, 'the running record is rewritten (atomically) this often (wall), and at '
+                              'the end', 's', (0.05, 600.0)),
 }
 TRIGGERS = ('sample', 'synced')
 # idle: a change of the goal checks is published at once (an operator waits for 'pass'), but a check
@@ -163,6 +176,16 @@ class WeldSupervisorNode(Node):
         self._pass_said = False                       # a 'pass' published since start-up / the last goal
         self.last_outcome = ''
         self.last_reason = ''
+        self.records_dir = g('records_dir').value
+        self.record_write_period_s = g('record_write_period_s').value
+        self.record: Optional[wrec.RecordBuilder] = None     # the running (or last) cycle's record
+        self._record_file: Optional[wrec.RecordFile] = None
+        self._record_written = -math.inf                     # steady time of the last write
+        self._record_errors = 0
+        self._record_error = ''
+        # the step's read-back and E_T as values (a publisher may refill its message object)
+        self._iv = (False, math.nan, math.nan)
+        self._e = (math.nan, math.nan, math.nan)
 
         q = topics.QOS_DEPTH
         self._cycle_pub = self.create_publisher(CycleCommand, topics.local(topics.CYCLE), q)
@@ -171,6 +194,9 @@ class WeldSupervisorNode(Node):
         # publish serialises (DDS) or copies (the composed process's bus) at once
         self._m_cycle, self._m_weld = CycleCommand(), WeldCommand()
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.local(topics.DIAGNOSTICS), q)
+        latched = QoSProfile(depth=topics.WELD_RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_LAST)
+        self._record_pub = self.create_publisher(WeldRecordInfo, topics.local(topics.WELD_RECORD), latched)
         m = self.monitor
         inp = self._input
 
@@ -191,8 +217,7 @@ class WeldSupervisorNode(Node):
             lambda msg: m.command('platform', _sec(msg.header.stamp), msg.safe_stop))
         sub(PlatformMotion, topics.PLATFORM_MOTION, 'motion',
             lambda msg: m.motion(_sec(msg.header.stamp), msg.v, msg.valid))
-        sub(WeldState, topics.WELD_STATE, 'weld_state',
-            lambda msg: m.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault, msg.arc_established))
+        sub(WeldState, topics.WELD_STATE, 'weld_state', self._on_weld_state)
         # the robot's and the shop's e-stop (either; latched for a late joiner), never held back for a step
         self._estops = EstopInputs(self, lambda msg, source: m.estop(self._estops.pressed))
         self._input_subs += self._estops.subscriptions
@@ -236,6 +261,9 @@ class WeldSupervisorNode(Node):
         server = getattr(self, '_server', None)   # None: the constructor refused a parameter first
         if server is not None:
             server.destroy()
+        if getattr(self, 'record', None) is not None and self.record.outcome is None:
+            # shut down mid-cycle: what was welded is written (INCOMPLETE: the cycle has not finished)
+            self._write_record()
         return super().destroy_node()
 
     def direct_inputs(self):
@@ -308,6 +336,13 @@ class WeldSupervisorNode(Node):
 
     def _on_tracking_error(self, msg) -> None:
         self.monitor.tracking_error(_sec(msg.header.stamp), msg.e1, msg.e2, msg.e3, msg.valid)
+        self._e = (float(msg.e1), float(msg.e2), float(msg.e3))
+
+    def _on_weld_state(self, msg) -> None:
+        self.monitor.weld_state(_sec(msg.header.stamp), msg.valid, msg.board_fault, msg.arc_established)
+        ok = bool(msg.valid)
+        self._iv = (bool(msg.arc_established) and ok, float(msg.current) if ok else math.nan,
+                    float(msg.voltage) if ok else math.nan)
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds / NS
@@ -337,6 +372,7 @@ class WeldSupervisorNode(Node):
             out = c.step(inputs) if not c.done else c.output
             self._last_inputs = inputs
             enable, v_r, phase, gas, arc = out.enable, out.v_r, out.phase, out.gas_on, out.arc_on
+            self._record_step(t, stamp, out)
             self._feedback(t, inputs)
             self._checks_now, self._checks_changed = None, False   # a goal's status says its phase
             if out.done and self._done is not None and not self._done.done():
@@ -350,6 +386,8 @@ class WeldSupervisorNode(Node):
         cmd.enable, cmd.cycle_id, cmd.v_r, cmd.phase, cmd.checks = enable, self.cycle_id, float(v_r), phase, checks
         cmd.header.stamp = stamp
         wc.gas_on, wc.arc_on = gas, arc
+        if c is not None:          # the procedure's setpoints go with every command of its cycle
+            wc.current_setpoint, wc.voltage_setpoint = c.schedule.current_setpoint, c.schedule.voltage_setpoint
         wc.header.stamp = stamp
         self._weld_pub.publish(wc)
         self._cycle_pub.publish(cmd)
@@ -374,10 +412,99 @@ class WeldSupervisorNode(Node):
             return
         gh.publish_feedback(fb)
 
+    # --- the weld record ----------------------------------------------------------------------------
+    def _open_record(self) -> None:
+        """The accepted goal's record: its builder, its file (records_dir), announced as running."""
+        from datetime import datetime, timezone
+        c = self.cycle
+        start = datetime.now(timezone.utc)
+        name = wrec.record_name(self.get_namespace(), start, self.cycle_id)
+        meta = {'name': name, 'robot': self.get_namespace().strip('/'), 'cycle_id': self.cycle_id,
+                'date': start.isoformat(timespec='seconds'), 'goal_length_m': c.goal.length}
+        self.record = wrec.RecordBuilder(wrec.Procedure.from_schedule(c.schedule), c.goal.travel_speed, meta)
+        self._record_file = None
+        if self.records_dir:
+            try:
+                self._record_file = wrec.RecordFile(self.records_dir, name)
+            except OSError as exc:
+                self._record_failed(exc)
+        self._record_written = -math.inf
+        self._announce(None)
+
+    def _record_step(self, t: float, stamp, out) -> None:
+        r = self.record
+        if r is None or r.outcome is not None:
+            return
+        est, i, u = self._iv
+        e1, e2, e3 = self._e
+        r.add(wrec.StepSample(t, out.phase, float(out.v_r), est, i, u, e1, e2, e3))
+        if time.monotonic() - self._record_written >= self.record_write_period_s:
+            self._write_record()
+
+    def _write_record(self) -> None:
+        self._record_written = time.monotonic()
+        f = self._record_file
+        if f is None:
+            return
+        try:
+            f.write(self.record.to_json())
+        except OSError as exc:
+            self._record_failed(exc)
+
+    def _record_failed(self, exc) -> None:
+        """A record that cannot be written is an ERROR on /diagnostics, never a stop of the weld."""
+        self._record_errors += 1
+        self._record_error = f'weld record not written ({self.records_dir}): {exc}'
+        self.get_logger().error(self._record_error)
+        self._record_file = None
+
+    def _announce(self, stamp) -> None:
+        import json
+        r = self.record
+        d = r.to_dict(with_rows=False)
+        m = WeldRecordInfo()
+        if stamp is not None:
+            m.header.stamp = stamp
+        m.cycle_id = int(r.meta['cycle_id'])
+        m.name = r.meta['name']
+        m.path = str(self._record_file.path) if self._record_file is not None else ''
+        m.done = r.outcome is not None
+        m.outcome, m.reason = r.outcome or '', r.reason
+        m.verdict = d['verdict']
+        m.heat_input_mean = r.mean_heat_input
+        fl = d['flagged']
+        m.flagged_quantity = [f['quantity'] for f in fl]
+        m.flagged_start_m = [float(f['start_m']) for f in fl]
+        m.flagged_end_m = [float(f['end_m']) for f in fl]
+        m.flagged_worst = [float(f['worst']) for f in fl]
+        m.travel_speed = r.travel_speed
+        m.procedure = json.dumps(r.procedure.to_dict(), sort_keys=True)
+        m.meta = json.dumps(r.meta, sort_keys=True)
+        self._record_pub.publish(m)
+
+    def _close_record(self, outcome: Optional[str], reason: str) -> None:
+        r = self.record
+        if r is None or r.outcome is not None:
+            return
+        r.finish(outcome, reason)
+        self._write_record()
+        self._announce(self._last_stamp())
+        d = r.to_dict(with_rows=False)
+        text = f'cycle {self.cycle_id}: weld record {r.meta["name"]}: {d["verdict"]} ({d["verdict_reason"]})'
+        for f in d['flagged']:
+            text += f'; {f["quantity"]} {f["start_m"]:.4f}-{f["end_m"]:.4f} m worst {f["worst"]:g}'
+        self.get_logger().info(text)
+
+    def _last_stamp(self):
+        t = self._last_t if self._last_t is not None else self._now()
+        ns = int(round(t * NS))
+        return Time(sec=ns // NS, nanosec=ns % NS)
+
     def _finish(self) -> None:
         res = self.cycle.result()
         self.last_outcome = OUTCOME_NAMES.get(res.outcome, '?')
         self.last_reason = res.reason
+        self._close_record(self.last_outcome if res.outcome is not None else None, res.reason)
         text = (f'cycle {self.cycle_id}: {self.last_outcome}: {res.reason} (welded {res.distance:.4f} m in '
                 f'{res.duration:.2f} s, e2_rms {res.e2_rms * 1e3:.3f} mm)')
         if res.outcome == ABORTED:      # (rclpy: one severity per call site)
@@ -427,6 +554,7 @@ class WeldSupervisorNode(Node):
         self._done = Future()
         t0 = self._last_t if self._last_t is not None else self._now()
         self.cycle.start(t0)
+        self._open_record()
         self.get_logger().info(f'cycle {self.cycle_id}: accepted (speed {self.cycle.goal.travel_speed * 1e3:g} '
                                f'mm/s, length {self.cycle.goal.length:g} m, schedule {self.cycle.schedule.name})')
 
@@ -443,6 +571,11 @@ class WeldSupervisorNode(Node):
         res = await self._done
         result = Weld.Result(outcome=int(res.outcome), reason=res.reason, distance=float(res.distance),
                              duration=float(res.duration), e2_rms=float(res.e2_rms))
+        r = self.record
+        if r is not None:
+            result.verdict = r.verdict()[0]
+            result.heat_input_mean = float(r.mean_heat_input)
+            result.record = r.meta['name'] if self._record_file is not None else ''
         if res.outcome == COMPLETED:
             goal_handle.succeed()
         elif res.outcome == CANCELLED and goal_handle.is_cancel_requested:
@@ -496,6 +629,11 @@ class WeldSupervisorNode(Node):
                   ('rejections', str(self.rejections)), ('action', self.action_name)]
         if self.sync is not None:       # synced: steps taken with an input given up on (lost or late)
             values.append(('inputs_given_up', str(self.sync.gave_up)))
+        if self.record is not None:
+            values.append(('record', self.record.meta['name']))
+        if self._record_errors:
+            st.level, st.message = ERROR, self._record_error
+            values.append(('record_errors', str(self._record_errors)))
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         self._status_wall = time.monotonic()
         arr = DiagnosticArray(status=[st])

@@ -58,6 +58,7 @@ class WeldDriver(BoardDriver):
                       'watchdog while this driver is alive) [s]', (0.005, 1.0))
         self.cal = default
         self.gate = C.WeldCommandGate(self.p('command_timeout_s'))
+        self.setpoints = (0.0, 0.0)      # the last command's (current, voltage), sent with the outputs
         self._lock = threading.Lock()
         self.seq = 0
         self.sent = 0
@@ -83,6 +84,7 @@ class WeldDriver(BoardDriver):
     def _on_command(self, msg: WeldCommand):
         with self._lock:
             self.gate.command(bool(msg.gas_on), bool(msg.arc_on), time.monotonic())
+            self.setpoints = C.weld_setpoints(msg.current_setpoint, msg.voltage_setpoint)
         self._apply()
 
     def _on_estop(self, msg: Bool, source: str):
@@ -115,7 +117,8 @@ class WeldDriver(BoardDriver):
         if link is None:
             return False
         self.seq = (self.seq + 1) & 0xFFFFFFFF
-        ok = link.send(P.WeldOutputCmd(self.seq, bits))
+        current, voltage = self.setpoints
+        ok = link.send(P.WeldOutputCmd(self.seq, bits, current, voltage))
         if ok:
             self.sent += 1
             if bits != self.last_bits:

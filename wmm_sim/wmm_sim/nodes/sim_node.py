@@ -205,8 +205,19 @@ class SimNode(Node):
         # the weld board (not part of the lockstep step: executor callbacks, published while subscribed)
         self.weld: Optional[WeldIO] = None
         self._weld_pub = None
+        self.board_faults = None        # weld-board faults along the seam (wmm_sim.board_faults)
+        faults = [f.strip() for f in p('board_faults').split(',') if f.strip()]
+        if faults and self.hil:
+            raise ConfigError('board_faults: the weld board of --hil is the board_emulators node\'s '
+                             '(inject its faults there); board_faults place them along the seam in the sim')
         if not self.hil:
             self.weld = WeldIO(timeout_s=float(p('weld_command_timeout_s')))
+            if faults:
+                from wmm_sim.board_faults import FaultSchedule
+                try:
+                    self.board_faults = FaultSchedule.from_texts(faults)
+                except ValueError as exc:
+                    raise ConfigError(str(exc)) from None
             self._weld_pub = pub(WeldState, topics.WELD_STATE, q)
             self._publishers_all.append(self._weld_pub)
             # in the loop's own wait set in every mode: the executor turn between pumps runs one callback
@@ -314,6 +325,8 @@ class SimNode(Node):
         d('weld_cycle', False, 'the weld supervisor is in the graph: lockstep steps also wait for its WeldCommand '
           'and CycleCommand stamped t_k (the weld board is then in the step, on sim time), the run holds at '
           't_1 until a Weld goal executes, and it ends when the cycle is done (or at duration_s)')
+        d('board_faults', '', "weld-board faults along the seam (wmm_sim.board_faults), comma-separated: "
+          "'voltage_drift@START_M:LENGTH_M[:VOLTS]', 'arc_loss@M' (m from where the arc was first established)")
         d('weld_inject', '', "power-source fault now: 'no_ignition[:count]' (the next strikes fail) | "
           "'arc_drop[:after_s]' (the burning arc goes out, or the next one after_s after ignition)", read_only=False)
 
@@ -548,6 +561,8 @@ class SimNode(Node):
             self._true_err_pub.publish(te)
         if s.k % self.marker_every == 0 and listened(self._marker_pub):
             self._publish_markers(s, stamp)
+        if self.board_faults is not None:        # before the board is read at t_k
+            self.board_faults.apply(self.weld.power, self.core.sensors.last_contact.s, s.t_ns / NS)
         if self._weld_pub is not None and listened(self._weld_pub):
             self._publish_weld(s, stamp)
 
@@ -650,7 +665,7 @@ class SimNode(Node):
         if self.weld_in_step:
             m = self._weld_cmd          # stamped t_k: drives the weld board over [t_k, t_k+1)
             t = self.core.t_ns / NS
-            self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t)
+            self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t, m.current_setpoint, m.voltage_setpoint)
             self._note_cycle(self._cycle_cmd)
         cmd = command_from_messages(self._arm, self._base)
         if self.weld_cycle and not self._goal_running and not self._cycle_seen and self.core.k >= HOLD_STEP \
@@ -729,7 +744,8 @@ class SimNode(Node):
         if self.weld_in_step:
             self._take_answer('_weld_cmd', m)
             return
-        self.weld.command(bool(m.gas_on), bool(m.arc_on), time.monotonic(), self.core.t_ns / NS)
+        self.weld.command(bool(m.gas_on), bool(m.arc_on), time.monotonic(), self.core.t_ns / NS,
+                          m.current_setpoint, m.voltage_setpoint)
 
     def _on_estop(self, m: Bool, source: str) -> None:
         self.weld.estop(self._estops.pressed, self._weld_clock(), self.core.t_ns / NS)
