@@ -81,6 +81,9 @@ def test_a_full_cycle_exits_0_with_the_progress_lines(supervisor, ros_node, ros_
     travel = [ln for ln in lines if ln.startswith('travel')]
     assert any('arc ON' in ln and 'e2' in ln and '/0.0100 m' in ln for ln in travel), proc.log()
     assert lines[-1].startswith('COMPLETED: '), proc.log()
+    # the weld record's verdict, before the result line
+    assert any(re.match(r'weld record .*: (PASS|FLAGGED|INCOMPLETE), mean heat input [0-9.]+ kJ/mm', ln)
+               for ln in lines[:-1]), proc.log()
     welded = re.search(r'welded ([0-9.]+) m in [0-9.]+ s, e2_rms [0-9.]+ mm', lines[-1])
     assert welded and float(welded.group(1)) == pytest.approx(0.01, abs=0.003), lines[-1]
     assert any(c.enable and 0.0074 < c.v_r <= 0.0075 for c in world.cycles)     # the speed in m/s reached it

@@ -38,7 +38,7 @@ SIM_ONLY_TOPICS = (T.CLOCK, T.SIM_GROUND_TRUTH, T.SIM_TRUE_TRACKING_ERROR, T.SIM
 # contract topics whose publisher may be outside the graph (the operator's e-stop; the weld command
 # until the weld supervisor joins the graph): not having one is not a problem of the graph
 EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP)          # published outside the graph (the operator, the shop)
-CYCLE_INPUTS = (T.WELD_COMMAND, T.CYCLE)            # the weld supervisor's: external in a graph without it
+CYCLE_INPUTS = (T.WELD_COMMAND, T.CYCLE, T.WELD_RECORD)   # the weld supervisor's: external in a graph without it
 CYCLES = ('weld', 'none')
 # the main job's cycle (make sim, sim.launch.py): it welds through the action; SimOptions' own default
 # stays 'none' (the paper's simulation, the reference moving from t_0), which the graph tests compare

@@ -321,7 +321,6 @@ def _follow(wc: WeldClient, executor, signals: list, handle) -> int:
             return EXIT_FAILED
         executor.spin_once(timeout_sec=0.05)
     res = next(r for r in results if r.done()).result()
-    out.line(result_text(res.result))
     if res.result.verdict:
         # the record's flagged stretches come with its final announcement (latched): wait for it, briefly
         info = None
@@ -334,6 +333,7 @@ def _follow(wc: WeldClient, executor, signals: list, handle) -> int:
             executor.spin_once(timeout_sec=0.05)
         for line in record_lines(res.result, info):
             out.line(line)
+    out.line(result_text(res.result))       # the last line: the result
     ok = res.status == GoalStatus.STATUS_SUCCEEDED and res.result.outcome == Weld.Result.COMPLETED
     return EXIT_COMPLETED if ok else EXIT_FAILED
 
