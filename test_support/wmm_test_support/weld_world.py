@@ -3,7 +3,7 @@
 :class:`World` publishes every input of the supervisor at 50 Hz from a probe node (wall stamps): joint
 states in the workspace, wheel encoders, both controllers' commands, the platform's motion following
 the commanded v_R, the touch sensor in contact, a weld board (``board``) whose arc establishes when
-commanded; it records /wmm/cycle and /wmm/weld/command. ``ns`` puts the robot's topics under a
+commanded and reads back the command's setpoints; it records /wmm/cycle and /wmm/weld/command. ``ns`` puts the robot's topics under a
 namespace (``/robot1/wmm/...``; /diagnostics stays graph-wide, like ``topics.local``).
 """
 import math
@@ -54,6 +54,7 @@ class World:
         self.touch = True
         self.v_r = 0.0
         self.arc_cmd = False
+        self.setpoints = (0.0, 0.0)   # the last WeldCommand's (current, voltage): the arc's read-back
         self.cycles = []
         self.welds = []
         # fault injection: the board's arc ignites (ignite), the joint states stream (joints), the roller
@@ -83,6 +84,7 @@ class World:
     def _on_weld(self, m):
         self.welds.append(m)
         self.arc_cmd = m.arc_on
+        self.setpoints = (m.current_setpoint, m.voltage_setpoint)
 
     def estop(self, active):
         from std_msgs.msg import Bool
@@ -106,8 +108,9 @@ class World:
         if self.motion:
             self.pubs[topics.PLATFORM_MOTION].publish(pm)
         if self.board:
-            ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd,
-                                arc_established=self.arc_cmd and self.ignite)
+            est = self.arc_cmd and self.ignite
+            ws = T['WeldState'](valid=True, board_fault=False, arc_on=self.arc_cmd, arc_established=est,
+                                current=self.setpoints[0] if est else 0.0, voltage=self.setpoints[1] if est else 0.0)
             ws.header.stamp = stamp
             self.pubs[topics.WELD_STATE].publish(ws)
         raw = T['TouchSensorRaw'](angle_rotary_1=math.pi / 2, angle_rotary_2=0.0,
