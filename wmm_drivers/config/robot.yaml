@@ -79,3 +79,4 @@
     command_timeout_s: 0.1
     weld_state_timeout_s: 0.2
     seam_length: 0.0           # unknown on the robot: the touch sensor's seam-end signature decides
+    records_dir: '~/wmm_weld_records'   # one weld record (JSON) a cycle, wmm_control/weld_record.py

@@ -79,6 +79,7 @@ ONE_SHOT = {
 }
 TOOLS = {
     ('wmm_sim', 'plot_bag'): '`make plot`, a batch job without ROS',
+    ('wmm_sim', 'weld_report'): 'weld records from a bag, a batch job without ROS (test_weld_record_sim.py)',
     ('wmm_sim', 'composed_sim'): 'the nodes of make sim in one process, started by run_sim with --specs-json; '
                                  'its interrupt is tested both ways in test_run_sim.py',
     ('wmm_control', 'weld'): 'the operator client: SIGINT/SIGTERM cancel the goal, exit 1 (not COMPLETED: its '

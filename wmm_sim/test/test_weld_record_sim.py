@@ -52,11 +52,12 @@ def test_a_20_mm_voltage_drift_at_0_10_m_is_flagged_where_it_was(tmp_path):
 def test_an_arc_lost_mid_seam_leaves_an_incomplete_record_of_what_was_welded(tmp_path):
     proc, run, metrics = _run(tmp_path, '--board-fault', 'arc_loss@0.05', '--no-plots', length=0.15)
     weld = metrics['weld']
-    assert weld['outcome'] == 'ABORTED' and 'arc lost' in weld['reason'], weld
+    # the board reports the arc lost with the contactor closed (its fault flag): the cycle aborts at once
+    assert weld['outcome'] == 'ABORTED' and 'board fault' in weld['reason'], weld
     q = weld['quality']
     assert q['verdict'] == 'INCOMPLETE', q
     record = json.loads((run / 'weld_record_1.json').read_text())
-    assert record['outcome'] == 'ABORTED' and 'arc lost' in record['reason']
+    assert record['outcome'] == 'ABORTED' and record['reason'] == weld['reason']
     # what was welded, to where the arc went out: 50 mm of rows
     assert record['summary']['length_m'] == pytest.approx(0.05, abs=0.003)
     assert len(record['rows']) == pytest.approx(50, abs=3)

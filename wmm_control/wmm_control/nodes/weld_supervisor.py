@@ -36,6 +36,7 @@ timeouts, ``seam_length`` (the expected seam length for the seam-end rule, 0 = u
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from typing import Optional
@@ -84,8 +85,8 @@ PARAMS = {
                 'step t_k on the sensors of t_k and the commands of t_{k-1} (wmm_control.step_sync)', '', None),
     'give_up_s': (0.5, 'synced: an input of t_k missing this long (wall) is given up on (lost)', 's',
                   (0.01, 60.0)),
-    'records_dir': ('', "directory of the weld records, one JSON file a cycle (empty = none written; the "
-                    'record is still announced and summarised in the result)', '', None),
+    'records_dir': ('', "directory of the weld records, one JSON file a cycle ('~' = the user's home; empty = "
+                    'none written: the record is still announced and summarised in the result)', '', None),
     'record_write_period_s': (1.0, 'the running record is rewritten (atomically) this often (wall), and at '
                               'the end', 's', (0.05, 600.0)),
 }
@@ -176,7 +177,7 @@ class WeldSupervisorNode(Node):
         self._pass_said = False                       # a 'pass' published since start-up / the last goal
         self.last_outcome = ''
         self.last_reason = ''
-        self.records_dir = g('records_dir').value
+        self.records_dir = os.path.expanduser(g('records_dir').value) if g('records_dir').value else ''
         self.record_write_period_s = g('record_write_period_s').value
         self.record: Optional[wrec.RecordBuilder] = None     # the running (or last) cycle's record
         self._record_file: Optional[wrec.RecordFile] = None
