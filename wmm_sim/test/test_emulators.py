@@ -319,6 +319,15 @@ def test_weld_board_ignites_after_the_delay_and_reads_back_current_and_voltage(h
     assert burning[-1].current == pytest.approx(150.0, abs=0.07) and burning[-1].voltage == pytest.approx(21.0, abs=0.01)
     assert all(r.valid and not r.board_fault for r in rs)
     assert h.of(P.WeldSample)[-1].last_cmd_sequence > 0
+    # protocol version 2: the command's setpoints set the power source's operating point
+    n = len(_readings(h))
+
+    def at_setpoints():
+        h.link.send(P.WeldOutputCmd(1000 + len(_readings(h)), P.WELD_GAS | P.WELD_ARC, 180.0, 24.5))
+        return len(_readings(h)) > n + 3 and _readings(h)[-1].current > 170
+    wait_until(at_setpoints, 10, None, 'the read-back at the new setpoints')
+    last = _readings(h)[-1]
+    assert last.current == pytest.approx(180.0, abs=0.07) and last.voltage == pytest.approx(24.5, abs=0.01)
 
 
 def test_weld_board_watchdog_drops_arc_and_gas_when_the_host_goes_silent(hosts, weld, tmp_path):
