@@ -3,8 +3,8 @@
 :class:`World` publishes every input of the supervisor at 50 Hz from a probe node (wall stamps): joint
 states in the workspace, wheel encoders, both controllers' commands, the platform's motion following
 the commanded v_R, the touch sensor in contact, a weld board (``board``) whose arc establishes when
-commanded and reads back the command's setpoints; it records /wmm/cycle and /wmm/weld/command. ``ns`` puts the robot's topics under a
-namespace (``/robot1/wmm/...``; /diagnostics stays graph-wide, like ``topics.local``).
+commanded and reads back the command's setpoints; it records /wmm/cycle and /wmm/weld/command.
+``ns`` puts the robot's topics under a namespace (``/robot1/wmm/...``; /diagnostics stays graph-wide, like ``topics.local``).
 """
 import math
 

@@ -94,7 +94,8 @@ def test_the_record_of_a_completed_and_of_an_aborted_weld(supervisor, ros_node, 
     wait_until(lambda: (_read(path) or {}).get('summary', {}).get('welded_mm', 0) >= 5, 60, ros_node.spin,
                '5 mm welded in the record on disk', on_timeout=ros_graph.report)
     running = _read(path)
-    assert running['verdict'] == 'INCOMPLETE' and running['outcome'] == '' and 'not finished' in running['verdict_reason']
+    assert running['verdict'] == 'INCOMPLETE' and running['outcome'] == ''
+    assert 'not finished' in running['verdict_reason']
     world.estop(True)
     res = _result(ros_node, handle, ros_graph)
     assert res.outcome == Weld.Result.ABORTED and res.verdict == 'INCOMPLETE'

@@ -435,7 +435,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                       bag_dir=str(run_dir / 'bag'), series_path=str(run_dir / 'series.npz'),
                       stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'),
                       namespace=a.namespace, cycle=getattr(a, 'cycle', 'none'),
-                      board_faults=tuple(getattr(a, 'board_faults', ())), records_dir=str(run_dir / 'records'))
+                      board_faults=tuple(getattr(a, 'board_faults', ())),
+                      records_dir=str(run_dir / 'records'))
     specs = sim_graph(opts)
     problems = check_graph(specs)
     if problems:
