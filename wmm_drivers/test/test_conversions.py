@@ -200,3 +200,12 @@ def test_weld_gate_first_command_with_the_arc_on_does_not_strike():
     g.latch('deactivated')
     g.command(False, False, 0.1)
     assert g.outputs(0.1) == (False, False, '')
+
+
+def test_weld_setpoints_are_sent_only_when_finite_and_in_range():
+    from wmm_drivers.conversions import weld_setpoints
+    assert weld_setpoints(160.0, 22.0) == (160.0, 22.0)
+    assert weld_setpoints(float('nan'), 22.0) == (0.0, 22.0)        # 0: the power source keeps its own
+    assert weld_setpoints(-5.0, float('inf')) == (0.0, 0.0)
+    assert weld_setpoints(2000.0, 70.0) == (0.0, 0.0)               # above 1500 A / 60 V
+    assert weld_setpoints(True, 22) == (0.0, 22.0)                  # not a number

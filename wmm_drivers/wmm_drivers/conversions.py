@@ -582,7 +582,8 @@ def weld_setpoints(current_a: float, voltage_v: float) -> Tuple[float, float]:
     """The (current, voltage) setpoints to send to the power source: each finite and within [0, the
     largest a power source takes], else 0 (= the power source keeps its own setting)."""
     def ok(v, hi):
-        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= hi else 0.0
+        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        return float(v) if number and math.isfinite(v) and 0.0 <= v <= hi else 0.0
     return ok(current_a, MAX_CURRENT_SETPOINT_A), ok(voltage_v, MAX_VOLTAGE_SETPOINT_V)
 
 
