@@ -38,7 +38,7 @@ SIM_ONLY_TOPICS = (T.CLOCK, T.SIM_GROUND_TRUTH, T.SIM_TRUE_TRACKING_ERROR, T.SIM
 # contract topics whose publisher may be outside the graph (the operator's e-stop; the weld command
 # until the weld supervisor joins the graph): not having one is not a problem of the graph
 EXTERNAL_INPUTS = (T.ESTOP, T.SHOP_ESTOP)          # published outside the graph (the operator, the shop)
-CYCLE_INPUTS = (T.WELD_COMMAND, T.CYCLE)            # the weld supervisor's: external in a graph without it
+CYCLE_INPUTS = (T.WELD_COMMAND, T.CYCLE, T.WELD_RECORD)   # the weld supervisor's: external in a graph without it
 CYCLES = ('weld', 'none')
 # the main job's cycle (make sim, sim.launch.py): it welds through the action; SimOptions' own default
 # stays 'none' (the paper's simulation, the reference moving from t_0), which the graph tests compare
@@ -72,7 +72,7 @@ PUBLISHES: Dict[str, Tuple[str, ...]] = {
     T.ARM_DRIVER: (T.DIAGNOSTICS,),
     T.WELD_DRIVER: (T.WELD_STATE, T.DIAGNOSTICS),
     BOARD_EMULATORS: (T.DIAGNOSTICS,),
-    T.WELD_SUPERVISOR: (T.CYCLE, T.WELD_COMMAND, T.DIAGNOSTICS),
+    T.WELD_SUPERVISOR: (T.CYCLE, T.WELD_COMMAND, T.WELD_RECORD, T.DIAGNOSTICS),
 }
 # executable -> topics it subscribes to (controllers: their inputs of doc/ARCHITECTURE.md)
 SUBSCRIBES: Dict[str, Tuple[str, ...]] = {
@@ -121,6 +121,8 @@ class SimOptions:
     exit_on_done: bool = True
     namespace: str = ''                  # the simulated robot's namespace ('' = root)
     cycle: str = 'none'                  # 'weld': the weld supervisor gates the run (CYCLES)
+    board_faults: Tuple[str, ...] = ()   # weld-board faults along the seam (wmm_sim.board_faults)
+    records_dir: str = ''                # the weld supervisor writes its weld records here
 
     @property
     def mode(self) -> str:
@@ -207,6 +209,8 @@ def _supervisor_spec(o: SimOptions) -> NodeSpec:
     # (the initial condition puts the robot some way along the seam)
     length = seam_length_from_start(o)
     extra: Dict[str, object] = {'trigger': 'synced' if o.mode == 'lockstep' else 'sample'}
+    if o.records_dir:
+        extra['records_dir'] = str(o.records_dir)
     if o.hil:
         extra.update(sensor_timeout_s=HIL_INPUT_TIMEOUT_S, command_timeout_s=HIL_INPUT_TIMEOUT_S,
                      weld_state_timeout_s=HIL_INPUT_TIMEOUT_S)
@@ -247,6 +251,8 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
         sim_params['arc_stream_timeout_s'] = REALTIME_ARC_STREAM_TIMEOUT_S
     # '' cannot be written as '-p name:=' on a command line: unset paths stay at the node's default ('')
     sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path)) if v})
+    if o.board_faults:
+        sim_params['board_faults'] = ','.join(o.board_faults)
     sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))
     graph: List[NodeSpec] = [sim, *_controller_specs(o)]
     if o.cycle == 'weld':

@@ -246,10 +246,12 @@ class WeldIO:
         self.power.set_outputs(out.gas_on, out.arc_on, t)
 
     def command(self, gas_on: bool, arc_on: bool, wall: float, t: float, stamp_s: Optional[float] = None,
-                age_s: float = 0.0) -> str:
+                age_s: float = 0.0, current_setpoint: float = 0.0, voltage_setpoint: float = 0.0) -> str:
         """A weld command stamped ``stamp_s`` (default ``t``: in the step), ``age_s`` old on the sim's
-        clock; '' when taken, else the refusal."""
+        clock, with the procedure's setpoints; '' when taken, else the refusal."""
         why = self.interlock.command(gas_on, arc_on, t if stamp_s is None else stamp_s, age_s, wall)
+        if not why:
+            self.power.set_setpoints(*conv.weld_setpoints(current_setpoint, voltage_setpoint))
         self._drive(wall, t)
         return why
 

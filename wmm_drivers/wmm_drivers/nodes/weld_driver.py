@@ -98,6 +98,7 @@ class WeldDriver(BoardDriver):
             post_flow_s=self.p('post_flow_s')))
         self._cycle_pubs_checked = -1.0
         self._cycle_refused = True            # until the first look at who publishes the cycle
+        self.setpoints = (0.0, 0.0)      # the last command's (current, voltage), sent with the outputs
         self._lock = threading.Lock()
         self.seq = 0
         self.sent = 0
@@ -143,6 +144,8 @@ class WeldDriver(BoardDriver):
                 age = None if ns <= 0 else (self.get_clock().now().nanoseconds - ns) * 1e-9
                 why = self.interlock.command(bool(msg.gas_on), bool(msg.arc_on), ns * 1e-9 if ns > 0 else None,
                                              age, now)
+                if not why:       # the procedure's setpoints of a command taken
+                    self.setpoints = C.weld_setpoints(msg.current_setpoint, msg.voltage_setpoint)
             if why and why != self._last_refusal_logged:
                 self._last_refusal_logged = why
                 self.get_logger().error(f'weld command refused {why}' if why.startswith('from ')
@@ -234,7 +237,8 @@ class WeldDriver(BoardDriver):
         if link is None:
             return False
         self.seq = (self.seq + 1) & 0xFFFFFFFF
-        ok = link.send(P.WeldOutputCmd(self.seq, bits))
+        current, voltage = self.setpoints
+        ok = link.send(P.WeldOutputCmd(self.seq, bits, current, voltage))
         if ok:
             self.sent += 1
             if bits != self.last_bits:

@@ -210,11 +210,22 @@ class SimNode(Node):
         # the weld board (not part of the lockstep step: executor callbacks, published while subscribed)
         self.weld: Optional[WeldIO] = None
         self._weld_pub = None
+        self.board_faults = None        # weld-board faults along the seam (wmm_sim.board_faults)
+        faults = [f.strip() for f in p('board_faults').split(',') if f.strip()]
+        if faults and self.hil:
+            raise ConfigError('board_faults: the weld board of --hil is the board_emulators node\'s '
+                             '(inject its faults there); board_faults place them along the seam in the sim')
         if not self.hil:
             self.weld = WeldIO(interlock=InterlockConfig(command_timeout_s=float(p('weld_command_timeout_s')),
                                                          stream_timeout_s=float(p('arc_stream_timeout_s'))))
             self._weld_pubs_checked = -math.inf      # wall time of the last look at who commands the arc
             self._weld_fault_topics = set()
+            if faults:
+                from wmm_sim.board_faults import FaultSchedule
+                try:
+                    self.board_faults = FaultSchedule.from_texts(faults)
+                except ValueError as exc:
+                    raise ConfigError(str(exc)) from None
             self._weld_pub = pub(WeldState, topics.WELD_STATE, q)
             self._publishers_all.append(self._weld_pub)
             # in the loop's own wait set in every mode: the executor turn between pumps runs one callback
@@ -329,6 +340,8 @@ class SimNode(Node):
         d('weld_cycle', False, 'the weld supervisor is in the graph: lockstep steps also wait for its WeldCommand '
           'and CycleCommand stamped t_k (the weld board is then in the step, on sim time), the run holds at '
           't_1 until a Weld goal executes, and it ends when the cycle is done (or at duration_s)')
+        d('board_faults', '', "weld-board faults along the seam (wmm_sim.board_faults), comma-separated: "
+          "'voltage_drift@START_M:LENGTH_M[:VOLTS]', 'arc_loss@M' (m from where the arc was first established)")
         d('weld_inject', '', "power-source fault now: 'no_ignition[:count]' (the next strikes fail) | "
           "'arc_drop[:after_s]' (the burning arc goes out, or the next one after_s after ignition)", read_only=False)
 
@@ -563,6 +576,8 @@ class SimNode(Node):
             self._true_err_pub.publish(te)
         if s.k % self.marker_every == 0 and listened(self._marker_pub):
             self._publish_markers(s, stamp)
+        if self.board_faults is not None:        # before the board is read at t_k
+            self.board_faults.apply(self.weld.power, self.core.sensors.last_contact.s, s.t_ns / NS)
         if self._weld_pub is not None and listened(self._weld_pub):
             self._publish_weld(s, stamp)
 
@@ -673,7 +688,8 @@ class SimNode(Node):
             self.weld.controller('arm', bool(self._arm.safe_stop), t, t)
             self.weld.controller('platform', bool(self._base.safe_stop), t, t)
             self.weld.cycle(self._cycle_cmd, t, t)
-            self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t)
+            self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t, current_setpoint=m.current_setpoint,
+                              voltage_setpoint=m.voltage_setpoint)
             self._note_cycle(self._cycle_cmd)
         cmd = command_from_messages(self._arm, self._base)
         if self.weld_cycle and not self._goal_running and not self._cycle_seen and self.core.k >= HOLD_STEP \
@@ -763,7 +779,7 @@ class SimNode(Node):
         stamp = st.sec + st.nanosec * 1e-9
         # the weld driver's stamp rule on the sim's clock (sim time: what the supervisor stamps with)
         self.weld.command(bool(m.gas_on), bool(m.arc_on), now, t, stamp_s=stamp if stamp > 0 else None,
-                          age_s=t - stamp)
+                          age_s=t - stamp, current_setpoint=m.current_setpoint, voltage_setpoint=m.voltage_setpoint)
 
     def _weld_authority(self, wall: float) -> None:
         """The weld driver's publisher rule: only the supervisor of this namespace, as the single publisher
