@@ -21,6 +21,9 @@ schedules:
     travel_timeout_s: 3600.0   # [s]
     ramp_down_timeout_s: 10.0   # [s]
     stop_timeout_s: 3.0   # [s]
+    max_restarts: 2   # [count]
+    restart_overlap: 0.01   # [m]
+    restart_backtrack_speed: 0.005   # [m/s]
   thin_sheet:
     travel_speed: 0.0   # [m/s]
     max_travel_speed: 0.02   # [m/s]
@@ -40,3 +43,6 @@ schedules:
     travel_timeout_s: 3600.0   # [s]
     ramp_down_timeout_s: 10.0   # [s]
     stop_timeout_s: 3.0   # [s]
+    max_restarts: 2   # [count]
+    restart_overlap: 0.01   # [m]
+    restart_backtrack_speed: 0.005   # [m/s]

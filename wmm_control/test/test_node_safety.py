@@ -438,7 +438,9 @@ def test_reference_speed_setter_validates():
     mc = ManipulatorController(params.load_profile('production'))
     mc.set_reference_speed(0.01)
     assert mc.v_R == 0.01
-    for bad in (float('nan'), -0.1, 1.0):
+    mc.set_reference_speed(-0.005)          # the reference backing up (the weld cycle's arc_recovery)
+    assert mc.v_R == -0.005
+    for bad in (float('nan'), -0.2, 1.0, float('-inf')):
         with pytest.raises(ValueError):
             mc.set_reference_speed(bad)
 

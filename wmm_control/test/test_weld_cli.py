@@ -56,9 +56,14 @@ def test_progress_and_result_text():
         assert words in line, line
     assert cli.progress_bar(fb, 0.4, width=8).startswith('[##......]  25% travel')
     fb.phase, fb.distance = 'post_flow', 0.0
-    assert cli.progress_bar(fb, 0.0, width=8).startswith('[#######.]  88% post_flow')
+    assert cli.progress_bar(fb, 0.0, width=8).startswith('[#######.]  89% post_flow')   # 8 of 9 phases
+    assert cli.PHASES[0] == 'checks' and 'arc_recovery' in cli.PHASES and cli.PHASES[-1] == 'done'
     res = SimpleNamespace(outcome=1, reason='cancelled in travel', distance=0.05, duration=9.5, e2_rms=2e-4)
     assert cli.result_text(res) == 'CANCELLED: cancelled in travel (welded 0.0500 m in 9.50 s, e2_rms 0.200 mm)'
+    res = SimpleNamespace(outcome=0, reason='completed: length 0.3 m reached', distance=0.3, duration=50.0,
+                          e2_rms=2e-4, restarts=1, restart_lost_at=[0.15], restart_restruck_at=[0.14])
+    assert cli.result_text(res) == ('COMPLETED: completed: length 0.3 m reached (welded 0.3000 m in 50.00 s, '
+                                    'e2_rms 0.200 mm; 1 arc restart: lost at 0.1500 m, re-struck at 0.1400 m)')
     assert math.isclose(cli.MAX_SPEED, 0.1)
 
 

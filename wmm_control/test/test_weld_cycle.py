@@ -2,10 +2,12 @@
 
 Every test drives the cycle with a small scripted world (the platform follows v_R with a lag, the
 arc ignites after a delay, E_T converges while enabled, the seam may end) and checks the invariants
-after EVERY step (:func:`check_invariants`): no arc with the reference stopped outside arc_start and
-crater_fill, the arc on and the reference moving during travel, arc => gas and enable, enable off =>
-v_R = 0, v_R ramped within the schedule's acceleration/deceleration, phases only forward, done =>
-everything off, the arc only on an acquired seam and never after an abort.
+after EVERY step (:func:`check_invariants`): no arc with the reference stopped outside arc_start,
+crater_fill and arc_recovery's strike, no arc with the reference backing up (v_R < 0 only in
+arc_recovery), the arc on and the reference moving forwards during travel, arc => gas and enable,
+enable off => v_R = 0, |v_R| ramped within the schedule's acceleration/deceleration and its sign changed
+only through 0, phases only forward (but arc_recovery -> travel), done => everything off, the arc only on
+an acquired seam and never after an abort.
 """
 import dataclasses
 import math
@@ -13,20 +15,22 @@ import math
 import pytest
 
 from wmm_control import weld_cycle as wc
-from wmm_control.weld_cycle import (ABORTED, CANCELLED, COMPLETED, PHASES, CycleInputs, GoalError, WeldCycle,
-                                    WeldGoal, check_reason, failing_checks, resolve_goal)
+from wmm_control.weld_cycle import (ABORTED, CANCELLED, COMPLETED, PHASES, RECOVERY_STEPS, CycleInputs, GoalError,
+                                    WeldCycle, WeldGoal, check_reason, failing_checks, resolve_goal)
 from wmm_control.weld_schedule import WeldSchedule
 
 DT = 0.01
 SCHED = WeldSchedule()
+NO_RESTART = dataclasses.replace(SCHED, max_restarts=0)
 V = 0.0075
+NORMAL = [p for p in PHASES if p != 'arc_recovery']   # a weld without an arc loss
 
 
 def healthy(t, **kw):
     base = dict(t=t, sensors_fresh=True, stale='', touch_in_contact=True, touch_in_range=True,
                 seam_end_detected=False, e1=0.0, e2=0.0, e3=0.0, arm_in_workspace=True, estop=False,
                 controllers_alive=True, silent='', controllers_safe_stop=False, weld_board_ok=True, weld_board='',
-                arc_established=False, distance=0.0, speed=0.0, cancel_requested=False)
+                arc_established=False, arc_lost=False, distance=0.0, speed=0.0, cancel_requested=False)
     base.update(kw)
     return CycleInputs(**base)
 
@@ -34,22 +38,29 @@ def healthy(t, **kw):
 def check_invariants(cycle, inp, prev, out, dt):
     s, g = cycle.schedule, cycle.goal
     assert out.phase in PHASES
-    assert PHASES.index(out.phase) >= PHASES.index(prev.phase), f'phase went back {prev.phase} -> {out.phase}'
+    assert (PHASES.index(out.phase) >= PHASES.index(prev.phase)
+            or (prev.phase, out.phase) == ('arc_recovery', 'travel')), f'phase went back {prev.phase} -> {out.phase}'
     if out.arc_on:
         assert out.gas_on and out.enable, out
         assert cycle.acquired, 'arc on a seam that was never acquired'
         assert out.outcome != ABORTED, 'arc on after an abort'
-        assert out.phase in ('arc_start', 'travel', 'ramp_down', 'crater_fill'), out
+        assert out.phase in ('arc_start', 'travel', 'arc_recovery', 'ramp_down', 'crater_fill'), out
+        assert out.v_r >= 0.0, 'arc on with the reference backing up'
+        if out.phase == 'arc_recovery':
+            assert out.v_r == 0.0 and cycle.recovery_step == 'strike', (out, cycle.recovery_step)
     if out.arc_on and out.v_r == 0.0:
-        assert out.phase in ('arc_start', 'crater_fill'), f'arc on with travel stopped in {out.phase}'
+        assert out.phase in ('arc_start', 'crater_fill', 'arc_recovery'), f'arc on with travel stopped in {out.phase}'
     if out.phase == 'travel':
         assert out.arc_on and out.enable and out.v_r > 0.0, f'travel without arc or motion: {out}'
+    if out.v_r < 0.0:
+        assert out.phase == 'arc_recovery' and not out.arc_on, out
     if not out.enable:
         assert out.v_r == 0.0
-    assert 0.0 <= out.v_r <= g.travel_speed + 1e-15
-    assert out.v_r - prev.v_r <= s.acceleration * dt + 1e-12, 'v_R step up beyond the acceleration'
+    assert -s.restart_backtrack_speed - 1e-15 <= out.v_r <= g.travel_speed + 1e-15
+    assert prev.v_r * out.v_r >= 0.0, f'v_R changed sign without a stop: {prev.v_r} -> {out.v_r}'
+    assert abs(out.v_r) - abs(prev.v_r) <= s.acceleration * dt + 1e-12, 'v_R step up beyond the acceleration'
     if out.enable and not inp.controllers_safe_stop:
-        assert prev.v_r - out.v_r <= s.deceleration * dt + 1e-12, 'v_R step down beyond the deceleration'
+        assert abs(prev.v_r) - abs(out.v_r) <= s.deceleration * dt + 1e-12, 'v_R step down beyond the deceleration'
     if out.done:
         assert not (out.gas_on or out.arc_on or out.enable) and out.outcome is not None
     if out.outcome == ABORTED:
@@ -154,7 +165,7 @@ def fault_step(trace, t):
 # --- the full cycle ----------------------------------------------------------------------------------
 def test_full_cycle_every_phase_in_order_to_the_length():
     cycle, trace = run(WeldGoal(V, 0.05))
-    assert phases(trace) == list(PHASES[2:])       # checks passes on the first step
+    assert phases(trace) == NORMAL[2:]             # checks passes on the first step
     res = cycle.result()
     assert res.outcome == COMPLETED and 'length 0.05 m reached' in res.reason
     assert res.distance == pytest.approx(0.05, abs=0.002)
@@ -175,7 +186,7 @@ def test_full_cycle_every_phase_in_order_to_the_length():
 
 def test_full_cycle_to_the_seam_end():
     cycle, trace = run(WeldGoal(V, 0.0), world=World(seam_length=0.04))
-    assert phases(trace) == list(PHASES[2:])
+    assert phases(trace) == NORMAL[2:]
     res = cycle.result()
     assert res.outcome == COMPLETED and 'seam end' in res.reason
     assert res.distance == pytest.approx(0.04, abs=0.003)
@@ -265,14 +276,16 @@ def test_arc_fails_to_ignite():
     assert not any(o.v_r > 0 for _, o in trace)       # no travel without the arc
 
 
-def test_arc_drops_mid_travel():
+def test_arc_drops_mid_travel_without_restarts_aborts():
+    """max_restarts 0: an arc lost in travel aborts the weld, as any fault."""
     def when(cycle, w, out):
         if out.phase == 'travel' and w.distance > 0.01:
             w.arc_dropped = True
             when.t = getattr(when, 't', w.t)
-    cycle, trace = run(WeldGoal(V, 0.05), when=when)
+    cycle, trace = run(WeldGoal(V, 0.05), sched=NO_RESTART, when=when)
     _assert_safe_abort(cycle, trace, when.t, 'arc lost in travel', True)
     assert cycle.result().distance == pytest.approx(0.01, abs=0.001)
+    assert 'arc_recovery' not in phases(trace) and cycle.result().restarts == 0
 
 
 @pytest.mark.parametrize('phase', ['acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill'])
@@ -523,3 +536,198 @@ def test_an_older_sample_changes_nothing():
     assert out.phase == 'acquire'
     assert cycle.step(healthy(0.5, estop=True)) == out        # reordered: ignored
     assert cycle.step(healthy(1.02, estop=True)).outcome == ABORTED
+
+
+# --- arc restart (arc_recovery) ------------------------------------------------------------------------
+def arc_loss_at(distance, restrikes=True):
+    """The arc goes out once the world has travelled ``distance``; it strikes again once the contactor
+    opened (``restrikes``) or never again."""
+    state = {}
+
+    def when(cycle, w, out):
+        if 'lost' not in state and out.phase == 'travel' and w.distance >= distance:
+            w.arc_dropped = True
+            state['lost'] = w.t
+        if 'lost' in state and not out.arc_on:
+            w.arc_dropped = False        # the contactor opened: the power source may strike again
+            w.fail_ignite = not restrikes
+        return False
+    when.state = state
+    return when
+
+
+def recovery_steps(trace, cycle_steps):
+    seen = []
+    for step in cycle_steps:
+        if step and (not seen or seen[-1] != step):
+            seen.append(step)
+    return seen
+
+
+def run_recording_steps(goal, sched=SCHED, world=None, when=None):
+    """run() that also records the cycle's recovery_step after every step."""
+    steps = []
+
+    def wrapped(cycle, w, out):
+        steps.append(cycle.recovery_step)
+        return when(cycle, w, out) if when else False
+    cycle, trace = run(goal, sched=sched, world=world, when=wrapped)
+    steps = steps[1:] + [cycle.recovery_step]      # the step after each output
+    return cycle, trace, steps
+
+
+def test_one_arc_loss_restarts_behind_it_by_the_overlap_and_completes():
+    when = arc_loss_at(0.02)
+    cycle, trace, steps = run_recording_steps(WeldGoal(V, 0.05), when=when)
+    res = cycle.result()
+    assert res.outcome == COMPLETED and 'length 0.05 m reached' in res.reason, res.reason
+    assert phases(trace) == ['acquire', 'pre_flow', 'arc_start', 'travel', 'arc_recovery', 'travel', 'ramp_down',
+                             'crater_fill', 'post_flow', 'done']
+    assert recovery_steps(trace, steps) == ['stop', 'back', 'still', 'pre_flow', 'strike']
+    assert res.restarts == 1 and res.restart_strikes == 1 and len(res.restart_zones) == 1
+    lost_at, restruck_at = res.restart_zones[0]
+    assert lost_at == pytest.approx(0.02, abs=V * DT + 1e-9)
+    assert lost_at - restruck_at == pytest.approx(SCHED.restart_overlap, abs=0.001)
+    # the arc off in the step that saw the loss, the reference backing up with the arc off
+    out = fault_step(trace, when.state['lost'])
+    assert out.phase == 'arc_recovery' and not out.arc_on and out.gas_on and out.enable
+    back = [o.v_r for _, o in trace if o.phase == 'arc_recovery' and o.v_r < 0]
+    assert back and min(back) == pytest.approx(-SCHED.restart_backtrack_speed)
+    # the weld still ends at the goal's length, the span welded from the start counted once
+    assert cycle.s_ref == pytest.approx(0.05, abs=V * DT + 1e-4)
+    assert res.distance == pytest.approx(0.05, abs=0.002)
+    # arc-on time: the recovery's arc-out time is not counted
+    out_s = sum(DT for _, o in trace if o.phase == 'arc_recovery' and not o.arc_on)
+    on_steps = sum(DT for i, o in trace if o.phase in ('travel', 'ramp_down', 'crater_fill'))
+    assert res.arc_on_s == pytest.approx(on_steps, abs=0.3)
+    assert res.arc_on_s < res.duration - out_s
+
+
+def test_a_loss_just_after_the_strike_backs_up_no_further_than_the_weld_start():
+    cycle, trace = run(WeldGoal(V, 0.03), when=arc_loss_at(0.003))
+    res = cycle.result()
+    assert res.outcome == COMPLETED and res.restarts == 1
+    lost_at, restruck_at = res.restart_zones[0]
+    assert restruck_at == pytest.approx(res.arc_on_at, abs=0.001) and lost_at > restruck_at
+    assert min(cycle_s for cycle_s in [res.restart_zones[0][1]]) >= -0.001
+
+
+def test_an_arc_that_never_restrikes_aborts_after_max_restarts_with_the_reason():
+    when = arc_loss_at(0.02, restrikes=False)
+    cycle, trace, steps = run_recording_steps(WeldGoal(V, 0.05), when=when)
+    res = cycle.result()
+    assert res.outcome == ABORTED, res.reason
+    assert f'arc lost in travel at ' in res.reason and 'not re-struck in arc_recovery after 2 strikes' in res.reason
+    assert f'max_restarts {SCHED.max_restarts}' in res.reason and res.last_phase == 'arc_recovery'
+    assert res.restarts == 0 and res.restart_strikes == SCHED.max_restarts == 2
+    # each strike waited the schedule's arc_establish_timeout_s with the arc on and the reference still
+    strikes = [[i.t for (i, o), st in zip(trace, steps) if o.arc_on and o.phase == 'arc_recovery']]
+    on = [o.arc_on for _, o in trace if o.phase == 'arc_recovery']
+    rises = sum(1 for a, b in zip(on, on[1:]) if b and not a) + (1 if on and on[0] else 0)
+    assert rises == 2
+    assert len(strikes[0]) * DT == pytest.approx(2 * SCHED.arc_establish_timeout_s, abs=3 * DT)
+    # then as any abort: arc off, gas post flow, done; the arc went off where it was lost
+    assert phases(trace)[-2:] == ['post_flow', 'done']
+    assert res.arc_off_at == pytest.approx(res.restart_zones[0][0] if res.restart_zones else 0.02, abs=V * DT + 1e-9)
+    assert res.distance == pytest.approx(0.02, abs=0.001)
+
+
+def test_max_restarts_bounds_the_restarts_of_the_whole_weld():
+    """A second loss after one restart, with max_restarts 1: no re-strike left, ABORTED naming it."""
+    state = {'n': 0}
+
+    def when(cycle, w, out):
+        if out.phase == 'travel' and not w.arc_dropped and w.distance >= 0.015 * (state['n'] + 1) \
+                and cycle.restarts == state['n']:
+            w.arc_dropped = True
+            state['n'] += 1
+        if not out.arc_on:
+            w.arc_dropped = False
+        return False
+    cycle, trace = run(WeldGoal(V, 0.06), sched=dataclasses.replace(SCHED, max_restarts=1), when=when)
+    res = cycle.result()
+    assert res.outcome == ABORTED and 'no re-strike left (1 of max_restarts 1 used)' in res.reason, res.reason
+    assert res.restarts == 1 and state['n'] == 2 and res.last_phase == 'travel'
+
+
+def test_the_boards_arc_fault_starts_the_recovery_too():
+    """WeldState.board_fault (arc_lost) with arc established still reported: the arc is out."""
+    state = {}
+
+    def when(cycle, w, out):
+        if 'done' not in state and out.phase == 'travel' and w.distance >= 0.01:
+            w.overrides['arc_lost'] = True
+            state['done'] = True
+        if out.phase == 'arc_recovery':
+            w.overrides.pop('arc_lost', None)
+        return False
+    cycle, trace = run(WeldGoal(V, 0.03), when=when)
+    assert cycle.result().outcome == COMPLETED and cycle.result().restarts == 1
+
+
+@pytest.mark.parametrize('step', RECOVERY_STEPS)
+def test_estop_in_every_step_of_the_recovery_aborts_arc_and_motion_off(step):
+    state = {}
+    loss = arc_loss_at(0.015)
+
+    def when(cycle, w, out):
+        loss(cycle, w, out)
+        if 'fault_t' not in state and cycle.recovery_step == step:
+            w.overrides['estop'] = True
+            state['fault_t'] = w.t
+        return False
+    cycle, trace = run(WeldGoal(V, 0.04), when=when)
+    assert 'fault_t' in state, f'the recovery never reached {step}'
+    _assert_safe_abort(cycle, trace, state['fault_t'], 'e-stop in arc_recovery', True)
+    assert cycle.result().last_phase == 'arc_recovery' and cycle.result().restarts == 0
+
+
+@pytest.mark.parametrize('step', RECOVERY_STEPS)
+def test_cancel_in_every_step_of_the_recovery_stops_without_a_restrike(step):
+    state = {}
+    loss = arc_loss_at(0.015)
+
+    def when(cycle, w, out):
+        loss(cycle, w, out)
+        if cycle.recovery_step == step:
+            state.setdefault('t', w.t)
+        return 't' in state
+    cycle, trace = run(WeldGoal(V, 0.04), when=when)
+    res = cycle.result()
+    assert res.outcome == CANCELLED and 'cancelled by the operator in arc_recovery' in res.reason, res.reason
+    after = [o for i, o in trace if i.t >= state['t']]
+    assert not any(o.arc_on for o in after), 'struck again after the cancel'
+    assert 'travel' not in [o.phase for o in after] and phases(trace)[-2:] == ['post_flow', 'done']
+    assert res.restarts == 0
+
+
+def test_a_fault_in_the_recovery_aborts_safely():
+    when = arc_loss_at(0.015)
+    state = {}
+
+    def w2(cycle, w, out):
+        when(cycle, w, out)
+        if cycle.recovery_step == 'back' and 't' not in state:
+            w.overrides.update(touch_in_contact=False)
+            state['t'] = w.t
+        return False
+    cycle, trace = run(WeldGoal(V, 0.04), when=w2)
+    _assert_safe_abort(cycle, trace, state['t'], 'lost contact mid-seam in arc_recovery', True)
+
+
+def test_the_recovery_waits_for_the_travel_to_stop():
+    when = arc_loss_at(0.015)
+
+    def w2(cycle, w, out):
+        when(cycle, w, out)
+        if cycle.recovery_step == 'still':
+            w.stuck_speed = -0.002
+        return False
+    cycle, trace = run(WeldGoal(V, 0.04), when=w2)
+    res = cycle.result()
+    assert res.outcome == ABORTED and 'travel did not stop within 3 s in arc_recovery' in res.reason, res.reason
+
+
+def test_max_restarts_zero_schedule_keeps_the_abort_for_every_arc_fault():
+    cycle, trace = run(WeldGoal(V, 0.04), sched=NO_RESTART, when=arc_loss_at(0.01))
+    assert cycle.result().outcome == ABORTED and cycle.result().reason.startswith('arc lost in travel at 0.01')

@@ -31,9 +31,7 @@ from wmm_test_support.weld_world import World  # noqa: E402
 from wmm_control.nodes.weld_client import send_goal, watch_goal_status  # noqa: E402
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(120)]
-SLOW = """schedules:
-  slow:
-    pre_flow_s: 1.0
+_SLOW = """    pre_flow_s: 1.0
     acquire_dwell_s: 1.0
     acceleration: 0.01
     deceleration: 0.005
@@ -41,6 +39,10 @@ SLOW = """schedules:
     post_flow_s: 1.0
     arc_establish_timeout_s: 3.0
 """
+# slow: an arc lost in travel aborts (max_restarts 0); slow_restart: it is struck again behind the loss
+OVERLAP = 0.005
+SLOW = ('schedules:\n  slow:\n' + _SLOW + '    max_restarts: 0\n  slow_restart:\n' + _SLOW
+        + f'    max_restarts: 2\n    restart_overlap: {OVERLAP}\n    restart_backtrack_speed: 0.005\n')
 SENSOR_TIMEOUT_S = 0.3
 COMMAND_TIMEOUT_S = 0.5
 WELD_STATE_TIMEOUT_S = 0.5
@@ -81,12 +83,12 @@ class Rig:
                                                                                                    'goal')),
                        'every check passing', self.graph, timeout=30)
 
-    def weld(self, length=0.02):
+    def weld(self, length=0.02, schedule='slow'):
         # 0.02 m at 7.5 mm/s: ~2.7 s of travel, past the speed ramps (2.8 mm up, 5.6 mm down) and every
         # timeout injected in travel (0.3-0.5 s); each row reaching crater fill welds it all in real time
         deadline = time.monotonic() + 20
         handle = send_goal(self.client, self.Weld, self.Weld.Goal(travel_speed=0.0075, length=length,
-                                                                  schedule='slow'),
+                                                                  schedule=schedule),
                            self.goal_status, self.probe.spin, lambda: time.monotonic() > deadline)
         assert handle is not None and handle.accepted, self.graph.report()
         return handle
@@ -261,10 +263,124 @@ def test_arc_fails_to_ignite(rig):
     rig.diag.wait(lambda s: res.reason in s.message, 'the abort on /diagnostics', rig.graph, since=0)
 
 
-@pytest.mark.fault_matrix(fault='weld cycle: the arc drops in travel (scripted board state)',
+@pytest.mark.fault_matrix(fault='weld cycle: the arc drops in travel, max_restarts 0 (scripted board state)',
                           checked=f'ABORTED "arc lost in travel"; {ARC_OFF}; {AFTER}')
 def test_arc_drops_in_travel(rig):
-    _abort_row(rig, 'travel', lambda: setattr(rig.world, 'ignite', False), 'arc lost in')
+    res = _abort_row(rig, 'travel', lambda: setattr(rig.world, 'ignite', False), 'arc lost in')
+    assert res.restarts == 0 and not res.restart_lost_at
+
+
+def _travelled(cycles, n0):
+    """The reference's distance [m] since /wmm/cycle message ``n0``: sum of v_R dt over its stamps."""
+    c = cycles[n0:]
+    return sum(a.v_r * (_stamp(b) - _stamp(a)) for a, b in zip(c, c[1:]))
+
+
+def _restart_weld(rig, after_loss=None, restrikes=True):
+    """A slow_restart weld of 0.03 m whose arc goes out 0.01 m into the travel; the world's power
+    source strikes again once the cycle is in arc_recovery (``restrikes``) or never. ``after_loss``:
+    called once /wmm/cycle first shows arc_recovery. Returns (handle, the cycle messages since the goal,
+    the loss's wall time)."""
+    rig.ready()
+    w = rig.world
+    n0 = len(w.cycles)
+    handle = rig.weld(length=0.03, schedule='slow_restart')
+    wait_until(lambda: w.cycles[-1].phase == 'travel', 30, rig.probe.spin, 'travel', on_timeout=rig.graph.report)
+    wait_until(lambda: _travelled(w.cycles, n0) >= 0.01, 30, rig.probe.spin, '0.01 m of travel',
+               on_timeout=rig.graph.report)
+    seen = {}
+
+    def recovering():
+        seen['t'] = rig.probe.node.get_clock().now().nanoseconds * 1e-9
+        if restrikes:
+            w.ignite = True
+        if after_loss is not None:
+            after_loss()
+    w.on_phase['arc_recovery'] = recovering
+    t_loss = rig.probe.node.get_clock().now().nanoseconds * 1e-9
+    w.ignite = False                  # the arc goes out with the contactor closed
+    return handle, n0, t_loss, seen
+
+
+@pytest.mark.fault_matrix(fault='weld cycle: the arc drops once in travel, re-strikes (slow_restart)',
+                          checked='arc_recovery: arc off within one control period, v_R to 0 then < 0 (backs up, '
+                          'arc off), strike; COMPLETED with 1 restart, re-struck restart_overlap behind the loss '
+                          '+-1 mm (the result\'s restart_lost_at / restart_restruck_at); all off')
+def test_arc_drops_once_in_travel_and_is_struck_again_behind_it(rig):
+    w = rig.world
+    handle, n0, t_loss, seen = _restart_weld(rig)
+    res = rig.result(handle)
+    assert res.outcome == rig.Weld.Result.COMPLETED, (res.outcome, res.reason)
+    assert res.restarts == 1 and len(res.restart_lost_at) == len(res.restart_restruck_at) == 1, res
+    overlap = res.restart_lost_at[0] - res.restart_restruck_at[0]
+    assert overlap == pytest.approx(OVERLAP, abs=0.001), (res.restart_lost_at, res.restart_restruck_at)
+    assert res.restart_lost_at[0] >= 0.01 - 1e-6
+    assert 't' in seen, 'no arc_recovery on /wmm/cycle'
+    cycles = w.cycles[n0:]
+    rec = [c for c in cycles if c.phase == 'arc_recovery']
+    assert rec and min(c.v_r for c in rec) == pytest.approx(-0.005), [c.v_r for c in rec][::20]
+    order = []
+    for c in cycles:
+        if not order or order[-1] != c.phase:
+            order.append(c.phase)
+    assert order[order.index('travel'):order.index('done') + 1] == ['travel', 'arc_recovery', 'travel', 'ramp_down', 'crater_fill',
+                                             'post_flow', 'done'], order
+    # the arc off from the second sample after the loss until the re-strike, never while backing up
+    welds = [m for m in w.welds if _stamp(m) >= t_loss]
+    t_off = [s for s in w.stamps if s >= t_loss][1]
+    first_on = next(_stamp(m) for m in welds if _stamp(m) > t_off and m.arc_on)
+    assert not any(m.arc_on for m in welds if t_off <= _stamp(m) < first_on)
+    backing = [_stamp(c) for c in rec if c.v_r < 0]
+    assert backing and max(backing) < first_on
+    wait_until(lambda: not w.cycles[-1].enable and not w.welds[-1].gas_on, 20, rig.probe.spin, 'everything off')
+    assert rig.proc.alive(), rig.graph.report()
+
+
+@pytest.mark.fault_matrix(fault='weld cycle: the arc drops in travel and never strikes again (slow_restart)',
+                          checked='ABORTED "arc lost in travel ... not re-struck in arc_recovery after 2 strikes '
+                          '(max_restarts 2 ...)" after max_restarts strikes of arc_establish_timeout_s; '
+                          f'arc and motion off; {AFTER}')
+def test_arc_that_never_restrikes_aborts_after_max_restarts(rig):
+    w = rig.world
+    since = len(rig.diag.statuses)
+    handle, n0, t_loss, seen = _restart_weld(rig, restrikes=False)
+    res = rig.result(handle)
+    assert res.outcome == rig.Weld.Result.ABORTED, (res.outcome, res.reason)
+    assert 'arc lost in travel at' in res.reason and 'not re-struck in arc_recovery after 2 strikes' in res.reason
+    assert 'max_restarts 2' in res.reason and res.restarts == 0, res.reason
+    strikes = 0
+    prev = False
+    for m in w.welds:
+        if _stamp(m) >= t_loss:
+            strikes += int(m.arc_on and not prev)
+        prev = m.arc_on
+    assert strikes == 2, strikes
+    wait_until(lambda: not w.cycles[-1].enable and not w.welds[-1].gas_on and not w.welds[-1].arc_on, 20,
+               rig.probe.spin, 'everything off', on_timeout=rig.graph.report)
+    last_on = max(i for i, m in enumerate(w.welds) if m.arc_on)
+    assert any(m.gas_on and not m.arc_on for m in w.welds[last_on + 1:]), 'no gas post-flow after the abort'
+    rig.diag.wait(lambda st: st.message == f'last weld aborted: {res.reason}', 'the abort on /diagnostics',
+                  rig.graph, since=since)
+    assert rig.proc.alive(), rig.graph.report()
+
+
+@pytest.mark.fault_matrix(fault='weld cycle: e-stop while the arc is being recovered (backing up)',
+                          checked=f'ABORTED "e-stop in arc_recovery"; {ARC_OFF}; {AFTER}')
+def test_estop_during_the_arc_recovery(rig):
+    w = rig.world
+    n_welds, n_cycles, since = len(w.welds), len(w.cycles), len(rig.diag.statuses)
+    at = {}
+
+    def estop():
+        at['t'] = rig.probe.node.get_clock().now().nanoseconds * 1e-9
+        w.estop(True)
+    handle, n0, t_loss, seen = _restart_weld(rig, after_loss=estop)
+    res = rig.result(handle)
+    assert res.outcome == rig.Weld.Result.ABORTED and res.reason == 'e-stop in arc_recovery', res.reason
+    assert 't' in at and res.restarts == 0
+    _check_stop(rig, at['t'], True, n_welds, n_cycles)
+    rig.diag.wait(lambda st: st.message == f'last weld aborted: {res.reason}', 'the abort on /diagnostics',
+                  rig.graph, since=since)
 
 
 @pytest.mark.fault_matrix(fault='weld cycle: the weld board goes silent in travel (scripted board state)',

@@ -101,7 +101,11 @@ def test_safe_stop_and_estop_and_board_fault():
     m.estop(True)
     m.weld_state(1.0, True, True, True)
     inp = m.inputs(1.0)
-    assert inp.controllers_safe_stop and inp.estop and not inp.weld_board_ok and not inp.arc_established
+    # the board's fault is the arc lost with the contactor closed: an arc fault, the board still works
+    assert inp.controllers_safe_stop and inp.estop and inp.weld_board_ok and inp.arc_lost and not inp.arc_established
+    assert 'weld board ready' in failing_checks(inp)
+    m.weld_state(1.1, True, False, False)
+    assert not m.inputs(1.1).arc_lost
     with pytest.raises(ValueError, match='unknown command stream'):
         m.command('torch', 1.0, False)
 
@@ -179,7 +183,7 @@ def test_bad_config_is_refused():
 
 def test_the_weld_board_reason_says_why_it_is_lost():
     """An abort's reason says what the supervisor saw: silent (the state's age against the timeout),
-    marked invalid, or a board fault; never heard of."""
+    marked invalid; never heard of (a board fault is the arc lost: ``arc_lost``, not a lost board)."""
     m = fed(weld_state_timeout_s=0.3)
     assert m.inputs(1.2).weld_board_ok and m.inputs(1.2).weld_board == ''
     late = m.inputs(1.45)
@@ -187,7 +191,7 @@ def test_the_weld_board_reason_says_why_it_is_lost():
     m.weld_state(1.5, False, False, False)
     assert m.inputs(1.5).weld_board == 'state marked invalid by its driver'
     m.weld_state(1.6, True, True, False)
-    assert m.inputs(1.6).weld_board == 'board fault'
+    assert m.inputs(1.6).weld_board_ok and m.inputs(1.6).weld_board == '' and m.inputs(1.6).arc_lost
     m.weld_state(1.7, True, False, False)
     assert m.inputs(1.7).weld_board_ok and m.inputs(1.7).weld_board == ''
     assert CycleMonitor().inputs(0.0).weld_board == 'no state received'

@@ -130,7 +130,32 @@ def test_yaml_values_are_floats_for_every_key():
     data = yaml.safe_load(CONFIG.read_text())
     for name, values in data['schedules'].items():
         assert set(values) == set(SCHEDULE_SPECS), name
-        assert all(isinstance(v, float) for v in values.values()), name
+        for key, v in values.items():     # a count is written as a YAML int, every other value a float
+            assert isinstance(v, int if SCHEDULE_SPECS[key].integer else float), (name, key, v)
+            assert not isinstance(v, bool), (name, key)
+
+
+def test_the_restart_values_are_validated_and_zero_restarts_is_allowed(tmp_path):
+    for key in ('max_restarts', 'restart_overlap', 'restart_backtrack_speed'):
+        assert key in SCHEDULE_SPECS
+    assert SCHEDULE_SPECS['max_restarts'].integer and not SCHEDULE_SPECS['restart_overlap'].integer
+    f = tmp_path / 's.yaml'
+    f.write_text('schedules:\n  none:\n    max_restarts: 0\n  three:\n    max_restarts: 3.0\n')
+    got = ws.load_schedules(f)
+    assert got['none'].max_restarts == 0 and got['three'].max_restarts == 3
+    assert type(got['three'].max_restarts) is int
+    for text, key, words in (
+            ('max_restarts: 1.5', 'max_restarts', 'whole number'),
+            ('max_restarts: -1', 'max_restarts', 'out of range'),
+            ('max_restarts: true', 'max_restarts', 'must be a number'),
+            ('restart_overlap: -0.001', 'restart_overlap', 'out of range'),
+            ('restart_overlap: .nan', 'restart_overlap', 'out of range'),
+            ('restart_backtrack_speed: 0.0', 'restart_backtrack_speed', 'out of range'),
+            ('restart_backtrack_speed: 0.05', 'restart_backtrack_speed', 'above max_travel_speed')):
+        f.write_text(f'schedules:\n  s:\n    {text}\n')
+        with pytest.raises(ScheduleError, match=words) as exc:
+            ws.load_schedules(f)
+        assert f"schedule 's'" in str(exc.value) and key in str(exc.value), str(exc.value)
 
 
 def test_python_dash_m_exit_codes(tmp_path):

@@ -75,11 +75,12 @@ class ManipulatorController:
         return self._v_R
 
     def set_reference_speed(self, v_R: float) -> None:
-        """Use ``v_R`` [m/s] from now on (the weld cycle's ramped CycleCommand.v_r); ValueError if it is
-        not finite or outside the v_R parameter's range."""
-        lo, hi = _V_R_RANGE
-        if not (isinstance(v_R, (int, float)) and isfinite(v_R) and lo <= v_R <= hi):
-            raise ValueError(f'reference speed v_R = {v_R!r} outside [{lo:g}, {hi:g}] m/s')
+        """Use ``v_R`` [m/s] from now on (the weld cycle's ramped CycleCommand.v_r); v_R < 0: the
+        reference backs up along the seam (arc_recovery; Eq. 21-26 hold for either sign). ValueError if
+        it is not finite or |v_R| is above the v_R parameter's range."""
+        hi = _V_R_RANGE[1]
+        if not (isinstance(v_R, (int, float)) and isfinite(v_R) and -hi <= v_R <= hi):
+            raise ValueError(f'reference speed v_R = {v_R!r} outside [{-hi:g}, {hi:g}] m/s')
         self._v_R = float(v_R)
 
     def reset(self) -> None:

@@ -22,6 +22,7 @@ import re
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
+from wmm_control.weld_cycle import PHASES as _CYCLE_PHASES
 from wmm_control.weld_schedule import DEFAULT_NAME, SCHEDULE_SPECS
 
 PROG = 'weld'
@@ -127,8 +128,7 @@ def parse_args(argv: Sequence[str]) -> Options:
 
 # --- output (feedback/result objects with the Weld action's field names) -------------------------
 OUTCOMES = {0: 'COMPLETED', 1: 'CANCELLED', 2: 'ABORTED'}
-PHASES = ('checks', 'acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill', 'post_flow',
-          'done')
+PHASES = _CYCLE_PHASES[_CYCLE_PHASES.index('checks'):]     # the phases a goal runs through
 
 
 def progress_text(fb, length: float) -> str:
@@ -149,7 +149,14 @@ def progress_bar(fb, length: float, width: int = 24) -> str:
 
 
 def result_text(result) -> str:
-    """The result as one line: outcome, reason, distance, duration, e2_rms."""
+    """The result as one line: outcome, reason, distance, duration, e2_rms, and the arc restarts (where
+    the arc was lost and struck again) when there were any."""
     name = OUTCOMES.get(result.outcome, f'outcome {result.outcome}')
+    restarts = ''
+    n = int(getattr(result, 'restarts', 0) or 0)
+    if n:
+        zones = ', '.join(f'lost at {a:.4f} m, re-struck at {b:.4f} m' for a, b in
+                          zip(getattr(result, 'restart_lost_at', ()), getattr(result, 'restart_restruck_at', ())))
+        restarts = f'; {n} arc restart{"s" if n != 1 else ""}' + (f': {zones}' if zones else '')
     return (f'{name}: {result.reason or "-"} (welded {result.distance:.4f} m in {result.duration:.2f} s, '
-            f'e2_rms {result.e2_rms * 1e3:.3f} mm)')
+            f'e2_rms {result.e2_rms * 1e3:.3f} mm{restarts})')

@@ -9,6 +9,9 @@ state, the weld board's state, the measured distance and speed, a cancel request
 Phases (each with its own timeout from the :class:`~wmm_control.weld_schedule.WeldSchedule`)::
 
     idle -> checks -> acquire -> pre_flow -> arc_start -> travel -> ramp_down -> crater_fill -> post_flow -> done
+                                                            |    ^
+                                                            v    |
+                                                         arc_recovery
 
 - ``checks``: :func:`failing_checks` must be empty. The supervisor runs it in its goal callback so a
   failing check REJECTS the goal with the check named; the cycle repeats it once accepted and aborts
@@ -23,8 +26,20 @@ Phases (each with its own timeout from the :class:`~wmm_control.weld_schedule.We
   v_R ramps to 0 with ``deceleration``. ``crater_fill``: travel stopped (measured speed below
   ``stopped_speed``), arc on for ``crater_fill_s``, then arc off. ``post_flow``: gas on for
   ``post_flow_s``, then ``done``.
+- ``arc_recovery`` (the arc lost in travel: "arc established" false, or the board's arc fault
+  ``arc_lost``, while the contactor is commanded closed; at most ``max_restarts`` re-strikes per weld,
+  0 = abort as for any fault): the arc off at once, then in order (:attr:`WeldCycle.recovery_step`)
+  ``stop`` (v_R to 0 with ``deceleration``), ``back`` (v_R < 0: the reference backs up along the seam
+  at up to ``restart_backtrack_speed``, ramped with ``acceleration`` and braked by v^2 / 2 deceleration,
+  to ``restart_overlap`` behind the point of the loss, never behind the weld's start), ``still``
+  (measured speed below ``stopped_speed``, within ``stop_timeout_s``), ``pre_flow`` (``pre_flow_s``,
+  the gas stays on all along), ``strike`` (arc on, v_R = 0, ``arc_establish_timeout_s``). Established:
+  ``travel`` again, v_R ramped from 0 with ``acceleration``; the zone (lost at, re-struck at) is
+  recorded. Not established: arc off, ``pre_flow`` and ``strike`` again while the weld has re-strikes
+  left, else ABORTED (the reason says where the arc was lost and how many strikes failed).
 - Cancel: the same controlled stop from wherever the cycle is (travel -> ramp_down -> crater_fill ->
-  post_flow; before the arc: gas post flow if the gas was on, else done at once). Outcome CANCELLED.
+  post_flow; arc_recovery: v_R to 0, then post_flow, no re-strike; before the arc: gas post flow if the
+  gas was on, else done at once). Outcome CANCELLED.
 - Fault (e-stop, a controller in safe stop or silent, a stale sensor, the weld board lost, the arc
   lost while it should burn, the touch sensor losing contact before the seam's end, the arm out of its
   workspace, the torch off the seam during travel, a phase timeout): abort. In the same step: arc off,
@@ -32,13 +47,18 @@ Phases (each with its own timeout from the :class:`~wmm_control.weld_schedule.We
   with the reason (a fault during a cancel's stop overrides CANCELLED).
 
 Invariants, true at every step (tests assert them after every step): the arc is never on with the
-travel reference stopped outside ``arc_start`` and ``crater_fill``; during ``travel`` the arc is on and
-the reference moves; arc on implies gas on and enable on; enable off implies v_R = 0; v_R rises by at
-most ``acceleration * dt`` per step and falls by at most ``deceleration * dt`` unless enable is off.
+travel reference stopped outside ``arc_start``, ``crater_fill`` and the ``strike`` of ``arc_recovery``;
+the arc is never on while the reference moves backwards (v_R < 0 only in ``arc_recovery``, arc off);
+during ``travel`` the arc is on and the reference moves forwards; arc on implies gas on and enable on;
+enable off implies v_R = 0; the reference speed |v_R| rises by at most ``acceleration * dt`` per step
+and falls by at most ``deceleration * dt`` unless enable is off, and v_R changes sign only through a
+step with v_R = 0; phases only move forward in :data:`PHASES` but for ``arc_recovery -> travel``.
 
 Result statistics (:class:`CycleResult`): the distance welded (measured distance along the seam from
-arc on to arc off), the duration (accepted goal to done), e2_rms over the arc-on travel (``travel``
-and ``ramp_down`` steps with a valid touch reading), and where/when the arc went on and off.
+arc on to arc off: the seam's span, an overlap counted once), the duration (accepted goal to done),
+e2_rms over the arc-on travel (``travel`` and ``ramp_down`` steps with a valid touch reading), where/when
+the arc went on and off, and the restarts with their zones (lost at, re-struck at: the stretch in
+between is welded twice).
 """
 from __future__ import annotations
 
@@ -48,12 +68,16 @@ from typing import Callable, List, Optional, Tuple
 
 from wmm_control.weld_schedule import WeldSchedule
 
-PHASES = ('idle', 'checks', 'acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill',
-          'post_flow', 'done')
-# the phases that move the torch with a live reference / that burn gas
-GAS_PHASES = ('pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill', 'post_flow')
+PHASES = ('idle', 'checks', 'acquire', 'pre_flow', 'arc_start', 'travel', 'arc_recovery', 'ramp_down',
+          'crater_fill', 'post_flow', 'done')
+# the phases that burn gas / that strike the arc (arc_recovery: only in its strike step) / that enable motion
+GAS_PHASES = ('pre_flow', 'arc_start', 'travel', 'arc_recovery', 'ramp_down', 'crater_fill', 'post_flow')
 ARC_PHASES = ('arc_start', 'travel', 'ramp_down', 'crater_fill')
-ENABLED_PHASES = ('acquire', 'pre_flow', 'arc_start', 'travel', 'ramp_down', 'crater_fill')
+ENABLED_PHASES = ('acquire', 'pre_flow', 'arc_start', 'travel', 'arc_recovery', 'ramp_down', 'crater_fill')
+# the phases whose reference moves (v_R published)
+MOVING_PHASES = ('travel', 'arc_recovery', 'ramp_down')
+# the steps of arc_recovery, in order (pre_flow and strike repeat after a failed strike)
+RECOVERY_STEPS = ('stop', 'back', 'still', 'pre_flow', 'strike')
 
 # the outcome constants of wmm_msgs/action/Weld (Result)
 COMPLETED, CANCELLED, ABORTED = 0, 1, 2
@@ -111,6 +135,7 @@ class CycleInputs:
     weld_board_ok: bool           # the weld board streams valid state, no board fault
     weld_board: str               # why it is not ok ('' when ok), for the reason
     arc_established: bool         # the power source's "arc established" input
+    arc_lost: bool                # the board's arc fault: the arc went out with the contactor closed
     distance: float               # [m]   measured distance along the seam since the goal
     speed: float                  # [m/s] measured travel speed along the seam
     cancel_requested: bool        # the operator asked to cancel
@@ -156,6 +181,11 @@ class CycleResult:
     arc_off_at: Optional[float]    # [m] distance along the seam where the arc went off
     speed_at_arc_on: Optional[float]  # [m/s] measured travel speed when the arc was established
     last_phase: str            # the phase the cycle was in when the outcome was decided
+    restarts: int = 0          # re-strikes that established the arc again after a loss in travel
+    # (lost_at, restruck_at) [m] per restart, measured distance along the seam as arc_on_at: the arc
+    # went out at lost_at and burned again from restruck_at; [restruck_at, lost_at] is welded twice
+    restart_zones: Tuple[Tuple[float, float], ...] = ()
+    restart_strikes: int = 0   # strikes after a loss, failed ones included (at most max_restarts)
 
 
 # --- the checks (name, predicate) -------------------------------------------------------------------
@@ -167,7 +197,7 @@ CHECKS: Tuple[Tuple[str, Callable[[CycleInputs], bool]], ...] = (
     ('arm in workspace', lambda i: i.arm_in_workspace),
     ('controllers alive', lambda i: i.controllers_alive),
     ('controllers not in safe stop', lambda i: not i.controllers_safe_stop),
-    ('weld board ready', lambda i: i.weld_board_ok),
+    ('weld board ready', lambda i: i.weld_board_ok and not i.arc_lost),
     ('arc off', lambda i: not i.arc_established),
 )
 
@@ -223,6 +253,17 @@ class WeldCycle:
         self._e2_sq = 0.0
         self._e2_n = 0
         self._last_distance = 0.0
+        self._front = 0.0              # [m] furthest measured distance with the arc on
+        # arc_recovery
+        self.recovery_step = ''        # one of RECOVERY_STEPS while in arc_recovery, else ''
+        self._rec_t = 0.0              # the step's start
+        self._rec_target = 0.0         # [m] s_ref to back up to
+        self._lost_t: Optional[float] = None     # the arc is out since (None: burning or never lit)
+        self._lost_at: Optional[float] = None    # [m] measured distance where it went out
+        self._lost_phase = ''
+        self._arc_gap_s = 0.0          # [s] arc-out time of the restarts so far
+        self._zones: List[Tuple[float, float]] = []
+        self._strikes = 0              # strikes after a loss (failed ones included)
         self._last = self._output()
 
     # --- driving the cycle ----------------------------------------------------------------------
@@ -254,9 +295,13 @@ class WeldCycle:
         fault = self._fault(i)
         if fault:
             self._abort(fault, t)
-        elif i.cancel_requested and not self._cancelled:
+        elif self.phase == 'travel' and self._arc_out(i):
+            self._lose_arc(i, t)         # re-strikes left (else _fault aborted)
+        if not fault and i.cancel_requested and not self._cancelled:
             self._cancel(t)
         self._advance(i, t, dt)
+        if self.phase in ARC_PHASES and self._lost_t is None and self._arc_on_t is not None:
+            self._front = max(self._front, self._last_distance)
         if self.phase in ('travel', 'ramp_down') and self.v_r > 0 and i.touch_ok:
             self._e2_sq += i.e2 * i.e2
             self._e2_n += 1
@@ -282,11 +327,25 @@ class WeldCycle:
     def output(self) -> CycleOutput:
         return self._last
 
+    @property
+    def restarts(self) -> int:
+        """Re-strikes that established the arc again after a loss in travel."""
+        return len(self._zones)
+
+    @property
+    def restart_zones(self) -> Tuple[Tuple[float, float], ...]:
+        """(lost_at, restruck_at) [m] of every restart so far (see :class:`CycleResult`)."""
+        return tuple(self._zones)
+
     def welded_distance(self) -> float:
-        """[m] measured distance with the arc on so far (the feedback's distance)."""
+        """[m] measured distance with the arc on so far (the feedback's distance): from the arc's
+        start to the furthest point welded (backing up in arc_recovery does not shorten it)."""
         if self._arc_on_at is None:
             return 0.0
-        end = self._arc_off_at if self._arc_off_at is not None else self._last_distance
+        if self._arc_off_at is not None:
+            end = self._arc_off_at
+        else:
+            end = self._front if self._lost_t is not None else max(self._front, self._last_distance)
         return max(0.0, end - self._arc_on_at)
 
     def result(self) -> CycleResult:
@@ -294,10 +353,13 @@ class WeldCycle:
         duration = (t_end - self._t_start) if (self._t_start is not None and t_end is not None) else 0.0
         arc_end = self._arc_off_t if self._arc_off_t is not None else t_end
         arc_on_s = (arc_end - self._arc_on_t) if (self._arc_on_t is not None and arc_end is not None) else 0.0
+        arc_on_s -= self._arc_gap_s
+        if self._lost_t is not None and self._arc_off_t is None and arc_end is not None:
+            arc_on_s -= arc_end - self._lost_t          # out since the loss (a recovery running)
         e2_rms = math.sqrt(self._e2_sq / self._e2_n) if self._e2_n else 0.0
         return CycleResult(self.outcome, self.reason, self.welded_distance(), duration, e2_rms,
                            max(0.0, arc_on_s), self._arc_on_at, self._arc_off_at, self._speed_at_arc_on,
-                           self._decided_in)
+                           self._decided_in, self.restarts, self.restart_zones, self._strikes)
 
     # --- internals ------------------------------------------------------------------------------
     @staticmethod
@@ -308,6 +370,8 @@ class WeldCycle:
 
     def _enter(self, phase: str, t: float) -> None:
         self.phase = phase
+        if phase != 'arc_recovery':
+            self.recovery_step = ''
         self._t_phase = t
         if phase == 'done':
             self._t_end = t
@@ -321,8 +385,19 @@ class WeldCycle:
 
     def _arc_off(self, t: float) -> None:
         if self._arc_on_t is not None and self._arc_off_t is None:
-            self._arc_off_t = t
-            self._arc_off_at = self._last_distance
+            if self._lost_t is not None:     # out since a loss in travel (arc_recovery): it went off there
+                self._arc_off_t, self._arc_off_at = self._lost_t, self._lost_at
+            else:
+                self._arc_off_t = t
+                self._arc_off_at = self._last_distance
+
+    @staticmethod
+    def _arc_out(i: CycleInputs) -> bool:
+        """The arc the cycle keeps on is out: not established, or the board's arc fault."""
+        return not i.arc_established or i.arc_lost
+
+    def _may_restart(self) -> bool:
+        return self._strikes < self.schedule.max_restarts
 
     def _fault(self, i: CycleInputs) -> str:
         """The reason of a fault for the current phase, '' if none."""
@@ -352,10 +427,16 @@ class WeldCycle:
             else:
                 why = 'lost contact' if not i.touch_in_contact else 'reading out of range'
                 return f'touch sensor {why} mid-seam in {ph} at {i.distance:.4f} m'
-        if ph in ('travel', 'ramp_down', 'crater_fill') and not i.arc_established:
-            return f'arc lost in {ph} at {i.distance:.4f} m'
-        if ph == 'travel' and i.touch_ok and abs(i.e2) > self.schedule.travel_max_e2:
-            return (f'torch off the seam in travel: |e2| = {abs(i.e2) * 1e3:.2f} mm > '
+        if ph in ('travel', 'ramp_down', 'crater_fill') and self._arc_out(i):
+            if ph == 'travel' and self._may_restart():
+                pass                     # arc_recovery (step): no fault
+            elif ph == 'travel' and self.schedule.max_restarts > 0:
+                return (f'arc lost in travel at {i.distance:.4f} m: no re-strike left '
+                        f'({self._strikes} of max_restarts {self.schedule.max_restarts} used)')
+            else:
+                return f'arc lost in {ph} at {i.distance:.4f} m'
+        if ph in ('travel', 'arc_recovery') and i.touch_ok and abs(i.e2) > self.schedule.travel_max_e2:
+            return (f'torch off the seam in {ph}: |e2| = {abs(i.e2) * 1e3:.2f} mm > '
                     f'{self.schedule.travel_max_e2 * 1e3:g} mm')
         return ''
 
@@ -382,6 +463,9 @@ class WeldCycle:
         elif ph == 'travel':
             self._end_cause = 'cancel'
             self._enter('ramp_down', t)
+        elif ph == 'arc_recovery':
+            self._end_cause = 'cancel'
+            self._rec_enter('stop', t)   # v_R to 0, then post_flow: no re-strike
         # ramp_down, crater_fill, post_flow: already the controlled stop
 
     def _advance(self, i: CycleInputs, t: float, dt: float) -> None:
@@ -428,6 +512,8 @@ class WeldCycle:
                 self._abort(f'travel timed out after {s.travel_timeout_s:g} s', t)
                 return
             self._travel(i, t, dt)
+        elif ph == 'arc_recovery':
+            self._recover(i, t, dt)
         elif ph == 'ramp_down':
             if elapsed >= s.ramp_down_timeout_s:
                 self._abort(f'ramp down timed out after {s.ramp_down_timeout_s:g} s', t)
@@ -476,12 +562,75 @@ class WeldCycle:
             self._stopped_since = None
             self._enter('crater_fill', t)
 
+    # --- arc_recovery -----------------------------------------------------------------------------
+    def _lose_arc(self, i: CycleInputs, t: float) -> None:
+        """The arc went out in travel (re-strikes left): arc off now, the reference stops, backs up."""
+        self._lost_t, self._lost_at, self._lost_phase = t, self._last_distance, self.phase
+        self._rec_target = max(0.0, self.s_ref - self.schedule.restart_overlap)
+        self._enter('arc_recovery', t)
+        self._rec_enter('stop', t)
+
+    def _rec_enter(self, step: str, t: float) -> None:
+        self.recovery_step = step
+        self._rec_t = t
+
+    def _recover(self, i: CycleInputs, t: float, dt: float) -> None:
+        """One step of arc_recovery (the module docstring lists its steps)."""
+        s = self.schedule
+        step = self.recovery_step
+        elapsed = t - self._rec_t
+        if step == 'stop':               # |v_R| to 0 with the deceleration
+            self.v_r = math.copysign(max(0.0, abs(self.v_r) - s.deceleration * dt), self.v_r) if self.v_r else 0.0
+            if self.v_r == 0.0:
+                self.v_r = 0.0
+                if self._cancelled:
+                    self._enter('post_flow', t)
+                elif self.s_ref > self._rec_target:
+                    self._rec_enter('back', t)
+                else:
+                    self._rec_enter('still', t)
+        elif step == 'back':             # v_R < 0 to the target, braked (v^2 / 2 deceleration) onto it
+            remaining = self.s_ref - self._rec_target
+            speed = min(s.restart_backtrack_speed, -self.v_r + s.acceleration * dt)
+            if remaining - speed * dt - speed * speed / (2.0 * s.deceleration) <= 0.0:
+                speed = max(0.0, -self.v_r - s.deceleration * dt)
+            self.v_r = -speed if speed > 0.0 else 0.0
+            if speed == 0.0:
+                self._rec_enter('still', t)
+        elif step == 'still':            # the measured travel stopped
+            if abs(i.speed) <= s.stopped_speed:
+                self._rec_enter('pre_flow', t)
+            elif elapsed >= s.stop_timeout_s:
+                self._abort(f'travel did not stop within {s.stop_timeout_s:g} s in arc_recovery: measured '
+                            f'speed {i.speed * 1e3:.2f} mm/s', t)
+        elif step == 'pre_flow':
+            if elapsed >= s.pre_flow_s:
+                self._strikes += 1
+                self._rec_enter('strike', t)
+        elif step == 'strike':
+            if i.arc_established and not i.arc_lost and dt > 0.0:
+                self._zones.append((self._lost_at, self._last_distance))
+                self._arc_gap_s += t - self._lost_t
+                self._lost_t = self._lost_at = None
+                self._enter('travel', t)
+                self._travel(i, t, dt)
+            elif elapsed >= s.arc_establish_timeout_s:
+                if self._may_restart():
+                    self._rec_enter('pre_flow', t)       # arc off, the contactor opens: strike again
+                else:
+                    n = self._strikes
+                    self._abort(f'arc lost in {self._lost_phase} at {self._lost_at:.4f} m: not re-struck '
+                                f'in arc_recovery after {n} strike{"s" if n != 1 else ""} (max_restarts '
+                                f'{s.max_restarts}, arc_establish_timeout_s {s.arc_establish_timeout_s:g} s '
+                                f'each)', t)
+
     def _output(self) -> CycleOutput:
         ph = self.phase
         enable = ph in ENABLED_PHASES and self.outcome != ABORTED
-        arc = ph in ARC_PHASES and self.outcome != ABORTED
+        arc = (ph in ARC_PHASES or (ph == 'arc_recovery' and self.recovery_step == 'strike')) \
+            and self.outcome != ABORTED
         gas = ph in GAS_PHASES
-        v_r = self.v_r if enable and ph in ('travel', 'ramp_down') else 0.0
+        v_r = self.v_r if enable and ph in MOVING_PHASES else 0.0
         return CycleOutput(ph, enable, v_r, gas, arc, self.reason, ph == 'done', self.outcome)
 
 
@@ -494,6 +643,6 @@ def feedback_fields(cycle: WeldCycle, i: Optional[CycleInputs]) -> dict:
             'e3': float(i.e3) if i is not None else 0.0, 'arc_on': out.arc_on}
 
 
-__all__ = ['PHASES', 'COMPLETED', 'CANCELLED', 'ABORTED', 'OUTCOME_NAMES', 'GoalError', 'WeldGoal',
+__all__ = ['PHASES', 'RECOVERY_STEPS', 'COMPLETED', 'CANCELLED', 'ABORTED', 'OUTCOME_NAMES', 'GoalError', 'WeldGoal',
            'resolve_goal', 'CycleInputs', 'CycleOutput', 'CycleResult', 'CHECKS', 'failing_checks',
            'check_reason', 'WeldCycle', 'feedback_fields']

@@ -12,7 +12,9 @@ seconds of the ROS clock: sim time in the simulation) and, once per control peri
   than ``command_timeout_s``, the silent ones named: the measured speed decides that the robot stopped
   (crater fill) and that travel had not started at the arc strike, so a stale v_P = 0 must not pass
   for a robot standing still; the weld board is ok while its state is
-  younger than ``weld_state_timeout_s``, valid and without ``board_fault``;
+  younger than ``weld_state_timeout_s`` and valid; its ``board_fault`` (the arc went out with the
+  contactor closed, latched until the contactor opens) is the arc fault ``arc_lost``: the board itself
+  still works, and the cycle may re-strike (arc_recovery);
 - the touch sensor: in contact / in range from TrackingError.valid and the calibrated TouchSensorRaw
   values; the seam's end by :class:`~wmm_control.seam_end.SeamEndDetector` on the raw values with the
   distance along the seam;
@@ -91,6 +93,7 @@ class CycleMonitor:
         self._weld_stamp: Optional[float] = None
         self._weld_why = 'no state received'     # '' while the board's state is valid and fault-free
         self._arc_established = False
+        self._arc_lost = False
         self._speed = 0.0
         self._motion_stamp: Optional[float] = None    # the newest valid measurement's
         self._motion_invalid = False                   # the newest PlatformMotion was no measurement
@@ -156,10 +159,11 @@ class CycleMonitor:
         self._speed = v
 
     def weld_state(self, stamp: float, valid: bool, board_fault: bool, arc_established: bool) -> None:
+        """``board_fault``: WeldState.board_fault, the arc lost with the contactor closed."""
         self._weld_stamp = float(stamp)
-        self._weld_why = ('board fault' if board_fault else
-                          '' if valid else 'state marked invalid by its driver')
-        self._arc_established = bool(arc_established) and not self._weld_why
+        self._weld_why = '' if valid else 'state marked invalid by its driver'
+        self._arc_lost = bool(board_fault) and not self._weld_why
+        self._arc_established = bool(arc_established) and not self._weld_why and not self._arc_lost
 
     def reset(self) -> None:
         """A new goal: distance from zero, the seam-end decision cleared."""
@@ -214,6 +218,7 @@ class CycleMonitor:
             e1=e1, e2=e2, e3=e3, arm_in_workspace=self._joints_ok, estop=self._estop,
             controllers_alive=not silent, silent=', '.join(silent), controllers_safe_stop=any(self._safe_stop.values()),
             weld_board_ok=weld_ok, weld_board=weld_why, arc_established=self._arc_established and weld_ok,
+            arc_lost=self._arc_lost and weld_ok,
             distance=self.distance, speed=self._speed, cancel_requested=bool(cancel_requested))
 
 

@@ -13,7 +13,8 @@ validates everything; a bad file or value raises :class:`ScheduleError`, one lin
 schedule and the key. ``python -m wmm_control.weld_schedule FILE`` validates a file (exit 0 / 1).
 
 The phases the values belong to (weld_cycle.py):
-``idle -> checks -> acquire -> pre_flow -> arc_start -> travel -> ramp_down -> crater_fill -> post_flow -> done``.
+``idle -> checks -> acquire -> pre_flow -> arc_start -> travel -> ramp_down -> crater_fill -> post_flow -> done``,
+and ``arc_recovery`` (travel -> arc_recovery -> travel) for an arc lost in travel.
 """
 from __future__ import annotations
 
@@ -34,6 +35,12 @@ def _f(default: float, description: str, unit: str, lo: float, hi: float):
     """A float dataclass field with the metadata the table and the validation read."""
     return field(default=float(default),
                  metadata={'description': description, 'unit': unit, 'min': float(lo), 'max': float(hi)})
+
+
+def _i(default: int, description: str, unit: str, lo: int, hi: int):
+    """An integer dataclass field (a count): as :func:`_f`, the value must be a whole number."""
+    return field(default=int(default), metadata={'description': description, 'unit': unit, 'min': float(lo),
+                                                 'max': float(hi), 'integer': True})
 
 
 @dataclass(frozen=True)
@@ -79,6 +86,16 @@ class WeldSchedule:
                                     0.1, 300.0)
     stop_timeout_s: float = _f(3.0, 'crater_fill: longest wait for the measured travel to stop',
                                's', 0.1, 60.0)
+    # --- arc restart (arc_recovery) -----------------------------------------------------------------
+    max_restarts: int = _i(2, 'arc lost in travel: most re-strikes in one weld (each strike after a loss, '
+                           'failed or not, counts; then abort); 0 = the first loss aborts the weld', 'count',
+                           0, 10)
+    restart_overlap: float = _f(10.0 * MM, 'arc lost in travel: the reference backs up this far behind the '
+                                'point of the loss before the re-strike (this length is welded twice)', 'm',
+                                0.0, 0.1)
+    restart_backtrack_speed: float = _f(5.0 * MM, 'arc_recovery: speed of the reference backing up along '
+                                        'the seam (v_R < 0, ramped with acceleration and deceleration)',
+                                        'm/s', 1e-4, 0.1)
 
 
 SCHEDULE_FIELDS = tuple(f for f in dataclasses.fields(WeldSchedule) if f.name != 'name')
@@ -94,11 +111,12 @@ class ScheduleSpec:
     min: float
     max: float
     default: float
+    integer: bool = False      # a count: a whole number
 
 
 SCHEDULE_SPECS: Dict[str, ScheduleSpec] = {
     f.name: ScheduleSpec(f.name, f.metadata['description'], f.metadata['unit'], f.metadata['min'],
-                         f.metadata['max'], float(f.default))
+                         f.metadata['max'], float(f.default), bool(f.metadata.get('integer', False)))
     for f in SCHEDULE_FIELDS}
 
 # The built-in schedules (config/weld_schedules.yaml is generated from them).
@@ -120,8 +138,9 @@ class ScheduleError(ValueError):
         self.source, self.schedule, self.key = source, schedule, key
 
 
-def check_value(key: str, value, source: str = '', schedule: str = '') -> float:
-    """``value`` as a float if ``key`` is a schedule value and ``value`` a finite number in range."""
+def check_value(key: str, value, source: str = '', schedule: str = ''):
+    """``value`` as a float (an int for a count) if ``key`` is a schedule value and ``value`` a finite
+    number in range (a whole number for a count)."""
     spec = SCHEDULE_SPECS.get(key)
     if spec is None:
         raise ScheduleError(f'unknown key; valid: {", ".join(SCHEDULE_SPECS)}', source, schedule, key)
@@ -131,6 +150,10 @@ def check_value(key: str, value, source: str = '', schedule: str = '') -> float:
     if not math.isfinite(v) or v < spec.min or v > spec.max:
         raise ScheduleError(f'{value!r} is out of range [{spec.min:g}, {spec.max:g}] {spec.unit} '
                             f'({spec.description})', source, schedule, key)
+    if spec.integer:
+        if not v.is_integer():
+            raise ScheduleError(f'{value!r} must be a whole number [{spec.unit}]', source, schedule, key)
+        return int(v)
     return v
 
 
@@ -150,6 +173,9 @@ def validate_schedule(s: WeldSchedule, source: str = '') -> WeldSchedule:
                             f'max_travel_speed at the deceleration '
                             f'({s.max_travel_speed / s.deceleration:g} s)', source, s.name,
                             'ramp_down_timeout_s')
+    if s.restart_backtrack_speed > s.max_travel_speed:
+        raise ScheduleError(f'{s.restart_backtrack_speed:g} m/s is above max_travel_speed = '
+                            f'{s.max_travel_speed:g} m/s', source, s.name, 'restart_backtrack_speed')
     if s.acquire_dwell_s >= s.acquire_timeout_s:
         raise ScheduleError(f'{s.acquire_timeout_s:g} s leaves no time for the dwell of '
                             f'{s.acquire_dwell_s:g} s', source, s.name, 'acquire_timeout_s')
@@ -252,7 +278,9 @@ def config_yaml(schedules: Mapping[str, WeldSchedule] = None) -> str:
         lines.append(f'  {name}:')
         for f in SCHEDULE_FIELDS:
             spec = SCHEDULE_SPECS[f.name]
-            lines.append(f'    {f.name}: {_yaml_float(getattr(s, f.name))}   # [{spec.unit}]')
+            v = getattr(s, f.name)
+            text = str(int(v)) if spec.integer else _yaml_float(v)
+            lines.append(f'    {f.name}: {text}   # [{spec.unit}]')
     return '\n'.join(lines) + '\n'
 
 

@@ -380,6 +380,9 @@ class WeldSupervisorNode(Node):
         self.last_reason = res.reason
         text = (f'cycle {self.cycle_id}: {self.last_outcome}: {res.reason} (welded {res.distance:.4f} m in '
                 f'{res.duration:.2f} s, e2_rms {res.e2_rms * 1e3:.3f} mm)')
+        if res.restart_strikes:
+            text += f'; arc restarts {res.restarts} (strikes {res.restart_strikes}): ' + (', '.join(
+                f'lost at {a:.4f} m, re-struck at {b:.4f} m' for a, b in res.restart_zones) or 'none re-struck')
         if res.outcome == ABORTED:      # (rclpy: one severity per call site)
             self.get_logger().error(text)
         else:
@@ -443,6 +446,9 @@ class WeldSupervisorNode(Node):
         res = await self._done
         result = Weld.Result(outcome=int(res.outcome), reason=res.reason, distance=float(res.distance),
                              duration=float(res.duration), e2_rms=float(res.e2_rms))
+        result.restarts = int(res.restarts)
+        result.restart_lost_at = [float(a) for a, _ in res.restart_zones]
+        result.restart_restruck_at = [float(b) for _, b in res.restart_zones]
         if res.outcome == COMPLETED:
             goal_handle.succeed()
         elif res.outcome == CANCELLED and goal_handle.is_cancel_requested:
@@ -477,6 +483,8 @@ class WeldSupervisorNode(Node):
         running = c is not None and not c.done and phase != 'idle'
         if running:
             level, message = OK, f'welding: {phase}'
+            if c.recovery_step:          # arc_recovery: which step (stop, back, still, pre_flow, strike)
+                message += f' ({c.recovery_step})'
         elif self.last_outcome == 'ABORTED':
             level, message = ERROR, f'last weld aborted: {self.last_reason}'
         elif self.last_rejection:
@@ -493,7 +501,8 @@ class WeldSupervisorNode(Node):
         values = [('phase', phase), ('checks', checks or 'pass'), ('cycle_id', str(self.cycle_id)),
                   ('last_outcome', self.last_outcome),
                   ('last_reason', self.last_reason), ('last_rejection', self.last_rejection),
-                  ('rejections', str(self.rejections)), ('action', self.action_name)]
+                  ('rejections', str(self.rejections)), ('action', self.action_name),
+                  ('arc_restarts', str(c.restarts if c is not None else 0))]
         if self.sync is not None:       # synced: steps taken with an input given up on (lost or late)
             values.append(('inputs_given_up', str(self.sync.gave_up)))
         st.values = [KeyValue(key=k, value=v) for k, v in values]
