@@ -178,3 +178,34 @@ def test_weld_metrics_and_rows():
     assert all(r['pass'] for r in rows), [r for r in rows if not r['pass']]
     failed = weld_rows(dict(w, outcome='ABORTED', phases={'idle': 0.0, 'acquire': 0.5}))
     assert [r['claim'] for r in failed if not r['pass']] == ['weld outcome', 'phases in order']
+    assert w['restarts'] == 0 and w['restart_zones'] == []
+    assert not any(r['claim'].startswith('arc restart') for r in rows)
+
+
+def test_restart_zones_locate_the_arc_lost_and_struck_again():
+    """An arc out from 5.0 s (s_R 0.1 + ...) to 6.5 s, the reference backing up meanwhile: one zone,
+    lost at the falling edge's s_R, re-struck at the next rising edge's; weld.restarts and its row."""
+    from wmm_sim.metrics import restart_zones, weld_metrics, weld_rows
+    s = _cycle_series()
+    t = s['t']
+    s['arc_established'] = ((t >= 3.5) & (t < 5.0)) | ((t >= 6.5) & (t < 9.0))
+    s_r = s['s_R'].copy()
+    k5, k65 = int(np.flatnonzero(t >= 5.0)[0]), int(np.flatnonzero(t >= 6.5)[0])
+    back = (t >= 5.0) & (t < 6.5)                      # 4 mm back, then on from there
+    s_r[back] = s['s_R'][k5] - 0.004 * (t[back] - 5.0) / 1.5
+    s_r[t >= 6.5] = s['s_R'][t >= 6.5] - (s['s_R'][k65] - s['s_R'][k5]) - 0.004
+    s['s_R'] = s_r
+    zones = restart_zones(s)
+    assert len(zones) == 1
+    k_lost, k_struck = int(np.flatnonzero(t >= 5.0)[0]), int(np.flatnonzero(t >= 6.5)[0])
+    assert zones[0]['lost_at_m'] == pytest.approx(s['s_R'][k_lost])
+    assert zones[0]['restruck_at_m'] == pytest.approx(s['s_R'][k_struck])
+    assert zones[0]['overlap_m'] == pytest.approx(0.004)
+    assert zones[0]['t_lost_s'] == pytest.approx(5.0) and zones[0]['t_restruck_s'] == pytest.approx(6.5)
+    w = weld_metrics(s, {'outcome': 'COMPLETED', 'reason': 'completed', 'restarts': 1,
+                         'restart_lost_at': [0.02], 'restart_restruck_at': [0.01]})
+    assert w['restarts'] == 1 and w['restart_zones'] == zones
+    assert w['restart_zones_cycle'] == [{'lost_at_m': 0.02, 'restruck_at_m': 0.01}]
+    row = next(r for r in weld_rows(w) if r['claim'] == 'arc restart 1 (arc_recovery)')
+    assert row['pass'] and 'overlap' in row['measured']
+    assert restart_zones({'t': t[:1], 'arc_established': np.array([True]), 's_R': t[:1]}) == []

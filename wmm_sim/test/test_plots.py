@@ -97,9 +97,10 @@ def test_phase_spans_of_a_weld_cycle_series_and_none_without_it():
     from wmm_control.weld_cycle import PHASES
     from wmm_sim.plots import phase_spans
     t = np.arange(10) * 0.1
-    idx = np.array([0, 0, 2, 2, 2, 5, 5, 7, 9, 9], float)          # idle, acquire, travel, crater_fill, done
+    idx = np.array([PHASES.index(p) for p in ('idle', 'idle', 'acquire', 'acquire', 'acquire', 'travel', 'travel',
+                                              'arc_recovery', 'done', 'done')], float)
     spans = phase_spans({'t': t, 'phase_index': idx})
-    assert [p for p, _, _ in spans] == [PHASES[2], PHASES[5], PHASES[7]]
+    assert [p for p, _, _ in spans] == ['acquire', 'travel', 'arc_recovery']
     assert spans[0][1:] == (0.2, pytest.approx(0.5)) and spans[1][1:] == (0.5, pytest.approx(0.7))
     assert phase_spans({'t': t}) == []
 

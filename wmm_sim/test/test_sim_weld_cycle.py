@@ -50,7 +50,7 @@ def test_a_lockstep_weld_cycle_through_the_action(tmp_path):
     # goal, so it never is a step of its own)
     idx = np.asarray(s['phase_index'])
     seen = [PHASES[int(i)] for k, i in enumerate(idx) if i >= 0 and (k == 0 or i != idx[k - 1])]
-    stepped = [p for p in PHASES if p != 'checks']
+    stepped = [p for p in PHASES if p not in ('checks', 'arc_recovery')]   # no arc lost in this weld
     assert seen == stepped, seen
     assert list(weld['phases']) == stepped
     # before the goal (idle, checks) the controllers hold everything still
@@ -264,3 +264,46 @@ def test_the_lockstep_sim_steps_idle_until_a_goal_would_be_accepted(ros_graph, r
     wait_exit(client, 120, ros_node.spin, 'the weld client to exit')
     assert client.popen.returncode == 0, client.log()
     assert client.log().splitlines()[-1].startswith('COMPLETED: '), client.log()
+
+
+ARC_LOSS_AT = 0.15      # [m] along the weld from its first arc
+
+
+def test_an_arc_lost_mid_seam_is_struck_again_the_overlap_behind_it(tmp_path):
+    """make sim's weld with the power source's arc dropped 0.15 m along the weld (the sim's weld_inject
+    'arc_drop@0.15', armed at start; what a fault option of make sim passes): the cycle's arc_recovery
+    backs the reference up and strikes again; COMPLETED with one restart, re-struck restart_overlap
+    behind the loss within +-1 mm on the seam's truth s_R, in metrics.json (weld.restarts,
+    weld.restart_zones) and in the result."""
+    from wmm_control.weld_schedule import SCHEDULES
+    overlap = SCHEDULES['default'].restart_overlap
+    code = ('import sys; from wmm_sim import run_sim as R; a = R.parse_args(sys.argv[1:]); '
+            f'a.weld_inject = "arc_drop@{ARC_LOSS_AT}"; sys.exit(R.run_graph(a, R.make_run_dir(a.out)))')
+    env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
+    proc = subprocess.run([sys.executable, '-c', code, '--cycle', 'weld', '--length', '0.2', '--duration', '80',
+                           '--out', str(tmp_path), '--no-plots'], capture_output=True, text=True, timeout=400, env=env)
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+    run = (tmp_path / 'latest').resolve()
+    weld = json.loads((run / 'metrics.json').read_text())['weld']
+    s = load_series(run / 'series.npz')
+    print(f"\nweld {weld['outcome']}: {weld['reason']}; restarts {weld['restarts']}: {weld.get('restart_zones')} "
+          f"(arc on at {weld['arc_on_at_m']}); cycle's {weld.get('restart_zones_cycle')}")
+    assert weld['outcome'] == 'COMPLETED', weld
+    assert weld['restarts'] == 1 and len(weld['restart_zones']) == 1, weld
+    z = weld['restart_zones'][0]
+    assert z['lost_at_m'] - weld['arc_on_at_m'] == pytest.approx(ARC_LOSS_AT, abs=1e-3), (z, weld['arc_on_at_m'])
+    assert z['overlap_m'] == pytest.approx(overlap, abs=1e-3), z
+    assert z['restruck_at_m'] - weld['arc_on_at_m'] == pytest.approx(ARC_LOSS_AT - overlap, abs=1e-3)
+    lost, restruck = weld['restart_zones_cycle'][0]['lost_at_m'], weld['restart_zones_cycle'][0]['restruck_at_m']
+    assert lost - restruck == pytest.approx(overlap, abs=1e-3)
+    assert weld['distance_m'] == pytest.approx(0.2, abs=1e-3)
+    # the recovery in the series: the reference backing up with the arc off, the phases in order
+    rec = _phase(s, 'arc_recovery')
+    v_r, arc = np.asarray(s['v_r']), np.asarray(s['arc_established'], bool)
+    assert rec.any() and v_r[rec].min() < 0 and not (arc & (v_r < 0)).any()
+    assert (v_r < 0).sum() and not (v_r[~rec] < 0).any()
+    assert list(weld['phases'])[:7] == ['idle', 'acquire', 'pre_flow', 'arc_start', 'travel', 'arc_recovery',
+                                        'ramp_down'], weld['phases']
+    assert 'arc restart 1 (arc_recovery)' in {r['claim'] for r in
+                                               json.loads((run / 'metrics.json').read_text())['claims']}
+    assert '1 arc restart(s)' in proc.stdout

@@ -110,6 +110,7 @@ class SimOptions:
     exit_on_done: bool = True
     namespace: str = ''                  # the simulated robot's namespace ('' = root)
     cycle: str = 'none'                  # 'weld': the weld supervisor gates the run (CYCLES)
+    weld_inject: str = ''                # the sim's weld_inject at start, e.g. 'arc_drop@0.15' ('' = none)
 
     @property
     def mode(self) -> str:
@@ -231,7 +232,8 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
                                          hil_dir=o.hil_dir, exit_on_done=bool(o.exit_on_done),
                                          weld_cycle=o.cycle == 'weld')
     # '' cannot be written as '-p name:=' on a command line: unset paths stay at the node's default ('')
-    sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path)) if v})
+    sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path),
+                                         ('weld_inject', o.weld_inject)) if v})
     sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))
     graph: List[NodeSpec] = [sim, *_controller_specs(o)]
     if o.cycle == 'weld':

@@ -146,7 +146,8 @@ def weld_metrics(series: Mapping[str, np.ndarray], result: Optional[Mapping[str,
     outcome, reason, distance_m, duration_s, e2_rms_mm (the result's); arc_on_s (time with the arc
     established); speed_at_arc_on_mm_s (torch speed v_E when the arc was established: a strike at
     standstill is ~0); arc_on_at_m / arc_off_at_m (s_R where the arc was established / went out);
-    ramp (time from 0 to the goal's speed, the largest dv_R/dt up and down); phases (first time of each)."""
+    ramp (time from 0 to the goal's speed, the largest dv_R/dt up and down); phases (first time of each);
+    restarts and restart_zones (:func:`restart_zones`; restarts: the result's count when it has one)."""
     from wmm_control.weld_cycle import PHASES
     t = np.asarray(series['t'], float)
     res = dict(result or {})
@@ -176,6 +177,34 @@ def weld_metrics(series: Mapping[str, np.ndarray], result: Optional[Mapping[str,
     idx = np.asarray(series['phase_index'], float)
     out['phases'] = {name: _f(t[np.flatnonzero(idx == i)[0]]) for i, name in enumerate(PHASES)
                      if (idx == i).any()}
+    zones = restart_zones(series)
+    out['restarts'] = int(res['restarts']) if res.get('restarts') is not None else len(zones)
+    out['restart_zones'] = zones
+    if res.get('restart_lost_at') is not None:     # the cycle's own (its distance from the arc's start)
+        out['restart_zones_cycle'] = [{'lost_at_m': _f(a), 'restruck_at_m': _f(b)} for a, b in
+                                      zip(res['restart_lost_at'], res.get('restart_restruck_at') or ())]
+    return out
+
+
+def restart_zones(series: Mapping[str, np.ndarray]) -> List[Dict[str, object]]:
+    """Where the arc went out in the weld and burned again (the weld cycle's arc_recovery), from the
+    series: every rising edge of ``arc_established`` after the first is a re-strike, the falling edge
+    before it the loss. lost_at_m / restruck_at_m: s_R of those rows (the frame of arc_on_at_m);
+    overlap_m = lost_at_m - restruck_at_m, the length welded twice; t_lost_s / t_restruck_s: their times."""
+    arc = np.asarray(series['arc_established'], bool)
+    if len(arc) < 2:
+        return []
+    t = np.asarray(series['t'], float)
+    s_r = np.asarray(series['s_R'], float)
+    rises = np.flatnonzero(arc[1:] & ~arc[:-1]) + 1
+    falls = np.flatnonzero(~arc[1:] & arc[:-1]) + 1
+    if arc[0]:
+        rises = np.concatenate([[0], rises])
+    out = []
+    for r in rises[1:]:
+        f = int(falls[falls < r][-1])
+        out.append({'lost_at_m': _f(s_r[f]), 'restruck_at_m': _f(s_r[r]), 'overlap_m': _f(s_r[f] - s_r[r]),
+                    't_lost_s': _f(t[f]), 't_restruck_s': _f(t[r])})
     return out
 
 
@@ -203,6 +232,12 @@ def weld_rows(weld: Mapping[str, object]) -> List[Dict[str, object]]:
         row('phases in order', ' -> '.join(['acquire', 'arc_start', 'travel', 'crater_fill', 'done']),
             ' -> '.join(phases), order_ok and all(p in phases for p in ('acquire', 'arc_start', 'travel',
                                                                         'crater_fill', 'done'))),
+    ] + [
+        row(f'arc restart {n + 1} (arc_recovery)', 're-struck behind the loss',
+            f'lost at {_fmt(z.get("lost_at_m"), " m", 4)}, re-struck at {_fmt(z.get("restruck_at_m"), " m", 4)} '
+            f'(overlap {_fmt((z.get("overlap_m") or 0.0) * 1e3, " mm")})',
+            z.get('overlap_m') is not None and z['overlap_m'] >= 0.0)
+        for n, z in enumerate(weld.get('restart_zones') or ())
     ]
 
 

@@ -96,7 +96,8 @@ def _plt():
 
 
 PHASE_COLOURS = {'acquire': 'tab:purple', 'pre_flow': 'tab:cyan', 'arc_start': 'tab:orange',
-                 'travel': 'tab:red', 'ramp_down': 'tab:pink', 'crater_fill': 'tab:brown', 'post_flow': 'tab:gray'}
+                 'travel': 'tab:red', 'arc_recovery': 'tab:olive', 'ramp_down': 'tab:pink', 'crater_fill': 'tab:brown',
+                 'post_flow': 'tab:gray'}
 
 
 def phase_spans(s: Mapping[str, np.ndarray]) -> List[Tuple[str, float, float]]:

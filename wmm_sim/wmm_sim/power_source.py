@@ -14,6 +14,7 @@ Faults (``inject``): ``'no_ignition'`` -- the next ``count`` strikes never estab
 contactor is closed, 0 A at open-circuit voltage, no "arc established"); ``'arc_drop'`` -- the burning
 arc goes out now, or, if none burns, the next arc goes out ``after`` s after it is established; the arc
 then stays out (``arc_lost``) until the contactor is opened: a power source does not re-strike by itself.
+:class:`DistanceTrigger` fires one of them at a distance along the weld instead of at a time.
 """
 from __future__ import annotations
 
@@ -140,6 +141,50 @@ def board_bits(st: PowerSourceState, watchdog: bool = False):
     return outputs, inputs, flags
 
 
+class DistanceTrigger:
+    """A power-source fault armed to fire at a distance along the weld: once the seam arc length s
+    (the sim's s_R of the reference point) is ``at`` [m] past where the first arc of the run was
+    established. :meth:`update` is called every step with s and the power source's state; it returns
+    True once, in the step the fault is due (the caller injects it then)."""
+
+    def __init__(self, fault: str, at: float):
+        if fault not in FAULTS:
+            raise ValueError(f'unknown power-source fault {fault!r}; known: {", ".join(FAULTS)}')
+        if not (isinstance(at, (int, float)) and math.isfinite(at) and at >= 0):
+            raise ValueError(f'the distance of a fault must be a finite number >= 0 [m], got {at!r}')
+        self.fault = fault
+        self.at = float(at)
+        self.s_arc: Optional[float] = None   # s where the first arc was established
+        self.fired_at: Optional[float] = None  # s where it fired
+
+    def update(self, s: float, established: bool) -> bool:
+        if self.fired_at is not None or not math.isfinite(s):
+            return False
+        if self.s_arc is None:
+            if not established:
+                return False
+            self.s_arc = float(s)
+        if s - self.s_arc >= self.at - 1e-12:
+            self.fired_at = float(s)
+            return True
+        return False
+
+
+def parse_fault_at(text: str):
+    """'arc_drop@M' | 'no_ignition@M' -> (fault, M): the fault once the weld is M metres along the seam
+    from its first arc (:class:`DistanceTrigger`); ValueError with the reason."""
+    fault, sep, at = text.strip().partition('@')
+    if not sep or fault not in FAULTS:
+        raise ValueError(f"a fault at a distance must be 'arc_drop@M' or 'no_ignition@M' [m], got {text!r}")
+    try:
+        value = float(at)
+    except ValueError:
+        raise ValueError(f'the distance of a fault must be a number [m], got {at!r}') from None
+    if not (math.isfinite(value) and value >= 0):
+        raise ValueError(f'the distance of a fault must be >= 0 [m], got {value!r}')
+    return fault, value
+
+
 def parse_fault(text: str):
     """'no_ignition[:count]' | 'arc_drop[:after_s]' -> (fault, count, after); ValueError with the reason."""
     parts = text.strip().split(':')
@@ -156,4 +201,5 @@ def parse_fault(text: str):
     return 'arc_drop', 1, value or 0.0
 
 
-__all__ = ['PowerSource', 'PowerSourceConfig', 'PowerSourceState', 'FAULTS', 'board_bits', 'parse_fault']
+__all__ = ['PowerSource', 'PowerSourceConfig', 'PowerSourceState', 'FAULTS', 'board_bits', 'parse_fault',
+           'DistanceTrigger', 'parse_fault_at']

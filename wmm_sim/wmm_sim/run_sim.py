@@ -319,7 +319,11 @@ class _Operator:
         r = res.result
         self.result = {'outcome': OUTCOMES.get(int(r.outcome), str(r.outcome)), 'reason': r.reason,
                        'distance': float(r.distance), 'duration': float(r.duration), 'e2_rms': float(r.e2_rms)}
-        self.out(f'run_sim: weld {self.result["outcome"]}: {r.reason} (welded {r.distance:.4f} m)')
+        self.result['restarts'] = int(r.restarts)      # arc lost in travel and struck again (arc_recovery)
+        self.result['restart_lost_at'] = [float(x) for x in r.restart_lost_at]
+        self.result['restart_restruck_at'] = [float(x) for x in r.restart_restruck_at]
+        self.out(f'run_sim: weld {self.result["outcome"]}: {r.reason} (welded {r.distance:.4f} m)'
+                 + (f', {r.restarts} arc restart(s)' if r.restarts else ''))
 
     def wait_result(self, spin, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -414,7 +418,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                       sensors=a.sensors, disturbance=a.disturbance, realtime=a.realtime, hil=a.hil,
                       bag_dir=str(run_dir / 'bag'), series_path=str(run_dir / 'series.npz'),
                       stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'),
-                      namespace=a.namespace, cycle=getattr(a, 'cycle', 'none'))
+                      namespace=a.namespace, cycle=getattr(a, 'cycle', 'none'),
+                      weld_inject=getattr(a, 'weld_inject', ''))     # a power-source fault armed at start
     specs = sim_graph(opts)
     problems = check_graph(specs)
     if problems:

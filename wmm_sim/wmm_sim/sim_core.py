@@ -29,7 +29,7 @@ from wmm_control.errors import platform_error
 from wmm_drivers import conversions as conv
 
 from .closed_loop import build_plant, build_sensors
-from .power_source import PowerSource, PowerSourceConfig, board_bits
+from .power_source import DistanceTrigger, PowerSource, PowerSourceConfig, board_bits
 from .scenario import Scenario
 from .seams import make_seam
 from .sensors import SensorFrame
@@ -237,6 +237,7 @@ class WeldIO:
         self.cal = cal or conv.WeldCalibration()
         self.gate = conv.WeldCommandGate(timeout_s)
         self.reason = 'no weld command yet'
+        self.triggers: List[DistanceTrigger] = []     # faults armed at a distance (inject_at)
 
     def _drive(self, wall: float, t: float) -> None:
         out = self.gate.outputs(wall)
@@ -253,6 +254,20 @@ class WeldIO:
 
     def inject(self, fault: str, t: float, count: int = 1, after: float = 0.0) -> None:
         self.power.inject(fault, t, count=count, after=after)
+
+    def inject_at(self, fault: str, at: float) -> None:
+        """Arm ``fault`` to fire once the weld is ``at`` [m] along the seam from its first arc
+        (:class:`~wmm_sim.power_source.DistanceTrigger`; the sim calls :meth:`seam_position`)."""
+        self.triggers.append(DistanceTrigger(fault, at))
+
+    def seam_position(self, s: float, t: float) -> None:
+        """s_R [m] of the reference point at ``t``: fires the faults armed by :meth:`inject_at`."""
+        if not self.triggers:
+            return
+        established = self.power.state(t).arc_established
+        for trig in self.triggers:
+            if trig.update(s, established):
+                self.power.inject(trig.fault, t)
 
     def sample(self, wall: float, t: float) -> conv.WeldReading:
         self._drive(wall, t)

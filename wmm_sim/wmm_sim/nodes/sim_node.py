@@ -12,7 +12,8 @@ The welding power source (not HIL): ``WELD_COMMAND`` and ``ESTOP`` drive
 model of ``wmm_sim.power_source``), and ``WELD_STATE`` is published stamped t_k while subscribed. Both
 are outside the lockstep step: their callbacks run on the executor between steps, the step waits for
 neither, and a step with no weld-state subscriber builds nothing. Fault injection at run time:
-parameter ``weld_inject`` = ``'no_ignition[:count]'`` | ``'arc_drop[:after_s]'``. With ``hil`` the
+parameter ``weld_inject`` = ``'no_ignition[:count]'`` | ``'arc_drop[:after_s]'``, or at a distance along
+the weld ``'arc_drop@M'`` (given at start too: armed before the weld). With ``hil`` the
 weld board is emulated by the ``board_emulators`` node and the real ``weld_driver`` does all this.
 
 Modes (parameter ``mode``):
@@ -227,6 +228,11 @@ class SimNode(Node):
                 self._step_subs.append(sub(WeldState, topics.WELD_STATE,
                                            lambda m: setattr(self, '_weld_state_now', m), q))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        first = self.get_parameter('weld_inject')      # a fault given at start (e.g. 'arc_drop@0.15')
+        if first.value:
+            res = self._on_set_parameters([first])
+            if not res.successful:
+                raise ConfigError(f'weld_inject: {res.reason}')
         self._init_messages()
 
         # run state
@@ -315,21 +321,29 @@ class SimNode(Node):
           'and CycleCommand stamped t_k (the weld board is then in the step, on sim time), the run holds at '
           't_1 until a Weld goal executes, and it ends when the cycle is done (or at duration_s)')
         d('weld_inject', '', "power-source fault now: 'no_ignition[:count]' (the next strikes fail) | "
-          "'arc_drop[:after_s]' (the burning arc goes out, or the next one after_s after ignition)", read_only=False)
+          "'arc_drop[:after_s]' (the burning arc goes out, or the next one after_s after ignition); at a "
+          "distance: 'arc_drop@M' | 'no_ignition@M' (once the weld is M m along the seam from its first arc)",
+          read_only=False)
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
-        from wmm_sim.power_source import parse_fault
+        from wmm_sim.power_source import parse_fault, parse_fault_at
         for prm in params:
             if prm.name == 'weld_inject' and prm.value:
                 if self.weld is None:
                     return SetParametersResult(successful=False, reason='hil: inject weld faults into the '
                                                "board_emulators node ('weld:no_ignition')")
                 try:
-                    fault, count, after = parse_fault(prm.value)
+                    if '@' in prm.value:
+                        fault, at = parse_fault_at(prm.value)
+                    else:
+                        fault, count, after = parse_fault(prm.value)
                 except ValueError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
-                self.weld.inject(fault, self.core.t_ns / NS, count=count, after=after)
+                if '@' in prm.value:
+                    self.weld.inject_at(fault, at)
+                else:
+                    self.weld.inject(fault, self.core.t_ns / NS, count=count, after=after)
                 self.get_logger().warn(f'power-source fault injected: {prm.value}')
         return SetParametersResult(successful=True)
 
@@ -736,6 +750,7 @@ class SimNode(Node):
 
     def _publish_weld(self, s, stamp) -> None:
         """WeldState of t_k: the power source read as the weld board would, converted as weld_driver does."""
+        self.weld.seam_position(self.core.sensors.last_contact.s, s.t_ns / NS)   # faults armed at a distance
         r = self.weld.sample(self._weld_clock(), s.t_ns / NS)
         m = self._m_weld
         m.header.stamp = stamp
