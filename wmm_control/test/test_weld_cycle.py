@@ -603,6 +603,25 @@ def test_one_arc_loss_restarts_behind_it_by_the_overlap_and_completes():
     assert res.arc_on_s < res.duration - out_s
 
 
+def test_the_reference_stops_on_the_backtrack_target_braked_by_its_deceleration():
+    """The reference (s_ref = sum v_R dt) stops restart_overlap behind where it was at the loss within
+    one step of the backtrack speed: the braking distance v^2 / 2 deceleration is planned ahead."""
+    loss = arc_loss_at(0.02)
+    seen = {}
+
+    def when(cycle, w, out):
+        loss(cycle, w, out)
+        if cycle.recovery_step:
+            seen.setdefault(cycle.recovery_step, cycle.s_ref)
+        return False
+    sched = dataclasses.replace(SCHED, restart_backtrack_speed=0.01, deceleration=0.005)
+    cycle, trace = run(WeldGoal(V, 0.05), sched=sched, when=when)
+    assert cycle.result().outcome == COMPLETED
+    at_loss = seen['stop']                          # s_ref of the step that saw the loss
+    assert seen['strike'] == pytest.approx(at_loss - sched.restart_overlap, abs=sched.restart_backtrack_speed * DT)
+    assert seen['back'] > at_loss                   # it first braked forwards (v^2 / 2 deceleration)
+
+
 def test_a_loss_just_after_the_strike_backs_up_no_further_than_the_weld_start():
     cycle, trace = run(WeldGoal(V, 0.03), when=arc_loss_at(0.003))
     res = cycle.result()

@@ -83,13 +83,14 @@ class Rig:
                                                                                                    'goal')),
                        'every check passing', self.graph, timeout=30)
 
-    def weld(self, length=0.02, schedule='slow'):
+    def weld(self, length=0.02, schedule='slow', feedback=None):
         # 0.02 m at 7.5 mm/s: ~2.7 s of travel, past the speed ramps (2.8 mm up, 5.6 mm down) and every
         # timeout injected in travel (0.3-0.5 s); each row reaching crater fill welds it all in real time
         deadline = time.monotonic() + 20
         handle = send_goal(self.client, self.Weld, self.Weld.Goal(travel_speed=0.0075, length=length,
                                                                   schedule=schedule),
-                           self.goal_status, self.probe.spin, lambda: time.monotonic() > deadline)
+                           self.goal_status, self.probe.spin, lambda: time.monotonic() > deadline,
+                           feedback_callback=feedback)
         assert handle is not None and handle.accepted, self.graph.report()
         return handle
 
@@ -276,7 +277,7 @@ def _travelled(cycles, n0):
     return sum(a.v_r * (_stamp(b) - _stamp(a)) for a, b in zip(c, c[1:]))
 
 
-def _restart_weld(rig, after_loss=None, restrikes=True):
+def _restart_weld(rig, after_loss=None, restrikes=True, feedback=None):
     """A slow_restart weld of 0.03 m whose arc goes out 0.01 m into the travel; the world's power
     source strikes again once the cycle is in arc_recovery (``restrikes``) or never. ``after_loss``:
     called once /wmm/cycle first shows arc_recovery. Returns (handle, the cycle messages since the goal,
@@ -284,7 +285,7 @@ def _restart_weld(rig, after_loss=None, restrikes=True):
     rig.ready()
     w = rig.world
     n0 = len(w.cycles)
-    handle = rig.weld(length=0.03, schedule='slow_restart')
+    handle = rig.weld(length=0.03, schedule='slow_restart', feedback=feedback)
     wait_until(lambda: w.cycles[-1].phase == 'travel', 30, rig.probe.spin, 'travel', on_timeout=rig.graph.report)
     wait_until(lambda: _travelled(w.cycles, n0) >= 0.01, 30, rig.probe.spin, '0.01 m of travel',
                on_timeout=rig.graph.report)
@@ -308,8 +309,11 @@ def _restart_weld(rig, after_loss=None, restrikes=True):
                           '+-1 mm (the result\'s restart_lost_at / restart_restruck_at); all off')
 def test_arc_drops_once_in_travel_and_is_struck_again_behind_it(rig):
     w = rig.world
-    handle, n0, t_loss, seen = _restart_weld(rig)
+    fb = []
+    handle, n0, t_loss, seen = _restart_weld(rig, feedback=lambda m: fb.append(m.feedback))
     res = rig.result(handle)
+    assert 'arc_recovery' in [f.phase for f in fb], sorted({f.phase for f in fb})   # the action's feedback
+    assert not any(f.arc_on for f in fb if f.phase == 'arc_recovery' and f.travel_speed < 0)
     assert res.outcome == rig.Weld.Result.COMPLETED, (res.outcome, res.reason)
     assert res.restarts == 1 and len(res.restart_lost_at) == len(res.restart_restruck_at) == 1, res
     overlap = res.restart_lost_at[0] - res.restart_restruck_at[0]

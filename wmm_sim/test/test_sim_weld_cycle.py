@@ -269,6 +269,9 @@ def test_the_lockstep_sim_steps_idle_until_a_goal_would_be_accepted(ros_graph, r
 ARC_LOSS_AT = 0.15      # [m] along the weld from its first arc
 
 
+@pytest.mark.fault_matrix(fault='make sim: the arc drops 0.15 m along the weld (power source, weld_inject '
+                          "'arc_drop@0.15')", checked='arc_recovery backs up with the arc off and strikes again; '
+                          'COMPLETED, weld.restarts 1, re-struck restart_overlap behind the loss +-1 mm on s_R')
 def test_an_arc_lost_mid_seam_is_struck_again_the_overlap_behind_it(tmp_path):
     """make sim's weld with the power source's arc dropped 0.15 m along the weld (the sim's weld_inject
     'arc_drop@0.15', armed at start; what a fault option of make sim passes): the cycle's arc_recovery
