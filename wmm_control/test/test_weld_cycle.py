@@ -516,6 +516,7 @@ def test_feedback_fields():
     dict(phase='acquire', enable=False, v_r=0.001),                           # motion while disabled
     dict(phase='travel', arc_on=True, gas_on=True, enable=True, v_r=0.005),   # a step in v_R
     dict(phase='checks'),                                                     # a phase backwards
+    dict(phase='acquire', enable=True, v_r=-0.00001),                         # backing up outside arc_recovery
 ])
 def test_the_invariant_helper_catches_violations(bad):
     """The helper every test runs must be able to fail (a test that cannot fail is a defect)."""
@@ -527,6 +528,29 @@ def test_the_invariant_helper_catches_violations(bad):
     base.update(bad)
     with pytest.raises(AssertionError):
         check_invariants(cycle, healthy(0.01), prev, wc.CycleOutput(**base), DT)
+
+
+@pytest.mark.parametrize('prev_v, bad', [
+    (-0.0001, dict(arc_on=True, gas_on=True, v_r=-0.0001)),                  # the arc on while backing up
+    (0.0001, dict(v_r=-0.00001)),                                             # v_R through 0 in one step
+    (-0.001, dict(v_r=-0.001 - 0.0001)),                                      # |v_R| up beyond the acceleration
+    (-0.001, dict(v_r=-0.001 + 0.0003)),                                      # |v_R| down beyond the deceleration
+    (0.0, dict(arc_on=True, gas_on=True, v_r=0.0)),                           # the arc on in a step but strike
+])
+def test_the_invariant_helper_catches_recovery_violations(prev_v, bad):
+    cycle = WeldCycle(SCHED, WeldGoal(V, 0.1))
+    cycle._acquired = True
+    cycle.recovery_step = 'back'
+    prev = wc.CycleOutput('arc_recovery', True, prev_v, True, False, '', False, None)
+    base = dict(phase='arc_recovery', enable=True, v_r=prev_v, gas_on=True, arc_on=False, reason='', done=False,
+                outcome=None)
+    base.update(bad)
+    with pytest.raises(AssertionError):
+        check_invariants(cycle, healthy(0.01), prev, wc.CycleOutput(**base), DT)
+    check_invariants(cycle, healthy(0.01), prev, prev, DT)            # and the unchanged step passes
+    cycle.recovery_step = 'strike'                                     # arc_recovery -> travel is allowed
+    check_invariants(cycle, healthy(0.01), wc.CycleOutput('arc_recovery', True, 0.0, True, True, '', False, None),
+                     wc.CycleOutput('travel', True, SCHED.acceleration * DT, True, True, '', False, None), DT)
 
 
 def test_an_older_sample_changes_nothing():
@@ -750,3 +774,17 @@ def test_the_recovery_waits_for_the_travel_to_stop():
 def test_max_restarts_zero_schedule_keeps_the_abort_for_every_arc_fault():
     cycle, trace = run(WeldGoal(V, 0.04), sched=NO_RESTART, when=arc_loss_at(0.01))
     assert cycle.result().outcome == ABORTED and cycle.result().reason.startswith('arc lost in travel at 0.01')
+
+
+def test_the_torch_off_the_seam_while_backing_up_aborts():
+    loss = arc_loss_at(0.015)
+    state = {}
+
+    def when(cycle, w, out):
+        loss(cycle, w, out)
+        if cycle.recovery_step == 'back' and 't' not in state:
+            w.overrides['e2'] = 0.004
+            state['t'] = w.t
+        return False
+    cycle, trace = run(WeldGoal(V, 0.04), when=when)
+    _assert_safe_abort(cycle, trace, state['t'], 'torch off the seam in arc_recovery: |e2| = 4.00 mm > 3 mm', True)

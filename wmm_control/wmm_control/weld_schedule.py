@@ -73,8 +73,8 @@ class WeldSchedule:
     acquire_tol_e3: float = _f(1.0 * DEG, 'acquire: |e3| that counts as on the seam', 'rad', 1e-4, 0.5)
     acquire_dwell_s: float = _f(0.5, 'acquire: E_T must stay within the tolerance this long before '
                                 'the arc may be struck', 's', 0.0, 10.0)
-    travel_max_e2: float = _f(3.0 * MM, 'travel: |e2| above this aborts the weld (the torch is off '
-                              'the seam)', 'm', 1e-4, 0.02)
+    travel_max_e2: float = _f(3.0 * MM, 'travel, arc_recovery: |e2| above this aborts the weld (the '
+                              'torch is off the seam)', 'm', 1e-4, 0.02)
     # --- per-phase timeouts ---------------------------------------------------------------------
     checks_timeout_s: float = _f(1.0, 'checks: longest wait for every check to pass once the goal '
                                  'is accepted', 's', 0.0, 10.0)
