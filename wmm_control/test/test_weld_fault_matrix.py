@@ -327,8 +327,8 @@ def test_arc_drops_once_in_travel_and_is_struck_again_behind_it(rig):
     for c in cycles:
         if not order or order[-1] != c.phase:
             order.append(c.phase)
-    assert order[order.index('travel'):order.index('done') + 1] == ['travel', 'arc_recovery', 'travel', 'ramp_down', 'crater_fill',
-                                             'post_flow', 'done'], order
+    assert order[order.index('travel'):order.index('done') + 1] == [
+        'travel', 'arc_recovery', 'travel', 'ramp_down', 'crater_fill', 'post_flow', 'done'], order
     # the arc off from the second sample after the loss until the re-strike, never while backing up
     welds = [m for m in w.welds if _stamp(m) >= t_loss]
     t_off = [s for s in w.stamps if s >= t_loss][1]

@@ -2,7 +2,8 @@ std_msgs/Header header   # stamp t_k: computed from the sensor samples stamped t
 bool enable              # false: hold the arm still and the platform stopped (status 'idle', not a fault)
 uint32 cycle_id          # increments with every accepted weld goal; a NEW cycle_id re-arms a
                          # controller latched by a fault (like an explicit reset)
-float64 v_r              # [m/s] reference speed along the seam at t_k (ramped by the supervisor)
+float64 v_r              # [m/s] reference speed along the seam at t_k (ramped by the supervisor); < 0 while
+                         # the reference backs up to re-strike a lost arc (phase arc_recovery, arc off)
 string phase             # weld-cycle phase name (diagnostics only)
 string checks            # idle: '' = every check passes (a goal sent now is accepted), else the failing
                          # check; the lockstep sim holds sim time for a goal only from a step with ''

@@ -140,6 +140,7 @@ def test_lockstep_waits_for_both_commands_with_the_right_stamp(ros_graph, ros_no
     ('duration_s', 'long', ['duration_s']),
     ('mode', 'fast', ['fast', 'lockstep', 'realtime']),
     ('expect_subscribers', ['/wmm/tracking_error'], ['expect_subscribers', "'/topic=count'"]),
+    ('weld_inject', 'arc_drop@-0.1', ['weld_inject', 'distance', '>= 0']),
 ])
 def test_bad_parameter_exits_2_with_one_clear_line(ros_graph, tmp_path, param, value, words):
     proc = _start_sim(ros_graph, tmp_path, **{param: value})

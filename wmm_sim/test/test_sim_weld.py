@@ -67,6 +67,8 @@ def test_sim_weld_board_strikes_obeys_estop_and_stale_and_takes_faults(ros_graph
     # power-source faults by parameter
     refused = _set(ros_node, ros_graph, 'weld_inject', 'meltdown', node=topics.SIM)
     assert not refused.successful and 'weld fault' in refused.reason
+    refused = _set(ros_node, ros_graph, 'weld_inject', 'arc_drop@x', node=topics.SIM)
+    assert not refused.successful and 'distance' in refused.reason, refused.reason
     assert _set(ros_node, ros_graph, 'weld_inject', 'no_ignition', node=topics.SIM).successful
     n = len(states)
     stream(True, True, lambda s: sum(1 for m in states[n:] if m.arc_on) > 30, 'contactor closed for 30 steps')

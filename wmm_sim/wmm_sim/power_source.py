@@ -144,7 +144,7 @@ def board_bits(st: PowerSourceState, watchdog: bool = False):
 class DistanceTrigger:
     """A power-source fault armed to fire at a distance along the weld: once the seam arc length s
     (the sim's s_R of the reference point) is ``at`` [m] past where the first arc of the run was
-    established. :meth:`update` is called every step with s and the power source's state; it returns
+    established (armed while an arc burns: past where it is then). :meth:`update` is called every step with s and the power source's state; it returns
     True once, in the step the fault is due (the caller injects it then)."""
 
     def __init__(self, fault: str, at: float):
