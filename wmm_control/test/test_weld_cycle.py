@@ -742,6 +742,11 @@ def test_cancel_in_every_step_of_the_recovery_stops_without_a_restrike(step):
     assert not any(o.arc_on for o in after), 'struck again after the cancel'
     assert 'travel' not in [o.phase for o in after] and phases(trace)[-2:] == ['post_flow', 'done']
     assert res.restarts == 0
+    # the arc went off where it was lost (not where the cancel found the torch)
+    lost_step = next(i for i, o in trace if o.phase == 'arc_recovery')
+    assert res.arc_off_at == pytest.approx(lost_step.distance, abs=V * DT + 1e-9)
+    t_struck = next(i.t for i, o in trace if o.phase == 'travel')     # established: travel starts
+    assert res.arc_on_s == pytest.approx(lost_step.t - t_struck, abs=DT + 1e-9)   # burned until the loss
 
 
 def test_a_fault_in_the_recovery_aborts_safely():

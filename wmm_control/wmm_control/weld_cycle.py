@@ -584,6 +584,7 @@ class WeldCycle:
             if self.v_r == 0.0:
                 self.v_r = 0.0
                 if self._cancelled:
+                    self._arc_off(t)             # out since the loss: it went off there
                     self._enter('post_flow', t)
                 elif self.s_ref > self._rec_target:
                     self._rec_enter('back', t)
