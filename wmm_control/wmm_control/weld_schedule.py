@@ -61,8 +61,9 @@ class WeldSchedule:
                               'stopped (crater fill starts counting)', 'm/s', 1e-5, 0.01)
     # --- gas and arc ----------------------------------------------------------------------------
     pre_flow_s: float = _f(0.5, 'shielding gas on before the arc is struck', 's', 0.0, 10.0)
-    arc_establish_timeout_s: float = _f(1.0, 'arc_start: longest wait for the power source\'s '
-                                        '"arc established" (then abort: arc off, gas post flow)',
+    arc_establish_timeout_s: float = _f(1.0, 'arc_start (and a re-strike in arc_recovery): longest wait '
+                                        'for the power source\'s "arc established" (then abort: arc off, '
+                                        'gas post flow; a re-strike strikes again while max_restarts allows)',
                                         's', 0.05, 10.0)
     crater_fill_s: float = _f(0.5, 'arc on with the travel stopped at the end of the weld', 's',
                               0.0, 10.0)
@@ -84,8 +85,8 @@ class WeldSchedule:
                                  's', 1.0, 86400.0)
     ramp_down_timeout_s: float = _f(10.0, 'ramp_down: longest time for v_R to reach zero', 's',
                                     0.1, 300.0)
-    stop_timeout_s: float = _f(3.0, 'crater_fill: longest wait for the measured travel to stop',
-                               's', 0.1, 60.0)
+    stop_timeout_s: float = _f(3.0, 'crater_fill, arc_recovery: longest wait for the measured travel '
+                               'to stop', 's', 0.1, 60.0)
     # --- arc restart (arc_recovery) -----------------------------------------------------------------
     max_restarts: int = _i(2, 'arc lost in travel: most re-strikes in one weld (each strike after a loss, '
                            'failed or not, counts; then abort); 0 = the first loss aborts the weld', 'count',
