@@ -12,6 +12,7 @@ the TRUE E_T (from the poses, Eq. 18) stays within the schedule's acquire tolera
 backtrack, the arm near its good posture (E_mb); the arc burns again restart_overlap behind the point of
 the loss within +-1 mm, on the seam's truth (s_R), and the weld completes at its length.
 """
+import dataclasses
 import importlib
 import math
 import sys
@@ -89,9 +90,15 @@ def test_distance_trigger_fires_once_at_the_distance_from_the_first_arc():
         DistanceTrigger('arc_drop', -0.1)
 
 
-@pytest.mark.parametrize('seam', ['straight_arc_1m', 'arc_0p5m'])    # straight at the loss / R = 0.5 m
-def test_one_arc_loss_backs_up_tracked_and_restrikes_the_overlap_behind_it(seam):
-    cycle, rows = weld(0.12, fault=('arc_drop', 0.06), seam=seam)
+# backing up at the default max_travel_speed: 60 mm, long enough to reach it (40 mm at 5 mm/s^2)
+FAST_BACK = dataclasses.replace(SCHED, restart_backtrack_speed=0.02, restart_overlap=0.06)
+
+
+@pytest.mark.parametrize('seam, sched, loss', [('straight_arc_1m', SCHED, 0.06), ('arc_0p5m', SCHED, 0.06),
+                                               ('arc_0p5m', FAST_BACK, 0.08)],
+                         ids=['straight', 'arc_R0.5m', 'arc_R0.5m_20mm_s'])   # straight at the loss / R = 0.5 m
+def test_one_arc_loss_backs_up_tracked_and_restrikes_the_overlap_behind_it(seam, sched, loss):
+    cycle, rows = weld(0.12, fault=('arc_drop', loss), seam=seam, sched=sched)
     res = cycle.result()
     assert res.outcome == COMPLETED, res.reason
     assert res.restarts == 1 and res.restart_strikes == 1
@@ -102,23 +109,23 @@ def test_one_arc_loss_backs_up_tracked_and_restrikes_the_overlap_behind_it(seam)
     assert len(zones) == 1
     z = zones[0]
     arc_on_at = s['s_R'][np.flatnonzero(s['arc_established'])[0]]
-    assert z['lost_at_m'] - arc_on_at == pytest.approx(0.06, abs=0.001)
-    assert z['overlap_m'] == pytest.approx(SCHED.restart_overlap, abs=0.001)
+    assert z['lost_at_m'] - arc_on_at == pytest.approx(loss, abs=0.001)
+    assert z['overlap_m'] == pytest.approx(sched.restart_overlap, abs=0.001)
     lost, restruck = res.restart_zones[0]            # the cycle's own, from the arc's start
-    assert lost - restruck == pytest.approx(SCHED.restart_overlap, abs=0.001)
+    assert lost - restruck == pytest.approx(sched.restart_overlap, abs=0.001)
     # the backtrack: v_R < 0 down to the schedule's speed, the platform backing up too
     back = np.asarray([r['step'] == 'back' for r in rows])
-    assert back.any() and s['v_r'][back].min() == pytest.approx(-SCHED.restart_backtrack_speed)
-    assert s['v_P'][back].min() < -0.5 * SCHED.restart_backtrack_speed
+    assert back.any() and s['v_r'][back].min() == pytest.approx(-sched.restart_backtrack_speed)
+    assert s['v_P'][back].min() < -0.5 * sched.restart_backtrack_speed
     # E_T (true, Eq. 18) within the acquire tolerances all through the recovery's motion
     rec = np.asarray([r['phase'] == 'arc_recovery' for r in rows])
     e1, e2, e3 = (np.abs(s[k][rec]) for k in ('e1_true', 'e2_true', 'e3_true'))
-    print(f'\n{seam}: backing up at {SCHED.restart_backtrack_speed * 1e3:g} mm/s: max |e1| {e1.max() * 1e3:.3f} mm, '
+    print(f'\n{seam}: backing up at {sched.restart_backtrack_speed * 1e3:g} mm/s: max |e1| {e1.max() * 1e3:.3f} mm, '
           f'|e2| {e2.max() * 1e3:.3f} mm, |e3| {math.degrees(e3.max()):.3f} deg; E_mb max |e4| '
           f'{np.abs(s["e4"][rec]).max() * 1e3:.2f} mm, |e5| {np.abs(s["e5"][rec]).max() * 1e3:.2f} mm, |e6| '
           f'{math.degrees(np.abs(s["e6"][rec]).max()):.2f} deg; overlap {z["overlap_m"] * 1e3:.3f} mm '
-          f'(schedule {SCHED.restart_overlap * 1e3:g} mm)')
-    assert e2.max() <= SCHED.acquire_tol_e2 and e3.max() <= SCHED.acquire_tol_e3
+          f'(schedule {sched.restart_overlap * 1e3:g} mm)')
+    assert e2.max() <= sched.acquire_tol_e2 and e3.max() <= sched.acquire_tol_e3
     # the arm stays near its good posture while the platform backs up (E_mb, the sliding mode)
     good = np.array([math.pi / 4, math.pi / 2, -math.pi / 4])[:, None]
     th = np.stack([s['th1'], s['th2'], s['th3']])
