@@ -19,7 +19,8 @@ the min/max windows of current, voltage, travel speed and heat input that the we
 (:mod:`wmm_control.weld_record`) checks every millimetre against.
 
 The phases the values belong to (weld_cycle.py):
-``idle -> checks -> acquire -> pre_flow -> arc_start -> travel -> ramp_down -> crater_fill -> post_flow -> done``.
+``idle -> checks -> acquire -> pre_flow -> arc_start -> travel -> ramp_down -> crater_fill -> post_flow -> done``,
+and ``arc_recovery`` (travel -> arc_recovery -> travel) for an arc lost in travel.
 """
 from __future__ import annotations
 
@@ -48,6 +49,12 @@ def _f(default: float, description: str, unit: str, lo: float, hi: float):
                  metadata={'description': description, 'unit': unit, 'min': float(lo), 'max': float(hi)})
 
 
+def _i(default: int, description: str, unit: str, lo: int, hi: int):
+    """An integer dataclass field (a count): as :func:`_f`, the value must be a whole number."""
+    return field(default=int(default), metadata={'description': description, 'unit': unit, 'min': float(lo),
+                                                 'max': float(hi), 'integer': True})
+
+
 @dataclass(frozen=True)
 class WeldSchedule:
     """The values of one weld cycle, SI units (m, rad, s)."""
@@ -68,8 +75,9 @@ class WeldSchedule:
                               'stopped (crater fill starts counting)', 'm/s', 1e-5, 0.01)
     # --- gas and arc ----------------------------------------------------------------------------
     pre_flow_s: float = _f(0.5, 'shielding gas on before the arc is struck', 's', 0.0, 10.0)
-    arc_establish_timeout_s: float = _f(1.0, 'arc_start: longest wait for the power source\'s '
-                                        '"arc established" (then abort: arc off, gas post flow)',
+    arc_establish_timeout_s: float = _f(1.0, 'arc_start (and a re-strike in arc_recovery): longest wait '
+                                        'for the power source\'s "arc established" (then abort: arc off, '
+                                        'gas post flow; a re-strike strikes again while max_restarts allows)',
                                         's', 0.05, 10.0)
     crater_fill_s: float = _f(0.5, 'arc on with the travel stopped at the end of the weld', 's',
                               0.0, 10.0)
@@ -83,8 +91,8 @@ class WeldSchedule:
     acquire_tol_e3: float = _f(1.0 * DEG, 'acquire: |e3| that counts as on the seam', 'rad', 1e-4, 0.5)
     acquire_dwell_s: float = _f(0.5, 'acquire: E_T must stay within the tolerance this long before '
                                 'the arc may be struck', 's', 0.0, 10.0)
-    travel_max_e2: float = _f(3.0 * MM, 'travel: |e2| above this aborts the weld (the torch is off '
-                              'the seam)', 'm', 1e-4, 0.02)
+    travel_max_e2: float = _f(3.0 * MM, 'travel, arc_recovery: |e2| above this aborts the weld (the '
+                              'torch is off the seam)', 'm', 1e-4, 0.02)
     # --- per-phase timeouts ---------------------------------------------------------------------
     checks_timeout_s: float = _f(1.0, 'checks: longest wait for every check to pass once the goal '
                                  'is accepted', 's', 0.0, 10.0)
@@ -94,8 +102,18 @@ class WeldSchedule:
                                  's', 1.0, 86400.0)
     ramp_down_timeout_s: float = _f(10.0, 'ramp_down: longest time for v_R to reach zero', 's',
                                     0.1, 300.0)
-    stop_timeout_s: float = _f(3.0, 'crater_fill: longest wait for the measured travel to stop',
-                               's', 0.1, 60.0)
+    stop_timeout_s: float = _f(3.0, 'crater_fill, arc_recovery: longest wait for the measured travel '
+                               'to stop', 's', 0.1, 60.0)
+    # --- arc restart (arc_recovery) -----------------------------------------------------------------
+    max_restarts: int = _i(2, 'arc lost in travel: most re-strikes in one weld (each strike after a loss, '
+                           'failed or not, counts; then abort); 0 = the first loss aborts the weld', 'count',
+                           0, 10)
+    restart_overlap: float = _f(10.0 * MM, 'arc lost in travel: the reference backs up this far behind the '
+                                'point of the loss before the re-strike (this length is welded twice)', 'm',
+                                0.0, 0.1)
+    restart_backtrack_speed: float = _f(5.0 * MM, 'arc_recovery: speed of the reference backing up along '
+                                        'the seam (v_R < 0, ramped with acceleration and deceleration)',
+                                        'm/s', 1e-4, 0.1)
     # --- procedure (power source setpoints, windows the weld record checks) -----------------------
     process: str = field(default='mig_mag', metadata={
         'description': 'welding process, whose thermal efficiency k enters Q = k U I / v (EN 1011-1: '
@@ -142,13 +160,14 @@ class ScheduleSpec:
     max: float
     default: object
     choices: Tuple[str, ...] = ()     # a named choice (min/max unused)
+    integer: bool = False             # a count: a whole number
 
 
 SCHEDULE_SPECS: Dict[str, ScheduleSpec] = {
     f.name: (ScheduleSpec(f.name, f.metadata['description'], f.metadata['unit'], math.nan, math.nan,
                           f.default, tuple(f.metadata['choices'])) if 'choices' in f.metadata else
              ScheduleSpec(f.name, f.metadata['description'], f.metadata['unit'], f.metadata['min'],
-                          f.metadata['max'], float(f.default)))
+                          f.metadata['max'], float(f.default), (), bool(f.metadata.get('integer', False))))
     for f in SCHEDULE_FIELDS}
 
 # The built-in schedules (config/weld_schedules.yaml is generated from them).
@@ -174,8 +193,8 @@ class ScheduleError(ValueError):
 
 
 def check_value(key: str, value, source: str = '', schedule: str = ''):
-    """``value`` as a float if ``key`` is a schedule value and ``value`` a finite number in range (a
-    choice key: one of its choices, as a str)."""
+    """``value`` as a float (an int for a count) if ``key`` is a schedule value and ``value`` a finite
+    number in range (a whole number for a count; a choice key: one of its choices, as a str)."""
     spec = SCHEDULE_SPECS.get(key)
     if spec is None:
         raise ScheduleError(f'unknown key; valid: {", ".join(SCHEDULE_SPECS)}', source, schedule, key)
@@ -190,6 +209,10 @@ def check_value(key: str, value, source: str = '', schedule: str = ''):
     if not math.isfinite(v) or v < spec.min or v > spec.max:
         raise ScheduleError(f'{value!r} is out of range [{spec.min:g}, {spec.max:g}] {spec.unit} '
                             f'({spec.description})', source, schedule, key)
+    if spec.integer:
+        if not v.is_integer():
+            raise ScheduleError(f'{value!r} must be a whole number [{spec.unit}]', source, schedule, key)
+        return int(v)
     return v
 
 
@@ -209,6 +232,9 @@ def validate_schedule(s: WeldSchedule, source: str = '') -> WeldSchedule:
                             f'max_travel_speed at the deceleration '
                             f'({s.max_travel_speed / s.deceleration:g} s)', source, s.name,
                             'ramp_down_timeout_s')
+    if s.restart_backtrack_speed > s.max_travel_speed:
+        raise ScheduleError(f'{s.restart_backtrack_speed:g} m/s is above max_travel_speed = '
+                            f'{s.max_travel_speed:g} m/s', source, s.name, 'restart_backtrack_speed')
     if s.acquire_dwell_s >= s.acquire_timeout_s:
         raise ScheduleError(f'{s.acquire_timeout_s:g} s leaves no time for the dwell of '
                             f'{s.acquire_dwell_s:g} s', source, s.name, 'acquire_timeout_s')
@@ -322,7 +348,7 @@ def config_yaml(schedules: Mapping[str, WeldSchedule] = None) -> str:
         for f in SCHEDULE_FIELDS:
             spec = SCHEDULE_SPECS[f.name]
             v = getattr(s, f.name)
-            text = v if spec.choices else _yaml_float(v)
+            text = v if spec.choices else str(int(v)) if spec.integer else _yaml_float(v)
             lines.append(f'    {f.name}: {text}   # [{"|".join(spec.choices) if spec.choices else spec.unit}]')
     return '\n'.join(lines) + '\n'
 

@@ -12,8 +12,9 @@ counted by reason (:attr:`refusals`).
 The arc may burn only while all of these hold (checked on every input and by the caller's timer, so
 the arc drops within one timer period of the cause):
 
-- the latest ``/wmm/cycle`` is enabled, in an arc phase (``weld_cycle.ARC_PHASES``) and of the cycle
-  that struck the arc (the same ``cycle_id``);
+- the latest ``/wmm/cycle`` is enabled, in a phase that may burn (``weld_cycle.ARC_PERMITTED_PHASES``:
+  the arc phases and the strike of ``arc_recovery``) and of the cycle that struck the arc (the same
+  ``cycle_id``);
 - the supervisor's command and cycle streams are alive: each had a message within
   ``stream_timeout_s`` (two control periods: the supervisor steps every period);
 - neither controller's command carries ``safe_stop``;
@@ -35,7 +36,7 @@ import math
 from dataclasses import dataclass
 from typing import Counter, Optional
 
-from wmm_control.weld_cycle import ARC_PHASES
+from wmm_control.weld_cycle import ARC_PERMITTED_PHASES
 from wmm_drivers.conversions import WeldCommandGate, WeldOutputs
 
 STREAMS = ('command', 'cycle', 'motion')
@@ -168,7 +169,7 @@ class ArcInterlock:
         if self._cycle is None:
             return 'no weld cycle seen'
         enable, _, phase = self._cycle
-        if not enable or phase not in ARC_PHASES:
+        if not enable or phase not in ARC_PERMITTED_PHASES:
             return f'weld cycle in {phase}' + ('' if enable else ' (disabled)')
         return ''
 

@@ -123,6 +123,7 @@ class SimOptions:
     cycle: str = 'none'                  # 'weld': the weld supervisor gates the run (CYCLES)
     board_faults: Tuple[str, ...] = ()   # weld-board faults along the seam (wmm_sim.board_faults)
     records_dir: str = ''                # the weld supervisor writes its weld records here
+    weld_inject: str = ''                # the sim's weld_inject at start, e.g. 'arc_drop@0.15' ('' = none)
 
     @property
     def mode(self) -> str:
@@ -250,7 +251,8 @@ def sim_graph(options: SimOptions = SimOptions()) -> List[NodeSpec]:
     if o.mode == 'realtime' and not o.hil:
         sim_params['arc_stream_timeout_s'] = REALTIME_ARC_STREAM_TIMEOUT_S
     # '' cannot be written as '-p name:=' on a command line: unset paths stay at the node's default ('')
-    sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path)) if v})
+    sim_params.update({k: v for k, v in (('series_path', o.series_path), ('stats_path', o.stats_path),
+                                         ('weld_inject', o.weld_inject)) if v})
     if o.board_faults:
         sim_params['board_faults'] = ','.join(o.board_faults)
     sim = NodeSpec(PACKAGE, 'sim', T.SIM, parameters=sim_params, arguments=('--executor', o.executor))

@@ -336,7 +336,11 @@ class _Operator:
         self.result = {'outcome': OUTCOMES.get(int(r.outcome), str(r.outcome)), 'reason': r.reason,
                        'distance': float(r.distance), 'duration': float(r.duration), 'e2_rms': float(r.e2_rms),
                        'verdict': r.verdict, 'heat_input_mean': float(r.heat_input_mean), 'record': r.record}
-        self.out(f'run_sim: weld {self.result["outcome"]}: {r.reason} (welded {r.distance:.4f} m)')
+        self.result['restarts'] = int(r.restarts)      # arc lost in travel and struck again (arc_recovery)
+        self.result['restart_lost_at'] = [float(x) for x in r.restart_lost_at]
+        self.result['restart_restruck_at'] = [float(x) for x in r.restart_restruck_at]
+        self.out(f'run_sim: weld {self.result["outcome"]}: {r.reason} (welded {r.distance:.4f} m)'
+                 + (f', {r.restarts} arc restart(s)' if r.restarts else ''))
         if r.verdict:
             self.out(f'run_sim: weld record {r.record or "(not written)"}: {r.verdict}, mean heat input '
                      f'{r.heat_input_mean:.3f} kJ/mm')
@@ -436,7 +440,8 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
                       stats_path=str(run_dir / 'sim_stats.json'), hil_dir=str(run_dir / 'hil'),
                       namespace=a.namespace, cycle=getattr(a, 'cycle', 'none'),
                       board_faults=tuple(getattr(a, 'board_faults', ())),
-                      records_dir=str(run_dir / 'records'))
+                      records_dir=str(run_dir / 'records'),
+                      weld_inject=getattr(a, 'weld_inject', ''))     # a power-source fault armed at start
     specs = sim_graph(opts)
     problems = check_graph(specs)
     if problems:

@@ -521,6 +521,9 @@ class WeldSupervisorNode(Node):
         self._close_record(self.last_outcome if res.outcome is not None else None, res.reason)
         text = (f'cycle {self.cycle_id}: {self.last_outcome}: {res.reason} (welded {res.distance:.4f} m in '
                 f'{res.duration:.2f} s, e2_rms {res.e2_rms * 1e3:.3f} mm)')
+        if res.restart_strikes:
+            text += f'; arc restarts {res.restarts} (strikes {res.restart_strikes}): ' + (', '.join(
+                f'lost at {a:.4f} m, re-struck at {b:.4f} m' for a, b in res.restart_zones) or 'none re-struck')
         if res.outcome == ABORTED:      # (rclpy: one severity per call site)
             self.get_logger().error(text)
         else:
@@ -605,6 +608,9 @@ class WeldSupervisorNode(Node):
             result.verdict = r.verdict()[0]
             result.heat_input_mean = float(r.mean_heat_input)
             result.record = r.meta['name'] if self._record_file is not None else ''
+        result.restarts = int(res.restarts)
+        result.restart_lost_at = [float(a) for a, _ in res.restart_zones]
+        result.restart_restruck_at = [float(b) for _, b in res.restart_zones]
         if res.outcome == COMPLETED:
             goal_handle.succeed()
         elif res.outcome == CANCELLED and goal_handle.is_cancel_requested:
@@ -639,6 +645,8 @@ class WeldSupervisorNode(Node):
         running = c is not None and not c.done and phase != 'idle'
         if running:
             level, message = OK, f'welding: {phase}'
+            if c.recovery_step:          # arc_recovery: which step (stop, back, still, pre_flow, strike)
+                message += f' ({c.recovery_step})'
         elif self.last_outcome == 'ABORTED':
             level, message = ERROR, f'last weld aborted: {self.last_reason}'
         elif self.last_rejection:
@@ -655,7 +663,8 @@ class WeldSupervisorNode(Node):
         values = [('phase', phase), ('checks', checks or 'pass'), ('cycle_id', str(self.cycle_id)),
                   ('last_outcome', self.last_outcome),
                   ('last_reason', self.last_reason), ('last_rejection', self.last_rejection),
-                  ('rejections', str(self.rejections)), ('action', self.action_name)]
+                  ('rejections', str(self.rejections)), ('action', self.action_name),
+                  ('arc_restarts', str(c.restarts if c is not None else 0))]
         if self.sync is not None:       # synced: steps taken with an input given up on (lost or late)
             values.append(('inputs_given_up', str(self.sync.gave_up)))
         if self.record is not None:

@@ -34,7 +34,7 @@ from wmm_msgs.msg import CycleCommand, JointVelocityCommand, PlatformMotion, Wel
 
 from wmm_control import topics
 from wmm_control.nodes.direct_wait import take_queued
-from wmm_control.weld_cycle import ARC_PHASES
+from wmm_control.weld_cycle import ARC_PERMITTED_PHASES
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_drivers import conversions as C
 from wmm_drivers import protocol as P
@@ -156,7 +156,7 @@ class WeldDriver(BoardDriver):
         now = time.monotonic()
         with self._lock:
             # who publishes the cycle: every 0.1 s, and before any strike
-            if now - self._cycle_pubs_checked >= 0.1 or (msg.phase in ARC_PHASES and not self.interlock.arc_on):
+            if now - self._cycle_pubs_checked >= 0.1 or (msg.phase in ARC_PERMITTED_PHASES and not self.interlock.arc_on):
                 self._cycle_pubs_checked = now
                 self._cycle_refused = bool(self._authority(topics.CYCLE, now))
                 if self._cycle_refused:
