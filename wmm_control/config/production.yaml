@@ -34,6 +34,7 @@
       Q2: 0.13962634015954636   # [rad/s^2]
       gamma1: 0.015   # [m/s^2]
       gamma2: 0.3490658503988659   # [rad/s^2]
+      arm_feedback_lag: 0.0   # [steps]
     limits:
       max_joint_rate: 1.0   # [rad/s]
       max_wheel_torque: 1.5   # [N m]

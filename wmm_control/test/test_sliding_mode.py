@@ -19,7 +19,7 @@ from wmm_control.kinematics import body_velocity, torch_world_pose, torch_world_
 from wmm_control.manipulator_controller import ManipulatorController
 from wmm_control.params import GOOD_POSTURE, load_profile
 from wmm_control.platform_model import wheel_accelerations
-from wmm_control.sliding_mode import PlatformController, Psi, sat, surfaces
+from wmm_control.sliding_mode import PlatformController, Psi, sampled_layer, sat, surfaces
 
 MM = 1e-3
 DEG = math.pi / 180
@@ -399,3 +399,46 @@ def test_torques_are_eq13_computed_torque_of_the_commanded_acceleration():
         assert not cmd.saturated
         want = computed_torque(cmd.acc_cmd, wheel_speeds(v, w, PROD.geometry), PROD.geometry, PROD.inertia)
         assert (cmd.tau_rw, cmd.tau_lw) == pytest.approx(want, rel=1e-12, abs=1e-15)
+
+
+# --- sampled implementation: the boundary layer and the arm's lagged feedback ------------------------
+def test_sampled_layer_keeps_the_paper_layer_at_1khz_and_widens_it_at_100hz():
+    """Inside the layer the channel's rate obeys x+ = (1 - (k + K/delta) T) x: the layer the law uses
+    keeps (k + K/delta) T < 2 (half the margin left by k T), and is the profile's where that holds."""
+    p = PAPER.platform
+    K2 = p.Q2 + p.gamma2
+    assert sampled_layer(p.delta2, K2, p.k6, 1e-3) == p.delta2            # 1 kHz: the paper's layer
+    d = sampled_layer(p.delta2, K2, p.k6, 1e-2)                            # 100 Hz: k6 T = 1.5
+    assert d == pytest.approx(2 * K2 * 1e-2 / (2 - 1.5))
+    assert abs(1 - (p.k6 + K2 / d) * 1e-2) < 1                              # the layer's dynamics stable
+    assert abs(1 - (p.k6 + K2 / p.delta2) * 1e-2) > 1                       # the printed one is not
+    assert sampled_layer(p.delta2, K2, p.k6, 2e-2) == p.delta2             # 50 Hz: k6 T = 3, no layer helps
+    q = PROD.platform
+    for T in (1e-3, 1e-2, 2e-2):                                            # production: its own layer
+        assert sampled_layer(q.delta1, q.Q1 + q.gamma1, q.k4, T) == q.delta1
+        assert sampled_layer(q.delta2, q.Q2 + q.gamma2, q.k6, T) == q.delta2
+
+
+def test_arm_feedback_lag_puts_the_current_platform_motion_into_e_mb_rate():
+    """The arm's joint rates compensate the platform motion of arm_feedback_lag steps back; E_mb' is
+    corrected by the change of the platform's motion at the torch since: exactly
+    e4' += dw (e5 + D) - dv, e5' -= dw (e4 + x_M), e6' -= dw; with lag 0 E_mb' = J th' as fed back."""
+    theta = (0.8, 1.5, -0.7)
+    td = (0.01, -0.02, 0.015)
+    motions = [(0.0075, 0.001), (0.009, -0.004), (0.004, 0.006), (0.006, 0.002)]
+    lagged = PlatformController(PAPER)
+    plain = PlatformController(dataclasses.replace(PAPER, platform=dataclasses.replace(PAPER.platform,
+                                                                                          arm_feedback_lag=0)))
+    g = PAPER.geometry
+    for k, (v, w) in enumerate(motions):
+        a = lagged.step(theta, td, v, w, 0.01)
+        b = plain.step(theta, td, v, w, 0.01)
+        v_n, w_n = motions[max(0, k - 2)]
+        dv, dw = v - v_n, w - w_n
+        assert a.e4_dot == pytest.approx(b.e4_dot + dw * (b.e5 + g.D) - dv, abs=1e-15)
+        assert a.e5_dot == pytest.approx(b.e5_dot - dw * (b.e4 + g.x_M), abs=1e-15)
+        assert a.e6_dot == pytest.approx(b.e6_dot - dw, abs=1e-15)
+    lagged.reset()                                   # a reset forgets the motion history
+    a = lagged.step(theta, td, 0.001, 0.0, 0.01)
+    b = plain.step(theta, td, 0.001, 0.0, 0.01)
+    assert (a.e4_dot, a.e5_dot, a.e6_dot) == (b.e4_dot, b.e5_dot, b.e6_dot)

@@ -108,6 +108,10 @@ class PlatformGains:
     gamma1: float = _f(30.0 * MM, 'disturbance bound of the s1 channel (|f| <= gamma)', 'm/s^2',
                        0.0, 100.0)
     gamma2: float = _f(35.0 * DEG, 'disturbance bound of the s2 channel', 'rad/s^2', 0.0, 100.0)
+    arm_feedback_lag: float = _f(2.0, 'control periods from the platform motion the arm\'s joint-rate '
+                                 'feedback compensated to the platform step that uses it (lockstep: 2); '
+                                 'E_mb\' is corrected to the platform\'s current motion (doc/derivation.md '
+                                 '6.5); 0 = E_mb\' = J th\' as fed back', 'steps', 0.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -201,7 +205,8 @@ PRODUCTION = ControlProfile(
     manipulator=ManipulatorGains(k1=2.0, k2=2.0, k3=2.0, w_R_tau=0.5),
     platform=PlatformGains(k4=1.0, k5=40.0, k6=2.0, epsilon=3.0 * DEG,
                            delta1=2.0 * MM, delta2=2.0 * DEG,
-                           Q1=5.0 * MM, Q2=8.0 * DEG, gamma1=15.0 * MM, gamma2=20.0 * DEG),
+                           Q1=5.0 * MM, Q2=8.0 * DEG, gamma1=15.0 * MM, gamma2=20.0 * DEG,
+                           arm_feedback_lag=0.0),
     limits=Limits(),
     estimation=Estimation(bandwidth=30.0, window_s=0.2),
 )
@@ -260,6 +265,9 @@ def validate_profile(p: ControlProfile) -> None:
         raise ValueError(f'not a ControlProfile: {p!r}')
     for flat, value in profile_to_parameters(p).items():
         _check_value(flat, value)
+    lag = p.platform.arm_feedback_lag
+    if lag != int(lag):
+        raise ValueError(f'platform.arm_feedback_lag = {lag!r} must be a whole number of control periods')
     sf = p.safety
     for i in (1, 2, 3):
         lo, hi = getattr(sf, f'joint_{i}_min'), getattr(sf, f'joint_{i}_max')

@@ -18,9 +18,22 @@ The corrected Eq. 39 inverts B_s (ERRATA): acc = B_s^-1 (-G - (Q + gamma) sat(s 
 boundary layer of Eq. 46-47, and Eq. 13 turns acc into wheel torques through the wheel-space model.
 The plant then gives s' = -(Q + gamma) sat(s/delta) - B_s f: robust to disturbances f (in (v', w'))
 with |(B_s f)_i| <= gamma_i, i.e. |f_w| <= gamma2 and |f_v - (D + e5) f_w| <= gamma1.
+
+E_mb' comes from the arm's joint-rate feedback (Fig. 8), which compensates the platform motion the
+arm was last sent: with ``arm_feedback_lag`` = n, the motion (v, w) of n steps back. E_mb' = J th' is
+the torch's velocity minus the platform's own motion at the torch, so the platform puts its current
+motion in place of that old one (doc/derivation.md 6.5):
+
+    e4' += (w - w_n)(e5 + D) - (v - v_n),   e5' += -(w - w_n)(e4 + x_M),   e6' += -(w - w_n)
+
+Without it the law's k6 e6' ~ -k6 w_{k-n} is a velocity feedback n periods late; with the paper's
+k6 = 150 at 100 Hz (k6 T = 1.5) that loop is unstable: a limit cycle of the platform at +-150 mm/s,
+bounded only by the torque limit, that the arm hides from the torch until the travel has to stop.
+The boundary layer is widened to what the sampling period can resolve (:func:`sampled_layer`).
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from math import cos, isfinite, sin
 
@@ -65,6 +78,21 @@ def sat(x: float, delta: float) -> float:
     if x < -delta:
         return -1.0
     return x / delta
+
+
+def sampled_layer(delta: float, K: float, k: float, T: float) -> float:
+    """The boundary layer a law sampled every T can resolve: max(delta, 2 K T / (2 - k T)).
+
+    Inside the layer the channel's platform rate x (w for s2 through e6' = -w, v for s1 through e4')
+    obeys x_{k+1} = (1 - (k + K / delta) T) x_k: stable only for (k + K / delta) T < 2. The paper's
+    delta (0.1 mm/s, 0.1 deg/s) with Q + gamma gives K T / delta = 3.5 and 4.3 at 100 Hz: a period-2
+    oscillation of the platform. The widened layer spends half of the margin 2 - k T left by the
+    surface gain k (k4, k6); for k T >= 2 no layer helps (the law itself is unstable at that period)
+    and delta is kept. At 1 kHz the paper's layer is wider than this bound and is used as it is."""
+    kT = k * T
+    if kT >= 2.0:
+        return delta
+    return max(delta, 2.0 * K * T / (2.0 - kT))
 
 
 def surfaces(e4, e5, e6, e4_dot, e6_dot, psi, k4, k5, k6):
@@ -113,9 +141,12 @@ class PlatformController:
         (self._Ma, self._Mc), _ = mass_matrix(g, self._inertia)
         self._qk = g.r ** 2 / (2.0 * g.b) * self._inertia.m_c * g.d     # V-bar = qk w_P [[0,1],[-1,0]]
         self.psi = Psi(p.epsilon)
+        self._lag = int(p.arm_feedback_lag)
+        self._motion = deque(maxlen=self._lag + 1)   # (v_P, w_P) of the last lag + 1 steps
 
     def reset(self) -> None:
         self.psi.reset()
+        self._motion.clear()
 
     def step(self, theta, theta_dot, v_P: float, w_P: float, dt: float, alpha_E: float = 0.0
              ) -> PlatformCommand:
@@ -144,6 +175,14 @@ class PlatformController:
         e4d = -(s1 + s12 + s123) * d1 - (s12 + s123) * d2 - s123 * d3
         e5d = (c1 + c12 + c123) * d1 + (c12 + c123) * d2 + c123 * d3
         e6d = d1 + d2 + d3
+        if self._lag:
+            hist = self._motion
+            hist.append((v_P, w_P))
+            v_n, w_n = hist[0]          # the motion the arm compensated (the oldest held at start)
+            dw_P = w_P - w_n
+            e4d += dw_P * (e5 + self._D) - (v_P - v_n)
+            e5d -= dw_P * (e4 + self._xM)
+            e6d -= dw_P
         k4, k5, k6 = self._k
         psi = self.psi.update(e6)
         s1 = e4d + k4 * e4
@@ -152,8 +191,9 @@ class PlatformController:
         v_Ey = e5d + w_P * (e4 + self._xM)
         G1 = w_P * e5d - e6d * v_Ey + k4 * e4d
         G2 = alpha_E + k6 * e6d + k5 * psi * e5d
-        r1 = -G1 - self._K[0] * sat(s1, self._delta[0])
-        r2 = -G2 - self._K[1] * sat(s2, self._delta[1])
+        K1, K2 = self._K
+        r1 = -G1 - K1 * sat(s1, sampled_layer(self._delta[0], K1, k4, dt))
+        r2 = -G2 - K2 * sat(s2, sampled_layer(self._delta[1], K2, k6, dt))
         # acc = B_s^-1 r, B_s = [[-1, D + e5], [0, -1]]
         dw = -r2
         dv = py * dw - r1
