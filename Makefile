@@ -8,6 +8,7 @@ setup:
 	@bash scripts/setup.sh
 
 test: setup
+	@$(ENV) && python -m pip install --disable-pip-version-check -q -r requirements/sweep.txt
 	@bash scripts/run_tests.sh $(ARGS)
 
 sim: setup

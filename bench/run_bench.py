@@ -36,6 +36,7 @@ BENCHMARKS = [
     ('decoder', 'bench_decoder.py', []),
     ('recorder', 'bench_recorder.py', []),
     ('hil', 'bench_hil.py', []),
+    ('sweep', 'bench_sweep.py', []),
     ('compiled', 'bench_compiled.py', []),
 ]
 # run only when named in --only or --with (they build something first: minutes before the first figure)
@@ -163,6 +164,7 @@ def flatten_top_level(results: dict) -> dict:
         'goal_accept_wait_s': ('composed', 'goal_accept_wait_s'),
         'composed_stalls': ('composed_stalls', 'summary'),
         'hil': ('hil', 'hil'),
+        'sweep_wall_s': ('sweep', 'sweep_wall_s'),
         'compiled': ('compiled', 'median'),
     }
     for key, (bench, field) in lift.items():
@@ -290,6 +292,11 @@ TARGETS = [
      lambda r: r['compiled']['compiled']['composed'], '(info)', None, None, lambda r: _compiled_why(r, 'composed')),
     ("make sim's weld cycle (in-process, recorder), its modules compiled with Cython, stepping [x real time] "
      "(median)", lambda r: r['compiled']['compiled']['weld'], '(info)', None, None, lambda r: _compiled_why(r, 'weld')),
+    ('make sim --sweep on every core: wall time of one core / of every core (median of pairs)',
+     lambda r: r['sweep_wall_s']['speedup'], '(info)', None, None,
+     lambda r: (lambda w: f"{w['cases']} weld cycles in-process: {w['all_cores']:.1f} s on {w['jobs']} worker "
+                f"processes, {w['one_core']:.1f} s on one; same verdicts and figures: {w['same_results']}")(
+         r['sweep_wall_s'])),
     ('real time 500 Hz: p99 latency [ms]', lambda r: _rt(r, '500', 'p99'), '<= 2', lambda v: v <= 2,
      lambda v: f'{v - 2:.2f} ms over', 'timer-triggered controllers wait up to one period (2 ms) for their '
      'tick on top of the transport, so p99 sits near the period; scheduling jitter of a loaded machine '

@@ -52,6 +52,9 @@ class WeldSchedule:
                              'v^2 / 2a before the goal\'s length)', 'm/s^2', 1e-4, 1.0)
     stopped_speed: float = _f(0.5 * MM, 'measured travel speed below which the travel counts as '
                               'stopped (crater fill starts counting)', 'm/s', 1e-5, 0.01)
+    travel_speed_tolerance: float = _f(0.5 * MM, 'torch speed along the seam at the goal\'s speed: '
+                                       'p5..p95 of its 0.2 s means within the goal\'s speed +- this (the '
+                                       'production target make sim measures)', 'm/s', 1e-5, 0.01)
     # --- gas and arc ----------------------------------------------------------------------------
     pre_flow_s: float = _f(0.5, 'shielding gas on before the arc is struck', 's', 0.0, 10.0)
     arc_establish_timeout_s: float = _f(1.0, 'arc_start: longest wait for the power source\'s '

@@ -234,7 +234,9 @@ def test_real_time_and_hil_graphs_close_the_loop(tmp_path, mode):
     proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'none', '--duration', '3', f'--{mode}',
                            '--rate', str(rate), '--out', str(tmp_path), '--no-plots'], capture_output=True, text=True,
                           timeout=240, env=env)
-    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+    # completed (3 s are too short for the results table's targets: exit 3 says which were missed)
+    from wmm_sim.run_sim import EXIT_OK, EXIT_TARGET_MISSED
+    assert proc.returncode in (EXIT_OK, EXIT_TARGET_MISSED), proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()
     metrics = json.loads((run / 'metrics.json').read_text())
     assert metrics['mode'] == 'realtime' and metrics['completed']

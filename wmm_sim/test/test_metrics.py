@@ -106,10 +106,15 @@ def test_paper_claims_rows():
     assert by['E_T converges (|e1|,|e2| <= 0.5 mm, |e3| <= 1 deg) in about 3 s']['pass'] is False
     assert by['torch speed along the seam 7.5 +- 1 mm/s']['pass']
     assert by['torch speed p5..p95 within 7.5 +- 0.5 mm/s']['pass']
-    assert by['|e5| < 0.5 mm at the end']['pass']
+    # 6 s after convergence: under 3 time constants of the production e5 loop (6.1 s): E_mb rows n/a
+    assert m['at_speed_s'] == pytest.approx(m['sim_time_s'] - 4.01)
+    for claim in ('|e5| < 0.5 mm at the end', 'E_mb = [e4, e5, e6] converges'):
+        assert by[claim]['result'] == 'n/a' and by[claim]['pass'] is None and 'e5 loop' in by[claim]['why']
+    long = {r['claim']: r for r in paper_claims(dict(m, at_speed_s=60.0))}
+    assert long['|e5| < 0.5 mm at the end']['pass'] and long['|e5| < 0.5 mm at the end']['result'] == 'PASS'
     assert not by['no joint more than 10 deg from the good posture']['pass']   # 17.2 deg
     m2 = dict(m, converge_time_s=2.9)
-    assert all(r['pass'] for r in paper_claims(m2) if 'converge' in r['claim'])
+    assert all(r['pass'] for r in paper_claims(m2) if r['key'].startswith('converge'))
     m3 = dict(m, ee_speed_mm_s={'mean': 7.5, 'p5': 6.8, 'p95': 8.2})
     by3 = {r['claim']: r['pass'] for r in paper_claims(m3)}
     assert by3['torch speed along the seam 7.5 +- 1 mm/s'] and not by3['torch speed p5..p95 within 7.5 +- 0.5 mm/s']
@@ -117,7 +122,10 @@ def test_paper_claims_rows():
     empty = {k: None for k in METRIC_KEYS}
     assert not any(r['pass'] for r in paper_claims(empty))
     text = claims_table(rows)
-    assert 'PASS' in text and 'FAIL' in text and len(text.splitlines()) == len(rows) + 2
+    assert 'PASS' in text and 'FAIL' in text and 'n/a' in text
+    na = [r for r in rows if r['result'] == 'n/a']
+    assert len(text.splitlines()) == len(rows) + 2 + len(na)       # a line per n/a row gives its reason
+    assert all(f'n/a: {r["claim"]}: {r["why"]}' in text for r in na)
 
 
 def test_bad_series_is_refused():

@@ -25,13 +25,15 @@ pytestmark = pytest.mark.graph
 LENGTH = 0.03      # [m]: 4 s of travel at 7.5 mm/s, after about 5 s of acquire and flows
 
 
-def _run(tmp_path, *extra, length=LENGTH, duration=40):
+def _run(tmp_path, *extra, length=LENGTH, duration=40, code=(0,)):
+    """make sim's weld; ``code``: the exit statuses the test accepts (run_sim.verdict)."""
     env = dict(os.environ, WMM_SIM_STARTUP_TIMEOUT_S='60')
     # --no-plots: no check here reads them (the main job's test does), ~5 s of matplotlib a run
+    cap = ['--duration', str(duration)] if duration else []
     proc = subprocess.run([sys.executable, '-m', 'wmm_sim.run_sim', '--cycle', 'weld', '--length', str(length),
-                           '--duration', str(duration), '--out', str(tmp_path), '--no-plots', *extra],
+                           *cap, '--out', str(tmp_path), '--no-plots', *extra],
                           capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
+    assert proc.returncode in code, proc.stdout[-4000:] + proc.stderr[-4000:]
     run = (tmp_path / 'latest').resolve()
     assert not (run / 'plots').exists() and 'plots:' not in proc.stdout      # --no-plots
     return proc, json.loads((run / 'metrics.json').read_text()), load_series(run / 'series.npz')
@@ -131,7 +133,10 @@ def test_hil_welds_through_the_weld_driver_and_its_emulated_board(tmp_path):
     supervisor and the recorder drained their inputs directly), and on a saturated machine a sensor
     stream paused past its 0.3 s timeout; at 50 Hz they need ~99 %. The path under test (boards, frames,
     drivers, the weld driver's relays) is the same at either rate."""
-    proc, metrics, s = _run(tmp_path, '--hil', '--rate', '50')
+    # the path under test is the weld driver's and its board's: the weld COMPLETES (asserted below); at
+    # 50 Hz in real time a row of the results table may miss its target (exit 3, the verdict's business)
+    from wmm_sim.run_sim import EXIT_OK, EXIT_TARGET_MISSED
+    proc, metrics, s = _run(tmp_path, '--hil', '--rate', '50', code=(EXIT_OK, EXIT_TARGET_MISSED))
     weld = metrics['weld']
     assert weld['outcome'] == 'COMPLETED', (weld, proc.stdout[-3000:])
     arc = np.asarray(s['arc_established'], bool)
@@ -264,3 +269,32 @@ def test_the_lockstep_sim_steps_idle_until_a_goal_would_be_accepted(ros_graph, r
     wait_exit(client, 120, ros_node.spin, 'the weld client to exit')
     assert client.popen.returncode == 0, client.log()
     assert client.log().splitlines()[-1].startswith('COMPLETED: '), client.log()
+
+
+def test_a_run_cut_by_the_duration_exits_non_zero_and_says_so(tmp_path):
+    """--duration shorter than the weld needs: the sim stops at it mid-travel, the weld has no outcome,
+    the exit status is EXIT_CUT and the last line says the run was cut."""
+    from wmm_sim.run_sim import EXIT_CUT
+    proc, metrics, s = _run(tmp_path, length=0.35, duration=12, code=(EXIT_CUT,))
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith('run_sim: cut by --duration 12 s at sim t = 12.00 s in phase travel (NOT completed'), last
+    assert metrics['cut_by_duration'] and not metrics['completed'] and metrics['weld']['outcome'] is None
+    assert PHASES[int(s['phase_index'][-1])] == 'travel'
+
+
+def test_a_weld_at_a_non_default_speed_measures_the_rows_against_it(tmp_path):
+    """--speed 10mm/s, no --duration: the run lasts what the goal needs (the weld completes), the speed
+    rows are measured against 10 mm/s (the paper's +-1, the schedule's tolerance) and pass, the rows that
+    cannot mean anything on a 0.1 m weld (E_mb: under 3 time constants of the e5 loop) are n/a with the
+    reason, and the exit status is 0."""
+    proc, metrics, s = _run(tmp_path, '--speed', '10mm/s', length=0.1, duration=None)
+    assert metrics['weld']['outcome'] == 'COMPLETED'
+    assert metrics['goal']['speed_mm_s'] == pytest.approx(10.0)
+    by = {r['key']: r for r in metrics['claims']}
+    assert by['speed_paper']['paper'] == '10 +- 1 mm/s (Fig. 16)' and by['speed_paper']['result'] == 'PASS'
+    assert by['speed_production']['paper'] == '9.5..10.5 mm/s' and by['speed_production']['result'] == 'PASS'
+    assert 9.5 <= metrics['ee_speed_mm_s']['p5'] <= metrics['ee_speed_mm_s']['p95'] <= 10.5
+    for key in ('e_mb_paper', 'e5_production'):
+        assert by[key]['result'] == 'n/a' and 'e5 loop' in by[key]['why'], by[key]
+        assert f'n/a: {by[key]["claim"]}: {by[key]["why"]}' in proc.stdout
+    assert proc.stdout.strip().splitlines()[-1].startswith('run_sim: completed: ')

@@ -16,6 +16,9 @@ input, gives the safe zero command of that controller (as the nodes do) and ``sa
 nodes do (doc/ARCHITECTURE.md, "Safety contract"), each controller also stops while the other's output
 of t_{k-1} was a safe stop (the platform follows the arm; the arm follows the platform's own faults).
 The nodes' fault latch and resume ramp are not modelled: the loop resumes when the input is good.
+``enabled`` False holds the machine as a disabled weld cycle does (``require_cycle``: zero commands,
+no safe stop, the estimator still running); ``ramps`` (two ``wmm_control.resume.ResumeRamp``, platform
+and arm) scale the commands after it as the nodes do (``wmm_sim.weld_loop``).
 
 ``run(scenario) -> series`` (dict of numpy arrays, names and units in :mod:`wmm_sim.series`); the
 row at t_k holds the inputs the controllers saw at t_k, their outputs, and the true state at t_k
@@ -101,6 +104,8 @@ class ClosedLoop:
         self._arm_safe_prev = False           # the arm's command of t_{k-1} was a safe stop
         self._platform_own_safe_prev = False  # the platform's t_{k-1} was a safe stop of its own
         self.faults: Dict[str, int] = {}
+        self.enabled = True                   # False: held still (a disabled weld cycle), not a fault
+        self.ramps = None                     # (platform, arm) ResumeRamp after a hold, as the nodes
 
     @property
     def t(self) -> float:
@@ -116,6 +121,7 @@ class ClosedLoop:
         torch = plant.torch_pose()
         frame = self.sensors.sample(t, torch, plant.theta, plant.theta_dot, plant.wheel_angles)
         truth = self.sensors.last_contact
+        self.last_frame = frame
         js = frame.joints
         safe = False
 
@@ -127,8 +133,11 @@ class ClosedLoop:
             self._fault(f'estimator: {exc}')
             v_est = w_est = 0.0
         pc = None
-        following = self._arm_safe_prev
-        if following:
+        idle = not self.enabled
+        following = self._arm_safe_prev and not idle
+        if idle:
+            pass
+        elif following:
             self._fault('platform controller: following the arm\'s safe_stop')
         elif frame.touch.valid and js.in_range:
             td_fb = self._arm_cmd_prev or ZERO3
@@ -139,13 +148,17 @@ class ClosedLoop:
         else:
             self._fault('platform controller: ' + (frame.touch.reading.reason or js.reason))
         tau = (pc.tau_rw, pc.tau_lw) if pc is not None else (0.0, 0.0)
-        safe |= pc is None
+        if self.ramps is not None and pc is not None:
+            tau = self.ramps[0].apply(tau, dt)
+        safe |= pc is None and not idle
         if self._estimator_takes_torque:
             self.estimator.set_torque(*tau)      # the torques held until the next sample
 
         # --- manipulator controller (platform feedback from t_{k-1}) ---
         mc = None
-        if self._platform_own_safe_prev:
+        if idle:
+            pass
+        elif self._platform_own_safe_prev:
             self._fault('manipulator controller: following the platform\'s safe_stop')
         elif frame.touch.valid and js.in_range:
             v_fb, w_fb = self._motion_prev or (0.0, 0.0)
@@ -156,11 +169,13 @@ class ClosedLoop:
         else:
             self._fault('manipulator controller: ' + (frame.touch.reading.reason or js.reason))
         rates = tuple(mc.theta_dot) if mc is not None else ZERO3
-        safe |= mc is None
+        if self.ramps is not None and mc is not None:
+            rates = self.ramps[1].apply(rates, dt)
+        safe |= mc is None and not idle
         self._arm_cmd_prev = rates
         self._motion_prev = (v_est, w_est)
-        self._arm_safe_prev = mc is None
-        self._platform_own_safe_prev = pc is None and not following
+        self._arm_safe_prev = mc is None and not idle
+        self._platform_own_safe_prev = pc is None and not following and not idle
 
         # --- record t_k ---
         pose = plant.platform_pose

@@ -13,8 +13,16 @@ post-convergence figures of a run that never converged):
   with the weld cycle: the last sample of travel);
 - posture_error_max_deg: max over the run and the joints of |th_i - good posture_i|;
 - min_abs_sin_theta2: min |sin th2| over the run (singularity margin, det J = L1 L2 sin th2);
-- max_wheel_torque_nm: max |tau| commanded; sim_time_s; profile; scenario (its fields); control_rate_hz.
-The caller adds wall_time_s / real_time_factor.
+- max_wheel_torque_nm: max |tau| commanded; sim_time_s; profile; scenario (its fields); control_rate_hz;
+- at_speed_s: how long the speed windows cover (travel at the goal's speed with the weld cycle, the run
+  after T without it; None if neither).
+The caller adds wall_time_s / real_time_factor, and ``goal`` (:func:`goal_of`): what the rows measure.
+
+The results table (:func:`paper_claims`, :func:`weld_rows`) measures the goal that was asked for: the
+speed rows against the goal's speed (the paper's +-1 mm/s, the schedule's ``travel_speed_tolerance``).
+Each row has a ``key``; :data:`APPLICABILITY` rules mark rows that cannot mean anything for this run
+``n/a`` with the reason (``result`` 'n/a', ``pass`` None, ``why``), never FAIL. A rule is one
+(keys, function(metrics) -> reason or '') pair: add one there for a new row that needs it.
 
 A run with the weld cycle (the series has ``wmm_sim.series.CYCLE_SIGNALS``) measures the speed over
 ``travel`` at the goal's speed only (acquire, the ramp, crater fill and post flow stand still or
@@ -37,7 +45,7 @@ SPEED_WINDOW_S = 0.2
 METRIC_KEYS = ('converge_time_s', 'ee_speed_mm_s', 'e1_rms_mm', 'e2_rms_mm', 'e3_rms_deg',
                'e4_final_mm', 'e5_final_mm', 'e6_final_deg', 'posture_error_max_deg',
                'min_abs_sin_theta2', 'max_wheel_torque_nm', 'sim_time_s', 'profile', 'scenario',
-               'control_rate_hz')
+               'control_rate_hz', 'at_speed_s')
 
 
 def _f(x) -> float:
@@ -87,6 +95,11 @@ def compute_metrics(series: Mapping[str, np.ndarray], scenario) -> Dict[str, obj
         k = convergence_index(series)
     out: Dict[str, object] = {key: None for key in METRIC_KEYS}
     out['ee_speed_mm_s'] = {'mean': None, 'p5': None, 'p95': None}
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    if 'phase_index' in series:
+        out['at_speed_s'] = _f(np.count_nonzero(_at_travel_speed(series)) * dt)
+    elif k is not None:
+        out['at_speed_s'] = _f(t[-1] - t[k])
     if k is not None:
         out['converge_time_s'] = _f(t[k] - t[0])
         v_e = np.asarray(series['v_E'], float)
@@ -185,7 +198,8 @@ def weld_rows(weld: Mapping[str, object]) -> List[Dict[str, object]]:
     phases = weld.get('phases') or {}
     order_ok = list(phases.values()) == sorted(phases.values())
     def row(claim, target, measured, ok):
-        return {'claim': claim, 'kind': 'cycle', 'paper': target, 'measured': measured, 'pass': bool(ok)}
+        key = 'cycle_' + ''.join(c if c.isalnum() else '_' for c in claim.split(' (')[0]).strip('_')
+        return _row(key, claim, 'cycle', target, measured, ok)
     return [
         row('weld outcome', 'COMPLETED', f'{weld.get("outcome")}: {weld.get("reason")}',
             weld.get('outcome') == 'COMPLETED'),
@@ -210,9 +224,98 @@ def _fmt(x, unit='', digits=2) -> str:
     return 'n/a' if x is None else f'{x:.{digits}f}{unit}'
 
 
+PAPER_SPEED_TOLERANCE_MM_S = 1.0   # Fig. 16 / Sec. 5.2: 7.5 +- 1 mm/s
+MIN_SPEED_WINDOWS = 5              # p5..p95 of fewer 0.2 s windows mean nothing (1 s at speed)
+E_MB_SETTLING_TAUS = 3.0           # E_mb can have converged after 3 time constants of its slow root
+
+
+def goal_of(profile: str, speed_m_s: float = 0.0, schedule: str = '', length_m: float = 0.0) -> Dict[str, object]:
+    """What a run's rows measure: the goal's speed (0: the schedule's, then the profile's v_R, as the
+    weld supervisor resolves it), the schedule's speed tolerance, its length. ``goal`` of metrics.json."""
+    from wmm_control.params import load_profile
+    from wmm_control.weld_schedule import DEFAULT_NAME, SCHEDULES, load_schedules, default_path
+    name = schedule or DEFAULT_NAME
+    try:
+        sch = load_schedules(str(default_path()))[name]
+    except Exception:                  # an unreadable file: the built-in schedule of that name
+        sch = SCHEDULES.get(name, SCHEDULES[DEFAULT_NAME])
+    v = float(speed_m_s) or sch.travel_speed or load_profile(profile).v_R
+    return {'speed_mm_s': v * 1e3, 'speed_tolerance_mm_s': sch.travel_speed_tolerance * 1e3,
+            'paper_speed_tolerance_mm_s': PAPER_SPEED_TOLERANCE_MM_S, 'schedule': name,
+            'length_m': float(length_m), 'profile': profile}
+
+
+def _goal(metrics: Mapping[str, object]) -> Mapping[str, object]:
+    return metrics.get('goal') or goal_of(str(metrics.get('profile') or 'production'))
+
+
+def e5_time_constant_s(profile: str, speed_mm_s: float) -> float:
+    """[s] the slow root of e5'' + k6 e5' + v k5 e5 = 0 (doc/derivation.md 6.4) with the profile's gains
+    at the goal's speed: how fast E_mb can converge at all."""
+    from wmm_control.params import load_profile
+    p = load_profile(profile).platform
+    v = speed_mm_s * 1e-3
+    disc = p.k6 * p.k6 - 4.0 * v * p.k5
+    slow = (-p.k6 + math.sqrt(disc)) / 2.0 if disc >= 0 else -p.k6 / 2.0
+    return math.inf if slow >= 0 else -1.0 / slow
+
+
+def _speed_applies(metrics: Mapping[str, object]) -> str:
+    at = metrics.get('at_speed_s')
+    if metrics.get('converge_time_s') is None or at is None:
+        return ''                      # never converged: the rows fail on their missing figures
+    if at < MIN_SPEED_WINDOWS * SPEED_WINDOW_S:
+        return (f'the torch was at the goal\'s speed for {at:.2f} s, fewer than {MIN_SPEED_WINDOWS} '
+                f'{SPEED_WINDOW_S:g} s windows')
+    return ''
+
+
+def _e_mb_applies(metrics: Mapping[str, object]) -> str:
+    at = metrics.get('at_speed_s')
+    if at is None:
+        return ''
+    goal = _goal(metrics)
+    tau = e5_time_constant_s(str(metrics.get('profile') or goal['profile']), float(goal['speed_mm_s']))
+    if at < E_MB_SETTLING_TAUS * tau:
+        return (f'{at:.1f} s at speed, under {E_MB_SETTLING_TAUS:g} time constants of the e5 loop '
+                f'({tau:.1f} s with these gains at {float(goal["speed_mm_s"]):g} mm/s; doc/derivation.md 6.4)')
+    return ''
+
+
+#: (row keys, rule): the rule's reason ('' = the rows apply) marks those rows n/a
+APPLICABILITY = (
+    (('speed_paper', 'speed_production'), _speed_applies),
+    (('e_mb_paper', 'e5_production'), _e_mb_applies),
+)
+
+
+def apply_applicability(rows: List[Dict[str, object]], metrics: Mapping[str, object]) -> List[Dict[str, object]]:
+    """Rows whose key a rule of :data:`APPLICABILITY` rules out: result 'n/a', pass None, why."""
+    for keys, rule in APPLICABILITY:
+        why = rule(metrics)
+        if why:
+            for r in rows:
+                if r.get('key') in keys:
+                    r.update(result='n/a', why=why)
+                    r['pass'] = None
+    return rows
+
+
+def _row(key, claim, kind, target, measured, passed, label: str = '', label_target: str = '') -> Dict[str, object]:
+    """A row; ``label`` / ``label_target``: the claim and target without this run's goal in them (a
+    sweep's summary, whose cases have different goals)."""
+    ok = bool(passed)
+    r = {'key': key, 'claim': claim, 'kind': kind, 'paper': target, 'measured': measured, 'pass': ok,
+         'result': 'PASS' if ok else 'FAIL'}
+    if label:
+        r.update(label=label, label_target=label_target or target)
+    return r
+
+
 def paper_claims(metrics: Mapping[str, object]) -> List[Dict[str, object]]:
-    """Rows {claim, kind ('paper'|'production'), paper, measured, pass} comparing a run with the
-    paper's claims (Sec. 5.2) and the production targets. A missing figure fails its row."""
+    """Rows {key, claim, kind ('paper'|'production'), paper (the target), measured, pass, result} comparing
+    a run with the paper's claims (Sec. 5.2) and the production targets, for the run's goal (metrics'
+    ``goal``, else the profile's v_R). A missing figure fails its row; a row that cannot apply is n/a."""
     ct = metrics.get('converge_time_s')
     sp = metrics.get('ee_speed_mm_s') or {}
     p5, p95, mean = sp.get('p5'), sp.get('p95'), sp.get('mean')
@@ -220,41 +323,51 @@ def paper_claims(metrics: Mapping[str, object]) -> List[Dict[str, object]]:
     post = metrics.get('posture_error_max_deg')
     speed_txt = 'n/a' if p5 is None else f'mean {mean:.2f}, p5..p95 {p5:.2f}..{p95:.2f} mm/s'
     e_mb_txt = f'e4 {_fmt(e4, " mm")}, e5 {_fmt(e5, " mm")}, e6 {_fmt(e6, " deg")}'
+    goal = _goal(metrics)
+    v, tol, ptol = (float(goal['speed_mm_s']), float(goal['speed_tolerance_mm_s']),
+                    float(goal['paper_speed_tolerance_mm_s']))
 
     def within(x, lo, hi):
         return x is not None and lo <= x <= hi
 
     rows = [
-        dict(claim='E_T converges (|e1|,|e2| <= 0.5 mm, |e3| <= 1 deg) in about 3 s', kind='paper',
-             paper='~3 s (Fig. 11)', measured=_fmt(ct, ' s'), passed=ct is not None and ct <= 4.0),
-        dict(claim='torch speed along the seam 7.5 +- 1 mm/s', kind='paper', paper='7.5 +- 1 mm/s (Fig. 16)',
-             measured=speed_txt, passed=within(p5, 6.5, 8.5) and within(p95, 6.5, 8.5)),
-        dict(claim='E_mb = [e4, e5, e6] converges', kind='paper', paper='-> 0 (Fig. 12, 18)',
-             measured=e_mb_txt,
-             passed=(e4 is not None and abs(e4) <= 1.0 and e5 is not None and abs(e5) <= 1.0
-                     and e6 is not None and abs(e6) <= 1.0)),
-        dict(claim='arm stays near the good posture (pi/4, pi/2, -pi/4)', kind='paper',
-             paper='kept (Fig. 13)', measured=_fmt(post, ' deg max'), passed=post is not None and post <= 15.0),
-        dict(claim='converged within 3 s', kind='production', paper='<= 3 s', measured=_fmt(ct, ' s'),
-             passed=ct is not None and ct <= 3.0),
-        dict(claim='torch speed p5..p95 within 7.5 +- 0.5 mm/s', kind='production', paper='7.0..8.0 mm/s',
-             measured=speed_txt, passed=within(p5, 7.0, 8.0) and within(p95, 7.0, 8.0)),
-        dict(claim='|e5| < 0.5 mm at the end', kind='production', paper='< 0.5 mm',
-             measured=_fmt(e5, ' mm'), passed=e5 is not None and abs(e5) < 0.5),
-        dict(claim='no joint more than 10 deg from the good posture', kind='production', paper='<= 10 deg',
-             measured=_fmt(post, ' deg max'), passed=post is not None and post <= 10.0),
+        _row('converge_paper', 'E_T converges (|e1|,|e2| <= 0.5 mm, |e3| <= 1 deg) in about 3 s', 'paper',
+             '~3 s (Fig. 11)', _fmt(ct, ' s'), ct is not None and ct <= 4.0),
+        _row('speed_paper', f'torch speed along the seam {v:g} +- {ptol:g} mm/s', 'paper',
+             f'{v:g} +- {ptol:g} mm/s (Fig. 16)', speed_txt,
+             within(p5, v - ptol, v + ptol) and within(p95, v - ptol, v + ptol),
+             f'torch speed along the seam: the goal\'s +- {ptol:g} mm/s', f'goal +- {ptol:g} mm/s (Fig. 16)'),
+        _row('e_mb_paper', 'E_mb = [e4, e5, e6] converges', 'paper', '-> 0 (Fig. 12, 18)', e_mb_txt,
+             e4 is not None and abs(e4) <= 1.0 and e5 is not None and abs(e5) <= 1.0
+             and e6 is not None and abs(e6) <= 1.0),
+        _row('posture_paper', 'arm stays near the good posture (pi/4, pi/2, -pi/4)', 'paper', 'kept (Fig. 13)',
+             _fmt(post, ' deg max'), post is not None and post <= 15.0),
+        _row('converge_production', 'converged within 3 s', 'production', '<= 3 s', _fmt(ct, ' s'),
+             ct is not None and ct <= 3.0),
+        _row('speed_production', f'torch speed p5..p95 within {v:g} +- {tol:g} mm/s', 'production',
+             f'{v - tol:.1f}..{v + tol:.1f} mm/s', speed_txt,
+             within(p5, v - tol, v + tol) and within(p95, v - tol, v + tol),
+             'torch speed p5..p95 within the goal\'s +- the schedule\'s tolerance', 'goal +- travel_speed_tolerance'),
+        _row('e5_production', '|e5| < 0.5 mm at the end', 'production', '< 0.5 mm', _fmt(e5, ' mm'),
+             e5 is not None and abs(e5) < 0.5),
+        _row('posture_production', 'no joint more than 10 deg from the good posture', 'production', '<= 10 deg',
+             _fmt(post, ' deg max'), post is not None and post <= 10.0),
     ]
-    for r in rows:
-        r['pass'] = bool(r.pop('passed'))
-    return rows
+    return apply_applicability(rows, metrics)
+
+
+def failed_rows(rows: List[Mapping[str, object]]) -> List[Mapping[str, object]]:
+    """The rows that FAIL (n/a rows never do)."""
+    return [r for r in rows if r.get('result', 'PASS' if r.get('pass') else 'FAIL') == 'FAIL']
 
 
 def claims_table(rows: List[Mapping[str, object]]) -> str:
     """Plain-text table of :func:`paper_claims` rows (for the CLI)."""
     head = ('claim', 'kind', 'target', 'measured', 'result')
     body = [(str(r['claim']), str(r['kind']), str(r['paper']), str(r['measured']),
-             'PASS' if r['pass'] else 'FAIL') for r in rows]
+             r.get('result') or ('PASS' if r['pass'] else 'FAIL')) for r in rows]
     widths = [max(len(x[i]) for x in [head] + body) for i in range(5)]
     line = '  '.join('{:<%d}' % w for w in widths)
+    notes = [f'n/a: {r["claim"]}: {r["why"]}' for r in rows if r.get('result') == 'n/a']
     return '\n'.join([line.format(*head), line.format(*('-' * w for w in widths))]
-                     + [line.format(*b) for b in body])
+                     + [line.format(*b) for b in body] + notes)

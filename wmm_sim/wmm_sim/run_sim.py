@@ -19,16 +19,29 @@ progress (sim time, real-time factor, e1..e3), shuts everything down (SIGINT, wa
   claims table rows and the sim's run statistics); ``plots/*.png`` (not with ``--no-plots``); ``logs/``
   (one per process).
 
-At the end it prints each paper claim beside this run's value, PASS/FAIL. Exit codes: 0 the run
-completed (whatever the claims say), 1 the graph broke (a process died, a stall, a start-up timeout),
-2 a bad option. Interrupted (SIGINT/SIGTERM) it shuts the graph down, writes and reports what was
-simulated until then (bag, series, metrics with ``completed: false``, plots) and exits 0, its last line
+The run lasts what its goal needs (:func:`planned_duration`: the weld's length at its speed, the
+cycle's phases with their timeouts, a margin; ``--cycle none``: 60 s); ``--duration`` caps it instead.
+At the end it prints each row of the results table (``wmm_sim.metrics``: the paper's claims and the
+production targets for the goal that was asked, the cycle's rows) beside this run's value,
+PASS/FAIL/n/a, and the exit status is the verdict (:func:`verdict`):
+
+- 0 (EXIT_OK): the run completed (with the cycle: the weld COMPLETED) and every applicable row passed;
+- 1 (EXIT_BROKEN): the graph broke (a process died, a stall, a start-up timeout, a crash);
+- 2 (EXIT_USAGE): a bad option;
+- 3 (EXIT_TARGET_MISSED): completed, a row FAILed (the last line names them);
+- 4 (EXIT_WELD_FAILED): the weld was ABORTED or CANCELLED (the last line gives the reason);
+- 5 (EXIT_CUT): the duration ran out before the weld was done (the last line says ``cut by``).
+
+Interrupted (SIGINT/SIGTERM) it shuts the graph down, writes and reports what was simulated until
+then (bag, series, metrics with ``completed: false``, plots) and exits 0, its last line
 ``run_sim: interrupted (NOT completed) ...: results in DIR`` saying what was written (issue 16: every
 executable exits 0 after a clean shutdown).
 
-``--sweep`` runs control rates 50/100/200/1000 Hz x sensors ideal/quantised/delayed x both profiles
-in-process (``wmm_sim.closed_loop``, the same plant, sensors and controller maths without ROS, so a
-24-run sweep takes minutes rather than hours) and writes ``sweep.md`` + ``sweep.json``.
+``--sweep`` welds the weld cycle over seams x speeds x schedules x sensor models x rates x disturbances
+(``wmm_sim.sweep``; ``--quick``: four cases) in-process (``wmm_sim.weld_loop``: the same plant, sensors,
+controller and supervisor maths without ROS), spread over every core (``--jobs N``) or sent to a Dask
+scheduler (``--cluster ADDRESS``), and writes one summary (``sweep.md``: each row's worst case and the
+failing cases by name) + ``sweep.json``; its exit status is the worst case's verdict.
 """
 from __future__ import annotations
 
@@ -43,12 +56,12 @@ from datetime import datetime
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-SWEEP_RATES = (50.0, 100.0, 200.0, 1000.0)
-SWEEP_SENSORS = ('ideal', 'quantised', 'delayed')
-SWEEP_PROFILES = ('paper', 'production')
 EXIT_OK, EXIT_BROKEN, EXIT_USAGE = 0, 1, 2
+EXIT_TARGET_MISSED, EXIT_WELD_FAILED, EXIT_CUT = 3, 4, 5
 EXIT_INTERRUPTED = 0     # a requested, clean shutdown (issue 16); the last line says what was written
-DEFAULT_LENGTH_M = 0.35  # 47 s of travel at 7.5 mm/s + acquire and flows: the default run stays within its 60 s
+DEFAULT_LENGTH_M = 0.35  # 47 s of travel at 7.5 mm/s + acquire and flows: about a minute of sim time
+PAPER_DURATION_S = 60.0  # --cycle none: the paper's simulation (its figures)
+DURATION_MARGIN = (5.0, 0.1)   # planned duration: + max(5 s, 10 %) over what the goal needs
 
 
 class UsageError(Exception):
@@ -76,7 +89,7 @@ def _sentence(message: str) -> str:
     if m.startswith('unrecognized arguments:'):
         return (f'unknown option {m.split(":", 1)[1].strip()}; valid options: --duration, --seam, --profile, '
                 '--ic, --rate, --sensors, --disturbance, --realtime, --hil, --processes, --out, --sweep, --namespace, '
-                '--view, --view-port, --cycle, --length, --schedule, --speed')
+                '--view, --view-port, --cycle, --length, --schedule, --speed, --quick, --jobs, --cluster')
     if m.startswith('argument '):
         opt, _, why = m[len('argument '):].partition(': ')
         opt = opt.split('/')[-1]
@@ -89,7 +102,9 @@ def _sentence(message: str) -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog='make sim ARGS=...', description='Weld a seam in simulation with the whole ROS graph '
                 'and compare the run with the paper\'s claims.')
-    p.add_argument('--duration', type=float, default=60.0, metavar='S', help='weld duration [s] (default 60)')
+    p.add_argument('--duration', type=float, default=None, metavar='S',
+                   help='cap on the simulated time [s] (default: what the goal needs, planned_duration; '
+                        f'--cycle none: {PAPER_DURATION_S:g})')
     p.add_argument('--seam', default='straight_arc_1m', metavar='NAME', help='seam of the path library')
     p.add_argument('--profile', default='production', metavar='paper|production',
                    help='controller profile (default production)')
@@ -113,7 +128,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-plots', dest='plots', action='store_false',
                    help='write no plots/*.png (about 5 s of matplotlib after a short run; the series, the bag '
                         'and metrics.json hold the same data, `make plot BAG=...` draws them later)')
-    p.add_argument('--sweep', action='store_true', help='rates x sensors x profiles, in-process')
+    p.add_argument('--sweep', action='store_true',
+                   help='weld the cycle over seams x speeds x schedules x sensors x rates x disturbances, '
+                        'in-process, one summary (wmm_sim.sweep)')
+    p.add_argument('--quick', action='store_true', help='--sweep: the four cases of wmm_sim.sweep.QUICK_AXES')
+    p.add_argument('--jobs', type=int, default=0, metavar='N',
+                   help='--sweep: worker processes (default: every core this process may use)')
+    p.add_argument('--cluster', default='', metavar='ADDRESS',
+                   help='--sweep: send the cases to this Dask distributed scheduler (tcp://HOST:PORT; '
+                        'requirements/sweep.txt) instead of the process pool')
     p.add_argument('--namespace', default='', metavar='NAME',
                    help="the simulated robot's namespace: every name of its graph under /NAME (default: root)")
     p.add_argument('--view', action='store_true',
@@ -144,7 +167,8 @@ def parse_args(argv: Sequence[str]):
         if value not in reg[opt]:
             raise UsageError(f'{opt} {value!r} is not valid; valid values: {", ".join(reg[opt])}')
     from wmm_sim.scenario import CONTROL_RATE_RANGE, DURATION_RANGE
-    if not (math.isfinite(a.duration) and DURATION_RANGE[0] <= a.duration <= DURATION_RANGE[1]):
+    a.duration_given = a.duration is not None
+    if a.duration_given and not (math.isfinite(a.duration) and DURATION_RANGE[0] <= a.duration <= DURATION_RANGE[1]):
         raise UsageError(f'--duration {a.duration:g} is not valid; valid values: seconds in '
                          f'[{DURATION_RANGE[0]:g}, {DURATION_RANGE[1]:g}]')
     if not (math.isfinite(a.rate) and CONTROL_RATE_RANGE[0] <= a.rate <= CONTROL_RATE_RANGE[1]):
@@ -157,6 +181,10 @@ def parse_args(argv: Sequence[str]):
         raise UsageError(f'--namespace: {exc}') from None
     if a.sweep and (a.realtime or a.hil or a.view):
         raise UsageError('--sweep runs in-process and cannot be combined with --realtime, --hil or --view')
+    if not a.sweep and (a.quick or a.jobs or a.cluster):
+        raise UsageError('--quick, --jobs and --cluster go with --sweep')
+    if a.jobs < 0:
+        raise UsageError(f'--jobs {a.jobs} is not valid; valid values: a number of processes >= 1 (0: every core)')
     from wmm_sim.graph import CYCLES
     if a.cycle not in CYCLES:
         raise UsageError(f'--cycle {a.cycle!r} is not valid; valid values: {", ".join(CYCLES)}')
@@ -170,10 +198,81 @@ def parse_args(argv: Sequence[str]):
     if not 1 <= a.view_port <= 65535:
         raise UsageError(f'--view-port {a.view_port} is not valid; valid values: 1..65535')
     try:
+        a.goal, a.plan = plan_run(a.seam, a.profile, a.cycle, a.speed, a.length, a.schedule)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if not a.duration_given:
+        a.duration = a.plan['duration_s']
+        if a.duration > DURATION_RANGE[1]:
+            raise UsageError(f'the goal needs {a.duration:.0f} s of simulated time, more than the '
+                             f'{DURATION_RANGE[1]:g} s a run may last; give --duration S (or a shorter --length)')
+    try:
         a.scenario = scenario_of(a)
     except ValueError as exc:
         raise UsageError(f'{exc}') from None
     return a
+
+
+def planned_duration(schedule, speed: float, length: float) -> Dict[str, float]:
+    """[s] what a weld of ``length`` [m] at ``speed`` [m/s] needs under ``schedule``, phase by phase:
+    each open-ended phase its timeout (the cycle aborts itself there), the fixed ones their time,
+    travel length / speed + the ramp up's lost half (v / 2a) and the ramp down (v / d), then a margin
+    of max(5 s, 10 %). ``duration_s`` is the sum."""
+    s, v = schedule, float(speed)
+    parts = {'checks': s.checks_timeout_s, 'acquire': s.acquire_timeout_s, 'pre_flow': s.pre_flow_s,
+             'arc_start': s.arc_establish_timeout_s,
+             'travel': length / v + v / (2.0 * s.acceleration), 'ramp_down': v / s.deceleration,
+             'crater_fill': s.stop_timeout_s + s.crater_fill_s, 'post_flow': s.post_flow_s}
+    need = sum(parts.values())
+    parts['margin'] = max(DURATION_MARGIN[0], DURATION_MARGIN[1] * need)
+    parts['duration_s'] = need + parts['margin']
+    return parts
+
+
+def plan_run(seam: str, profile: str, cycle: str, speed: float, length: float, schedule: str):
+    """(goal, plan) of a run: the goal its rows measure (``wmm_sim.metrics.goal_of``) and its planned
+    duration (``--cycle none``: the paper's 60 s). ValueError with the reason for a goal the weld
+    supervisor would reject (unknown schedule, a speed above its max_travel_speed)."""
+    from wmm_sim.metrics import goal_of
+    if cycle != 'weld':
+        goal = goal_of(profile)
+        return goal, {'duration_s': PAPER_DURATION_S}
+    from wmm_control.params import load_profile
+    from wmm_control.weld_cycle import GoalError, resolve_goal
+    from wmm_control.weld_schedule import DEFAULT_NAME, ScheduleError, default_path, load_schedules
+    from wmm_sim.seams import make_seam
+    try:
+        schedules = load_schedules(str(default_path()))
+    except ScheduleError as exc:
+        raise ValueError(f'--schedule: {exc}') from None
+    name = schedule or DEFAULT_NAME
+    if name not in schedules:
+        raise ValueError(f'--schedule {name!r} is not valid; valid values: {", ".join(sorted(schedules))}')
+    try:
+        g = resolve_goal(float(speed), float(length), schedules[name], load_profile(profile).v_R)
+    except GoalError as exc:
+        raise ValueError(f'the weld goal would be rejected: {exc}') from None
+    sm = make_seam(seam)
+    travel = g.length or max(0.0, sm.length - sm.s_start)
+    goal = goal_of(profile, g.travel_speed, name, g.length)
+    goal['travel_m'] = travel
+    return goal, planned_duration(schedules[name], g.travel_speed, travel)
+
+
+def verdict(completed: bool, rows: Sequence[dict], weld: Optional[dict], cut: bool) -> tuple:
+    """(exit status, what the last line says) of a run that was not broken: cut by the duration,
+    the weld ABORTED/CANCELLED, a row FAILed (named), else EXIT_OK."""
+    from wmm_sim.metrics import failed_rows
+    if cut:
+        return EXIT_CUT, 'cut'
+    if weld is not None and weld.get('outcome') != 'COMPLETED':
+        return EXIT_WELD_FAILED, f'weld {weld.get("outcome") or "not finished"}: {weld.get("reason") or "no result"}'
+    if not completed:
+        return EXIT_BROKEN, 'NOT completed'
+    failed = failed_rows(list(rows))
+    if failed:
+        return EXIT_TARGET_MISSED, 'completed, target missed: ' + '; '.join(str(r['claim']) for r in failed)
+    return EXIT_OK, 'completed'
 
 
 def scenario_of(a, **override):
@@ -223,13 +322,17 @@ def report(series, scenario, run_dir: Path, wall_time_s: float, extra: Optional[
            plots: bool = True, out=print) -> dict:
     """metrics.json (+ claims) and plots of a finished run; prints the claims table; returns metrics."""
     from wmm_sim.metrics import claims_table, compute_metrics, paper_claims
+    from wmm_sim.metrics import apply_applicability
     metrics = compute_metrics(series, scenario)
     metrics['wall_time_s'] = float(wall_time_s)
     metrics['real_time_factor'] = (metrics['sim_time_s'] / wall_time_s) if wall_time_s > 0 else None
+    if extra and extra.get('goal'):
+        metrics['goal'] = extra['goal']
     rows = paper_claims(metrics)
     if extra and extra.get('weld'):
         from wmm_sim.metrics import weld_rows
         rows += weld_rows(extra['weld'])
+    rows = apply_applicability(rows, metrics)
     metrics['claims'] = rows
     if extra:
         metrics.update(extra)
@@ -537,20 +640,33 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
         out('run_sim: no series was written (the weld did not finish)' if series is None
             else 'run_sim: the series is empty')
         return EXIT_BROKEN
-    extra = {'sim_stats': stats, 'completed': bool(stats.get('completed')), 'mode': opts.mode,
-             'ros_domain_id': domain, 'process_exit_codes': exit_codes, 'cycle': opts.cycle}
+    # the sim reached its duration with the weld not done: cut by the duration, not a weld outcome
+    cut = (operator is not None and operator.result is None and bool(stats.get('completed'))
+           and code == EXIT_OK and not interrupted)
+    extra = {'sim_stats': stats, 'completed': bool(stats.get('completed')) and not cut, 'mode': opts.mode,
+             'ros_domain_id': domain, 'process_exit_codes': exit_codes, 'cycle': opts.cycle,
+             'goal': getattr(a, 'goal', None), 'plan': getattr(a, 'plan', None), 'cut_by_duration': cut}
     if operator is not None:
         from wmm_sim.metrics import weld_metrics
         extra['weld'] = weld_metrics(series, operator.result)
-    report(series, a.scenario, run_dir, wall, extra, plots=a.plots, out=out)
+    metrics = report(series, a.scenario, run_dir, wall, extra, plots=a.plots, out=out)
     if interrupted and code == EXIT_OK:
         out(f'\nrun_sim: interrupted (NOT completed) at sim t = {float(series["t"][-1]):.2f} s: wall {wall:.1f} s; '
             f'written: {_written(run_dir)}; results in {run_dir}')
         return EXIT_INTERRUPTED
-    if not stats.get('completed') and code == EXIT_OK:
-        code = EXIT_BROKEN
+    if code == EXIT_OK:
+        code, status = verdict(bool(stats.get('completed')), metrics['claims'], extra.get('weld'), cut)
+    else:
+        status = 'NOT completed'
+    if cut:
+        from wmm_control.weld_cycle import PHASES
+        idx = [int(i) for i in series['phase_index'] if 0 <= i < len(PHASES)] if 'phase_index' in series else []
+        by = (f'--duration {a.duration:g} s' if getattr(a, 'duration_given', True)
+              else f'the planned duration {a.duration:.1f} s')
+        status = (f'cut by {by} at sim t = {float(series["t"][-1]):.2f} s in phase '
+                  f'{PHASES[idx[-1]] if idx else "?"} (NOT completed: the weld did not finish)')
     held = float(stats.get('held_wall_s') or 0.0)
-    out(f'\nrun_sim: {"completed" if code == EXIT_OK else "NOT completed"}: wall {wall:.1f} s, '
+    out(f'\nrun_sim: {status}: wall {wall:.1f} s, '
         f'real-time factor {(stats.get("real_time_factor") or 0):.2f}'
         + (f' ({held:.1f} s of it held for the weld goal; '
            f'{(stats.get("stepping_real_time_factor") or 0):.2f} stepping)' if held > 0 else '')
@@ -565,62 +681,49 @@ def _written(run_dir: Path) -> str:
 
 # ---------------------------------------------------------------------------------- sweep
 def run_sweep(a, run_dir: Path, out=print) -> int:
-    """Rates x sensors x profiles through the in-process closed loop; sweep.md + sweep.json."""
-    from wmm_sim.closed_loop import run_with_metrics
-    from wmm_sim.metrics import paper_claims
-    out(f'run_sweep: {len(SWEEP_RATES) * len(SWEEP_SENSORS) * len(SWEEP_PROFILES)} runs of {a.duration:g} s, '
-        f'in-process (wmm_sim.closed_loop: same plant, sensors, conversions and controller maths, no ROS)')
-    results = []
-    total = len(SWEEP_RATES) * len(SWEEP_SENSORS) * len(SWEEP_PROFILES)
+    """The weld cycle over the sweep's cases (wmm_sim.sweep); sweep.md + sweep.json; the worst verdict."""
+    from wmm_sim import sweep as S
+    fixed = dict(profile=a.profile, ic=a.ic, length_m=float(a.length),
+                 duration_s=float(a.duration) if a.duration_given else None)
+    cases = S.make_cases(S.QUICK_AXES if a.quick else S.AXES, **fixed)
+    where = (f'the Dask scheduler {a.cluster}' if a.cluster
+             else f'{a.jobs or S.default_jobs()} worker process(es)')
+    title = (f'profile {a.profile}, {a.ic}, ' + (f'{a.length:g} m' if a.length > 0 else "to the seam's end")
+             + (f', capped at {a.duration:g} s' if a.duration_given else ''))
+    out(f'run_sweep: {len(cases)} welds ({title}) on {where}, in-process (wmm_sim.weld_loop)')
+    results: list = []
+
+    def show(r, n, total):
+        out(f'  [{n}/{total}] {r["name"]}: exit {r["code"]}, {r["status"]} ({r["wall_s"]:.1f} s)')
+
+    t0 = time.monotonic()
     try:
-        _sweep_into(a, results, run_with_metrics, paper_claims, out)
-    except KeyboardInterrupt:     # SIGINT, or SIGTERM (main turns it into this): keep the runs done
-        write_json(run_dir / 'sweep.json', results)
-        (run_dir / 'sweep.md').write_text(sweep_markdown(results, a))
-        out(f'\nrun_sweep: interrupted after {len(results)} of {total} runs: written {run_dir / "sweep.md"}, '
-            f'{run_dir / "sweep.json"} (the runs done)')
+        results = S.run_cases(cases, jobs=a.jobs, cluster=a.cluster, on_result=show, results=results)
+    except S.ClusterUnavailable as exc:
+        out(f'run_sweep: {exc}')
+        return EXIT_USAGE
+    except KeyboardInterrupt:     # SIGINT, or SIGTERM (main turns it into this): keep the cases done
+        wall = time.monotonic() - t0
+        _write_sweep(run_dir, results, title, wall, where, S)
+        out(f'\nrun_sweep: interrupted after {len(results)} of {len(cases)} welds: written {run_dir / "sweep.md"}, '
+            f'{run_dir / "sweep.json"} (the welds done)')
         return EXIT_INTERRUPTED
-    write_json(run_dir / 'sweep.json', results)
-    (run_dir / 'sweep.md').write_text(sweep_markdown(results, a))
-    out(f'\nrun_sweep: {run_dir / "sweep.md"}, {run_dir / "sweep.json"}')
-    return EXIT_OK
+    wall = time.monotonic() - t0
+    _write_sweep(run_dir, results, title, wall, where, S)
+    code = S.sweep_code(results)
+    bad = [r['name'] for r in results if r['code'] != EXIT_OK]
+    out('')
+    out((run_dir / 'sweep.md').read_text())
+    out(f'run_sweep: {len(results)} welds, wall {wall:.1f} s on {where}: exit {code}'
+        + (f', {len(bad)} not ok: {"; ".join(bad[:5])}' + (' ...' if len(bad) > 5 else '') if bad else ', every case ok')
+        + f'; results in {run_dir}')
+    return code
 
 
-def _sweep_into(a, results: list, run_with_metrics, paper_claims, out) -> None:
-    for profile in SWEEP_PROFILES:
-        for rate in SWEEP_RATES:
-            for sensors in SWEEP_SENSORS:
-                sc = scenario_of(a, profile=profile, control_rate_hz=rate, sensors=sensors)
-                _, m = run_with_metrics(sc)
-                rows = paper_claims(m)
-                results.append({'profile': profile, 'rate_hz': rate, 'sensors': sensors, 'metrics': m,
-                                'claims': rows})
-                sp = m['ee_speed_mm_s'] or {}
-                out(f'  {profile:10s} {rate:6.0f} Hz {sensors:9s} converge {_f(m["converge_time_s"], "s")}  '
-                    f'speed {_f(sp.get("mean"), "mm/s")}  claims passed {sum(r["pass"] for r in rows)}/{len(rows)}'
-                    f'  (RTF {m["real_time_factor"]:.1f})')
-
-
-def _f(x, unit='', digits=2) -> str:
-    return 'n/a' if x is None else f'{x:.{digits}f} {unit}'.strip()
-
-
-def sweep_markdown(results: List[dict], a) -> str:
-    head = ('| profile | rate [Hz] | sensors | converge [s] | speed mean [mm/s] | speed p5..p95 [mm/s] | '
-            'e1 rms [mm] | e5 final [mm] | posture max [deg] | claims passed |')
-    lines = [f'# Sweep: {a.seam}, {a.ic}, {a.duration:g} s, disturbance {a.disturbance}', '',
-             'In-process closed loop (wmm_sim.closed_loop): the plant, sensors, drivers\' conversions and '
-             'controller maths of the ROS graph, without ROS.', '', head, '|' + '---|' * 10]
-    for r in results:
-        m = r['metrics']
-        sp = m['ee_speed_mm_s'] or {}
-        band = 'n/a' if sp.get('p5') is None else f'{sp["p5"]:.2f}..{sp["p95"]:.2f}'
-        passed = sum(c['pass'] for c in r['claims'])
-        lines.append(f'| {r["profile"]} | {r["rate_hz"]:g} | {r["sensors"]} | {_f(m["converge_time_s"])} | '
-                     f'{_f(sp.get("mean"))} | {band} | {_f(m["e1_rms_mm"], digits=3)} | '
-                     f'{_f(m["e5_final_mm"], digits=3)} | '
-                     f'{_f(m["posture_error_max_deg"])} | {passed}/{len(r["claims"])} |')
-    return '\n'.join(lines) + '\n'
+def _write_sweep(run_dir: Path, results: list, title: str, wall: float, where: str, S) -> None:
+    write_json(run_dir / 'sweep.json', {'wall_time_s': wall, 'where': where, 'code': S.sweep_code(results),
+                                        'summary': S.summarise(results), 'cases': results})
+    (run_dir / 'sweep.md').write_text(S.summary_markdown(results, title, wall, where))
 
 
 # ---------------------------------------------------------------------------------- main
