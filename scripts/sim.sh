@@ -5,6 +5,11 @@
 # loopback is its own, so without it the host's browser could not reach the Foxglove server.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# --sweep --cluster: the Dask client is an optional extra (requirements/sweep.txt), installed when asked for
+case " $* " in *" --cluster "*|*" --cluster="*)
+  python -m pip install --disable-pip-version-check -q -r "$ROOT/requirements/sweep.txt" \
+    || { echo "make sim: --cluster needs requirements/sweep.txt, which pip could not install" >&2; exit 2; };;
+esac
 view=0; port=8765; prev=
 for a in "$@"; do
   case "$a" in --view) view=1;; --view-port=*) port="${a#*=}";; esac

@@ -95,6 +95,7 @@ class WeldLoop:
         m.reference_distance = self.cycle.s_ref
         out = self.cycle.step(m.inputs(t))
         self.power.set_outputs(out.gas_on, out.arc_on, t)
+        st = self.power.state(t)           # the row holds the board under the command of t_k, as the sim's
         self._out = out
         c = self._cycle_rows
         c['v_r'].append(out.v_r)
