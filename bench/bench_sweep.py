@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Benchmark ``make sim --sweep``: the same sweep of weld cycles on every core and on one core.
 
-The sweep is wmm_sim.sweep's QUICK_AXES matrix (4 welds of the weld cycle in-process, 0.1 m each;
-``--quick``: 0.03 m) through ``wmm_sim.sweep.run_cases``: once with a process pool of every core this
+The sweep is wmm_sim.sweep's QUICK_AXES matrix with two sensor models and two control rates (16 welds
+of the weld cycle in-process, make sim's 0.35 m each, about 52 s of sim time; ``--quick``: QUICK_AXES'
+4 welds of 0.03 m) through ``wmm_sim.sweep.run_cases``: once with a process pool of every core this
 process may use, once with a pool of one worker (the same code path, so the ratio is the pool's gain),
 in interleaved pairs. Prints the wall times and writes JSON to --out: sweep_wall_s {all_cores, one_core
 (medians), jobs, cases, speedup = one_core / all_cores, pairs}. Also checks that both give the same
@@ -31,7 +32,8 @@ def main(argv=None) -> int:
     ap.add_argument('--pairs', type=int, default=2)
     a = ap.parse_args(argv)
     from wmm_sim.sweep import QUICK_AXES, default_jobs, make_cases
-    cases = make_cases(QUICK_AXES, length_m=0.03 if a.quick else 0.1)
+    axes = QUICK_AXES if a.quick else dict(QUICK_AXES, sensors=('quantised', 'delayed'), rate_hz=(50.0, 100.0))
+    cases = make_cases(axes, length_m=0.03 if a.quick else 0.35)
     jobs = default_jobs()
     pairs = []
     for k in range(1 if a.quick else a.pairs):
@@ -48,7 +50,7 @@ def main(argv=None) -> int:
     out = {'sweep_wall_s': {'all_cores': a_all, 'one_core': a_one, 'jobs': jobs, 'cases': len(cases),
                             'speedup': a_one / a_all if a_all > 0 else None, 'pairs': pairs,
                             'same_results': all(p['same_results'] for p in pairs)},
-           'notes': f'make sim --sweep: {len(cases)} weld cycles in-process (QUICK_AXES), a process pool of '
+           'notes': f'make sim --sweep: {len(cases)} weld cycles in-process, a process pool of '
                     f'{jobs} workers against one worker, {len(pairs)} interleaved pair(s)'}
     with open(a.out, 'w') as f:
         json.dump(out, f, indent=2)

@@ -14,6 +14,9 @@ PYTHON_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'serial': 'pyth
                'matplotlib': 'python3-matplotlib', 'pytest': 'python3-pytest'}
 # no rosdep key on Ubuntu 24.04: installed, pinned, by make setup from requirements/python.txt
 PIP_ONLY = {'mcap', 'mcap_ros2', 'foxglove'}
+# optional extras, imported only when asked for and never on the robot: make sim --sweep --cluster's Dask
+# client (requirements/sweep.txt; a clear message when it is missing)
+OPTIONAL = {'distributed'}
 OWN = set(PACKAGES) | {'wmm_msgs'}
 
 
@@ -40,7 +43,7 @@ def test_every_import_is_a_declared_dependency(pkg):
     assert files
     for f in files:
         for name in _imports(f):
-            if name in sys.stdlib_module_names or name in PIP_ONLY or name == pkg:
+            if name in sys.stdlib_module_names or name in PIP_ONLY or name in OPTIONAL or name == pkg:
                 continue
             key = PYTHON_KEYS.get(name, name)
             declared = run      # test-only code lives in test_support/, outside the packages

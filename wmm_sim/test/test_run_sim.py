@@ -294,3 +294,10 @@ def test_the_exit_status_is_the_verdict():
     assert run_sim.verdict(True, [ok], {'outcome': None, 'reason': None}, True)[0] == run_sim.EXIT_CUT == 5
     assert len({run_sim.EXIT_OK, run_sim.EXIT_BROKEN, run_sim.EXIT_USAGE, run_sim.EXIT_TARGET_MISSED,
                 run_sim.EXIT_WELD_FAILED, run_sim.EXIT_CUT}) == 6
+
+
+def test_cluster_without_the_optional_packages_says_what_to_install(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, 'distributed', None)       # import distributed -> ImportError
+    code = run_sim.main(['--sweep', '--quick', '--cluster', 'tcp://127.0.0.1:8786', '--out', str(tmp_path)])
+    assert code == run_sim.EXIT_USAGE
+    assert 'pip install -r requirements/sweep.txt' in capsys.readouterr().out
