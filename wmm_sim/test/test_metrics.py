@@ -186,3 +186,23 @@ def test_weld_metrics_and_rows():
     assert all(r['pass'] for r in rows), [r for r in rows if not r['pass']]
     failed = weld_rows(dict(w, outcome='ABORTED', phases={'idle': 0.0, 'acquire': 0.5}))
     assert [r['claim'] for r in failed if not r['pass']] == ['weld outcome', 'phases in order']
+
+
+def test_the_speed_rows_measure_the_goal_asked():
+    """A 10 mm/s goal: the paper's row is 10 +- 1 mm/s, the production row 10 +- the schedule's
+    travel_speed_tolerance; a run at 7.5 mm/s then misses both; under five 0.2 s windows at speed the
+    rows are n/a, never FAIL."""
+    from wmm_control.weld_schedule import SCHEDULES
+    from wmm_sim.metrics import goal_of
+    m = compute_metrics(synthetic(), SC)
+    goal = goal_of('production', 0.010)
+    assert goal['speed_tolerance_mm_s'] == pytest.approx(SCHEDULES['default'].travel_speed_tolerance * 1e3)
+    at_10 = dict(m, goal=goal, ee_speed_mm_s={'mean': 10.0, 'p5': 9.7, 'p95': 10.3})
+    by = {r['key']: r for r in paper_claims(at_10)}
+    assert by['speed_paper']['claim'] == 'torch speed along the seam 10 +- 1 mm/s' and by['speed_paper']['pass']
+    assert by['speed_production']['paper'] == '9.5..10.5 mm/s' and by['speed_production']['pass']
+    by = {r['key']: r for r in paper_claims(dict(at_10, ee_speed_mm_s={'mean': 7.5, 'p5': 7.4, 'p95': 7.6}))}
+    assert by['speed_paper']['result'] == by['speed_production']['result'] == 'FAIL'
+    short = {r['key']: r for r in paper_claims(dict(at_10, at_speed_s=0.6))}
+    for key in ('speed_paper', 'speed_production'):
+        assert short[key]['result'] == 'n/a' and 'fewer than 5' in short[key]['why']

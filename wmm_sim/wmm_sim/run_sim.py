@@ -714,9 +714,9 @@ def run_sweep(a, run_dir: Path, out=print) -> int:
     bad = [r['name'] for r in results if r['code'] != EXIT_OK]
     out('')
     out((run_dir / 'sweep.md').read_text())
+    named = '; '.join(bad[:5]) + (' ...' if len(bad) > 5 else '')
     out(f'run_sweep: {len(results)} welds, wall {wall:.1f} s on {where}: exit {code}'
-        + (f', {len(bad)} not ok: {"; ".join(bad[:5])}' + (' ...' if len(bad) > 5 else '') if bad else ', every case ok')
-        + f'; results in {run_dir}')
+        + (f', {len(bad)} not ok: {named}' if bad else ', every case ok') + f'; results in {run_dir}')
     return code
 
 

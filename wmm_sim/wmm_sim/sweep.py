@@ -113,7 +113,8 @@ def run_case(case: Mapping[str, object]) -> dict:
         rows = apply_applicability(paper_claims(metrics) + weld_rows(weld), metrics)
         code, status = run_sim.verdict(True, rows, weld, cut)
         if cut:
-            status = f'cut by its duration {sc.duration_s:g} s in phase {PHASES[int(series["phase_index"][-1])]} (the weld did not finish)'
+            phase = PHASES[int(series['phase_index'][-1])]
+            status = f'cut by its duration {sc.duration_s:g} s in phase {phase} (the weld did not finish)'
         out.update(code=code, status=status, outcome=weld.get('outcome'), reason=weld.get('reason'),
                    sim_time_s=metrics['sim_time_s'],
                    rows=[{k: r.get(k) for k in ('key', 'claim', 'kind', 'paper', 'measured', 'result', 'why',
