@@ -167,8 +167,12 @@ def run_cases(cases: Sequence[Case], jobs: int = 0, cluster: str = '',
         finally:
             client.close()
     else:
+        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed as done
-        pool = ProcessPoolExecutor(max_workers=jobs or default_jobs())
+        # forkserver: the workers fork from a clean server process, never from this one's threads
+        # (a caller with rclpy's or a test runner's threads: fork would copy their locks)
+        pool = ProcessPoolExecutor(max_workers=jobs or default_jobs(),
+                                   mp_context=multiprocessing.get_context('forkserver'))
         try:
             futures = [pool.submit(run_case, d) for d in dicts]
             slot = {f: i for i, f in enumerate(futures)}
