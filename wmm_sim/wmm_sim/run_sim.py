@@ -641,8 +641,9 @@ def run_graph(a, run_dir: Path, out=print, startup_timeout_s: Optional[float] = 
             else 'run_sim: the series is empty')
         return EXIT_BROKEN
     # the sim reached its duration with the weld not done: cut by the duration, not a weld outcome
-    cut = (operator is not None and operator.result is None and bool(stats.get('completed'))
-           and int(stats.get('steps') or 0) >= int(stats.get('n_steps') or 0) and code == EXIT_OK and not interrupted)
+    at_duration = int(stats.get('steps') or 0) >= int(stats.get('n_steps') or 0)
+    cut = (operator is not None and operator.result is None and bool(stats.get('completed')) and at_duration
+           and code == EXIT_OK and not interrupted)
     extra = {'sim_stats': stats, 'completed': bool(stats.get('completed')) and not cut, 'mode': opts.mode,
              'ros_domain_id': domain, 'process_exit_codes': exit_codes, 'cycle': opts.cycle,
              'goal': getattr(a, 'goal', None), 'plan': getattr(a, 'plan', None), 'cut_by_duration': cut}
