@@ -10,6 +10,9 @@ case " $* " in *" --cluster "*|*" --cluster="*)
   python -m pip install --disable-pip-version-check -q -r "$ROOT/requirements/sweep.txt" \
     || { echo "make sim: --cluster needs requirements/sweep.txt, which pip could not install" >&2; exit 2; };;
 esac
+# --sweep is ROS-free (wmm_sim.weld_loop, no DDS, rclpy never imported): it runs on the host's network, not
+# in localnet.sh's private namespace, so that --cluster reaches its scheduler
+case " $* " in *" --sweep "*) exec python -m wmm_sim.run_sim "$@";; esac
 view=0; port=8765; prev=
 for a in "$@"; do
   case "$a" in --view) view=1;; --view-port=*) port="${a#*=}";; esac

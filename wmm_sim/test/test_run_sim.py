@@ -301,3 +301,14 @@ def test_cluster_without_the_optional_packages_says_what_to_install(tmp_path, ca
     code = run_sim.main(['--sweep', '--quick', '--cluster', 'tcp://127.0.0.1:8786', '--out', str(tmp_path)])
     assert code == run_sim.EXIT_USAGE
     assert 'pip install -r requirements/sweep.txt' in capsys.readouterr().out
+
+
+def test_the_sweep_is_ros_free():
+    """scripts/sim.sh runs --sweep outside the private network namespace (so --cluster reaches its
+    scheduler): nothing of it may bring in rclpy, hence DDS."""
+    code = ('import sys\nfrom wmm_sim import run_sim, sweep, weld_loop\n'
+            'from wmm_sim.sweep import run_case, make_cases, QUICK_AXES\nfrom dataclasses import asdict\n'
+            'r = run_case(asdict(make_cases(QUICK_AXES, length_m=0.01, duration_s=0.5)[0]))\n'
+            'assert r["code"] == run_sim.EXIT_CUT, r\nassert "rclpy" not in sys.modules\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
