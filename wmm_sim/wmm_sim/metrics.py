@@ -237,7 +237,7 @@ def goal_of(profile: str, speed_m_s: float = 0.0, schedule: str = '', length_m: 
     name = schedule or DEFAULT_NAME
     try:
         sch = load_schedules(str(default_path()))[name]
-    except Exception:                  # an unreadable file: the built-in schedule of that name
+    except (ValueError, OSError, KeyError):     # an unreadable file: the built-in schedule of that name
         sch = SCHEDULES.get(name, SCHEDULES[DEFAULT_NAME])
     v = float(speed_m_s) or sch.travel_speed or load_profile(profile).v_R
     return {'speed_mm_s': v * 1e3, 'speed_tolerance_mm_s': sch.travel_speed_tolerance * 1e3,
