@@ -30,6 +30,8 @@ if [ "${WMM_TEST_PYTHONS:-}" = all ] && [ -z "${WMM_PYTHON:-}" ] && [ "${#SUITE[
 fi
 if [ "${#PYTHONS[@]}" -le 1 ]; then
   source scripts/env.sh
+  # the sweep's optional cluster engine (never needed on the robot): its tests run against a local cluster
+  python -m pip install --disable-pip-version-check -q -r requirements/sweep.txt
   exec "$ROOT/scripts/localnet.sh" python -m pytest -p no:cacheprovider "${SUITE[@]}" "$@"
 fi
 

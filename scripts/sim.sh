@@ -5,6 +5,14 @@
 # loopback is its own, so without it the host's browser could not reach the Foxglove server.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+# --sweep --cluster: the Dask client is an optional extra (requirements/sweep.txt), installed when asked for
+case " $* " in *" --cluster "*|*" --cluster="*)
+  python -m pip install --disable-pip-version-check -q -r "$ROOT/requirements/sweep.txt" \
+    || { echo "make sim: --cluster needs requirements/sweep.txt, which pip could not install" >&2; exit 2; };;
+esac
+# --sweep is ROS-free (wmm_sim.weld_loop, no DDS, rclpy never imported): it runs on the host's network, not
+# in localnet.sh's private namespace, so that --cluster reaches its scheduler
+case " $* " in *" --sweep "*) exec python -m wmm_sim.run_sim "$@";; esac
 view=0; port=8765; prev=
 for a in "$@"; do
   case "$a" in --view) view=1;; --view-port=*) port="${a#*=}";; esac
