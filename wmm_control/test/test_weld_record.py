@@ -196,3 +196,24 @@ def test_a_10_m_record_costs_under_1_mb(tmp_path):
     (tmp_path.parent / 'weld_record_10m_bytes.txt').write_text(f'{size}\n')
     assert len(b.rows) == 10000
     assert size < 1_000_000
+
+
+def test_an_arc_restart_marks_the_overlap_welded_twice():
+    """travel 10 mm, the arc out (arc_recovery: back 4 mm at V with the arc off), struck again, 10 mm on:
+    the record names the stretch welded twice, from the cycle's phases alone (a bag rebuilds it)."""
+    b = RecordBuilder(PROC_T, travel_speed=V, meta={'name': 't.json', 'cycle_id': 1})
+    t, k = 100.0, 0
+    plan = ([('travel', V, True)] * 100 + [('arc_recovery', -V, False)] * 40 + [('arc_recovery', 0.0, False)] * 5
+            + [('arc_recovery', 0.0, True)] * 2 + [('travel', V, True)] * 100)
+    for ph, v_r, arc in plan:
+        b.add(StepSample(t + k * DT, ph, v_r, arc, 160.0, 22.0, 1e-4, -2e-4, 0.01))
+        k += 1
+    b.finish('COMPLETED', 'completed')
+    d = b.to_dict()
+    assert d['summary']['restarts'] == 1 and len(d['overlaps']) == 1
+    o = d['overlaps'][0]
+    # the arc was last on at 99 steps of V (9.9 mm) and struck again 40 steps of V behind the 10 mm reached
+    assert o['lost_at_m'] == pytest.approx(99 * V * DT, abs=1e-6)
+    assert o['restruck_at_m'] == pytest.approx(60 * V * DT, abs=1e-6)
+    assert o['overlap_m'] == pytest.approx(39 * V * DT, abs=1e-6)
+    assert any("welded twice" in line for line in wr.describe(d))

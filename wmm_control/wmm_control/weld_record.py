@@ -199,6 +199,11 @@ class RecordBuilder:
         self.reason = ''
         self.steps = 0
         self._tp: Optional[Tuple[float, float]] = None    # (t, p) of the last step with a finite e1
+        # arc restarts (arc_recovery), from the cycle's phases: each stretch between where the arc was last
+        # established before the recovery and where it burned again is welded twice
+        self.overlaps: List[dict] = []
+        self._phase = ''
+        self._lost_at: Optional[float] = None
 
     # --- input ----------------------------------------------------------------------------------
     def add(self, s: StepSample) -> None:
@@ -217,6 +222,13 @@ class RecordBuilder:
         self._t = t
         self._v_r = float(s.v_r) if math.isfinite(s.v_r) else 0.0
         self.steps += 1
+        if s.phase == 'arc_recovery' and self._phase != 'arc_recovery' and self.last_arc is not None:
+            self._lost_at = self.last_arc
+        self._phase = s.phase
+        if self._lost_at is not None and s.arc_established and s.phase != 'arc_recovery':
+            self.overlaps.append({'lost_at_m': _round(self._lost_at, 4), 'restruck_at_m': _round(self.distance, 4),
+                                  'overlap_m': _round(self._lost_at - self.distance, 4)})
+            self._lost_at = None
         prev_tp = self._tp
         p = self.distance - s.e1 if math.isfinite(s.e1) else math.nan
         if math.isfinite(p):
@@ -268,7 +280,8 @@ class RecordBuilder:
         names = [c for c, _ in COLUMNS]
         checked = [r for r in rows if r[names.index('checked')]]
         out = {'length_m': _round((self.last_arc - self.first_arc) if self.first_arc is not None else 0.0, 4),
-               'arc_on_s': _round(self.arc_on_s, 3), 'welded_mm': len(rows), 'checked_mm': len(checked)}
+               'arc_on_s': _round(self.arc_on_s, 3), 'welded_mm': len(rows), 'checked_mm': len(checked),
+               'restarts': len(self.overlaps)}
         for c in SUMMARY_COLUMNS:
             i = names.index(c)
             nd = COLUMNS[i][1]
@@ -299,7 +312,7 @@ class RecordBuilder:
              'goal_travel_speed_m_s': self.travel_speed,
              'outcome': self.outcome or '', 'reason': self.reason,
              'verdict': verdict, 'verdict_reason': why, 'summary': summary, 'flagged': flagged,
-             'columns': [c for c, _ in COLUMNS]}
+             'overlaps': list(self.overlaps), 'columns': [c for c, _ in COLUMNS]}
         if with_rows:
             d['rows'] = [[_round(v, nd) for v, (_, nd) in zip(r, COLUMNS)] for r in rows]
         return d
@@ -397,6 +410,8 @@ def describe(d: dict) -> List[str]:
                 if q else '')]
     lines += [f'  flagged: {f["quantity"]} {f["start_m"]:.4f}-{f["end_m"]:.4f} m, worst {f["worst"]:g}'
               for f in d.get('flagged', ())]
+    lines += [f'  arc restart: lost at {o["lost_at_m"]:.4f} m, re-struck at {o["restruck_at_m"]:.4f} m '
+              f'({o["overlap_m"] * 1e3:.1f} mm welded twice)' for o in d.get('overlaps', ())]
     return lines
 
 
