@@ -168,3 +168,37 @@ def test_bad_configuration_is_refused():
         InterlockConfig(stream_timeout_s=0.0)
     with pytest.raises(ValueError, match='post_flow_s'):
         InterlockConfig(post_flow_s=float('nan'))
+
+
+def test_a_safe_stop_at_the_seams_end_does_not_cut_the_crater_fill():
+    """At the seam's end the arm stops on the lost seam (safe stop) while the cycle ramps down and fills
+    the crater: the arc burns on; the same safe stop in travel drops it."""
+    il = ArcInterlock()
+    t = burning(il, phase='ramp_down', v=0.002) + T
+    il.controller('arm', True)
+    assert step(il, t, phase='ramp_down', v=0.001).arc_on
+    assert step(il, t + T, phase='crater_fill', v=0.0).arc_on
+    assert not il.drops
+    assert not step(il, t + 2 * T, phase='travel', v=0.0075).arc_on
+    assert 'arm controller is in safe stop' in il.last_drop
+
+
+def test_a_safe_stop_waits_for_the_cycle_of_its_own_step():
+    """The arm's safe stop of step t_k may come before the supervisor's cycle of t_k: judged against that
+    cycle's phase once it is in (ramp down at the seam's end: burns on; still travel: dropped)."""
+    for next_phase, burns in (('ramp_down', True), ('travel', False)):
+        il = ArcInterlock()
+        t = burning(il)
+        for _ in range(3):
+            t += T
+            il.cycle(True, 1, 'travel', t, stamp_s=t)
+            il.motion(0.0075, True, False, t)
+            il.command(True, True, t, 0.0, t)
+            assert il.outputs(t).arc_on
+        t += T
+        il.controller('arm', True, stamp_s=t)                  # the answer to t_k, before the cycle of t_k
+        assert il.outputs(t).arc_on, 'judged against the cycle of t_{k-1}'
+        il.cycle(True, 1, next_phase, t, stamp_s=t)
+        il.motion(0.0075, True, False, t)
+        il.command(True, True, t, 0.0, t)
+        assert il.outputs(t).arc_on == burns, next_phase

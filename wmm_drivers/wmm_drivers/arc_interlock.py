@@ -17,8 +17,12 @@ the arc drops within one timer period of the cause):
   ``cycle_id``);
 - the supervisor's command and cycle streams are alive: each had a message within
   ``stream_timeout_s`` (two control periods: the supervisor steps every period);
-- neither controller's command carries ``safe_stop``;
-- the platform's motion stream (``/wmm/platform/motion``) is alive, valid and not in safe stop;
+- in ``arc_start``, ``travel`` and ``arc_recovery`` (:data:`SAFE_STOP_PHASES`), neither controller's
+  command carries ``safe_stop`` and the platform's motion (``/wmm/platform/motion``) is valid and not
+  in safe stop; in ``ramp_down`` and ``crater_fill`` the robot comes to rest by design (at the seam's
+  end both controllers stop on the lost seam, which is what ends the weld there) and the cycle governs
+  the crater, within its own timeouts and the stream rule below;
+- the platform's motion stream is alive;
 - in ``travel``, the platform has not stood still (``|v| < stopped_speed``) for longer than the
   cycle's ``max_standstill_s`` (capped by the configuration's).
 
@@ -40,6 +44,8 @@ from wmm_control.weld_cycle import ARC_PERMITTED_PHASES
 from wmm_drivers.conversions import WeldCommandGate, WeldOutputs
 
 STREAMS = ('command', 'cycle', 'motion')
+# the phases in which a controller's safe stop drops the arc (the robot must move, or is about to)
+SAFE_STOP_PHASES = ('arc_start', 'travel', 'arc_recovery')
 
 
 @dataclass(frozen=True)
@@ -78,7 +84,8 @@ class ArcInterlock:
         self._cycle = None                                    # (enable, cycle_id, phase)
         self._cycle_limits = (0.0, 0.0)                       # the cycle's (post_flow_s, max_standstill_s)
         self._travel_since: Optional[float] = None
-        self._safe_stop = {'arm': False, 'platform': False}
+        self._safe_stop = {'arm': (False, None), 'platform': (False, None)}   # (safe_stop, its stamp)
+        self._cycle_stamp: Optional[float] = None
         self._motion_ok = (False, '')                        # (usable, why not)
         self._stopped_since: Optional[float] = None
         self._arc_out = False                                 # what the contactor was last given
@@ -128,17 +135,23 @@ class ArcInterlock:
         return self._fault
 
     def cycle(self, enable: bool, cycle_id: int, phase: str, now: float, post_flow_s: float = 0.0,
-              max_standstill_s: float = 0.0) -> None:
-        """The latest ``/wmm/cycle`` (with the schedule's limits it carries; 0 = the configuration's)."""
+              max_standstill_s: float = 0.0, stamp_s: Optional[float] = None) -> None:
+        """The latest ``/wmm/cycle`` (with the schedule's limits it carries; 0 = the configuration's),
+        stamped ``stamp_s`` (the step it belongs to)."""
+        if stamp_s is not None:
+            self._cycle_stamp = stamp_s
         if phase == 'travel' and (self._cycle is None or self._cycle[2] != 'travel'):
             self._travel_since = now
         self._cycle = (bool(enable), int(cycle_id), str(phase))
         self._cycle_limits = (float(post_flow_s), float(max_standstill_s))
         self._rx['cycle'] = now
 
-    def controller(self, name: str, safe_stop: bool) -> None:
-        """A controller's command (``arm`` or ``platform``): its safe_stop flag."""
-        self._safe_stop[name] = bool(safe_stop)
+    def controller(self, name: str, safe_stop: bool, stamp_s: Optional[float] = None) -> None:
+        """A controller's command (``arm`` or ``platform``): its safe_stop flag, stamped ``stamp_s``. A
+        safe stop is judged against the cycle's phase of the same step: one that comes before that step's
+        cycle waits for it (the stream rule bounds the wait), so the arm stopping on the lost seam at the
+        seam's end, the step the cycle ramps down, does not cut the crater fill."""
+        self._safe_stop[name] = (bool(safe_stop), stamp_s)
 
     def motion(self, v: float, valid: bool, safe_stop: bool, now: float) -> None:
         """The platform's measured motion (``PlatformMotion``)."""
@@ -183,12 +196,14 @@ class ArcInterlock:
             if rx is None or now - rx > c.stream_timeout_s:
                 what = 'never' if rx is None else f'{(now - rx) * 1e3:.0f} ms ago'
                 return f'the {stream} stream stopped (last message {what}; stream_timeout_s {c.stream_timeout_s:g})'
-        for name, stop in self._safe_stop.items():
-            if stop:
-                return f'the {name} controller is in safe stop'
-        ok, why = self._motion_ok
-        if not ok:
-            return why
+        if self._cycle[2] in SAFE_STOP_PHASES:
+            for name, (stop, stamp) in self._safe_stop.items():
+                ahead = stamp is not None and self._cycle_stamp is not None and stamp > self._cycle_stamp
+                if stop and not ahead:
+                    return f'the {name} controller is in safe stop'
+            ok, why = self._motion_ok
+            if not ok:
+                return why
         if self._arc_out and self._arc_cycle is not None and self._cycle[1] != self._arc_cycle:
             return f'the weld cycle changed ({self._arc_cycle} -> {self._cycle[1]}) with the arc on'
         if self._cycle[2] == 'travel' and self._stopped_since is not None:

@@ -64,6 +64,8 @@ def weld(length, fault=None, no_ignition=0, sched=SCHED, seam='straight_arc_1m',
             weld_board_ok=bool(r.valid), weld_board='', arc_established=bool(r.arc_established),
             arc_lost=bool(r.board_fault), distance=cycle.s_ref, speed=row['v_P_est'], cancel_requested=False)
         out = cycle.step(inp)
+        # the arc interlock's inputs of t_k, as the graph's topics bring them before the command of t_k
+        io.step_inputs(t, out.phase, out.enable, v=row['v_P_est'])
         io.command(out.gas_on, out.arc_on, t, t)
         row.update(phase=out.phase, step=cycle.recovery_step, v_r=out.v_r, arc_on=out.arc_on,
                    arc_established=bool(r.arc_established))

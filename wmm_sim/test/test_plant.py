@@ -230,3 +230,22 @@ def test_ground_truth_accessors_are_consistent():
     sc = Scenario(ic='text', seam='s_curve')
     c = Plant(PlantConfig(), initial_state(sc)).true_tracking_error(make_seam('s_curve'), sc.roller_radius)
     assert c.in_contact and (c.e1, c.e2, c.e3) == pytest.approx(sc.initial_error, abs=1e-10)
+
+
+def test_a_zero_torque_brakes_the_wheels_instead_of_coasting_forever():
+    """The frictionless model coasts on a zero torque; the motor board's brake stops the platform (a
+    controller holding still, in safe stop or e-stopped). A non-zero torque is applied as it is."""
+    w0 = 0.0075 / Geometry().r                      # 7.5 mm/s on both wheels
+    coast = Plant(PlantConfig(), PlantState(w_rw=w0, w_lw=w0))        # the paper's model
+    brake = Plant(PlantConfig(zero_torque_brake_s=0.05), PlantState(w_rw=w0, w_lw=w0))
+    for _ in range(50):                              # 0.5 s at 100 Hz
+        coast.step_for(0.01, (0.0, 0.0), (0.0, 0.0, 0.0))
+        brake.step_for(0.01, (0.0, 0.0), (0.0, 0.0, 0.0))
+    assert coast.platform_velocity()[0] == pytest.approx(0.0075, rel=1e-9)
+    assert abs(brake.platform_velocity()[0]) < 0.0075 * 1e-3      # 10 time constants (0.05 s)
+    assert brake.tau_applied != (0.0, 0.0) or brake.platform_velocity()[0] == 0.0
+    p = Plant(PlantConfig(zero_torque_brake_s=0.05), PlantState(w_rw=w0, w_lw=w0))
+    p.step_for(0.01, (0.1, 0.1), (0.0, 0.0, 0.0))
+    assert p.tau_applied == (0.1, 0.1)
+    with pytest.raises(ValueError, match='zero_torque_brake_s'):
+        PlantConfig(zero_torque_brake_s=-1.0)

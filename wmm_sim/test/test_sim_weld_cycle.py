@@ -150,9 +150,13 @@ def test_hil_welds_through_the_weld_driver_and_its_emulated_board(tmp_path):
 
 def test_the_weld_stops_at_the_seams_end_with_crater_fill(tmp_path):
     """A goal to the seam's end (length 0) on the shortest seam, at 20 mm/s: the roller reaching the end
-    is detected as the seam's end (not a lost contact), travel stops, the crater is filled, COMPLETED."""
+    is detected as the seam's end (not a lost contact), travel stops, the crater is filled, COMPLETED.
+    At 20 mm/s the default procedure's heat input window (0.30-0.45 kJ/mm) is missed (Q 0.14): the weld
+    record is FLAGGED for it, the one target missed (exit 3)."""
     from wmm_sim import graph as G
-    proc, metrics, s = _run(tmp_path, '--seam', 'arc_0p5m', '--speed', '20mm/s', length=0, duration=200)
+    proc, metrics, s = _run(tmp_path, '--seam', 'arc_0p5m', '--speed', '20mm/s', length=0, duration=200, code=(3,))
+    missed = [r for r in metrics['claims'] if not r['pass'] and r.get('result') != 'n/a']
+    assert [r['key'] for r in missed] == ['weld_record'] and 'heat_input' in missed[0]['measured'], missed
     weld = metrics['weld']
     assert weld['outcome'] == 'COMPLETED' and 'seam end' in weld['reason'], weld
     expected = G.seam_length_from_start(G.SimOptions(seam='arc_0p5m'))
@@ -340,17 +344,19 @@ def test_a_run_cut_by_the_duration_exits_non_zero_and_says_so(tmp_path):
 
 
 def test_a_weld_at_a_non_default_speed_measures_the_rows_against_it(tmp_path):
-    """--speed 10mm/s, no --duration: the run lasts what the goal needs (the weld completes), the speed
-    rows are measured against 10 mm/s (the paper's +-1, the schedule's tolerance) and pass, the rows that
-    cannot mean anything on a 0.1 m weld (E_mb: under 3 time constants of the e5 loop) are n/a with the
-    reason, and the exit status is 0."""
-    proc, metrics, s = _run(tmp_path, '--speed', '10mm/s', length=0.1, duration=None)
+    """--speed 8.5mm/s, no --duration: the run lasts what the goal needs (the weld completes), the speed
+    rows are measured against 8.5 mm/s (the paper's +-1, the schedule's tolerance) and pass (against
+    7.5 mm/s the production band 7.0..8.0 would fail), the rows that cannot mean anything on a 0.1 m weld
+    (E_mb: under 3 time constants of the e5 loop) are n/a with the reason, and the exit status is 0. (The
+    default procedure's windows hold 8.5 mm/s: its heat input 0.33 kJ/mm; at 10 mm/s the weld record is
+    rightly FLAGGED, Q 0.28 below the window's 0.30.)"""
+    proc, metrics, s = _run(tmp_path, '--speed', '8.5mm/s', length=0.1, duration=None)
     assert metrics['weld']['outcome'] == 'COMPLETED'
-    assert metrics['goal']['speed_mm_s'] == pytest.approx(10.0)
+    assert metrics['goal']['speed_mm_s'] == pytest.approx(8.5)
     by = {r['key']: r for r in metrics['claims']}
-    assert by['speed_paper']['paper'] == '10 +- 1 mm/s (Fig. 16)' and by['speed_paper']['result'] == 'PASS'
-    assert by['speed_production']['paper'] == '9.5..10.5 mm/s' and by['speed_production']['result'] == 'PASS'
-    assert 9.5 <= metrics['ee_speed_mm_s']['p5'] <= metrics['ee_speed_mm_s']['p95'] <= 10.5
+    assert by['speed_paper']['paper'] == '8.5 +- 1 mm/s (Fig. 16)' and by['speed_paper']['result'] == 'PASS'
+    assert by['speed_production']['paper'] == '8.0..9.0 mm/s' and by['speed_production']['result'] == 'PASS'
+    assert 8.0 <= metrics['ee_speed_mm_s']['p5'] <= metrics['ee_speed_mm_s']['p95'] <= 9.0
     for key in ('e_mb_paper', 'e5_production'):
         assert by[key]['result'] == 'n/a' and 'e5 loop' in by[key]['why'], by[key]
         assert f'n/a: {by[key]["claim"]}: {by[key]["why"]}' in proc.stdout

@@ -49,11 +49,18 @@ from .series import SeriesRecorder
 ZERO3 = (0.0, 0.0, 0.0)
 
 
+# The simulated robot's motor boards brake on a zero torque command (PlantConfig.zero_torque_brake_s):
+# without it the frictionless plant coasts on at the speed it had when a controller stopped (an e-stop
+# in travel: the platform drifted until the touch sensor lost the seam while the lockstep sim stepped
+# idle). It acts only on an exactly zero command, so no weld's controlled motion changes.
+ZERO_TORQUE_BRAKE_S = 0.05
+
+
 def build_plant(sc: Scenario) -> Plant:
     """The plant of a scenario (robot = the profile's geometry/inertia, Table 1), at its IC."""
     prof = sc.control_profile
     cfg = PlantConfig(geometry=prof.geometry, inertia=prof.inertia, physics_rate_hz=sc.physics_rate_hz,
-                      servo=sc.servo, disturbance=sc.disturbance_spec())
+                      servo=sc.servo, disturbance=sc.disturbance_spec(), zero_torque_brake_s=ZERO_TORQUE_BRAKE_S)
     return Plant(cfg, initial_state(sc, make_seam(sc.seam)))
 
 

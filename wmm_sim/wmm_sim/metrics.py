@@ -262,8 +262,8 @@ def quality_rows(quality: Mapping[str, object]) -> List[Dict[str, object]]:
     where = '; '.join(f'{f["quantity"]} {f["start_m"]:.4f}-{f["end_m"]:.4f} m' for f in flagged[:3])
     measured = (f'{quality.get("verdict")}: Q {_fmt(q.get("min"), "", 3)}/{_fmt(q.get("mean"), "", 3)}/'
                 f'{_fmt(q.get("max"), " kJ/mm", 3)} (min/mean/max)' + (f', flagged {where}' if where else ''))
-    return [{'claim': 'weld record (procedure windows)', 'kind': 'cycle', 'paper': 'PASS', 'measured': measured,
-             'pass': quality.get('verdict') == 'PASS'}]
+    return [{'claim': 'weld record (procedure windows)', 'key': 'weld_record', 'kind': 'cycle', 'paper': 'PASS',
+             'measured': measured, 'pass': quality.get('verdict') == 'PASS'}]
 
 
 def _fmt(x, unit='', digits=2) -> str:

@@ -111,6 +111,10 @@ class PlantConfig:
     joint_min: Tuple[float, float, float] = (-math.pi / 2, 0.05, -math.pi + 0.05)   # [rad] hard stops
     joint_max: Tuple[float, float, float] = (math.pi, math.pi - 0.05, math.pi / 2)
     disturbance: Disturbance = field(default_factory=Disturbance)
+    # > 0: a zero wheel-torque command (a controller holding still, in safe stop, or e-stopped) is the
+    # motor board's brake: the torque that would stop the wheels with this time constant, within the
+    # motor limit (a shorted motor's braking). 0 = the paper's frictionless model: a zero torque coasts.
+    zero_torque_brake_s: float = 0.0              # [s]
 
     def __post_init__(self):
         if not (math.isfinite(self.physics_rate_hz) and self.physics_rate_hz >= 1000.0):
@@ -121,6 +125,8 @@ class PlantConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f'{name} must be a positive finite number, got {v!r}')
+        if not (math.isfinite(self.zero_torque_brake_s) and self.zero_torque_brake_s >= 0):
+            raise ValueError(f'zero_torque_brake_s must be a finite number >= 0, got {self.zero_torque_brake_s!r}')
         if any(lo >= hi for lo, hi in zip(self.joint_min, self.joint_max)):
             raise ValueError('joint_min must be below joint_max for every joint')
 
@@ -220,10 +226,20 @@ class Plant:
             fault = f'{fault}; {msg}' if fault else msg
             r0 = r1 = r2 = 0.0
         m = cfg.max_wheel_torque
+        if tr == 0.0 and tl == 0.0 and cfg.zero_torque_brake_s > 0:
+            # the board's brake: tau = -M-bar eta / T_b (M-bar = [[a, c], [c, a]], Eq. 13), held for the period
+            wr, wl, k = self._y[3], self._y[4], 1.0 / cfg.zero_torque_brake_s
+            tr = max(-m, min(m, -k * (self._a * wr + self._c * wl)))
+            tl = max(-m, min(m, -k * (self._c * wr + self._a * wl)))
+            self.torque_saturated = False
+            return self._rates(tr, tl, r0, r1, r2, fault)
         self.torque_saturated = abs(tr) > m or abs(tl) > m
         if self.torque_saturated:
             tr, tl = max(-m, min(m, tr)), max(-m, min(m, tl))
-        mr = cfg.max_joint_rate
+        return self._rates(tr, tl, r0, r1, r2, fault)
+
+    def _rates(self, tr, tl, r0, r1, r2, fault):
+        mr = self.config.max_joint_rate
         self.rate_saturated = abs(r0) > mr or abs(r1) > mr or abs(r2) > mr
         if self.rate_saturated:
             r0, r1, r2 = (max(-mr, min(mr, v)) for v in (r0, r1, r2))

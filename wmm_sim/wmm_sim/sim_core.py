@@ -221,6 +221,12 @@ class SimCore:
         return out
 
 
+def _stamp_s(m) -> Optional[float]:
+    """A message's header stamp [s] (None without one: duck-typed test objects)."""
+    h = getattr(m, 'header', None)
+    return None if h is None else h.stamp.sec + h.stamp.nanosec * 1e-9
+
+
 class WeldIO:
     """The weld board of the non-HIL sim, ROS-free: the weld driver's policy and conversions around the
     power-source model, so the sim publishes what weld_driver would from the same power source.
@@ -259,11 +265,22 @@ class WeldIO:
     def cycle(self, m, wall: float, t: float) -> None:
         """A ``CycleCommand`` (duck-typed)."""
         self.interlock.cycle(bool(m.enable), int(m.cycle_id), str(m.phase), wall,
-                             float(getattr(m, 'post_flow_s', 0.0)), float(getattr(m, 'max_standstill_s', 0.0)))
+                             float(getattr(m, 'post_flow_s', 0.0)), float(getattr(m, 'max_standstill_s', 0.0)),
+                             stamp_s=_stamp_s(m))
         self._drive(wall, t)
 
-    def controller(self, name: str, safe_stop: bool, wall: float, t: float) -> None:
-        self.interlock.controller(name, safe_stop)
+    def step_inputs(self, t: float, phase: str, enable: bool, arm_safe_stop: bool = False,
+                    platform_safe_stop: bool = False, v: float = 0.0, motion_valid: bool = True,
+                    cycle_id: int = 1) -> None:
+        """Every input of the arc interlock of one step at t (sim time), as the lockstep graph's topics bring
+        them before the weld command of t: for in-process loops that drive the board without ROS."""
+        self.interlock.cycle(enable, cycle_id, phase, t, stamp_s=t)
+        self.interlock.controller('arm', arm_safe_stop, t)
+        self.interlock.controller('platform', platform_safe_stop, t)
+        self.interlock.motion(v, motion_valid, False, t)
+
+    def controller(self, name: str, safe_stop: bool, wall: float, t: float, stamp_s: Optional[float] = None) -> None:
+        self.interlock.controller(name, safe_stop, stamp_s)
         if safe_stop:
             self._drive(wall, t)
 

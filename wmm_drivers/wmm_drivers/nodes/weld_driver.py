@@ -49,6 +49,10 @@ _CAL_DOC = {
 }
 
 
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
 class WeldDriver(BoardDriver):
     BOARD = P.BoardKind.WELD
     DEFAULT_PORT = '/dev/wmm_weld'
@@ -163,7 +167,7 @@ class WeldDriver(BoardDriver):
                     self._cycle_pubs_checked = -1.0      # look again at the next one
             if not self._cycle_refused:
                 self.interlock.cycle(bool(msg.enable), int(msg.cycle_id), str(msg.phase), now,
-                                     float(msg.post_flow_s), float(msg.max_standstill_s))
+                                     float(msg.post_flow_s), float(msg.max_standstill_s), _stamp_s(msg))
         self._apply()
 
     def _authority(self, topic: str, now: float) -> str:
@@ -186,7 +190,7 @@ class WeldDriver(BoardDriver):
 
     def _on_controller(self, name: str, msg):
         with self._lock:
-            self.interlock.controller(name, bool(msg.safe_stop))
+            self.interlock.controller(name, bool(msg.safe_stop), _stamp_s(msg))
         if msg.safe_stop and self.interlock.arc_on:
             self._apply()
 

@@ -220,6 +220,7 @@ class SimNode(Node):
             self.weld = WeldIO(interlock=InterlockConfig(command_timeout_s=float(p('weld_command_timeout_s')),
                                                          stream_timeout_s=float(p('arc_stream_timeout_s'))))
             self._weld_pubs_checked = -math.inf      # wall time of the last look at who commands the arc
+            self._motion_now = None                  # lockstep: the latest PlatformMotion (v, valid, safe_stop)
             self._weld_fault_topics = set()
             if faults:
                 from wmm_sim.board_faults import FaultSchedule
@@ -669,8 +670,9 @@ class SimNode(Node):
         if self.mode != 'lockstep':
             setattr(self, mine, msg)
             if self.weld is not None:
+                st = msg.header.stamp
                 self.weld.controller('arm' if mine == '_arm' else 'platform', bool(msg.safe_stop), now,
-                                     self.core.t_ns / NS)
+                                     self.core.t_ns / NS, stamp_s=st.sec + st.nanosec * 1e-9)
             return
         self._take_answer(mine, msg, now)
 
@@ -698,10 +700,15 @@ class SimNode(Node):
             m = self._weld_cmd          # stamped t_k: drives the weld board over [t_k, t_k+1)
             t = self.core.t_ns / NS
             self._weld_authority(t)
-            # the arc interlock's inputs of t_k, the cycle before the command (as the supervisor publishes)
-            self.weld.controller('arm', bool(self._arm.safe_stop), t, t)
-            self.weld.controller('platform', bool(self._base.safe_stop), t, t)
+            # the arc interlock's inputs of t_k, the cycle before the command (as the supervisor publishes).
+            # The platform's motion stream is alive while its controller answers the steps (the step waits
+            # for its torque command, not for the motion it publishes beside it, which may come a step or
+            # two later over DDS): the latest motion's values, at t_k
             self.weld.cycle(self._cycle_cmd, t, t)
+            self.weld.controller('arm', bool(self._arm.safe_stop), t, t, stamp_s=t)
+            self.weld.controller('platform', bool(self._base.safe_stop), t, t, stamp_s=t)
+            if self._motion_now is not None:
+                self.weld.motion(*self._motion_now, t)
             self.weld.command(bool(m.gas_on), bool(m.arc_on), t, t, current_setpoint=m.current_setpoint,
                               voltage_setpoint=m.voltage_setpoint)
             self._note_cycle(self._cycle_cmd)
@@ -849,9 +856,11 @@ class SimNode(Node):
         t_ns = st.sec * NS + st.nanosec
         if self.series_path:
             self.core.add_platform_motion(t_ns, m.v, m.w)
-        if self.weld is not None:       # lockstep: on its stamp (sim time), as the rest of the step
-            self.weld.motion(float(m.v), bool(m.valid), bool(m.safe_stop),
-                             t_ns / NS if self.weld_in_step else time.monotonic())
+        if self.weld is not None:
+            if self.weld_in_step:      # applied with the step (below): the step does not wait for it
+                self._motion_now = (float(m.v), bool(m.valid), bool(m.safe_stop))
+            else:
+                self.weld.motion(float(m.v), bool(m.valid), bool(m.safe_stop), time.monotonic())
 
     # ------------------------------------------------------------------ real time
     def _record_cycle(self) -> None:
