@@ -99,4 +99,5 @@ else
   for p in wmm_msgs wmm_control wmm_drivers wmm_sim; do echo "$MODE $(pkg_hash "$p")" > "$STAMPS/$p"; done
 fi
 echo "$MODE" > "$VENV/.wmm-mode"
+bash "$ROOT/scripts/install_ros2_cli.sh" "$VENV" || die "could not install the ros2 CLI and launch (see above)."
 say "ready: 'source scripts/env.sh' gives a shell with the workspace"

@@ -52,7 +52,7 @@ def test_clean_plain_colcon_build(tmp_path):
     assert_ships_no_test_code(shipped)
 
 
-TEST_ONLY_MODULES = {'pytest_plugin', 'fake_launch', 'lockstep_probe', 'graph_probe', 'conftest'}
+TEST_ONLY_MODULES = {'pytest_plugin', 'launch_files', 'ros2_cli', 'lockstep_probe', 'graph_probe', 'conftest'}
 
 
 def assert_ships_no_test_code(files) -> None:

@@ -129,3 +129,17 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     terminalreporter.write_line(f'{"-" * w_fault}-+-{"-" * w_check}-+-------')
     for fault, checked, result in rows:
         terminalreporter.write_line(f'{fault:<{w_fault}} | {checked:<{w_check}} | {result}')
+
+
+@pytest.fixture(scope='session')
+def ros2_exe():
+    """The real ``ros2`` (wmm_test_support.ros2_cli.ros2_tools); skipped with the reason where there is
+    none, failed in CI, where the tier must run."""
+    import os
+    from wmm_test_support.ros2_cli import ros2_tools
+    exe, why = ros2_tools()
+    if exe is None:
+        if os.environ.get('CI') == 'true':
+            pytest.fail(f'the real ros2 CLI tier must run in CI: {why}')
+        pytest.skip(why)
+    return exe

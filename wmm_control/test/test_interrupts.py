@@ -99,3 +99,53 @@ def test_a_sigterm_inside_an_executor_turn(mode):
     never_awaited = 'was never awaited' in p.stderr
     # 'raise' is the mechanism of the failure (so the probe does land the signal there); 'deferred' the fix
     assert never_awaited == (mode == 'raise'), p.stderr
+
+
+def test_stop_request_records_every_signal_and_never_raises():
+    import os
+    from wmm_control.interrupts import StopRequest
+    stop = StopRequest().install()
+    try:
+        assert not stop.requested
+        os.kill(os.getpid(), signal.SIGINT)       # the terminal's Ctrl-C ...
+        os.kill(os.getpid(), signal.SIGINT)       # ... and the launch forwarding it
+        os.kill(os.getpid(), signal.SIGTERM)      # a systemd stop
+        for _ in range(100):                       # Python runs the handler between bytecodes
+            if len(stop.signalled) == 3:
+                break
+        assert stop.requested and stop.signalled == [signal.SIGINT, signal.SIGINT, signal.SIGTERM]
+    finally:
+        stop.restore()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+_AFTER_MAIN = r'''
+import os, signal, sys, time
+from wmm_control.deps import run_guarded
+code = run_guarded('os:getpid')
+# main() is over: the interpreter's finalisation must not be killed by a late second Ctrl-C
+os.kill(os.getpid(), signal.SIGINT)
+time.sleep(0.2)
+print('after main: still here', flush=True)
+'''
+
+_IN_IMPORT = r'''
+import os, signal, sys, types
+from wmm_control.deps import run_guarded
+mod = types.ModuleType('slow_import')
+sys.modules['wmm_slow_import'] = mod
+def main():
+    os.kill(os.getpid(), signal.SIGTERM)          # before main() installs any handling of its own
+    import time
+    time.sleep(5)
+    return 3
+mod.main = main
+sys.exit(run_guarded('wmm_slow_import:main'))
+'''
+
+
+def test_a_signal_after_main_or_before_its_own_handling_ends_the_executable_quietly():
+    r = subprocess.run([sys.executable, '-c', _AFTER_MAIN], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and 'still here' in r.stdout, (r.returncode, r.stdout, r.stderr)
+    r = subprocess.run([sys.executable, '-c', _IN_IMPORT], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stderr == '', (r.returncode, r.stderr)

@@ -208,7 +208,7 @@ def test_timer_mode_stops_without_inputs_and_runs_with_fresh_ones(ros_graph, pro
 
 
 def test_launch_file_starts_both_controllers_of_their_specs():
-    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.launch_files import assert_launch_file_starts, load_launch_file
     path = PKG_DIR / 'launch' / 'controllers.launch.py'
     mod = load_launch_file(path)        # no launch import at module level: this works without launch
     assert {a[0] for a in mod.ARGUMENTS} >= {'profile', 'trigger', 'use_sim_time'}

@@ -58,17 +58,33 @@ def run_guarded(target: str, needs: Sequence[str] = (), label: Optional[str] = N
     ``module:function``, and call it; a missing module -> one line on stderr, exit 1."""
     module, _, func = target.partition(':')
     label = label or os.path.basename(sys.argv[0] if sys.argv else module)
+    import signal
     from wmm_control.exit_deadline import own_process
     own_process()                  # its DDS teardown may be bounded (exit_deadline)
+    # SIGINT and SIGTERM raise KeyboardInterrupt until main() installs its own handling (the nodes:
+    # wmm_control.nodes.common.init_ros); one before main() is up (the imports take seconds: rclpy,
+    # numpy) or that main() lets through ends the process quietly, with nothing of its work begun or left
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _interrupt)
     try:
         for name in needs:
             importlib.import_module(name)
-        result = getattr(importlib.import_module(module), func or 'main')()
+        return getattr(importlib.import_module(module), func or 'main')()
+    except KeyboardInterrupt:
+        return 0
     except ModuleNotFoundError as exc:
         package = module.split('.')[0]
         print(f'{package} {label}: {missing_line(exc.name or "")}', file=sys.stderr, flush=True)
         raise SystemExit(1)
-    return result
+    finally:
+        # main() is over: the interpreter's finalisation resets a Python handler to the default, and a
+        # second signal then (Ctrl-C, and the launch forwarding it) would kill it: "exit code -2"
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_IGN)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def entry(target: str, needs: Sequence[str] = ()) -> Callable[[], int]:

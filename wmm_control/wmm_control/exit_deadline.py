@@ -115,6 +115,11 @@ def own_process() -> None:
     _owner.append(True)
 
 
+def owns_process() -> bool:
+    """Whether a WMM executable's entry point owns this process (:func:`own_process`)."""
+    return bool(_owner)
+
+
 def teardown_deadline(status: int, after_s: float = TEARDOWN_DEADLINE_S) -> bool:
     """In a WMM executable: :func:`end_process_after` (the status it decided; its teardown of DDS
     may take ``after_s`` s at most). Elsewhere nothing; False."""

@@ -11,10 +11,11 @@ finishes first (its spin has a short timeout: the interrupt waits for at most th
 """
 from __future__ import annotations
 
+import signal
 from contextlib import contextmanager
 from typing import Iterator, List
 
-__all__ = ['DeferredInterrupt']
+__all__ = ['DeferredInterrupt', 'StopRequest']
 
 
 class DeferredInterrupt:
@@ -45,3 +46,41 @@ class DeferredInterrupt:
         if self._pending and not self._depth:
             self._pending = False
             raise KeyboardInterrupt
+
+
+class StopRequest:
+    """SIGINT and SIGTERM (Ctrl-C, ``ros2 launch``'s forward of it, a systemd stop) as a request to
+    stop that the executable's loop reads between two turns (:attr:`requested`), never an exception.
+
+    Why: rclpy's own handler shuts the context down the moment the signal comes, under a callback that
+    is running (a timer that publishes then fails: "publisher's context is invalid", logged FATAL by
+    the executor), and Python's raises KeyboardInterrupt between any two bytecodes, also inside a
+    callback the C++ EventsExecutor called (it cannot propagate there: std::terminate, exit -6) or in
+    the teardown after a first signal (a terminal's Ctrl-C and the launch's forward of it come twice:
+    "process has died [exit code -2]"). Recorded here, the loop ends, the nodes are destroyed and the
+    context shut down in that order, once, whatever the number of signals."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signalled: List[int] = []
+        self._old = {}
+
+    @property
+    def requested(self) -> bool:
+        return bool(self.signalled)
+
+    def handler(self, signum, frame) -> None:
+        self.signalled.append(signum)
+
+    def install(self) -> 'StopRequest':
+        for s in self.SIGNALS:
+            old = signal.signal(s, self.handler)
+            self._old.setdefault(s, old)
+        return self
+
+    def restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old.clear()
+

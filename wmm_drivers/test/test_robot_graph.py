@@ -15,7 +15,7 @@ LAUNCH = PKG / 'launch' / 'robot.launch.py'
 
 
 def test_launch_file_starts_the_robot_graph_of_its_specs():
-    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.launch_files import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH)
     assert {a[0] for a in mod.ARGUMENTS} == {'profile', 'robot_config', 'autostart', 'control_rate_hz', 'namespace'}
     assert_launch_file_starts(mod, (

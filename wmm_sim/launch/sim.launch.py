@@ -29,7 +29,8 @@ ARGUMENTS = (
     ('hil', 'false', 'true: the drivers talk to emulated boards on ptys (real time)'),
     ('hil_dir', '/tmp/wmm-hil', 'directory of the emulated boards\' pty symlinks'),
     ('bag', '', 'record a rosbag2 MCAP bag into this (new) directory; empty: no recorder'),
-    ('exit_on_done', 'true', 'the sim exits at the end of the weld (false: stays up)'),
+    ('exit_on_done', 'false', 'false: the simulated robot stays up, weld after weld (standing still in between), '
+     'until the launch ends; true: the sim exits at the end of its weld (as make sim)'),
     ('namespace', '', "the simulated robot's namespace (empty: root); with one, /clock is /NAME/clock"),
     ('cycle', MAIN_JOB_CYCLE, 'weld: the weld supervisor in the graph (the Weld action /wmm/weld gates the run: '
      'the robot stands still until a goal; e.g. ros2 run wmm_control weld --length 0.3); none: the reference '

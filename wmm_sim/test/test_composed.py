@@ -63,20 +63,22 @@ def test_composed_sim_refuses_bad_arguments():
 
 
 def test_launch_file_offers_the_composed_deployment():
-    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.launch_files import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH_FILE)
     assert {'composed', 'loop'} <= {name for name, _, _ in mod.ARGUMENTS}
     weld = G.MAIN_JOB_CYCLE
-    graph = G.sim_graph(G.SimOptions(cycle=weld))
+    up = dict(exit_on_done=False)          # launched, the simulated robot stays up
+    graph = G.sim_graph(G.SimOptions(cycle=weld, **up))
     assert_launch_file_starts(mod, (
         ({}, [C.composed_spec(graph)]),      # the weld supervisor in the process too
-        ({'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions()))]),
+        ({'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions(**up)))]),
         ({'composed': 'false'}, graph),
         ({'loop': 'wait'}, [C.composed_spec(graph, 'wait')]),
-        ({'bag': '/tmp/wmm_bag', 'cycle': 'none'}, [C.composed_spec(G.sim_graph(G.SimOptions(bag_dir='/tmp/wmm_bag')))]),
+        ({'bag': '/tmp/wmm_bag', 'cycle': 'none'},
+         [C.composed_spec(G.sim_graph(G.SimOptions(bag_dir='/tmp/wmm_bag', **up)))]),
         # real time and --hil are one process per node whatever 'composed' says
-        ({'realtime': 'true'}, G.sim_graph(G.SimOptions(realtime=True, cycle=weld))),
-        ({'hil': 'true', 'composed': 'true'}, G.sim_graph(G.SimOptions(hil=True, cycle=weld)))))
+        ({'realtime': 'true'}, G.sim_graph(G.SimOptions(realtime=True, cycle=weld, **up))),
+        ({'hil': 'true', 'composed': 'true'}, G.sim_graph(G.SimOptions(hil=True, cycle=weld, **up)))))
     assert [s.executable for s in C.deploy(graph, True)] == [C.EXECUTABLE]
     assert C.member_specs(C.composed_spec(graph)) == graph and C.DEFAULT_LOOP == 'bus'
     values = {name: default for name, default, _ in mod.ARGUMENTS}

@@ -94,10 +94,11 @@ def test_recorder_topic_list_matches_the_graph_table():
 
 
 def test_launch_file_starts_the_graph_make_sim_starts():
-    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.launch_files import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(LAUNCH_FILE)
     values = {name: default for name, default, _ in mod.ARGUMENTS}
-    main = G.SimOptions(cycle=G.MAIN_JOB_CYCLE)          # the launch file's defaults are make sim's
+    # the launch file's defaults are make sim's, but that the launched robot stays up, weld after weld
+    main = G.SimOptions(cycle=G.MAIN_JOB_CYCLE, exit_on_done=False)
     assert G.sim_graph(mod.options_from(values)) == G.sim_graph(main)
     o = mod.options_from(dict(values, realtime='true', rate='200', bag='/tmp/bag'))
     assert o.mode == 'realtime' and o.control_rate_hz == 200.0 and o.bag_dir == '/tmp/bag'
@@ -107,8 +108,8 @@ def test_launch_file_starts_the_graph_make_sim_starts():
         ({'composed': 'false'}, G.sim_graph(main)),     # composed (default): test_composed.py
         ({'realtime': 'true', 'rate': '200', 'bag': '/tmp/wmm_bag', 'seam': 'arc_0p5m'},
          G.sim_graph(G.SimOptions(realtime=True, control_rate_hz=200.0, bag_dir='/tmp/wmm_bag', seam='arc_0p5m',
-                                  cycle=G.MAIN_JOB_CYCLE))),
-        ({'hil': 'true', 'cycle': 'none'}, G.sim_graph(G.SimOptions(hil=True)))))
+                                  cycle=G.MAIN_JOB_CYCLE, exit_on_done=False))),
+        ({'hil': 'true', 'cycle': 'none'}, G.sim_graph(G.SimOptions(hil=True, exit_on_done=False)))))
 
 
 # ---------------------------------------------------------------------------------------------- e2e

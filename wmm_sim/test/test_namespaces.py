@@ -66,11 +66,11 @@ def test_robot_and_controller_graphs_take_a_namespace():
 
 
 @pytest.mark.parametrize('launch, expected', [
-    ('wmm_sim/launch/sim.launch.py', lambda: G.sim_graph(G.SimOptions(namespace='r1', cycle=G.MAIN_JOB_CYCLE))),
+    ('wmm_sim/launch/sim.launch.py', lambda: G.sim_graph(G.SimOptions(namespace='r1', cycle=G.MAIN_JOB_CYCLE, exit_on_done=False))),
     ('wmm_drivers/launch/robot.launch.py', lambda: __import__('wmm_drivers.robot_graph', fromlist=['x']).robot_specs(namespace='r1', control_rate_hz=100.0)),
 ])
 def test_launch_files_take_namespace(launch, expected):
-    from wmm_test_support.fake_launch import assert_launch_file_starts, load_launch_file
+    from wmm_test_support.launch_files import assert_launch_file_starts, load_launch_file
     mod = load_launch_file(ROOT / launch)
     args = {'namespace': 'r1'}
     if 'composed' in {a[0] for a in mod.ARGUMENTS}:

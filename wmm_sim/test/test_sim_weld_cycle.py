@@ -183,7 +183,7 @@ def test_the_operator_client_welds_on_the_launch_files_sim_graph(ros_graph, ros_
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from wmm_control import topics
     from wmm_sim import graph as G
-    from wmm_test_support.fake_launch import load_launch_file
+    from wmm_test_support.launch_files import load_launch_file
     from wmm_test_support.graph_probe import wait_exit, wait_until
     from pathlib import Path
     mod = load_launch_file(Path(__file__).resolve().parents[1] / 'launch' / 'sim.launch.py')
@@ -191,7 +191,7 @@ def test_the_operator_client_welds_on_the_launch_files_sim_graph(ros_graph, ros_
     values.update(composed='false', duration='120')
     specs = mod.specs_from(values)
     assert any(s.executable == topics.WELD_SUPERVISOR for s in specs) and specs == G.sim_graph(
-        G.SimOptions(cycle=G.MAIN_JOB_CYCLE, duration_s=120.0))
+        G.SimOptions(cycle=G.MAIN_JOB_CYCLE, duration_s=120.0, exit_on_done=False))
     diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
     for s in specs:
         ros_graph.start_spec(s)

@@ -435,7 +435,7 @@ def parse_argv(argv: Sequence[str]) -> Tuple[List[NodeSpec], str]:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from wmm_control.nodes.common import ConfigError as ControllerConfigError
+    from wmm_control.nodes.common import ConfigError as ControllerConfigError, STOP, init_ros
     from wmm_sim.nodes.sim_node import ConfigError as SimConfigError
     argv = list(sys.argv if argv is None else argv)
     try:
@@ -444,12 +444,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ComposeError as exc:
         print(f'{EXECUTABLE}: {exc}', file=sys.stderr, flush=True)
         return 2
-    rclpy.init(args=argv)
+    init_ros(argv)
     graph = None
     code = 0
     try:
         graph = ComposedGraph(specs, loop=loop)
-        graph.run()
+        graph.run(should_stop=lambda: STOP.requested)
         code = graph.sim.exit_code if graph.sim.done_future.done() else graph.sim.interrupted()
     except (SimConfigError, ControllerConfigError, ComposeError) as exc:
         print(f'{EXECUTABLE}: {exc}', file=sys.stderr, flush=True)

@@ -44,7 +44,8 @@ from wmm_msgs.msg import CycleCommand
 
 from wmm_control import params as wparams
 from wmm_control import topics
-from wmm_control.exit_deadline import teardown_deadline
+from wmm_control.exit_deadline import owns_process, teardown_deadline
+from wmm_control.interrupts import StopRequest
 from wmm_control.nodes.specs import EXECUTORS, TRIGGERS
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.resume import ResumeRamp
@@ -84,6 +85,45 @@ class ConfigError(Exception):
     """A parameter given at start is unusable; main() prints it as one line and exits non-zero."""
 
 
+#: SIGINT/SIGTERM of this executable, recorded (wmm_control.interrupts.StopRequest; see init_ros)
+STOP = StopRequest()
+
+
+def init_ros(args=None) -> None:
+    """``rclpy.init`` for an executable's main(): SIGINT and SIGTERM only request the stop
+    (:data:`STOP`), which the main loop reads (:func:`running`), then it destroys its nodes and shuts
+    the context down itself; rclpy's handler, which shuts the context down under a running callback,
+    is not installed. A main() called in another process (a test) keeps rclpy's handler."""
+    from rclpy.signals import SignalHandlerOptions
+    if not owns_process():
+        rclpy.init(args=args)
+        return
+    STOP.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+
+
+def running() -> bool:
+    """The main loop goes on: the context is valid and no stop was requested."""
+    return rclpy.ok() and not STOP.requested
+
+
+def spin_until_stopped(executor, timeout_s: float = 0.2) -> None:
+    """``executor.spin()`` that ends on a stop request (one turn at most ``timeout_s`` later)."""
+    while running():
+        executor.spin_once(timeout_sec=timeout_s)
+
+
+def shutdown_executor(executor) -> None:
+    """Before the nodes are destroyed: an rclpy 7.1 executor keeps its last wait set's entity handles
+    until it is shut down, and a node destroyed under it keeps its DDS endpoints until the interpreter's
+    exit collects them (wmm_sim.composed.ComposedGraph.destroy)."""
+    if executor is not None:
+        try:
+            executor.shutdown(timeout_sec=1.0)
+        except Exception:  # noqa: BLE001 - a context already shut down: nothing left to drop
+            pass
+
+
 def shutdown_in_progress(wait_s: float = 1.0) -> bool:
     """True when rclpy's context is shutting down (SIGINT/SIGTERM), waiting up to ``wait_s`` for it.
 
@@ -91,6 +131,8 @@ def shutdown_in_progress(wait_s: float = 1.0) -> bool:
     signal handler shuts the context down -- that is the shutdown we asked for, not a crash -- and the
     error can come just BEFORE rclpy.ok() turns false, so give the shutdown a moment to complete.
     """
+    if STOP.requested:
+        return True
     deadline = time.monotonic() + wait_s
     while rclpy.ok() and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -132,7 +174,7 @@ def build_node(cls, *args, **kwargs):
     try:
         node.__init__(*args, **kwargs)
     except BaseException as exc:
-        interrupted = isinstance(exc, (KeyboardInterrupt, SystemExit)) or not rclpy.ok()
+        interrupted = isinstance(exc, (KeyboardInterrupt, SystemExit)) or not running()
         teardown_deadline(0 if interrupted else REFUSED_STATUS)
         try:
             node.destroy_node()
@@ -1002,11 +1044,11 @@ def run(node_cls, argv: Optional[Sequence[str]] = None, choose_executor: bool = 
         return 2
     try:
         opts = parser.parse_args(remove_ros_args(argv)[1:])
-        rclpy.init(args=argv)
+        init_ros(argv)
     except RuntimeError as exc:           # rclpy's RCLError / RCLInvalidROSArgsError
         print(f'{node_cls.NODE_NAME}: bad ROS arguments: {str(exc).splitlines()[0]}', file=sys.stderr, flush=True)
         return 2
-    node = None
+    node = executor = None
     code = 0
     try:
         with shutdown_is_normal():
@@ -1021,15 +1063,15 @@ def run(node_cls, argv: Optional[Sequence[str]] = None, choose_executor: bool = 
                 node.spin_with(executor)           # a node with a loop of its own (weld_supervisor)
             elif name == 'events':
                 # EventsExecutor.spin() of rclpy 7.1.6 stalls here (busy, callbacks starved); spin_once works
-                while rclpy.ok():
-                    executor.spin_once(timeout_sec=0.5)
+                spin_until_stopped(executor, 0.2)
             else:
-                executor.spin()
+                spin_until_stopped(executor)
     except ConfigError as exc:
         print(f'{node_cls.NODE_NAME}: {exc}', file=sys.stderr, flush=True)
         code = 2
     finally:
         teardown_deadline(code)            # a DDS teardown that livelocks must not keep the process
+        shutdown_executor(executor)
         if node is not None:
             try:
                 node.destroy_node()

@@ -216,12 +216,13 @@ class WeldSupervisorNode(Node):
         supervisor's CPU (bench_hil: 39 % of a core in the busiest 3 s of a --hil weld, which saturated
         the 2-core machine and let a sensor stream pause past its timeout)."""
         from wmm_control.nodes.direct_wait import call_ready_timers, executor_baseline
+        from wmm_control.nodes.common import running, spin_until_stopped
         if executor_baseline():
-            executor.spin()
+            spin_until_stopped(executor)
             return
         wait = self.direct_inputs()
         last = 0.0
-        while rclpy.ok():
+        while running():
             self.drain_inputs(wait, 0.01)
             now = time.monotonic()
             if now - last >= SPIN_EVERY_S:

@@ -547,14 +547,16 @@ def run(node_cls, args=None) -> None:
     import sys
     from rclpy.exceptions import ParameterException
     from wmm_control.exit_deadline import teardown_deadline
-    from wmm_control.nodes.common import build_node, shutdown_is_normal
+    from rclpy.executors import SingleThreadedExecutor
+    from wmm_control.nodes.common import build_node, init_ros, shutdown_executor, shutdown_is_normal, \
+        spin_until_stopped
     from wmm_control.nodes.paramfiles import check_argv
     argv = list(sys.argv if args is None else args)
     # a malformed params file or an out-of-range/mistyped value: one line and exit 2, no traceback
     err = check_argv(argv)
     if err is None:
         try:
-            rclpy.init(args=args)
+            init_ros(args)
         except RuntimeError as exc:       # rclpy's RCLError (unparsable --ros-args)
             err = f'bad ROS arguments: {str(exc).splitlines()[0]}'
     node = None
@@ -571,15 +573,18 @@ def run(node_cls, args=None) -> None:
     if node is None:
         rclpy.try_shutdown()
         return
+    executor = SingleThreadedExecutor()
     try:
         with shutdown_is_normal():
-            rclpy.spin(node)
+            executor.add_node(node)
+            spin_until_stopped(executor)
     finally:
         try:
             node._close()
         except Exception:
             pass
         teardown_deadline(0)      # motors zeroed and port closed: a DDS teardown that livelocks must not keep us
+        shutdown_executor(executor)
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()

@@ -171,17 +171,22 @@ class BoardEmulatorsNode(Node):
 
 def main(args=None):
     from wmm_control.exit_deadline import teardown_deadline
-    from wmm_control.nodes.common import build_node, shutdown_is_normal
-    rclpy.init(args=args)
+    from rclpy.executors import SingleThreadedExecutor
+    from wmm_control.nodes.common import build_node, init_ros, shutdown_executor, shutdown_is_normal, \
+        spin_until_stopped
+    init_ros(args)
     node = None
+    executor = SingleThreadedExecutor()
     try:
         with shutdown_is_normal():        # also a signal while the node is being built (RCLError)
             node = build_node(BoardEmulatorsNode)
-            rclpy.spin(node)
+            executor.add_node(node)
+            spin_until_stopped(executor)
     finally:
         if node is not None:
             node.shutdown()
         teardown_deadline(0)          # a DDS teardown that livelocks must not keep the process
+        shutdown_executor(executor)
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

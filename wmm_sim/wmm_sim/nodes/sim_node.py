@@ -67,7 +67,7 @@ from wmm_msgs.msg import (CycleCommand, JointVelocityCommand, PlatformError, Pla
 
 from wmm_control import topics
 from wmm_control.exit_deadline import teardown_deadline
-from wmm_control.nodes.common import build_node, shutdown_in_progress
+from wmm_control.nodes.common import build_node, init_ros, running, shutdown_executor, shutdown_in_progress
 from wmm_control.nodes.estop_inputs import EstopInputs
 from wmm_control.nodes.direct_wait import DirectWait
 from wmm_control.nodes.listeners import listened
@@ -84,6 +84,7 @@ DEFAULT_EXECUTOR = 'single'
 # while running: how often (wall) the executor runs the timers and services between the direct waits of pump()
 SPIN_EVERY_S = 0.02
 MAX_CATCH_UP = 50          # real time: at most this many periods integrated in one late tick
+STAYS_UP_STEPS = 2 ** 62     # the step count of a sim that stays up (no end: it steps until stopped)
 HOLD_STEP = 1              # weld_cycle lockstep: hold from here (and once the supervisor's checks pass) until a goal executes
 
 # what the standard sim graph has on the other side (wmm_sim.graph passes the exact counts)
@@ -158,6 +159,11 @@ class SimNode(Node):
         self.startup_settle_s = float(p('startup_settle_s'))
         self.core = SimCore(self.scenario, record=bool(self.series_path))
         self.weld_cycle = bool(p('weld_cycle'))
+        # a robot that stays up (exit_on_done false, the weld supervisor gating the run): weld after weld,
+        # standing still in between, until it is stopped; duration_s then bounds no run
+        self.stays_up = self.weld_cycle and not self.exit_on_done
+        if self.stays_up:
+            self.core.n_steps = STAYS_UP_STEPS
         # lockstep with the supervisor: its answers are part of the step, and the weld board runs on sim time
         self.weld_in_step = self.weld_cycle and self.mode == 'lockstep' and not self.hil
         self._cycle_rows: Dict[str, List[float]] = {k: [] for k in CYCLE_SIGNALS}
@@ -257,7 +263,8 @@ class SimNode(Node):
         self._start_timer = self.create_timer(0.02, self._try_start, clock=steady)
         self.create_timer(0.2, self._supervise, clock=steady)
         self._diag_ticks = 0
-        self.get_logger().info(f'{self.mode} simulation of {self.scenario.name}, {self.core.n_steps} steps; '
+        steps = 'weld after weld until stopped' if self.stays_up else f'{self.core.n_steps} steps'
+        self.get_logger().info(f'{self.mode} simulation of {self.scenario.name}, {steps}; '
                                f'waiting for subscribers {self.expect_subs} and publishers {self.expect_pubs}')
 
     # ------------------------------------------------------------------ parameters
@@ -308,7 +315,8 @@ class SimNode(Node):
         d('marker_rate_hz', 2.0, 'rate of /wmm/sim/markers in sim time [Hz]', (0.1, 50.0))
         d('series_path', '', "write the run's series (.npz) here at the end ('' = do not record)")
         d('stats_path', '', "write the run statistics (JSON) here at the end ('' = none)")
-        d('exit_on_done', True, 'exit (code 0) when the weld duration is reached; false: stay up idle')
+        d('exit_on_done', True, 'exit (code 0) when the weld duration is reached (weld_cycle: when the cycle is '
+          'done); false: stay up (weld_cycle: stepping on, standing still between welds, for weld after weld)')
         d('weld_command_timeout_s', 0.5, 'no /wmm/weld/command for this long (wall) -> arc and gas off, as the '
           "weld driver's command_timeout_s [s]", (0.02, 10.0))
         d('weld_cycle', False, 'the weld supervisor is in the graph: lockstep steps also wait for its WeldCommand '
@@ -715,6 +723,14 @@ class SimNode(Node):
         if self._cycle_over:
             return          # real time: the 'idle' after 'done' may come before the last tick records 'done'
         self._cycle_now = m
+        if self.stays_up:
+            # between welds ('done' of the last, then 'idle'): hold again (lockstep) once the goal is over
+            if m.phase in ('done', 'idle') and self._cycle_seen:
+                self._cycle_seen = False
+                self.get_logger().info(f'weld cycle {m.cycle_id} {m.phase}: standing still until the next weld goal')
+            elif m.cycle_id > 0 and m.phase not in ('idle', 'checks', 'done'):
+                self._cycle_seen = True
+            return
         if m.cycle_id > 0 and m.phase not in ('idle', 'checks'):
             self._cycle_seen = True
         if self._cycle_seen and m.phase == 'done':
@@ -953,7 +969,8 @@ class SimNode(Node):
         clean shutdown, which ``ros2 launch`` reports as finished cleanly; issue 16)."""
         if self.finished:
             return self.exit_code
-        print(f'sim: interrupted at step {self.core.k}/{self.core.n_steps}', file=sys.stderr, flush=True)
+        of = '' if self.stays_up else f'/{self.core.n_steps}'
+        print(f'sim: interrupted at step {self.core.k}{of}', file=sys.stderr, flush=True)
         if self.started:
             self._t_end_wall = time.monotonic()
             self._write_outputs()
@@ -989,8 +1006,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--executor', choices=EXECUTORS, default=DEFAULT_EXECUTOR,
                         help=f'rclpy executor (default {DEFAULT_EXECUTOR})')
     opts = parser.parse_args(remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
+    init_ros(argv)
+    node = executor = None
     code = 0
     try:
         node = build_node(SimNode)
@@ -999,7 +1016,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # spin_once loop (not spin_until_future_complete: rclpy 7.1.6's EventsExecutor starves timers there)
         done = node.done_future
         last_spin = 0.0
-        while rclpy.ok() and not done.done():
+        while running() and not done.done():
             try:
                 if node.stepping:
                     node.pump()
@@ -1028,6 +1045,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if node is not None:
             node.stop_boards()
         teardown_deadline(code)       # results written: a DDS teardown that livelocks must not keep us
+        shutdown_executor(executor)
         if node is not None:
             try:
                 node.destroy_node()

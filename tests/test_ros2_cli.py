@@ -1,0 +1,127 @@
+"""The operator's commands on the real ``ros2`` CLI and ``launch`` (wmm_test_support.ros2_cli): every
+launch file started by ``ros2 launch`` and ended by Ctrl-C as a terminal sends it (SIGINT to the whole
+process group, which the launch forwards again), during start-up and while running; every process
+"finished cleanly", no FATAL, no traceback. On the way: ``ros2 lifecycle`` on the drivers, ``ros2 param
+set`` refusals, ``ros2 topic echo/hz``."""
+import re
+
+import pytest
+import yaml
+
+from wmm_control import topics as T
+from wmm_drivers import robot_graph
+from wmm_test_support.ros2_cli import Ros2, assert_all_finished_cleanly, run, wait_entry_points_running
+
+pytestmark = [pytest.mark.ros2_cli, pytest.mark.graph, pytest.mark.slow]
+
+START_S = 90.0      # a graph's start on a loaded 2-core machine (discovery, imports)
+END_S = 40.0        # its end after Ctrl-C (the launch's own escalation to SIGTERM comes at 5 s)
+CLI_S = 60.0        # one short ros2 command
+
+
+@pytest.fixture
+def launch(ros2_exe, tmp_path):
+    """``launch('launch', 'pkg', 'file.launch.py', ...)``: a ros2 command in its own process group;
+    whatever is left of each is stopped at teardown."""
+    made = []
+
+    def start(*args, name='launch'):
+        p = Ros2(ros2_exe, args, tmp_path / f'{name}-{len(made)}.log', env={'ROS_LOG_DIR': str(tmp_path / 'ros_log')})
+        made.append(p)
+        return p
+    yield start
+    for p in made:
+        p.kill()
+
+
+def ctrl_c(p: Ros2) -> None:
+    p.interrupt()
+    p.wait(END_S)
+
+
+@pytest.mark.parametrize('composed', ['true', 'false'])
+def test_sim_launch_ctrl_c_while_running(launch, composed):
+    sim = launch('launch', 'wmm_sim', 'sim.launch.py', f'composed:={composed}')
+    sim.wait_for(r'holding at t = .* until a weld goal', START_S)
+    if composed == 'false':      # the controllers' supervisors have run (their 1 Hz diagnostics)
+        sim.wait_for(r'\[platform_controller\]: idle', START_S)
+    ctrl_c(sim)
+    assert_all_finished_cleanly(sim, expected=1 if composed == 'true' else 4)
+
+
+def test_sim_launch_ctrl_c_during_start_up(launch):
+    """Ctrl-C as soon as every process runs its entry point (importing rclpy, building its node,
+    discovering the others)."""
+    sim = launch('launch', 'wmm_sim', 'sim.launch.py', 'composed:=false', 'realtime:=true')
+    wait_entry_points_running(sim, 4, START_S)
+    ctrl_c(sim)
+    assert_all_finished_cleanly(sim, expected=4)
+
+
+def test_controllers_launch_param_refusal_echo_hz_and_ctrl_c(launch, ros2_exe, tmp_path):
+    ctl = launch('launch', 'wmm_control', 'controllers.launch.py')
+    ctl.wait_for(r'\[manipulator_controller\]: .*(no message|idle)', START_S)
+    # out of its declared range: refused, the node says why, the value is unchanged
+    rc, out = run(ros2_exe, ['param', 'set', '--no-daemon', '--spin-time', '5', f'/{T.MANIPULATOR_CONTROLLER}',
+                             'control_rate_hz', '5000.0'], tmp_path / 'param.log', CLI_S)
+    assert 'Setting parameter failed' in out, out
+    rc, out = run(ros2_exe, ['param', 'get', '--no-daemon', '--spin-time', '5', f'/{T.MANIPULATOR_CONTROLLER}',
+                             'control_rate_hz'], tmp_path / 'get.log', CLI_S)
+    assert re.search(r'value is: 100(\.0)?\b', out), out
+    rc, out = run(ros2_exe, ['topic', 'echo', '--no-daemon', '--spin-time', '5', '--once', T.DIAGNOSTICS,
+                             'diagnostic_msgs/msg/DiagnosticArray'], tmp_path / 'echo.log', CLI_S)
+    assert rc == 0 and 'controller' in out, out
+    hz = launch('topic', 'hz', T.DIAGNOSTICS, name='hz')
+    hz.wait_for(r'average rate: \d', CLI_S)
+    ctrl_c(hz)
+    ctrl_c(ctl)
+    assert_all_finished_cleanly(ctl, expected=2)
+
+
+def _robot_config(tmp_path, ports: dict, manual: str):
+    """robot.yaml with the emulators' ports; the driver ``manual`` waits for the lifecycle services."""
+    cfg = yaml.safe_load(robot_graph.config_path().read_text())
+    for key, entry in cfg.items():
+        prm = entry['ros__parameters']
+        name = key.split('/')[-1]
+        if 'port' in prm:
+            prm['port'] = ports[name]
+            prm['autostart'] = name != manual
+    path = tmp_path / 'robot.yaml'
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_robot_launch_on_emulated_boards_lifecycle_refusal_and_ctrl_c(launch, ros2_exe, tmp_path):
+    """The robot graph on the board emulators (ptys): the drivers configure and activate themselves but
+    one, which waits unconfigured until ``ros2 lifecycle set`` configures and activates it; a read-only
+    parameter is refused; Ctrl-C once everything runs."""
+    hil = tmp_path / 'hil'
+    boards = {'touch': 'touch_sensor_driver', 'arm_joints': 'joint_sensor_driver', 'base': 'base_driver',
+              'arm_motors': 'arm_driver', 'weld': 'weld_driver'}
+    ports = {driver: str(hil / board) for board, driver in boards.items()}
+    manual = T.BASE_DRIVER
+    emu = launch('run', 'wmm_sim', 'board_emulators', '--ros-args',
+                 *[a for board in boards for a in ('-p', f'{board}_path:={hil / board}')], name='emulators')
+    emu.wait_for(r'board', START_S)
+    robot = launch('launch', 'wmm_drivers', 'robot.launch.py',
+                   f'robot_config:={_robot_config(tmp_path, ports, manual)}', name='robot')
+    robot.wait_for(r'\[weld_supervisor\]: serving', START_S)
+    cli = ['--no-daemon', '--spin-time', '5']
+    rc, out = run(ros2_exe, ['lifecycle', 'get', *cli, f'/{manual}'], tmp_path / 'get0.log', CLI_S)
+    assert out.startswith('unconfigured'), out
+    for transition in ('configure', 'activate'):
+        rc, out = run(ros2_exe, ['lifecycle', 'set', *cli, f'/{manual}', transition],
+                      tmp_path / f'{transition}.log', CLI_S)
+        assert rc == 0 and 'Transitioning successful' in out, (transition, out)
+    rc, out = run(ros2_exe, ['lifecycle', 'get', *cli, f'/{manual}'], tmp_path / 'get1.log', CLI_S)
+    assert out.startswith('active'), out
+    rc, out = run(ros2_exe, ['param', 'set', *cli, f'/{manual}', 'command_timeout_s', '5.0'],
+                  tmp_path / 'param.log', CLI_S)
+    assert 'Setting parameter failed' in out, out
+    rc, out = run(ros2_exe, ['topic', 'echo', *cli, '--once', T.TRACKING_ERROR], tmp_path / 'echo.log', CLI_S)
+    assert rc == 0 and 'e2:' in out, out
+    ctrl_c(robot)
+    assert_all_finished_cleanly(robot, expected=len(robot_graph.robot_specs()))
+    ctrl_c(emu)
+    assert emu.proc.returncode == 0, emu.tail()
