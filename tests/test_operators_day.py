@@ -48,7 +48,8 @@ def test_operators_day_on_one_running_sim(ros2_exe, tmp_path):
         text = goal.text()
         m = OUTCOME.search(text)
         status = re.search(r'Goal finished with status: (\w+)', text)
-        return (int(m.group(1)) if m else None), (status.group(1) if status else None), text
+        return (int(m.group(1)) if m else None), (status.group(1) if status else None), \
+            text + '\n--- the launch:\n' + sim.tail(30)
 
     def pub_estop(pressed: bool, name):
         # transient local, as the README recommends for an e-stop: every reader gets it, also one that
@@ -58,14 +59,17 @@ def test_operators_day_on_one_running_sim(ros2_exe, tmp_path):
                                  '{data: %s}' % ('true' if pressed else 'false')], logs / f'{name}.log', CLI_S)
         assert rc == 0, out
 
-    sim = ros2('launch', 'wmm_sim', 'sim.launch.py', name='launch')
-    try:
-        # ready: the weld supervisor's checks pass (what a goal needs to be accepted)
+    def wait_ready(name):
+        """As the operator does: the weld supervisor's checks pass (what a goal needs to be accepted)."""
         rc, out = run(ros2_exe, ['topic', 'echo', *CLI, '--once', '--timeout', str(int(START_S)), '--filter',
                                  "any(v.key == 'checks' and v.value == 'pass' for s in m.status for v in s.values)",
-                                 T.DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray'], logs / 'ready.log',
+                                 T.DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray'], logs / f'{name}.log',
                       START_S + 30)
         assert rc == 0 and 'checks' in out, out + '\n' + sim.tail()
+
+    sim = ros2('launch', 'wmm_sim', 'sim.launch.py', name='launch')
+    try:
+        wait_ready('ready1')
 
         # 1. a weld
         outcome, status, text = result_of(send_goal('weld1'))
@@ -76,7 +80,7 @@ def test_operators_day_on_one_running_sim(ros2_exe, tmp_path):
         goal.wait_for(r'phase: travel', WELD_S)
         pub_estop(True, 'estop-press')
         outcome, status, text = result_of(goal)
-        assert outcome == 2 and 'e-stop' in text, text
+        assert outcome == 2 and re.search(r'^reason: .*e-stop', text, re.M), text
         # the simulated power source (the sim's 1 Hz diagnostics: it holds sim time between welds)
         rc, out = run(ros2_exe, ['topic', 'echo', *CLI, '--once', '--timeout', '30', '--filter',
                                  "any(v.key == 'weld_arc_on' for s in m.status for v in s.values)",
@@ -87,6 +91,7 @@ def test_operators_day_on_one_running_sim(ros2_exe, tmp_path):
         pub_estop(False, 'estop-release')
         rc, out = run(ros2_exe, ['run', 'wmm_control', 'estop_reset'], logs / 'estop-reset.log', CLI_S)
         assert rc == 0, out
+        wait_ready('ready3')
         outcome, status, text = result_of(send_goal('weld3'))
         assert (outcome, status) == (0, 'SUCCEEDED'), text
 
@@ -101,6 +106,7 @@ def test_operators_day_on_one_running_sim(ros2_exe, tmp_path):
         sim.wait_for(rf'cycle {cycle}: ramp_down', 1.0, after=asked.end())   # the controlled stop
 
         # 5. weld again: COMPLETED
+        wait_ready('ready5')
         outcome, status, text = result_of(send_goal('weld5'))
         assert (outcome, status) == (0, 'SUCCEEDED'), text
         assert len(re.findall(r'cycle \d+: COMPLETED', sim.text())) == 3, sim.tail()

@@ -125,3 +125,27 @@ def test_robot_launch_on_emulated_boards_lifecycle_refusal_and_ctrl_c(launch, ro
     assert_all_finished_cleanly(robot, expected=len(robot_graph.robot_specs()))
     ctrl_c(emu)
     assert emu.proc.returncode == 0, emu.tail()
+
+
+def test_colcon_build_on_the_sourced_ros_and_ros2_pkg_executables(ros2_exe, tmp_path):
+    """The robot PC's build: ``colcon build`` of ros2_ws against the sourced ROS 2 Jazzy, then ``ros2 pkg
+    executables`` lists every console script of the packages from that install."""
+    import os
+    import shutil
+    import subprocess
+    from pathlib import Path
+    if os.environ.get('ROS_DISTRO') != 'jazzy' or not Path('/opt/ros/jazzy/setup.bash').is_file():
+        pytest.skip('colcon build on a sourced ROS 2 Jazzy (/opt/ros/jazzy) is the robot PC\'s; here the '
+                    'workspace is built against the ROS wheels (tests/test_colcon_build.py)')
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([shutil.which('colcon'), '--log-base', str(tmp_path / 'log'), 'build', '--base-paths',
+                        str(root / 'ros2_ws' / 'src'), '--build-base', str(tmp_path / 'build'),
+                        '--install-base', str(tmp_path / 'install'), '--cmake-args', '-DBUILD_TESTING=OFF'],
+                       capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    script = (f'source {tmp_path / "install" / "setup.bash"} && {ros2_exe} pkg executables wmm_control && '
+              f'{ros2_exe} pkg executables wmm_drivers && {ros2_exe} pkg executables wmm_sim')
+    out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, timeout=120).stdout
+    for pkg in ('wmm_control', 'wmm_drivers', 'wmm_sim'):
+        declared = re.findall(r"'(\w+) = [\w.]+:\w+'", (root / pkg / 'setup.py').read_text())
+        assert declared and all(f'{pkg} {exe}' in out for exe in declared), (pkg, out)
