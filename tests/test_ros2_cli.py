@@ -78,6 +78,17 @@ def test_controllers_launch_param_refusal_echo_hz_and_ctrl_c(launch, ros2_exe, t
     assert_all_finished_cleanly(ctl, expected=2)
 
 
+def _board_emulators(launch, tmp_path):
+    """``ros2 run wmm_sim board_emulators`` (the five boards on ptys); it and each driver's port."""
+    hil = tmp_path / 'hil'
+    boards = {'touch': T.TOUCH_SENSOR_DRIVER, 'arm_joints': T.JOINT_SENSOR_DRIVER, 'base': T.BASE_DRIVER,
+              'arm_motors': T.ARM_DRIVER, 'weld': T.WELD_DRIVER}
+    emu = launch('run', 'wmm_sim', 'board_emulators', '--ros-args',
+                 *[a for board in boards for a in ('-p', f'{board}_path:={hil / board}')], name='emulators')
+    emu.wait_for(r'board', START_S)
+    return emu, {driver: str(hil / board) for board, driver in boards.items()}
+
+
 def _robot_config(tmp_path, ports: dict, manual: str):
     """robot.yaml with the emulators' ports; the driver ``manual`` waits for the lifecycle services."""
     cfg = yaml.safe_load(robot_graph.config_path().read_text())
@@ -96,14 +107,8 @@ def test_robot_launch_on_emulated_boards_lifecycle_refusal_and_ctrl_c(launch, ro
     """The robot graph on the board emulators (ptys): the drivers configure and activate themselves but
     one, which waits unconfigured until ``ros2 lifecycle set`` configures and activates it; a read-only
     parameter is refused; Ctrl-C once everything runs."""
-    hil = tmp_path / 'hil'
-    boards = {'touch': 'touch_sensor_driver', 'arm_joints': 'joint_sensor_driver', 'base': 'base_driver',
-              'arm_motors': 'arm_driver', 'weld': 'weld_driver'}
-    ports = {driver: str(hil / board) for board, driver in boards.items()}
     manual = T.BASE_DRIVER
-    emu = launch('run', 'wmm_sim', 'board_emulators', '--ros-args',
-                 *[a for board in boards for a in ('-p', f'{board}_path:={hil / board}')], name='emulators')
-    emu.wait_for(r'board', START_S)
+    emu, ports = _board_emulators(launch, tmp_path)
     robot = launch('launch', 'wmm_drivers', 'robot.launch.py',
                    f'robot_config:={_robot_config(tmp_path, ports, manual)}', name='robot')
     robot.wait_for(r'\[weld_supervisor\]: serving', START_S)
@@ -125,6 +130,28 @@ def test_robot_launch_on_emulated_boards_lifecycle_refusal_and_ctrl_c(launch, ro
     assert_all_finished_cleanly(robot, expected=len(robot_graph.robot_specs()))
     ctrl_c(emu)
     assert emu.proc.returncode == 0, emu.tail()
+
+
+def test_robot_service_stopped_as_systemd_stops_it(launch, ros2_exe, tmp_path):
+    """``systemctl stop wmm-robot``: SIGTERM to the unit's main process only (KillMode=mixed), the
+    supervisor, which stops the real ``ros2 launch`` of the robot on the board emulators with SIGINT:
+    every node finished cleanly, the supervisor exits 0."""
+    import signal
+    from wmm_sim.process_graph import executable_path
+    emu, ports = _board_emulators(launch, tmp_path)
+    service = Ros2(str(executable_path('wmm_drivers', 'robot_service')),
+                   [f'robot_config:={_robot_config(tmp_path, ports, manual="")}'], tmp_path / 'service.log',
+                   env={'ROS_LOG_DIR': str(tmp_path / 'ros_log')})
+    try:
+        service.wait_for(r'\[weld_supervisor\]: serving', START_S)
+        service.wait_for(r'\[base_driver\]: .* on .*: firmware', START_S)
+        service.proc.send_signal(signal.SIGTERM)
+        assert service.wait(END_S) == 0, service.tail()
+        assert_all_finished_cleanly(service, expected=len(robot_graph.robot_specs()))
+        assert 'robot_service: stopped' in service.text()
+    finally:
+        service.kill()
+    ctrl_c(emu)
 
 
 def test_colcon_build_on_the_sourced_ros_and_ros2_pkg_executables(ros2_exe, tmp_path):
