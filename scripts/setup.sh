@@ -118,6 +118,7 @@ else
   for p in wmm_msgs wmm_control wmm_drivers wmm_sim; do echo "$MODE $PYVER $(pkg_hash "$p")" > "$STAMPS/$p"; done
 fi
 echo "$MODE" > "$VENV/.wmm-mode"
+bash "$ROOT/scripts/install_ros2_cli.sh" "$VENV" || die "could not install the ros2 CLI and launch (see above)."
 if [ -n "$SFX" ]; then
   say "ready: 'WMM_PYTHON=$PY source scripts/env.sh' gives a shell with this workspace"
 else
