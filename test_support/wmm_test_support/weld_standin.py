@@ -40,7 +40,9 @@ class SupervisorStandIn:
         self.motion_valid = True
         self.safe_stop = {'arm': False, 'platform': False}
         self.stamp_offset_s = 0.0       # < 0: stamps from the past (a replay)
+        self.stamp_fn = None            # () -> builtin_interfaces/Time: stamps on another clock (a sim's t_k)
         self.post_flow_s = 0.0
+        self.setpoints = (0.0, 0.0)     # (current, voltage) with every command (0: the power source's own)
         self.max_standstill_s = 0.0
         self.period = 1.0 / rate_hz
         self._talking = False           # the supervisor's streams start with the first want()
@@ -85,7 +87,12 @@ class SupervisorStandIn:
     def _publish(self) -> None:
         m = self._m
         from rclpy.duration import Duration
-        stamp = (self.node.get_clock().now() + Duration(nanoseconds=int(self.stamp_offset_s * 1e9))).to_msg()
+        if self.stamp_fn is not None:
+            stamp = self.stamp_fn()
+            if stamp is None:
+                return
+        else:
+            stamp = (self.node.get_clock().now() + Duration(nanoseconds=int(self.stamp_offset_s * 1e9))).to_msg()
         if self._controllers:
             m['arm'].header.stamp = m['base'].header.stamp = m['motion'].header.stamp = stamp
             m['arm'].safe_stop, m['base'].safe_stop = self.safe_stop['arm'], self.safe_stop['platform']
@@ -102,6 +109,7 @@ class SupervisorStandIn:
         w = m['weld']
         w.header.stamp = stamp
         w.gas_on, w.arc_on = self.gas, self.arc
+        w.current_setpoint, w.voltage_setpoint = self.setpoints
         self._cycle_pub.publish(c)
         self._weld_pub.publish(w)
         self.published += 1

@@ -40,7 +40,7 @@ def test_all_boards_pass_exit_0(boards, capsys):
     for step in preflight.STEPS:
         assert out.count(f'  {step}') == 4, (step, out)
     assert 'FAIL' not in out and 'skip' not in out
-    assert 'firmware      ok   1.0.0, protocol 1' in out
+    assert f'firmware      ok   1.0.0, protocol {P.PROTOCOL_VERSION}' in out
     assert 'watchdog      ok   200 ms, outputs at zero without commands' in out     # base board
     assert 'none needed (sensor board)' in out
 

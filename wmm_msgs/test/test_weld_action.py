@@ -11,7 +11,8 @@ FIELD = re.compile(r'^(?P<type>[\w/]+(\[\d*\])?)\s+(?P<name>\w+)\s*(=\s*(?P<valu
 
 GOAL = {'travel_speed': 'double', 'length': 'double', 'schedule': 'string'}
 RESULT = {'outcome': 'uint8', 'reason': 'string', 'distance': 'double', 'duration': 'double',
-          'e2_rms': 'double', 'verdict': 'string', 'heat_input_mean': 'double', 'record': 'string'}
+          'e2_rms': 'double', 'verdict': 'string', 'heat_input_mean': 'double', 'record': 'string',
+          'restarts': 'uint32', 'restart_lost_at': 'sequence<double>', 'restart_restruck_at': 'sequence<double>'}
 FEEDBACK = {'phase': 'string', 'distance': 'double', 'travel_speed': 'double', 'e1': 'double',
             'e2': 'double', 'e3': 'double', 'arc_on': 'boolean'}
 

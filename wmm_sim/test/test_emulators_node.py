@@ -63,29 +63,29 @@ def test_node_serves_boards_and_injects_faults(ros_graph, ros_node, tmp_path):
     ros_graph.assert_alive()
 
 
-def test_node_hosts_only_the_weld_board_for_the_weld_driver_and_injects_its_faults(ros_graph, ros_node, tmp_path):
+def test_node_hosts_only_the_weld_board_for_the_weld_driver_and_injects_its_faults(ros_graph, ros_node, tmp_path,
+                                                                                   request):
     """What make sim --hil runs (wmm_sim.graph): board_emulators with boards=[weld] and the real
     weld_driver on its pty; the power-source faults by parameter, seen on /wmm/weld/state."""
-    from wmm_msgs.msg import WeldCommand, WeldState
+    from wmm_msgs.msg import WeldState
     path = str(tmp_path / 'weld')
     ros_graph.start('wmm_sim', 'board_emulators', name='board_emulators',
                     params={'boards': ['weld'], 'weld_path': path, 'touch_path': str(tmp_path / 'touch'),
                             'weld_ignition_delay_s': 0.05})
     wait_until(lambda: os.path.islink(path), 20, ros_node.spin, 'weld pty symlink', on_timeout=ros_graph.report)
     assert not os.path.exists(str(tmp_path / 'touch'))          # not in boards: not emulated
+    from wmm_test_support.weld_standin import SupervisorStandIn
     states = ros_node.collect(topics.WELD_STATE, WeldState)
-    pub = ros_node.node.create_publisher(WeldCommand, topics.WELD_COMMAND, topics.QOS_DEPTH)
     ros_graph.start('wmm_drivers', 'weld_driver', name=topics.WELD_DRIVER,
-                    params={'port': path, 'autostart': True, 'diagnostics_period_s': 0.2})
+                    params={'port': path, 'autostart': True, 'diagnostics_period_s': 0.2,
+                            'stream_timeout_s': 0.3})     # a test process's scheduling, not the robot's 2 periods
     ros_node.wait_for_messages(topics.WELD_STATE, 3, graph=ros_graph)
+    sup = SupervisorStandIn(ros_node)        # the weld driver takes commands from its supervisor only
+    request.addfinalizer(sup.close)
 
     def stream(gas, arc, pred, what):
-        def ok():
-            m = WeldCommand()
-            m.gas_on, m.arc_on = gas, arc
-            pub.publish(m)
-            return pred()
-        wait_until(ok, 15, ros_node.spin, what, on_timeout=ros_graph.report)
+        sup.want(gas, arc)
+        wait_until(pred, 15, ros_node.spin, what, on_timeout=ros_graph.report)
 
     refused = _set(ros_node, ros_graph, 'inject', 'touch:no_ignition')
     assert not refused.successful                                 # a weld fault, not a touch one

@@ -18,30 +18,33 @@ from test_emulators_node import _set  # noqa: E402
 pytestmark = pytest.mark.graph
 
 
-def test_sim_weld_board_strikes_obeys_estop_and_stale_and_takes_faults(ros_graph, ros_node, tmp_path):
+def test_sim_weld_board_strikes_obeys_estop_and_stale_and_takes_faults(ros_graph, ros_node, tmp_path, request):
     from std_msgs.msg import Bool
     from diagnostic_msgs.msg import DiagnosticArray
-    from wmm_msgs.msg import WeldCommand, WeldState
+    from wmm_msgs.msg import WeldState
+    from wmm_test_support.weld_standin import SupervisorStandIn
     states = ros_node.collect(topics.WELD_STATE, WeldState)
     diags = ros_node.collect(topics.DIAGNOSTICS, DiagnosticArray)
-    pub = ros_node.node.create_publisher(WeldCommand, topics.WELD_COMMAND, topics.QOS_DEPTH)
     estop = ros_node.node.create_publisher(Bool, topics.ESTOP, topics.QOS_DEPTH)
+    # the sim's weld board takes the weld driver's rules: commands from the weld supervisor only, the arc in a
+    # live cycle; this test's stand-in streams from a test process (its scheduling, not the robot's 2 periods)
+    sup = SupervisorStandIn(ros_node)
+    request.addfinalizer(sup.close)
+    sup.setpoints, sup.post_flow_s = (150.0, 21.0), 0.2          # the procedure's, with the command
+    # stamped on the sim's clock, as the supervisor does (use_sim_time): the latest t_k the board sampled
+    sup.stamp_fn = lambda: states[-1].header.stamp if states else None
     ros_graph.start('wmm_sim', 'sim', name=topics.SIM, params=dict(
         mode='realtime', duration_s=120.0, control_rate_hz=50.0, sensors='ideal', startup_settle_s=0.1,
-        weld_command_timeout_s=0.3, expect_subscribers=[f'{topics.WELD_STATE}=1'],
+        weld_command_timeout_s=0.3, arc_stream_timeout_s=0.3, expect_subscribers=[f'{topics.WELD_STATE}=1'],
         expect_publishers=[f'{topics.WELD_COMMAND}=1']))
     ros_node.wait_for_messages(topics.WELD_STATE, 3, graph=ros_graph)
     first = states[-1]
     assert not (first.gas_on or first.arc_on or first.arc_established) and first.valid
 
     def stream(gas, arc, pred, what):
-        def ok():
-            m = WeldCommand()
-            m.gas_on, m.arc_on = gas, arc
-            m.current_setpoint, m.voltage_setpoint = 150.0, 21.0      # the procedure's, with the command
-            pub.publish(m)
-            return bool(states) and pred(states[-1])
-        wait_until(ok, 20, ros_node.spin, what, on_timeout=ros_graph.report)
+        sup.resume()
+        sup.want(gas, arc)
+        wait_until(lambda: bool(states) and pred(states[-1]), 20, ros_node.spin, what, on_timeout=ros_graph.report)
 
     stream(True, False, lambda s: s.gas_on and s.gas_flow and not s.arc_on, 'gas on, flowing')
     stream(True, True, lambda s: s.arc_established, 'arc established')
@@ -57,8 +60,10 @@ def test_sim_weld_board_strikes_obeys_estop_and_stale_and_takes_faults(ros_graph
     assert all(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == m.sequence * 20_000_000
                for m in states[-5:])
 
-    # the supervisor goes silent: arc and gas off, blocked until re-armed
-    wait_until(lambda: not states[-1].arc_on and states[-1].command_blocked, 10, ros_node.spin, 'stale: off')
+    # the supervisor goes silent: the arc off (gas post flow), then both off, blocked until re-armed
+    sup.silence()
+    wait_until(lambda: not states[-1].arc_on and states[-1].command_blocked and not states[-1].gas_on
+               and 'no weld command' in states[-1].reason, 10, ros_node.spin, 'stale: off')
     assert 'no weld command' in states[-1].reason and not states[-1].gas_on
     stream(True, True, lambda s: 're-arm' in s.reason and not s.arc_on, 'no re-strike on a resumed stream')
     stream(True, False, lambda s: s.gas_on and not s.command_blocked, 're-armed')

@@ -49,17 +49,18 @@ def test_a_20_mm_voltage_drift_at_0_10_m_is_flagged_where_it_was(tmp_path):
     _same_from_the_bag(run, tmp_path)
 
 
-def test_an_arc_lost_mid_seam_leaves_an_incomplete_record_of_what_was_welded(tmp_path):
+def test_an_arc_lost_mid_seam_is_restarted_and_the_record_marks_the_overlap(tmp_path):
+    """The arc lost 0.05 m along the weld: the cycle backs up and strikes again (arc_recovery); the record
+    names the stretch welded twice, restart_overlap long, just behind the loss, and a bag rebuilds it
+    equal. (A weld that does not complete leaves an INCOMPLETE record: the supervisor's record test.)"""
+    from wmm_control.weld_schedule import SCHEDULES
     proc, run, metrics = _run(tmp_path, '--board-fault', 'arc_loss@0.05', '--no-plots', length=0.15)
     weld = metrics['weld']
-    # the board reports the arc lost with the contactor closed (its fault flag): the cycle aborts at once
-    assert weld['outcome'] == 'ABORTED' and 'board fault' in weld['reason'], weld
-    q = weld['quality']
-    assert q['verdict'] == 'INCOMPLETE', q
+    assert weld['outcome'] == 'COMPLETED' and weld['restarts'] == 1, weld
     record = json.loads((run / 'weld_record_1.json').read_text())
-    assert record['outcome'] == 'ABORTED' and record['reason'] == weld['reason']
-    # what was welded, to where the arc went out: 50 mm of rows
-    assert record['summary']['length_m'] == pytest.approx(0.05, abs=0.003)
-    assert len(record['rows']) == pytest.approx(50, abs=3)
-    assert record['rows'][-1][0] == pytest.approx(0.049, abs=0.003)
+    assert record['summary']['restarts'] == 1 and len(record['overlaps']) == 1, record['overlaps']
+    o = record['overlaps'][0]
+    arc_on = record['rows'][0][0]
+    assert o['lost_at_m'] - arc_on == pytest.approx(0.05, abs=0.002), (o, arc_on)
+    assert o['overlap_m'] == pytest.approx(SCHEDULES['default'].restart_overlap, abs=0.001), o
     _same_from_the_bag(run, tmp_path)
