@@ -56,9 +56,23 @@ _wmm_resolve() {
 # _wmm_default_python: the CPython `make setup` uses when WMM_PYTHON is not set: the system's
 # python3 when it is a tested one (the robot PC's 3.12, this machine's 3.11), else the newest tested
 # CPython found. Nothing (status 1) if there is none.
+# _wmm_system_python3: the first python3 on PATH that is not a virtual environment's (inside a sourced
+# env.sh or a test run, PATH starts with the venv of the CPython under test, which is not the system's).
+_wmm_system_python3() {
+  local d IFS=:
+  for d in $PATH; do
+    [ -x "$d/python3" ] || continue
+    [ -f "$d/../pyvenv.cfg" ] && continue
+    echo "$d/python3"; return 0
+  done
+  return 1
+}
+
 _wmm_default_python() {
-  local q v
-  if q="$(_wmm_py_query python3)" && _wmm_is_tested "${q%% *}"; then echo "${q#* }"; return 0; fi
+  local q v p
+  if p="$(_wmm_system_python3)" && q="$(_wmm_py_query "$p")" && _wmm_is_tested "${q%% *}"; then
+    echo "${q#* }"; return 0
+  fi
   for v in $WMM_TESTED_PYTHONS; do _wmm_find_python "$v" && return 0; done
   return 1
 }
